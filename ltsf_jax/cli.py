@@ -155,7 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--theta0", type=_range, default=_range("-1.5:1.5:25"), help="theta0 grid START:STOP:N in rad, inside (-pi/2, pi/2) (default -1.5:1.5:25)")
     p.add_argument("--omega", type=_range, default=_range("-6:6:49"), help="omega0/Omega grid START:STOP:N (default -6:6:49)")
     p.add_argument("--threshold", type=float, default=0.95, help="tether collapse threshold as a fraction of L0 (default 0.95)")
-    p.add_argument("--chunk-size", type=int, default=256, help="runs per compiled batch (default 256)")
+    p.add_argument("--chunk-size", type=int, default=2048, help="runs per compiled batch, one progress tick (default 2048)")
     p.add_argument("--out", help="write the dataset to this zarr store")
     p.add_argument("--store", help="resumable chunked zarr store: each finished chunk is written at once; rerunning the same command computes only the missing chunks (a store with other settings is refused)")
     p.add_argument("--executor", choices=("serial", "ray"), default="serial", help="where chunks run: this process (default) or a Ray cluster (needs --store)")

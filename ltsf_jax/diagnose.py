@@ -9,6 +9,7 @@ so a batch of runs is a ``vmap`` of this one-sample loop.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Callable, NamedTuple
 
@@ -21,13 +22,14 @@ from jaxtyping import Array, Float
 from .classify import SOLVE_MAX_STEPS, SOLVE_OK, SOLVE_STEP_UNDERFLOW, Diagnostics
 from .dynamics import (
     Model,
-    angle_and_rate,
-    full_vector_field,
-    in_plane,
-    jacobi_integral,
+    angle_rate_components,
+    component_along,
+    full_components,
+    full_field_components,
+    jacobi_components,
     make_model,
-    reduced_jacobi_integral,
-    reduced_vector_field,
+    reduced_field_components,
+    reduced_jacobi_components,
 )
 from .initial import initial_full
 from .integrate import check_finite, check_orbits, default_max_steps
@@ -48,6 +50,8 @@ class LoopSettings(eqx.Module):
 
     ``reduce_held``: with the mother held and the ideal constraint, integrate S1 and S2 as
     two independent 4-state problems (exact, about 2x cheaper) instead of 18 states.
+    ``lanes``: concurrent lanes of a batched run (`run_queue`); it sets the speed, not the
+    arithmetic of a run.
     """
 
     rtol: float = eqx.field(static=True, default=1e-8)
@@ -55,6 +59,7 @@ class LoopSettings(eqx.Module):
     max_steps: int = eqx.field(static=True, default=167936)
     solver: str = eqx.field(static=True, default="tsit5")
     reduce_held: bool = eqx.field(static=True, default=True)
+    lanes: int = eqx.field(static=True, default=512)
 
     def __check_init__(self):
         if self.solver not in TABLEAUS:
@@ -63,52 +68,66 @@ class LoopSettings(eqx.Module):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        if self.max_steps < 1:
-            raise ValueError(f"max_steps must be an integer >= 1, got {self.max_steps!r}")
+        for name in ("max_steps", "lanes"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
 
 
 class _System(NamedTuple):
-    """A state layout for the loop: vector field, observables and Jacobi integral."""
+    """A state layout for the loop: vector field, observables and Jacobi integral.
+
+    States are tuples of component arrays (structure of arrays): under ``vmap`` every
+    component is contiguous over the lanes, and each step is a few elementwise kernels.
+    """
 
     field: Callable
     observe: Callable  # y -> (alpha, alpha', (d01, d02)) in rad, Omega, L0
     jacobi: Callable
-    y0: Array
+    state: Callable  # full (2, 3, 3) state -> the loop's component tuple
 
 
-def _full_system(model: Model, y0):
-    def observe(y):
-        alpha, omega = angle_and_rate(in_plane(y, model.situation))
-        return alpha, omega, jnp.linalg.norm(y[0, 1:, :] - y[0, :1, :], axis=-1)
+def _full_system(model: Model):
+    sit = model.situation
 
-    return _System(full_vector_field, observe, lambda y: jacobi_integral(y, model), y0)
+    def observe(c):
+        rel = [[c[9 * p + 3 + k] - c[9 * p + k] for k in range(3)] for p in range(2)]  # S1 - S0, pos/vel
+        alpha, omega = angle_rate_components(*(component_along(rel[p], e) for e in (sit.e_a, sit.e_b) for p in range(2)))
+        dist = [jnp.sqrt(sum((c[3 * b + k] - c[k]) ** 2 for k in range(3))) for b in (1, 2)]
+        return alpha, omega, dist
+
+    jacobi = lambda c: jacobi_components(c, model)
+    return _System(full_field_components, observe, jacobi, full_components)
 
 
-def _held_pair_system(model: Model, y0):
+def _held_pair_system(model: Model):
     """Mother held with the ideal constraint: S1 and S2 are two independent reduced problems.
 
     Exact (SPEC §5): with S0 fixed, each sub-satellite feels only its own tether, the
-    tidal field and Coriolis; the state is ``(2, 4)``, one `reduced_vector_field` row per
-    sub-satellite, each started from its own (mirrored) initial condition.
+    tidal field and Coriolis; the state is S1's ``(a, a', b, b')`` then S2's, each started
+    from its own (mirrored) initial condition.
     """
-    plane = jnp.asarray(model.situation.basis)
-    rel = y0[:, 1:, :] - y0[:, :1, :]  # (pos/vel, S1/S2, xyz)
-    ab = jnp.einsum("pkx,ix->kpi", rel, plane)  # (S1/S2, pos/vel, a/b)
-    xi0 = jnp.stack([ab[:, 0, 0], ab[:, 1, 0], ab[:, 0, 1], ab[:, 1, 1]], axis=-1)
-    field = jax.vmap(reduced_vector_field, in_axes=(None, 0, None))
+    sit = model.situation
+
+    def state(y):
+        rel = y[:, 1:, :] - y[:, :1, :]  # (pos/vel, S1/S2, xyz)
+        return tuple(component_along(rel[p, i], e) for i in range(2) for e in (sit.e_a, sit.e_b) for p in range(2))
+
+    def field(tau, xi, model):
+        return reduced_field_components(tau, xi[:4], model) + reduced_field_components(tau, xi[4:], model)
 
     def observe(xi):
-        alpha, omega = angle_and_rate(xi[0])
-        return alpha, omega, jnp.hypot(xi[:, 0], xi[:, 2])
+        alpha, omega = angle_rate_components(*xi[:4])
+        return alpha, omega, [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
 
-    return _System(field, observe, lambda xi: jnp.sum(reduced_jacobi_integral(xi, model)), xi0)
+    jacobi = lambda xi: reduced_jacobi_components(xi[:4], model) + reduced_jacobi_components(xi[4:], model)
+    return _System(field, observe, jacobi, state)
 
 
-def _system(model: Model, y0, reduce_held: bool) -> _System:
+def _system(model: Model, reduce_held: bool) -> _System:
     ideal = model.control == "ideal" or model.situation.suppressed_axis is None
     if reduce_held and model.mother_held and ideal:
-        return _held_pair_system(model, y0)
-    return _full_system(model, y0)
+        return _held_pair_system(model)
+    return _full_system(model)
 
 
 def _wrap(angle):
@@ -116,76 +135,155 @@ def _wrap(angle):
     return angle - 2.0 * math.pi * jnp.round(angle / (2.0 * math.pi))
 
 
-def run_diagnostics(model: Model, y0: Float[Array, "2 3 3"], tau1: Float[Array, ""], settings: LoopSettings) -> Diagnostics:
-    """Integrate from the full state ``y0`` over ``[0, tau1]`` and return its diagnostics.
+class _Lane(NamedTuple):
+    """The loop's carry for one run: where it is, and what it has folded so far."""
 
-    One sample, pure; ``jax.vmap`` it over ``y0`` (and ``model``/``tau1`` if batched).
-    """
-    tableau, order = TABLEAUS[settings.solver]
-    system = _system(model, y0, settings.reduce_held)
-    field, observe, y0 = system.field, system.observe, system.y0
-    alpha0, omega0, d0 = observe(y0)
-    J0 = system.jacobi(y0)
-    diag0 = Diagnostics(
+    tau: Float[Array, ""]
+    dt: Float[Array, ""]
+    y: tuple
+    f0: tuple
+    diag: Diagnostics
+    alpha0: Float[Array, ""]
+    jacobi0: Float[Array, ""]
+    alpha_prev: Float[Array, ""]
+    sign_prev: Float[Array, ""]
+    tries: Array
+    alive: Array
+
+
+def _start(model: Model, y0, settings: LoopSettings) -> _Lane:
+    system = _system(model, settings.reduce_held)
+    y = system.state(y0)
+    alpha0, omega0, d0 = system.observe(y)
+    zero = jnp.zeros_like(alpha0)
+    diag = Diagnostics(
         min_distance_01=d0[0],
         min_distance_02=d0[1],
         max_abs_angle=jnp.abs(alpha0),
         angle_min=alpha0,
         angle_max=alpha0,
-        total_rotation=jnp.zeros_like(alpha0),
+        total_rotation=zero,
         spin_sign_changes=jnp.array(0),
-        slack_fraction=jnp.zeros_like(alpha0),
-        jacobi_drift=jnp.zeros_like(alpha0),
+        slack_fraction=zero,
+        jacobi_drift=zero,
         num_steps=jnp.array(0),
         status=jnp.array(SOLVE_OK),
     )
-    # Initial step from the tether period: 1/50 of 2 pi / sqrt(kappa).
-    dt0 = 0.02 * 2.0 * math.pi / jnp.sqrt(model.kappa)
-    carry0 = (
-        jnp.zeros_like(tau1), dt0, y0, field(0.0, y0, model),
-        diag0, alpha0, jnp.sign(omega0), jnp.array(0), jnp.array(True),
+    dt0 = 0.02 * 2.0 * math.pi / jnp.sqrt(model.kappa)  # 1/50 of the tether period 2 pi/sqrt(kappa)
+    return _Lane(zero, dt0, y, system.field(zero, y, model), diag, alpha0, system.jacobi(y), alpha0,
+                 jnp.sign(omega0), jnp.array(0), jnp.array(True))
+
+
+def _running(lane: _Lane, tau1, settings: LoopSettings):
+    return lane.alive & (lane.tau < tau1) & (lane.tries < settings.max_steps)
+
+
+def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings) -> _Lane:
+    """One try of the adaptive loop: a step, accepted or not, and the controller's next dt."""
+    tableau, order = TABLEAUS[settings.solver]
+    system = _system(model, settings.reduce_held)
+    tau, y, diag = lane.tau, lane.y, lane.diag
+    dt = jnp.minimum(lane.dt, tau1 - tau)
+    y1, y_err, f1 = erk_step(system.field, tau, y, lane.f0, dt, model, tableau)
+    err = rms_error_ratio(y, y1, y_err, settings.rtol, settings.atol)
+    finite = functools.reduce(jnp.logical_and, [jnp.isfinite(u) for u in y1]) & jnp.isfinite(err)
+    accept = finite & (err <= 1.0)
+    factor = jnp.where(err > 0, _SAFETY * err ** (-1.0 / order), _FACTOR_MAX)
+    factor = jnp.where(finite, jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX), _FACTOR_MIN)
+    alpha1, omega1, d1 = system.observe(y1)
+    rotation = diag.total_rotation + _wrap(alpha1 - lane.alpha_prev)
+    angle = lane.alpha0 + rotation  # unwrapped alpha
+    sign1 = jnp.sign(omega1)
+    flip = (sign1 != 0) & (lane.sign_prev != 0) & (sign1 != lane.sign_prev)
+    new = Diagnostics(
+        min_distance_01=jnp.minimum(diag.min_distance_01, d1[0]),
+        min_distance_02=jnp.minimum(diag.min_distance_02, d1[1]),
+        max_abs_angle=jnp.maximum(diag.max_abs_angle, jnp.abs(angle)),
+        angle_min=jnp.minimum(diag.angle_min, angle),
+        angle_max=jnp.maximum(diag.angle_max, angle),
+        total_rotation=rotation,
+        spin_sign_changes=diag.spin_sign_changes + flip.astype(int),
+        slack_fraction=diag.slack_fraction + jnp.where((d1[0] < 1.0) | (d1[1] < 1.0), dt, 0.0) / tau1,
+        jacobi_drift=jnp.maximum(diag.jacobi_drift, jnp.abs(system.jacobi(y1) - lane.jacobi0)),
+        num_steps=diag.num_steps + 1,
+        status=diag.status,
     )
+    keep = lambda a, b: jax.tree.map(lambda u, v: jnp.where(accept, u, v), a, b)
+    tau, y, f0, diag, alpha_prev = keep((tau + dt, y1, f1, new, alpha1), (tau, y, lane.f0, diag, lane.alpha_prev))
+    sign_prev = jnp.where(accept & (sign1 != 0), sign1, lane.sign_prev)
+    alive = dt * factor > 1e-12 * tau1
+    return lane._replace(tau=tau, dt=dt * factor, y=y, f0=f0, diag=diag, alpha_prev=alpha_prev,
+                         sign_prev=sign_prev, tries=lane.tries + 1, alive=alive)
 
-    def cond(carry):
-        tau, _, _, _, _, _, _, tries, alive = carry
-        return alive & (tau < tau1) & (tries < settings.max_steps)
 
-    def body(carry):
-        tau, dt, y, f0, diag, alpha_prev, sign_prev, tries, alive = carry
-        dt = jnp.minimum(dt, tau1 - tau)
-        y1, y_err, f1 = erk_step(field, tau, y, f0, dt, model, tableau)
-        err = rms_error_ratio(y, y1, y_err, settings.rtol, settings.atol)
-        finite = jnp.all(jnp.isfinite(y1)) & jnp.isfinite(err)
-        accept = finite & (err <= 1.0)
-        factor = jnp.where(err > 0, _SAFETY * err ** (-1.0 / order), _FACTOR_MAX)
-        factor = jnp.where(finite, jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX), _FACTOR_MIN)
-        alpha1, omega1, d1 = observe(y1)
-        rotation = diag.total_rotation + _wrap(alpha1 - alpha_prev)
-        angle = alpha0 + rotation  # unwrapped alpha
-        sign1 = jnp.sign(omega1)
-        flip = (sign1 != 0) & (sign_prev != 0) & (sign1 != sign_prev)
-        new = Diagnostics(
-            min_distance_01=jnp.minimum(diag.min_distance_01, d1[0]),
-            min_distance_02=jnp.minimum(diag.min_distance_02, d1[1]),
-            max_abs_angle=jnp.maximum(diag.max_abs_angle, jnp.abs(angle)),
-            angle_min=jnp.minimum(diag.angle_min, angle),
-            angle_max=jnp.maximum(diag.angle_max, angle),
-            total_rotation=rotation,
-            spin_sign_changes=diag.spin_sign_changes + flip.astype(int),
-            slack_fraction=diag.slack_fraction + jnp.where(jnp.any(d1 < 1.0), dt, 0.0) / tau1,
-            jacobi_drift=jnp.maximum(diag.jacobi_drift, jnp.abs(system.jacobi(y1) - J0)),
-            num_steps=diag.num_steps + 1,
-            status=diag.status,
-        )
-        keep = lambda a, b: jax.tree.map(lambda u, v: jnp.where(accept, u, v), a, b)
-        tau, y, f0, diag, alpha_prev = keep((tau + dt, y1, f1, new, alpha1), (tau, y, f0, diag, alpha_prev))
-        sign_prev = jnp.where(accept & (sign1 != 0), sign1, sign_prev)
-        alive = dt * factor > 1e-12 * tau1
-        return tau, dt * factor, y, f0, diag, alpha_prev, sign_prev, tries + 1, alive
+def _finish(lane: _Lane, tau1) -> Diagnostics:
+    status = jnp.where(lane.tau >= tau1, SOLVE_OK, jnp.where(lane.alive, SOLVE_MAX_STEPS, SOLVE_STEP_UNDERFLOW))
+    return eqx.tree_at(lambda d: d.status, lane.diag, status)
 
-    tau, _, _, _, diag, _, _, tries, alive = jax.lax.while_loop(cond, body, carry0)
-    status = jnp.where(tau >= tau1, SOLVE_OK, jnp.where(alive, SOLVE_MAX_STEPS, SOLVE_STEP_UNDERFLOW))
-    return eqx.tree_at(lambda d: d.status, diag, status)
+
+def run_diagnostics(model: Model, y0: Float[Array, "2 3 3"], tau1: Float[Array, ""], settings: LoopSettings) -> Diagnostics:
+    """Integrate from the full state ``y0`` over ``[0, tau1]`` and return its diagnostics.
+
+    One sample, pure; ``jax.vmap`` it over ``y0`` (and ``model``/``tau1`` if batched), or
+    run many through `run_queue`, which keeps its lanes busy.
+    """
+    lane = jax.lax.while_loop(
+        lambda lane: _running(lane, tau1, settings),
+        lambda lane: _advance(model, lane, tau1, settings),
+        _start(model, y0, settings),
+    )
+    return _finish(lane, tau1)
+
+
+def run_queue(
+    model: Model,
+    y0: Float[Array, "n 2 3 3"],
+    rho: Float[Array, " n"],
+    kappa: Float[Array, " n"],
+    tau1: Float[Array, ""],
+    settings: LoopSettings,
+) -> Diagnostics:
+    """`run_diagnostics` for ``n`` runs on ``settings.lanes`` concurrent lanes fed from a queue.
+
+    A plain ``vmap`` of the one-sample loop steps every lane until the slowest run of the
+    batch ends (about a third of the lane-steps idle on a domain map). Here a lane that
+    ends writes its diagnostics out and takes the next run of the queue, so lanes idle
+    only at the end. Every run takes the steps of `run_diagnostics`; the compiled kernels
+    differ, so results agree to round-off (which slack bounces then amplify, as between
+    any two builds). Runs are taken in input order; ``rho``, ``kappa``: per run.
+    """
+    n = y0.shape[0]
+    lanes = min(settings.lanes, n)
+    lane_model = lambda r, k: eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k))
+    start = jax.vmap(lambda i: _start(lane_model(rho[i], kappa[i]), y0[i], settings))
+    advance = jax.vmap(lambda r, k, lane: _advance(lane_model(r, k), lane, tau1, settings))
+    finish = jax.vmap(lambda lane: _finish(lane, tau1))
+    select = lambda mask, a, b: jax.tree.map(lambda u, v: jnp.where(mask.reshape(mask.shape + (1,) * (u.ndim - 1)), u, v), a, b)
+
+    ids0 = jnp.arange(lanes)
+    out0 = jax.tree.map(lambda u: jnp.zeros((n,) + u.shape[1:], u.dtype), finish(start(ids0)))
+
+    def refill(state):
+        ids, lane, out, next_id = state
+        done = (ids < n) & ~jax.vmap(lambda l: _running(l, tau1, settings))(lane)
+        out = jax.tree.map(lambda o, v: o.at[jnp.where(done, ids, n)].set(v, mode="drop"), out, finish(lane))
+        new_ids = next_id + jnp.cumsum(done) - 1
+        take = done & (new_ids < n)
+        ids = jnp.where(done, jnp.where(take, new_ids, n), ids)
+        lane = select(take, start(jnp.minimum(new_ids, n - 1)), lane)
+        return ids, lane, out, next_id + jnp.sum(done)
+
+    def body(state):
+        ids, lane, out, next_id = state
+        running = (ids < n) & jax.vmap(lambda l: _running(l, tau1, settings))(lane)
+        lane = select(running, advance(rho[jnp.minimum(ids, n - 1)], kappa[jnp.minimum(ids, n - 1)], lane), lane)
+        state = ids, lane, out, next_id
+        ended = jnp.any((ids < n) & ~jax.vmap(lambda l: _running(l, tau1, settings))(lane))
+        return jax.lax.cond(ended, refill, lambda s: s, state)
+
+    state = ids0, start(ids0), out0, jnp.asarray(lanes)
+    _, _, out, _ = jax.lax.while_loop(lambda s: jnp.any(s[0] < n), body, state)
+    return out
 
 
 @eqx.filter_jit

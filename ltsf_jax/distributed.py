@@ -178,7 +178,7 @@ def sweep_to_store(
     rtol: float = 1e-8,
     atol: float = 1e-9,
     max_steps: int | None = None,
-    chunk_size: int = 256,
+    chunk_size: int = 2048,
     executor: str = "serial",
     address: str | None = None,
     workers: int | None = None,
@@ -197,7 +197,7 @@ def sweep_to_store(
       parameters raises ``ValueError`` naming the difference.
     - ``param_axes``: ``{name: SI values}`` extra dims (``"EA"``, ``"L0"``, ``"m"``,
       ``"Omega"`` or `FormationParams` field names), outer to the grid.
-    - ``chunk_size``: lanes per chunk (tile of the grid, one compiled batch).
+    - ``chunk_size``: runs per chunk (tile of the grid, one compiled batch).
     - ``executor``: ``"serial"`` or ``"ray"``; ``address``: Ray cluster (``None``: start
       a fresh local one with ``workers`` CPUs and stop it afterwards; ``"auto"``: the
       running one); ``workers``: Ray actors (default: the cluster's CPUs);

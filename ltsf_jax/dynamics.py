@@ -24,9 +24,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .gravity import tidal_acceleration, tidal_potential
+from .gravity import tidal_components, tidal_potential_components
 from .situations import Situation, get_situation
-from .tether import elastic_energy, pull
+from .tether import elastic_energy_components, pull_components
 
 CONTROLS = ("ideal", "pd", "none")
 MOTHER_MODES = ("free", "held")
@@ -86,26 +86,49 @@ def coriolis(v: Float[Array, "... 3"]) -> Float[Array, "... 3"]:
     return jnp.stack([2.0 * v[..., 2], jnp.zeros_like(v[..., 1]), -2.0 * v[..., 0]], axis=-1)
 
 
-def _control(acc, r, v, model: Model):
+def full_components(y: Float[Array, "... 2 3 3"]) -> tuple:
+    """The 18 components of a full state as a flat tuple, ``c[9 p + 3 b + k] = y[..., p, b, k]``.
+
+    The structure-of-arrays layout of the batched loops: under ``vmap`` each component is
+    one contiguous array over the lanes.
+    """
+    return tuple(y[..., p, b, k] for p in range(2) for b in range(3) for k in range(3))
+
+
+def stack_full(c: tuple) -> Float[Array, "... 2 3 3"]:
+    """Inverse of `full_components`."""
+    rows = [jnp.stack(c[3 * i: 3 * i + 3], axis=-1) for i in range(6)]
+    return jnp.stack([jnp.stack(rows[:3], axis=-2), jnp.stack(rows[3:], axis=-2)], axis=-3)
+
+
+def full_field_components(tau, c: tuple, model: Model) -> tuple:
+    """`full_vector_field` on the flat component tuple of `full_components` (SPEC §1, §3)."""
+    r = [c[3 * b: 3 * b + 3] for b in range(3)]
+    v = [c[9 + 3 * b: 12 + 3 * b] for b in range(3)]
+    acc = [list(tidal_components(*r[b], model.rho)) for b in range(3)]
+    for b in range(3):  # Coriolis (2 z', 0, -2 x'), P7
+        acc[b][0] = acc[b][0] + 2.0 * v[b][2]
+        acc[b][2] = acc[b][2] - 2.0 * v[b][0]
+    for b in (1, 2):  # tethers S0-S1, S0-S2 (P3, P4)
+        p = pull_components(*(r[b][k] - r[0][k] for k in range(3)), model.kappa, model.smoothing)
+        for k in range(3):
+            acc[b][k] = acc[b][k] + p[k]
+            acc[0][k] = acc[0][k] - p[k]
     axis = model.situation.suppressed_axis
-    if axis is None or model.control == "none":
-        return acc
-    if model.control == "ideal":
-        return acc.at[..., axis].set(0.0)
-    return acc.at[..., axis].add(-model.kp * r[..., axis] - model.kd * v[..., axis])
+    if axis is not None and model.control != "none":
+        for b in range(3):
+            if model.control == "ideal":
+                acc[b][axis] = jnp.zeros_like(acc[b][axis])
+            else:
+                acc[b][axis] = acc[b][axis] - model.kp * r[b][axis] - model.kd * v[b][axis]
+    if model.mother_held:
+        acc[0] = [jnp.zeros_like(a) for a in acc[0]]
+    return tuple(x for b in range(3) for x in v[b]) + tuple(a for b in range(3) for a in acc[b])
 
 
 def full_vector_field(tau, y: Float[Array, "2 3 3"], model: Model) -> Float[Array, "2 3 3"]:
     """Time derivative of the 18-state full model (SPEC §1, §3)."""
-    r, v = y[0], y[1]
-    acc = tidal_acceleration(r, model.rho) + coriolis(v)
-    p1 = pull(r[1] - r[0], model.kappa, model.smoothing)
-    p2 = pull(r[2] - r[0], model.kappa, model.smoothing)
-    acc = acc + jnp.stack([-p1 - p2, p1, p2])
-    acc = _control(acc, r, v, model)
-    if model.mother_held:
-        acc = acc.at[0].set(0.0)
-    return jnp.stack([v, acc])
+    return stack_full(full_field_components(tau, full_components(y), model))
 
 
 def plane_to_3d(a, b, situation) -> Float[Array, "... 3"]:
@@ -114,17 +137,35 @@ def plane_to_3d(a, b, situation) -> Float[Array, "... 3"]:
     return jnp.asarray(a)[..., None] * basis[0] + jnp.asarray(b)[..., None] * basis[1]
 
 
+def embed_in_plane(a, b, situation) -> list:
+    """``a e_a + b e_b`` as three components (the basis vectors are signed unit axes)."""
+    e_a, e_b = situation.e_a, situation.e_b
+    return [a * e_a[k] if e_a[k] else (b * e_b[k] if e_b[k] else jnp.zeros_like(a)) for k in range(3)]
+
+
+def component_along(vec, e) -> Array:
+    """``vec . e`` for a signed unit axis ``e``."""
+    k = next(k for k in range(3) if e[k])
+    return vec[k] * e[k]
+
+
+def reduced_field_components(tau, xi: tuple, model: Model) -> tuple:
+    """`reduced_vector_field` on the components ``(a, a', b, b')`` (any equal shapes)."""
+    sit = model.situation
+    r, v = embed_in_plane(xi[0], xi[2], sit), embed_in_plane(xi[1], xi[3], sit)
+    acc = list(tidal_components(*r, model.rho))
+    acc[0], acc[2] = acc[0] + 2.0 * v[2], acc[2] - 2.0 * v[0]
+    acc = [a + p for a, p in zip(acc, pull_components(*r, model.kappa, model.smoothing))]
+    return xi[1], component_along(acc, sit.e_a), xi[3], component_along(acc, sit.e_b)
+
+
 def reduced_vector_field(tau, xi: Float[Array, "4"], model: Model) -> Float[Array, "4"]:
     """Time derivative of the reduced model ``xi = (a, a', b, b')`` (SPEC §5, P29 corrected).
 
     S0 is fixed at the origin and the motion is held in the plane (ideal constraint), so
     the out-of-plane component of S1's acceleration is dropped; S2 mirrors S1.
     """
-    basis = jnp.asarray(model.situation.basis)
-    r = xi[0] * basis[0] + xi[2] * basis[1]
-    v = xi[1] * basis[0] + xi[3] * basis[1]
-    acc = tidal_acceleration(r, model.rho) + coriolis(v) + pull(r, model.kappa, model.smoothing)
-    return jnp.stack([xi[1], acc @ basis[0], xi[3], acc @ basis[1]])
+    return jnp.stack(reduced_field_components(tau, tuple(xi[..., k] for k in range(4)), model), axis=-1)
 
 
 def reduced_to_full(xi: Float[Array, "... 4"], situation) -> Float[Array, "... 2 3 3"]:
@@ -135,6 +176,15 @@ def reduced_to_full(xi: Float[Array, "... 4"], situation) -> Float[Array, "... 2
     return jnp.stack([jnp.stack([zero, r1, -r1], -2), jnp.stack([zero, v1, -v1], -2)], -3)
 
 
+def jacobi_components(c: tuple, model: Model):
+    """`jacobi_integral` on the flat component tuple of `full_components`."""
+    r = [c[3 * b: 3 * b + 3] for b in range(3)]
+    kinetic = 0.5 * sum(u * u for u in c[9:])
+    potential = sum(tidal_potential_components(*r[b], model.rho) for b in range(3))
+    elastic = sum(elastic_energy_components(*(r[b][k] - r[0][k] for k in range(3)), model.kappa) for b in (1, 2))
+    return kinetic + potential + elastic
+
+
 def jacobi_integral(y: Float[Array, "... 2 3 3"], model: Model) -> Float[Array, "..."]:
     """Jacobi integral of the full model per unit mass, units ``Omega^2 L0^2`` (SPEC §6).
 
@@ -142,19 +192,18 @@ def jacobi_integral(y: Float[Array, "... 2 3 3"], model: Model) -> Float[Array, 
     without control and with the ideal constraints (their forces do no work while the
     constrained velocity is zero, and a held mother does not move).
     """
-    r, v = y[..., 0, :, :], y[..., 1, :, :]
-    kinetic = 0.5 * jnp.sum(v * v, axis=(-1, -2))
-    potential = jnp.sum(tidal_potential(r, model.rho), axis=-1)
-    elastic = elastic_energy(r[..., 1, :] - r[..., 0, :], model.kappa) + elastic_energy(
-        r[..., 2, :] - r[..., 0, :], model.kappa
-    )
-    return kinetic + potential + elastic
+    return jacobi_components(full_components(y), model)
+
+
+def reduced_jacobi_components(xi: tuple, model: Model):
+    """`reduced_jacobi_integral` on the components ``(a, a', b, b')``."""
+    r = embed_in_plane(xi[0], xi[2], model.situation)
+    return 0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, model.rho) + elastic_energy_components(*r, model.kappa)
 
 
 def reduced_jacobi_integral(xi: Float[Array, "... 4"], model: Model) -> Float[Array, "..."]:
     """Jacobi integral of S1 in the reduced model (units ``Omega^2 L0^2``)."""
-    r = plane_to_3d(xi[..., 0], xi[..., 2], model.situation)
-    return 0.5 * (xi[..., 1] ** 2 + xi[..., 3] ** 2) + tidal_potential(r, model.rho) + elastic_energy(r, model.kappa)
+    return reduced_jacobi_components(tuple(xi[..., k] for k in range(4)), model)
 
 
 def in_plane(y: Float[Array, "... 2 3 3"], situation) -> Float[Array, "... 4"]:
@@ -167,5 +216,9 @@ def in_plane(y: Float[Array, "... 2 3 3"], situation) -> Float[Array, "... 4"]:
 
 def angle_and_rate(xi: Float[Array, "... 4"]) -> tuple[Float[Array, "..."], Float[Array, "..."]]:
     """Angle ``alpha = atan2(a, b)`` (wrapped to (-pi, pi]) and spin rate ``alpha'`` (units Omega)."""
-    a, da, b, db = xi[..., 0], xi[..., 1], xi[..., 2], xi[..., 3]
+    return angle_rate_components(xi[..., 0], xi[..., 1], xi[..., 2], xi[..., 3])
+
+
+def angle_rate_components(a, da, b, db):
+    """`angle_and_rate` on the components ``(a, a', b, b')``."""
     return jnp.arctan2(a, b), (b * da - a * db) / (a * a + b * b)

@@ -36,9 +36,18 @@ def battin_f(q: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
     return q * (3.0 + 3.0 * q + q * q) / (1.0 + (1.0 + q) * jnp.sqrt(1.0 + q))
 
 
-def _s(r: Float[Array, "... 3"], rho) -> Float[Array, "..."]:
-    """``s = (|r|^2 - 2 rho z)/rho^2``: ``|r - R|^2 = rho^2 (1 + s)``."""
-    return (jnp.sum(r * r, axis=-1) - 2.0 * rho * r[..., 2]) / (rho * rho)
+def tidal_components(x, y, z, rho):
+    """`tidal_acceleration` on separate coordinates (any equal shapes): ``(a_x, a_y, a_z)``.
+
+    Elementwise, with one square root and one division per point: the form the batched loops use
+    (a structure-of-arrays state keeps every lane's coordinate contiguous).
+    """
+    s = (x * x + y * y + z * z - 2.0 * rho * z) / (rho * rho)
+    q = (1.0 + s) * jnp.sqrt(1.0 + s)  # (1+s)^(3/2) = |r - R|^3 / r_O^3
+    inv = 1.0 / ((1.0 + q) * q)
+    c = (1.0 + q) * inv  # (1+s)^(-3/2)
+    fs = s * (3.0 + 3.0 * s + s * s) * inv  # battin_f(s) (1+s)^(-3/2)
+    return x * fs, -y * c, (z - rho) * fs
 
 
 def tidal_acceleration(r: Float[Array, "... 3"], rho) -> Float[Array, "... 3"]:
@@ -47,19 +56,19 @@ def tidal_acceleration(r: Float[Array, "... 3"], rho) -> Float[Array, "... 3"]:
     **Arguments:** ``r``: position(s) in units of ``L0``; ``rho = r_O/L0``.
     **Returns:** acceleration in units of ``Omega^2 L0``.
     """
-    s = _s(r, rho)
-    c = jax.lax.rsqrt(1.0 + s) / (1.0 + s)  # (1+s)^(-3/2)
-    fs = battin_f(s) * c
-    x, y, z = r[..., 0], r[..., 1], r[..., 2]
-    return jnp.stack([x * fs, -y * c, (z - rho) * fs], axis=-1)
+    return jnp.stack(tidal_components(r[..., 0], r[..., 1], r[..., 2], rho), axis=-1)
+
+
+def tidal_potential_components(x, y, z, rho):
+    """`tidal_potential` on separate coordinates (any equal shapes)."""
+    s = (x * x + y * y + z * z - 2.0 * rho * z) / (rho * rho)
+    rs, w = rho * s, jnp.sqrt(1.0 + s)
+    return 0.5 * y * y - rs * rs * (2.0 + w) / (2.0 * w * (1.0 + w) ** 2)
 
 
 def tidal_potential(r: Float[Array, "... 3"], rho) -> Float[Array, "..."]:
     """Potential of `tidal_acceleration` relative to the origin, units of ``Omega^2 L0^2``."""
-    s = _s(r, rho)
-    w = jnp.sqrt(1.0 + s)
-    rs = (jnp.sum(r * r, axis=-1) - 2.0 * rho * r[..., 2]) / rho
-    return 0.5 * r[..., 1] ** 2 - rs * rs * (2.0 + w) / (2.0 * w * (1.0 + w) ** 2)
+    return tidal_potential_components(r[..., 0], r[..., 1], r[..., 2], rho)
 
 
 def tidal_acceleration_m_s2(params, r_m: Float[ArrayLike, "... 3"]) -> Float[Array, "... 3"]:

@@ -12,37 +12,54 @@ from __future__ import annotations
 from typing import Callable
 
 import diffrax
+import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, Float, PyTree
 
 TSIT5 = diffrax.Tsit5.tableau
+
+
+def _combination(dt, coeffs, ks, y=None):
+    """``y + dt sum_j c_j k_j`` leaf by leaf (``y=None``: without ``y``), zero terms skipped."""
+    terms = [(float(c), k) for c, k in zip(coeffs, ks) if c != 0.0]
+
+    def leaf(*leaves):
+        y_leaf, k_leaves = leaves[0], leaves[1:]
+        incr = dt * sum(c * k for (c, _), k in zip(terms, k_leaves))
+        return incr if y_leaf is None else y_leaf + incr
+
+    return jax.tree.map(leaf, y, *[k for _, k in terms], is_leaf=lambda x: x is None)
 
 
 def erk_step(
     field: Callable,
     tau: Float[Array, ""],
-    y: Array,
-    f0: Array,
+    y: PyTree,
+    f0: PyTree,
     dt: Float[Array, ""],
     args,
     tableau=TSIT5,
-) -> tuple[Array, Array, Array]:
+) -> tuple[PyTree, PyTree, PyTree]:
     """One step of an FSAL embedded pair: returns ``(y1, error_estimate, f(tau + dt, y1))``.
 
-    ``f0 = field(tau, y, args)`` (the previous step's last stage).
+    ``f0 = field(tau, y, args)`` (the previous step's last stage). ``y`` is any pytree of
+    arrays (an array, or a tuple of component arrays).
     """
     if not tableau.fsal:
         raise ValueError("erk_step needs a first-same-as-last tableau (Tsit5, Dopri5, Dopri8)")
     ks = [f0]
     for c, a in zip(tableau.c, tableau.a_lower):
-        yi = y + dt * sum(float(aj) * kj for aj, kj in zip(a, ks) if aj != 0.0)
-        ks.append(field(tau + float(c) * dt, yi, args))
-    y1 = y + dt * sum(float(b) * k for b, k in zip(tableau.b_sol, ks) if b != 0.0)
-    err = dt * sum(float(e) * k for e, k in zip(tableau.b_error, ks) if e != 0.0)
+        ks.append(field(tau + float(c) * dt, _combination(dt, a, ks, y), args))
+    y1 = _combination(dt, tableau.b_sol, ks, y)
+    err = _combination(dt, tableau.b_error, ks, jax.tree.map(lambda _: None, y))
     return y1, err, ks[-1]
 
 
-def rms_error_ratio(y0, y1, err, rtol: float, atol: float) -> Float[Array, ""]:
-    """diffrax's RMS norm of ``err / (atol + rtol max(|y0|, |y1|))``."""
-    scale = atol + rtol * jnp.maximum(jnp.abs(y0), jnp.abs(y1))
-    return jnp.sqrt(jnp.mean((err / scale) ** 2))
+def rms_error_ratio(y0: PyTree, y1: PyTree, err: PyTree, rtol: float, atol: float) -> Float[Array, ""]:
+    """diffrax's RMS norm of ``err / (atol + rtol max(|y0|, |y1|))`` over every element."""
+    total, count = 0.0, 0
+    for a, b, e in zip(jax.tree.leaves(y0), jax.tree.leaves(y1), jax.tree.leaves(err)):
+        scale = atol + rtol * jnp.maximum(jnp.abs(a), jnp.abs(b))
+        total = total + jnp.sum((e / scale) ** 2)
+        count += e.size
+    return jnp.sqrt(total / count)

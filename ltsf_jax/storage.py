@@ -91,7 +91,7 @@ class SweepSpec:
       ``mother`` (resolved), ``control``, ``prestretch``, ``rtol``, ``atol`` (L0 units),
       ``max_steps`` (resolved);
     - ``tile``: chunk shape over the grid dims (``(n_theta0, n_omega)`` or ``(n_point,)``);
-      parameter dims have tile 1. ``batch`` = lanes per chunk = product of ``tile``.
+      parameter dims have tile 1. ``batch`` = runs per chunk = product of ``tile``.
     """
 
     params: FormationParams
@@ -128,13 +128,13 @@ class SweepSpec:
         rtol: float = 1e-8,
         atol: float = 1e-9,
         max_steps: int | None = None,
-        chunk_size: int = 256,
+        chunk_size: int = 2048,
     ) -> "SweepSpec":
         """Validate the arguments of `ltsf_jax.distributed.sweep_to_store` into a spec.
 
         ``param_axes``: ``{name: values}`` with ``name`` a `FormationParams` field or an
         alias of `PARAM_ALIASES` (``"EA"``, ``"L0"``, ``"m"``, ``"Omega"``), values in SI.
-        ``chunk_size``: at most this many lanes per chunk; the tile is
+        ``chunk_size``: at most this many runs per chunk; the tile is
         ``(max(1, chunk_size // n_omega) theta0 rows, min(chunk_size, n_omega) omegas)``.
         """
         if not isinstance(params, FormationParams):

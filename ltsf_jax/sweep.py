@@ -25,7 +25,7 @@ from tqdm.auto import tqdm
 
 from . import __version__
 from .classify import SOLVE_STATUS_MEANINGS, Diagnostics, Motion, classify
-from .diagnose import LoopSettings, run_diagnostics
+from .diagnose import LoopSettings, run_queue
 from .dynamics import make_model
 from .initial import initial_full
 from .integrate import check_orbits, default_max_steps
@@ -82,11 +82,11 @@ def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSe
 
 @eqx.filter_jit
 def _run_chunk(model, theta0, omega_ratio, rho, kappa, tau1, prestretch, settings):
-    def one(t, w, r, k):
-        lane = eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k))
-        return run_diagnostics(lane, initial_full(lane, t, w, prestretch), tau1, settings)
+    def initial(t, w, r, k):
+        return initial_full(eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k)), t, w, prestretch)
 
-    return jax.vmap(one)(theta0, omega_ratio, rho, kappa)
+    y0 = jax.vmap(initial)(theta0, omega_ratio, rho, kappa)
+    return run_queue(model, y0, rho, kappa, tau1, settings)
 
 
 def run_points(
@@ -102,7 +102,7 @@ def run_points(
     rtol: float = 1e-8,
     atol: float = 1e-9,
     max_steps: int | None = None,
-    chunk_size: int = 256,
+    chunk_size: int = 2048,
     progress: bool = True,
     rho: np.ndarray | None = None,
     kappa: np.ndarray | None = None,
@@ -110,11 +110,13 @@ def run_points(
 ) -> dict[str, np.ndarray]:
     """Diagnostics for paired points ``(theta0[k], omega_ratio[k])`` as NumPy arrays.
 
-    The batched core of `sweep`: chunks of ``chunk_size`` lanes, the last one padded by
-    repeating its final point (padding results are dropped). ``rho``, ``kappa``
-    (`FormationParams.rho`, `.kappa`, one per point) vary the parameters per lane;
-    default: those of ``params`` for every point. Lanes are grouped by ``|omega_ratio|``
-    (results come back in the input order) and each chunk is split over ``devices``
+    The batched core of `sweep`: chunks of ``chunk_size`` runs, the last one padded by
+    repeating its final point (padding results are dropped); each chunk runs on
+    ``LoopSettings.lanes`` concurrent lanes fed from a queue (`ltsf_jax.diagnose.run_queue`).
+    ``rho``, ``kappa`` (`FormationParams.rho`, `.kappa`, one per point) vary the
+    parameters per run; default: those of ``params`` for every point. Runs are queued by
+    decreasing ``|omega_ratio|`` (long runs first, so that the short ones fill the end;
+    results come back in the input order) and each chunk is split over ``devices``
     (default: all local devices; see `dispatch_chunk`).
     """
     if int(chunk_size) < 1:
@@ -131,8 +133,7 @@ def run_points(
     n_dev = len(devices)
     chunk_size = math.ceil(min(int(chunk_size), n) / n_dev) * n_dev
     n_chunks = math.ceil(n / chunk_size)
-    # Lanes of one chunk wait for its slowest: group similar spin rates (similar step counts).
-    order = np.argsort(np.abs(lanes[1]), kind="stable")
+    order = np.argsort(-np.abs(lanes[1]), kind="stable")
     pad = n_chunks * chunk_size - n
     lanes = [np.concatenate([a[order], np.full(pad, a[order][-1])]) for a in lanes]
     tau1 = 2.0 * math.pi * orbits
@@ -165,7 +166,7 @@ def sweep(
     rtol: float = 1e-8,
     atol: float = 1e-9,
     max_steps: int | None = None,
-    chunk_size: int = 256,
+    chunk_size: int = 2048,
     progress: bool = True,
 ) -> xr.Dataset:
     """Classify the motion over initial conditions (SPEC §7) in one batched solve.
@@ -178,7 +179,8 @@ def sweep(
       of ``L0``.
     - ``mother``, ``control``, ``prestretch``, ``rtol``, ``atol``, ``max_steps``: as in
       `ltsf_jax.simulate`.
-    - ``chunk_size``: lanes per compiled batch (memory is O(chunk_size)).
+    - ``chunk_size``: runs per compiled batch, one tick of the progress bar (memory is
+      O(chunk_size); the batch runs on `ltsf_jax.diagnose.LoopSettings` ``lanes``).
 
     **Returns:** an `xarray.Dataset` with ``motion`` (`Motion` codes, CF flags) and the
     diagnostics of `ltsf_jax.classify.Diagnostics`; a lane whose solve failed has

@@ -29,15 +29,27 @@ def strain(separation: Float[Array, "... 3"]) -> Float[Array, "..."]:
     return jnp.sqrt(jnp.sum(separation * separation, axis=-1)) - 1.0
 
 
+def pull_components(dx, dy, dz, kappa, smoothing: float = 0.0):
+    """`pull` on separate components of the separation (any equal shapes)."""
+    d = jnp.sqrt(dx * dx + dy * dy + dz * dz)
+    t = -kappa * positive_part(d - 1.0, smoothing) / d
+    return t * dx, t * dy, t * dz
+
+
 def pull(separation: Float[Array, "... 3"], kappa, smoothing: float = 0.0) -> Float[Array, "... 3"]:
     """Acceleration of the far end of a tether, ``-kappa max(d-1,0) sep/d`` (P3, P4).
 
     ``separation`` points from the near end to the far end (units of ``L0``); the near
     end receives the opposite acceleration (equal masses).
     """
-    d = jnp.sqrt(jnp.sum(separation * separation, axis=-1))
-    tension = kappa * positive_part(d - 1.0, smoothing)
-    return -(tension / d)[..., None] * separation
+    s = separation
+    return jnp.stack(pull_components(s[..., 0], s[..., 1], s[..., 2], kappa, smoothing), axis=-1)
+
+
+def elastic_energy_components(dx, dy, dz, kappa):
+    """`elastic_energy` on separate components of the separation (any equal shapes)."""
+    e = jnp.sqrt(dx * dx + dy * dy + dz * dz) - 1.0
+    return 0.5 * kappa * jnp.maximum(e, 0.0) ** 2
 
 
 def elastic_energy(separation: Float[Array, "... 3"], kappa) -> Float[Array, "..."]:
@@ -46,8 +58,8 @@ def elastic_energy(separation: Float[Array, "... 3"], kappa) -> Float[Array, "..
     This is the exact law's energy; with smoothing on, the Jacobi integral built from it
     is conserved only up to ``O(kappa * smoothing^2)``.
     """
-    e = strain(separation)
-    return 0.5 * kappa * jnp.maximum(e, 0.0) ** 2
+    s = separation
+    return elastic_energy_components(s[..., 0], s[..., 1], s[..., 2], kappa)
 
 
 def tension_N(params, separation_m: Float[Array, "... 3"]) -> Float[Array, "..."]:

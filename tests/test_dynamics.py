@@ -306,14 +306,14 @@ def test_tether_radial_frequency_mother_held(params):
 # --------------------------------------------------------------------------------------
 # Symmetry: a symmetric start stays antisymmetric in the linearised field
 # --------------------------------------------------------------------------------------
-def hill_linear(r, rho):
+def hill_linear(x, y, z, rho):
     """Linearised gravity + centrifugal (Hill): ``(0, -y, 3 z)`` in units of Omega^2 L0 (odd)."""
-    return jnp.stack([jnp.zeros_like(r[..., 0]), -r[..., 1], 3.0 * r[..., 2]], axis=-1)
+    return jnp.zeros_like(x), -y, 3.0 * z
 
 
 def _library_field_solver():
     """Adaptive Tsit5 on the library's full vector field, traced afresh (so that it sees
-    whatever gravity `dynamics.tidal_acceleration` is at the time of the first call)."""
+    whatever gravity `dynamics.tidal_components` is at the time of the first call)."""
 
     @jax.jit
     def run(model, y0, tau1):
@@ -340,7 +340,7 @@ def test_linearised_field_keeps_antisymmetry(params, monkeypatch):
     """
     L0 = params.rest_length_m
     model = lj.make_model(params.rho, params.kappa, 1)
-    monkeypatch.setattr(dynamics, "tidal_acceleration", hill_linear)
+    monkeypatch.setattr(dynamics, "tidal_components", hill_linear)
     solve = _library_field_solver()
     for th, w in [(0.3, 0.0), (0.0, -3.0)]:
         ys = solve(model, lj.initial_full(model, th, w, True), 10.0) * L0
@@ -367,7 +367,7 @@ def test_vector_field_is_odd_only_with_linear_gravity(params, monkeypatch):
     quad = float(jnp.sum(y[0] ** 2, axis=-1).max()) / params.rho
     viol = float(jnp.abs(lhs - rhs).max())
     assert 0.1 * quad < viol < 30 * quad, (viol, quad)
-    monkeypatch.setattr(dynamics, "tidal_acceleration", hill_linear)
+    monkeypatch.setattr(dynamics, "tidal_components", hill_linear)
     lhs = dynamics.full_vector_field(0.0, -perm(y), model)
     rhs = -perm(dynamics.full_vector_field(0.0, y, model))
     assert float(jnp.abs(lhs - rhs).max()) < 1e-14

@@ -199,5 +199,7 @@ def test_public_names_are_exported():
     """The gravity used by the model is the one under test."""
     from ltsf_jax import dynamics
 
-    assert dynamics.tidal_acceleration is tidal_acceleration
+    from ltsf_jax import gravity
+
+    assert dynamics.tidal_components is gravity.tidal_components
     assert callable(lj.full_vector_field)

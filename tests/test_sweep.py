@@ -205,3 +205,48 @@ def test_diagnostics_from_samples_rules():
         assert Motion(int(lj.classify(diagnostics_from_samples(*args)))) == expected
     d = diagnostics_from_samples(0.5 * np.sin(t), np.cos(t), taut)
     assert int(d.spin_sign_changes) == 4  # cos(t) on [0, 4 pi] changes sign at pi/2, 3pi/2, 5pi/2, 7pi/2
+
+
+def test_queue_runs_every_point_as_the_one_sample_loop(params):
+    """`run_queue` (lanes refilled from a queue) against ``vmap(run_diagnostics)``.
+
+    Smooth runs (situation 2, pre-stretched, small spin, per-run stiffness) so that the two
+    compiled programs' round-off stays at round-off: the same accepted steps and
+    diagnostics to 1e-9. Fewer lanes than runs, a lane count that does not divide them,
+    and one lane; a run whose step budget is too small fails alone.
+    """
+    import equinox as eqx
+    import jax
+    import jax.numpy as jnp
+
+    from ltsf_jax.classify import SOLVE_MAX_STEPS, SOLVE_OK
+    from ltsf_jax.diagnose import LoopSettings, run_diagnostics, run_queue
+    from ltsf_jax.dynamics import make_model
+    from ltsf_jax.initial import initial_full
+
+    n = 11
+    rng = np.random.default_rng(3)
+    th, om = rng.uniform(-0.8, 0.8, n), rng.uniform(-0.8, 0.8, n)
+    th[4], om[4] = 0.0, 1.6  # a longer run in the middle of the queue
+    kappa = params.kappa * rng.uniform(0.5, 1.5, n)
+    rho = np.full(n, params.rho)
+    model = make_model(params.rho, params.kappa, 2)
+    lane = lambda r, k: eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k))
+    y0 = jax.vmap(lambda t, w, r, k: initial_full(lane(r, k), t, w, True))(th, om, rho, kappa)
+    tau1 = jnp.asarray(2 * math.pi * 0.5)
+    settings = LoopSettings(max_steps=20000)
+    ref = jax.jit(jax.vmap(lambda y, r, k: run_diagnostics(lane(r, k), y, tau1, settings)))(y0, rho, kappa)
+    assert np.all(np.asarray(ref.status) == SOLVE_OK)
+    for lanes in (1, 4, n, 64):
+        out = eqx.filter_jit(run_queue)(model, y0, jnp.asarray(rho), jnp.asarray(kappa), tau1, LoopSettings(max_steps=20000, lanes=lanes))
+        np.testing.assert_array_equal(out.num_steps, ref.num_steps)
+        np.testing.assert_array_equal(out.status, ref.status)
+        for f in ("min_distance_01", "min_distance_02", "max_abs_angle", "total_rotation", "jacobi_drift"):
+            np.testing.assert_allclose(getattr(out, f), getattr(ref, f), rtol=1e-9, atol=1e-12, err_msg=f"{f}, {lanes} lanes")
+    # A budget between the shortest and the longest run: the long ones fail, the others finish.
+    budget = LoopSettings(max_steps=int(np.median(np.asarray(ref.num_steps))), lanes=3)
+    ref = jax.jit(jax.vmap(lambda y, r, k: run_diagnostics(lane(r, k), y, tau1, budget)))(y0, rho, kappa)
+    out = eqx.filter_jit(run_queue)(model, y0, jnp.asarray(rho), jnp.asarray(kappa), tau1, budget)
+    assert {int(s) for s in np.asarray(ref.status)} == {SOLVE_OK, SOLVE_MAX_STEPS}
+    np.testing.assert_array_equal(out.status, ref.status)
+    np.testing.assert_array_equal(out.num_steps, ref.num_steps)
