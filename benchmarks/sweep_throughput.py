@@ -25,6 +25,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import os
 import statistics
@@ -50,6 +51,25 @@ def _lane_efficiency(steps, chunk):
     return tot / box
 
 
+def _queue_efficiency(steps, omega_ratio, chunk, lanes):
+    """The same ratio for `run_queue`: runs taken in the sweep's order (decreasing
+    ``|omega|``, chunks of ``chunk``) by the first free of ``lanes`` lanes."""
+    import heapq
+
+    import numpy as np
+
+    steps = np.asarray(steps, dtype=float)[np.argsort(-np.abs(omega_ratio), kind="stable")]
+    tot, box = 0.0, 0.0
+    for k in range(0, steps.size, chunk):
+        s = steps[k:k + chunk]
+        ends = [0.0] * min(lanes, s.size)
+        for x in s:
+            heapq.heappush(ends, heapq.heappop(ends) + x)
+        tot += s.sum()
+        box += len(ends) * max(ends)
+    return tot / box
+
+
 def worker(args) -> dict:
     import numpy as np
 
@@ -67,11 +87,15 @@ def worker(args) -> dict:
         import ltsf_jax as lj
         from ltsf_jax.sweep import run_points
 
-        def run(th, om):
-            return run_points(B.PARAMS, 1, th, om, orbits=args.orbits, rtol=args.rtol, atol=args.atol,
-                              chunk_size=args.chunk_size, progress=False)
+        from ltsf_jax.diagnose import LoopSettings
 
-        th, om = B.sample_points(args.chunk_size)
+        chunk = inspect.signature(run_points).parameters["chunk_size"].default
+        lanes = LoopSettings().lanes
+
+        def run(th, om):
+            return run_points(B.PARAMS, 1, th, om, orbits=args.orbits, rtol=args.rtol, atol=args.atol, progress=False)
+
+        th, om = B.sample_points(min(chunk, max(int(s) for s in args.sizes.split(","))))
         _, t_first, _ = timed(lambda: run(th, om))
         _, t_second, _ = timed(lambda: run(th, om))
         res["compile_s"] = max(t_first - t_second, 0.0)
@@ -116,7 +140,7 @@ def worker(args) -> dict:
         if args.worker == "project":
             entry["alpha_T"] = (th[:N_REF] + out["total_rotation"][:N_REF]).tolist()
             entry["steps"] = int(out["num_steps"].sum())
-            entry["lane_eff"] = _lane_efficiency(out["num_steps"], min(args.chunk_size, n))
+            entry["lane_eff"] = _queue_efficiency(out["num_steps"], om, min(chunk, n), lanes)
             entry["classes"] = np.asarray(lj.classify(lj.Diagnostics(**out))).tolist()
             entry["failed"] = int(np.sum(out["status"] != 0))
         else:
@@ -153,7 +177,7 @@ def main(argv=None):
     ap.add_argument("--orbits", type=float, default=1.0)
     ap.add_argument("--rtol", type=float, default=1e-8)
     ap.add_argument("--atol", type=float, default=1e-9)
-    ap.add_argument("--chunk-size", type=int, default=256)
+    ap.add_argument("--chunk-size", type=int, default=256, help="lanes per chunk of (a); the project runs with its defaults")
     ap.add_argument("--repeats", type=int, default=2, help="repeats per size (sizes > 1024: one)")
     ap.add_argument("--diffrax-max", type=int, default=1024, help="largest N run with (a); above: extrapolated")
     ap.add_argument("--scipy-subset", type=int, default=3, help="points run with (c), extrapolated to every N")

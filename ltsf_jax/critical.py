@@ -240,9 +240,11 @@ def critical_omega(
     derivatives (``jax.jvp`` through ``diffrax.diffeqsolve`` in forward mode) to ``|g| < gtol``
     (units of the indicator) or a bracket narrower than ``xtol``.
     It reports ``converged`` when Newton converged and the classes change within
-    ``check_width`` of the root (regular at ``value ∓ check_width`` towards the regular
-    side, not regular at the mirror point); otherwise it returns the bisection value with
-    ``method="bisection"`` and the reason in ``note``.
+    ``check_width`` of the root: regular at ``value ∓ check_width`` towards the regular
+    side, not regular at the mirror point, and the class bisection (``method="bisection"``,
+    run for the check) within ``check_width``. Otherwise it returns the bisection value
+    with ``method="bisection"`` and the reason in ``note``: in a fragmented (chaotic)
+    zone the taut boundary and the class change part.
 
     ``settings``: `ltsf_jax.boundary.IndicatorSettings` (temperature, tolerances, samples).
     """
@@ -298,20 +300,26 @@ def critical_omega(
             out[b] = bisection(b, "fallback to bisection: the indicator has no positive (regular) side near the class bracket")
             continue
         x, g, its, ok, hist = _newton_in_bracket(f, regular, other, xtol, gtol, max_iter)
-        # the taut boundary counts as the critical value only if the classes change within ±check_width of it
+        # The taut boundary counts as the critical value only if the classes change within
+        # check_width of it: locally (regular at x -/+ check_width, not regular at the mirror
+        # point), and the class bisection's change (the first/last one on its grids) too.
         inward = -check_width if b == "pendulum" else check_width
         cls = _classes_at(params, situation, theta0, sign, np.array([x + inward, x - inward]), orbits, collapse_threshold, points)
         regular_inside = int(cls[0]) == _regular_class(b)
         changed_outside = int(cls[1]) != _regular_class(b)
-        if ok and regular_inside and changed_outside:
+        fine = bisection(b)
+        if ok and regular_inside and changed_outside and fine.converged and abs(x - fine.value) <= check_width:
             out[b] = BoundarySearch(b, x, g, True, "gradient", its, (min(regular, other), max(regular, other)), history=hist)
+            continue
+        if not ok:
+            why = "Newton did not converge"
+        elif not (regular_inside and changed_outside):
+            why = (f"the taut boundary {x:.4f} is not within {check_width:g} of the class change "
+                   f"(classes {Motion(int(cls[0])).label} / {Motion(int(cls[1])).label} at {x + inward:.4f} / {x - inward:.4f})")
         else:
-            why = (
-                "Newton did not converge" if not ok
-                else f"the taut boundary {x:.4f} is not within {check_width:g} of the class change "
-                f"(classes {Motion(int(cls[0])).label} / {Motion(int(cls[1])).label} at {x + inward:.4f} / {x - inward:.4f})"
-            )
-            out[b] = bisection(b, f"fallback to bisection: {why}", hist)
+            why = (f"the taut boundary {x:.4f} is {abs(x - fine.value):.4f} from the class bisection's change "
+                   f"{fine.value:.4f} (more than {check_width:g}: fragmented classes)")
+        out[b] = dataclasses.replace(fine, note=f"fallback to bisection: {why}", history=hist)
     return CriticalResult(int(situation), float(theta0), int(sign), out["pendulum"], out["spinning"])
 
 

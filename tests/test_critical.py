@@ -48,24 +48,26 @@ def test_indicator_derivative_equals_finite_differences(params, boundary, w):
 
 
 def test_gradient_agrees_with_bisection_and_theory(params):
-    """Situation 2 pendulum limit: Newton on the taut boundary vs the class bisection vs sqrt(3).
+    """Situation 2: Newton on the taut boundary vs the class bisection vs the rigid limits.
 
     The rigid dumbbell goes slack at the 60° turning point for omega0 > sqrt(3) Omega
     (SPEC §7 sanity limits); the taut boundary is that event for the elastic tether.
+    The classes change a little later and, between, are fragmented: round-off moves the
+    bisection's pendulum limit between 1.7336 and 1.7404 (root 1.7287, measured), so a
+    gradient value is accepted only within 0.01 of the bisection.
     """
     r = critical_omega(params, 2, sign=-1, orbits=SEARCH_ORBITS, settings=SEARCH_SETTINGS, tol=2e-3)
-    assert r.pendulum.method == "gradient" and r.pendulum.converged, r.pendulum.note
-    assert abs(r.pendulum.residual) < 1e-9
     b = critical_omega(params, 2, sign=-1, orbits=SEARCH_ORBITS, method="bisection", tol=2e-3)
-    assert abs(r.pendulum_limit - b.pendulum_limit) < 0.01
-    assert abs(r.pendulum_limit - math.sqrt(3)) < 0.01
-    # Spinning onset: the taut boundary is where the spin at the top can no longer keep the
-    # tether taut, sqrt(5) Omega for the rigid dumbbell (omega_top^2 = omega0^2 - 4 < 1).
-    # Measured: gradient 2.2352, bisection 2.2189. The classes between are fragmented
-    # (non-spinning at 2.2252, spinning islands below), so a grid bisection can stop on an
-    # island: the search accepts the root only where the classes change within 0.01 of it.
-    s = r.spinning
-    assert abs(s.value - math.sqrt(5)) < 0.005 if s.method == "gradient" else "fallback" in s.note
+    for search, rigid in ((r.pendulum, math.sqrt(3)), (r.spinning, math.sqrt(5))):
+        # Spinning onset: the taut boundary is where the spin at the top can no longer keep
+        # the tether taut, sqrt(5) Omega for the rigid dumbbell (omega_top^2 = omega0^2 - 4 < 1).
+        root, g, _ = min(search.history, key=lambda h: abs(h[1]))
+        assert abs(g) < 1e-6 and abs(root - rigid) < 0.01, search  # slope ~5.6: |root error| < 2e-7
+        reference = b.pendulum if search.boundary == "pendulum" else b.spinning
+        if search.method == "gradient":
+            assert search.converged and abs(search.value - reference.value) <= 0.01
+        else:  # fragmented classes (measured: bisection 2.2189-2.2279 vs root 2.2352 for the onset)
+            assert "fallback" in search.note and search.value == reference.value
 
 
 def test_sensitivities_equal_finite_differences_of_the_root(params):
@@ -128,3 +130,23 @@ def test_situation1_gradient_and_bisection_table(params):
         if s.method == "gradient":
             assert s.converged and abs(s.value - v) < 0.01
     assert abs(b.pendulum_limit - 1.33) < 0.03 and abs(b.spinning_onset - 1.83) < 0.03
+
+
+def test_sensitivities_equal_finite_differences_of_the_whole_search(params):
+    """IFT sensitivities vs central differences of `critical_omega` itself, re-run from its
+    coarse class grid at p (1 ± 1e-3) for each of EA, L0, m, Omega (situation 2, 2 orbits;
+    class checks at ±0.03, where the classes have changed on every run, see above)."""
+    kw = dict(sign=-1, orbits=SEARCH_ORBITS, settings=SEARCH_SETTINGS, tol=2e-3, check_width=0.03)
+    base = critical_omega(params, 2, **kw).pendulum
+    assert base.method == "gradient", base.note
+    sens = critical_sensitivities(params, 2, base, orbits=SEARCH_ORBITS, settings=SEARCH_SETTINGS)
+    fields = ("mass_kg", "rest_length_m", "axial_stiffness_N", "orbit_rate_rad_s", "mu_m3_s2")
+    for name in ("axial_stiffness_N", "rest_length_m", "mass_kg", "orbit_rate_rad_s"):
+        value, values = getattr(params, name), []
+        for s in (1, -1):
+            p = lj.FormationParams(**{**{f: getattr(params, f) for f in fields}, name: value * (1 + s * 1e-3)})
+            search = critical_omega(p, 2, **kw).pendulum
+            assert search.method == "gradient", (name, search.note)
+            values.append(search.value)
+        fd = (values[0] - values[1]) / (2e-3 * value)
+        assert sens[name] == pytest.approx(fd, rel=1e-3), name
