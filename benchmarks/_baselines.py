@@ -30,9 +30,11 @@ import math
 import os
 import time
 
-import jax
+from ltsf_jax.runtime import configure
 
-jax.config.update("jax_enable_x64", True)
+configure()  # float64; 512-bit vectors on AVX-512 CPUs (the CLI's settings)
+
+import jax  # noqa: E402
 
 import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

@@ -25,7 +25,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import os
 import statistics
@@ -84,13 +83,14 @@ def worker(args) -> dict:
         return out, time.perf_counter() - w, time.process_time() - c
 
     if args.worker == "project":
+        import jax
+
         import ltsf_jax as lj
-        from ltsf_jax.sweep import run_points
+        from ltsf_jax.diagnose import CPU_LANES
+        from ltsf_jax.sweep import default_chunk_size, run_points
 
-        from ltsf_jax.diagnose import LoopSettings
-
-        chunk = inspect.signature(run_points).parameters["chunk_size"].default
-        lanes = LoopSettings().lanes
+        chunk = default_chunk_size()
+        lanes = CPU_LANES if jax.default_backend() == "cpu" else chunk
 
         def run(th, om):
             return run_points(B.PARAMS, 1, th, om, orbits=args.orbits, rtol=args.rtol, atol=args.atol, progress=False)

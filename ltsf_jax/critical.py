@@ -391,12 +391,13 @@ def boundary_curve(
 ):
     """The taut boundary ``|omega_c/Omega|(theta0)`` by continuation (`ltsf_jax.boundary`).
 
-    Walks the sorted ``theta0`` values (rad, inside ``(-pi/2, pi/2)``), each Newton
-    iteration started from its neighbour's root inside a bracket ``± width`` that is
-    widened until the indicator changes sign. ``start`` seeds the first point (default:
-    the coarse class bracket of `critical_values`). Returns an `xarray.Dataset` over
-    ``theta0`` with ``omega_c`` (``|omega0/Omega|``, NaN where not found), ``converged``
-    and ``iterations``; it stops continuing once a point fails (the boundary has ended).
+    Walks the sorted ``theta0`` values (rad, inside ``(-pi/2, pi/2)``) outward from the one
+    nearest 0, each Newton iteration started from its neighbour's root inside a bracket
+    ``± width`` that is widened until the indicator changes sign. ``start`` seeds that first
+    point (default: the coarse class bracket of `critical_values` there). Returns an
+    `xarray.Dataset` over ``theta0`` with ``omega_c`` (``|omega0/Omega|``, NaN where not
+    found), ``converged`` and ``iterations``; each direction stops once a point fails (the
+    boundary has ended).
     """
     import xarray as xr
 
@@ -410,35 +411,40 @@ def boundary_curve(
     settings = IndicatorSettings(n_save=int(400 * orbits) + 1) if settings is None else settings
     model = make_model(params.rho, params.kappa, situation)
     tau1 = jnp.asarray(2.0 * math.pi * orbits)
+    center = int(np.argmin(np.abs(th)))  # continuation runs outward from the theta0 nearest 0
     if start is None:
-        cv = critical_values(params, situation, theta0=float(th[0]), sign=sign, tol=width, orbits=orbits, prestretch=True)
+        cv = critical_values(params, situation, theta0=float(th[center]), sign=sign, tol=width, orbits=orbits, prestretch=True)
         start = cv.pendulum_limit if boundary == "pendulum" else cv.spinning_onset
     values = np.full(th.size, np.nan)
     converged = np.zeros(th.size, bool)
     iterations = np.zeros(th.size, int)
-    guess = float(start)
-    for k, t0 in enumerate(th):
-        if not math.isfinite(guess):
-            break
+    inward = -1.0 if boundary == "pendulum" else 1.0  # direction of the regular side
 
-        def f(x, t0=t0):
+    def solve(t0, guess):
+        def f(x):
             g, dg = indicator_jvp(model, float(t0), sign * x, jnp.array([1.0, 0.0, 0.0]), boundary, tau1, settings)
             return float(g), float(dg) * sign
 
-        inward = -1.0 if boundary == "pendulum" else 1.0  # direction of the regular side
         regular, other, w = guess + inward * width, guess - inward * width, width
-        for _ in range(5):
+        for _ in range(8):
             if f(regular)[0] > 0 and not f(other)[0] > 0:
-                break
+                return _newton_in_bracket(f, regular, other, xtol, gtol, max_iter)
             w *= 2.0
-            regular, other = guess + inward * w, max(guess - inward * w, 0.0)
-        else:
-            break
-        x, _, its, ok, _ = _newton_in_bracket(f, regular, other, xtol, gtol, max_iter)
-        values[k], converged[k], iterations[k] = x, ok, its
-        if not ok:
-            break
-        guess = x
+            regular, other = max(guess + inward * w, 0.0), max(guess - inward * w, 0.0)
+        return None  # no sign change near the guess: the boundary has ended
+
+    for branch in (range(center, th.size), range(center - 1, -1, -1)):
+        guess = float(start) if branch.start == center else (values[center] if converged[center] else math.nan)
+        for k in branch:
+            if not math.isfinite(guess):
+                break
+            found = solve(th[k], guess)
+            if found is None:
+                break
+            values[k], _, iterations[k], converged[k], _ = found
+            if not converged[k]:
+                break
+            guess = values[k]
     return xr.Dataset(
         {
             "omega_c": ("theta0", values, {"units": "1", "long_name": f"{boundary} taut boundary |omega0/Omega|"}),

@@ -37,6 +37,7 @@ from .params import FormationParams
 from .stepper import erk_step, rms_error_ratio
 
 _SAFETY, _FACTOR_MIN, _FACTOR_MAX = 0.9, 0.2, 10.0
+CPU_LANES = 512  # default concurrent lanes of `run_queue` on a CPU
 # name -> (tableau, order used by the controller: that of the error estimate + 1)
 TABLEAUS = {
     "tsit5": (diffrax.Tsit5.tableau, 5),
@@ -51,7 +52,8 @@ class LoopSettings(eqx.Module):
     ``reduce_held``: with the mother held and the ideal constraint, integrate S1 and S2 as
     two independent 4-state problems (exact, about 2x cheaper) instead of 18 states.
     ``lanes``: concurrent lanes of a batched run (`run_queue`); it sets the speed, not the
-    arithmetic of a run.
+    arithmetic of a run. Default ``None``: `CPU_LANES` on a CPU (measured best of 256–2048
+    on 2 cores, `benchmarks/README.md`), every run of the batch at once on an accelerator.
     """
 
     rtol: float = eqx.field(static=True, default=1e-8)
@@ -59,7 +61,7 @@ class LoopSettings(eqx.Module):
     max_steps: int = eqx.field(static=True, default=167936)
     solver: str = eqx.field(static=True, default="tsit5")
     reduce_held: bool = eqx.field(static=True, default=True)
-    lanes: int = eqx.field(static=True, default=512)
+    lanes: int | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
         if self.solver not in TABLEAUS:
@@ -68,9 +70,10 @@ class LoopSettings(eqx.Module):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        for name in ("max_steps", "lanes"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be an integer >= 1, got {self.max_steps!r}")
+        if self.lanes is not None and self.lanes < 1:
+            raise ValueError(f"lanes must be None or an integer >= 1, got {self.lanes!r}")
 
 
 class _System(NamedTuple):
@@ -253,7 +256,7 @@ def run_queue(
     any two builds). Runs are taken in input order; ``rho``, ``kappa``: per run.
     """
     n = y0.shape[0]
-    lanes = min(settings.lanes, n)
+    lanes = min(settings.lanes or (CPU_LANES if jax.default_backend() == "cpu" else n), n)
     lane_model = lambda r, k: eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k))
     start = jax.vmap(lambda i: _start(lane_model(rho[i], kappa[i]), y0[i], settings))
     advance = jax.vmap(lambda r, k, lane: _advance(lane_model(r, k), lane, tau1, settings))

@@ -59,6 +59,12 @@ def check_grid(name: str, values, *, open_bound: float | None = None) -> np.ndar
     return arr
 
 
+def default_chunk_size() -> int:
+    """Runs per compiled batch: 2048 on a CPU (a progress tick every few seconds per
+    orbit), 65536 on an accelerator (enough lanes to fill it)."""
+    return 2048 if jax.default_backend() == "cpu" else 65536
+
+
 def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSettings, devices=None) -> list:
     """Start one chunk on ``devices`` (one equal slice of the lanes each) and return the outputs.
 
@@ -102,7 +108,7 @@ def run_points(
     rtol: float = 1e-8,
     atol: float = 1e-9,
     max_steps: int | None = None,
-    chunk_size: int = 2048,
+    chunk_size: int | None = None,
     progress: bool = True,
     rho: np.ndarray | None = None,
     kappa: np.ndarray | None = None,
@@ -119,6 +125,7 @@ def run_points(
     results come back in the input order) and each chunk is split over ``devices``
     (default: all local devices; see `dispatch_chunk`).
     """
+    chunk_size = default_chunk_size() if chunk_size is None else chunk_size
     if int(chunk_size) < 1:
         raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     model = make_model(params.rho, params.kappa, situation, mother=mother, control=control)
@@ -166,7 +173,7 @@ def sweep(
     rtol: float = 1e-8,
     atol: float = 1e-9,
     max_steps: int | None = None,
-    chunk_size: int = 2048,
+    chunk_size: int | None = None,
     progress: bool = True,
 ) -> xr.Dataset:
     """Classify the motion over initial conditions (SPEC §7) in one batched solve.
@@ -180,7 +187,8 @@ def sweep(
     - ``mother``, ``control``, ``prestretch``, ``rtol``, ``atol``, ``max_steps``: as in
       `ltsf_jax.simulate`.
     - ``chunk_size``: runs per compiled batch, one tick of the progress bar (memory is
-      O(chunk_size); the batch runs on `ltsf_jax.diagnose.LoopSettings` ``lanes``).
+      O(chunk_size); the batch runs on `ltsf_jax.diagnose.LoopSettings` ``lanes``);
+      default `default_chunk_size`.
 
     **Returns:** an `xarray.Dataset` with ``motion`` (`Motion` codes, CF flags) and the
     diagnostics of `ltsf_jax.classify.Diagnostics`; a lane whose solve failed has

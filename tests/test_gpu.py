@@ -1,0 +1,32 @@
+"""The GPU path (issue 7): the same sweep on a CUDA device, no code changes.
+
+Run with ``pytest -m gpu`` on a host whose jax sees a GPU (``benchmarks/gpu.sh`` does);
+skipped elsewhere.
+"""
+
+import jax
+import numpy as np
+import pytest
+
+import ltsf_jax as lj
+from ltsf_jax.sweep import run_points
+
+pytestmark = pytest.mark.gpu
+
+
+def test_gpu_sweep_matches_cpu(params):
+    """Classes equal and taut-lane diagnostics to 1e-6 between a GPU and a CPU run."""
+    gpus = [d for d in jax.devices() if d.platform == "gpu"]
+    if not gpus:
+        pytest.skip("no CUDA device visible to jax")
+    rng = np.random.default_rng(0)
+    th, om = rng.uniform(-1.2, 1.2, 256), rng.uniform(-4.0, 4.0, 256)
+    kw = dict(orbits=1.0, prestretch=True, progress=False)
+    gpu = run_points(params, 2, th, om, devices=gpus[:1], **kw)
+    cpu = run_points(params, 2, th, om, devices=jax.devices("cpu")[:1], **kw)
+    cls = lambda out: np.asarray(lj.classify(lj.Diagnostics(**out)))
+    assert np.mean(cls(gpu) == cls(cpu)) >= 0.98  # lanes that graze slack may part
+    taut = (cpu["min_distance_01"] > 1.0) & (cpu["min_distance_02"] > 1.0)
+    assert taut.sum() > 50
+    for f in ("total_rotation", "max_abs_angle", "min_distance_01"):
+        np.testing.assert_allclose(gpu[f][taut], cpu[f][taut], rtol=1e-6, atol=1e-9, err_msg=f)
