@@ -30,11 +30,9 @@ import math
 import os
 import time
 
-from ltsf_jax.runtime import configure
+import jax
 
-configure()  # float64; 512-bit vectors on AVX-512 CPUs (the CLI's settings)
-
-import jax  # noqa: E402
+jax.config.update("jax_enable_x64", True)
 
 import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

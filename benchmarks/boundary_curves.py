@@ -19,9 +19,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from ltsf_jax.runtime import configure
+import jax
 
-configure()  # float64; 512-bit vectors on AVX-512 CPUs (the CLI's settings)
+jax.config.update("jax_enable_x64", True)
 
 import matplotlib  # noqa: E402
 

@@ -194,9 +194,9 @@ def _join_negative_ranges(argv: list[str]) -> list[str]:
 
 
 def main(argv=None) -> int:
-    from .runtime import configure
+    import jax
 
-    configure()
+    jax.config.update("jax_enable_x64", True)
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(_join_negative_ranges(argv))
     try:
