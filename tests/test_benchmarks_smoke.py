@@ -20,8 +20,8 @@ pytest.importorskip("scipy")
 BENCH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "benchmarks")
 
 
-def _run_smoke(script):
-    p = subprocess.run([sys.executable, os.path.join(BENCH, script), "--smoke"], capture_output=True, text=True,
+def _run_smoke(script, *extra):
+    p = subprocess.run([sys.executable, os.path.join(BENCH, script), "--smoke", *extra], capture_output=True, text=True,
                        timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     return p.stdout
@@ -34,6 +34,19 @@ def test_sweep_throughput_smoke():
         assert f"| 16 | {label}" in out, out
     assert "| N | vs (a) vmap diffeqsolve |" in out
     assert "failed lanes: project 0, numba 0, diffrax 0" in out
+
+
+def test_boundary_curves_smoke(tmp_path):
+    """Situation 2 at 1 orbit: every curve found at theta0 = 0 and on the class change there."""
+    out = _run_smoke("boundary_curves.py", "--out", str(tmp_path / "curves.png"))
+    rows = [ln for ln in out.splitlines() if ln.startswith("| 2 |")]
+    assert len(rows) == 4, out
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        converged, total = map(int, cells[3].split("/"))
+        on_change, checked = map(int, cells[7].split("/"))
+        assert converged >= 1 and on_change == checked == converged, row
+    assert (tmp_path / "curves.png").stat().st_size > 10_000
 
 
 def test_work_precision_smoke():
