@@ -46,7 +46,7 @@ def main(argv=None):
         print(f"| {method} | {t:.1f} | {fmt(r.pendulum)} | {fmt(r.spinning)} | {work['pendulum']} / {work['spinning']} |")
     print(f"ratio gradient/bisection wall time: {rows[1][1] / rows[0][1]:.2f}")
     print("work: bisection = trajectories integrated; gradient = indicator solves (primal + tangent), "
-          "plus the coarse class bracket and a 2-point class check")
+          "plus the coarse class bracket, a 2-point class check and the class bisection it is checked against")
 
 
 if __name__ == "__main__":
