@@ -1,8 +1,8 @@
 """Batched sweeps over initial conditions: the motion-class domains of SPEC §7.
 
-`sweep` runs the one-sample diagnostic loop of `ltsf_jax.diagnose` under ``jax.vmap``
-over chunks of a fixed size (one compile per chunk size; the last chunk is padded), with
-a tqdm progress bar over chunks, and returns a labelled `xarray.Dataset`: dims
+`sweep` runs the one-sample diagnostic loop of `ltsf_jax.diagnose` on lanes fed from a
+queue (`ltsf_jax.diagnose.run_queue`), over chunks of a fixed size (one compile per
+chunk size; the last chunk is padded), with a tqdm progress bar over chunks, and returns a labelled `xarray.Dataset`: dims
 ``theta0`` × ``omega_ratio`` (grid) or ``point`` (paired points), the class ``motion``
 and the diagnostics as variables, parameters and settings as attributes. Memory per lane
 is a few scalars; no trajectory is stored.
