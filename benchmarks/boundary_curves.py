@@ -11,7 +11,7 @@ the tether within the horizon). Prints a table; writes the figure.
 
     python benchmarks/boundary_curves.py                 # 2 orbits, 11 theta0 per curve: ~15 min
     python benchmarks/boundary_curves.py --orbits 10     # the paper's horizon (much longer)
-    python benchmarks/boundary_curves.py --smoke         # situation 2, 3 theta0, seconds
+    python benchmarks/boundary_curves.py --smoke         # situation 2, 5 theta0, under a minute
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ def main(argv=None):
     ap.add_argument("--smoke", action="store_true")
     args = ap.parse_args(argv)
     if args.smoke:
-        args.situations, args.n_theta, args.grid, args.orbits = "2", 5, 8, 1.0
+        args.situations, args.n_theta, args.grid, args.orbits = "2", 5, 8, 2.0
     params = lj.FormationParams()
     situations = [int(s) for s in args.situations.split(",")]
     settings = IndicatorSettings(n_save=int(400 * args.orbits) + 1)

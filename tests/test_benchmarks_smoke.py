@@ -37,7 +37,7 @@ def test_sweep_throughput_smoke():
 
 
 def test_boundary_curves_smoke(tmp_path):
-    """Situation 2 at 1 orbit: every curve found at theta0 = 0 and on the class change there."""
+    """Situation 2 at 2 orbits: every curve continued from theta0 = 0 and on the class change of a sweep."""
     out = _run_smoke("boundary_curves.py", "--out", str(tmp_path / "curves.png"))
     rows = [ln for ln in out.splitlines() if ln.startswith("| 2 |")]
     assert len(rows) == 4, out
