@@ -133,12 +133,13 @@ def full_vector_field(tau, y: Float[Array, "2 3 3"], model: Model) -> Float[Arra
 
 def plane_to_3d(a, b, situation) -> Float[Array, "... 3"]:
     """``a e_a + b e_b`` as a 3-vector (shapes broadcast)."""
-    basis = jnp.asarray(get_situation(situation).basis)
-    return jnp.asarray(a)[..., None] * basis[0] + jnp.asarray(b)[..., None] * basis[1]
+    a, b = jnp.broadcast_arrays(jnp.asarray(a, dtype=float), jnp.asarray(b, dtype=float))
+    return jnp.stack(embed_in_plane(a, b, get_situation(situation)), axis=-1)
 
 
 def embed_in_plane(a, b, situation) -> list:
-    """``a e_a + b e_b`` as three components (the basis vectors are signed unit axes)."""
+    """``a e_a + b e_b`` as three components, ``a`` and ``b`` of one shape (every situation's
+    basis vectors are signed unit axes)."""
     e_a, e_b = situation.e_a, situation.e_b
     return [a * e_a[k] if e_a[k] else (b * e_b[k] if e_b[k] else jnp.zeros_like(a)) for k in range(3)]
 
