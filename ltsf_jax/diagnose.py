@@ -274,6 +274,7 @@ def run_queue(
     start = jax.vmap(lambda i: _start(lane_model(rho[i], kappa[i]), y0[i], settings, stacked=False))
     advance = jax.vmap(lambda r, k, lane: _advance(lane_model(r, k), lane, tau1, settings, stacked=False))
     finish = jax.vmap(lambda lane: _finish(lane, tau1))
+    running = jax.vmap(lambda lane: _running(lane, tau1, settings))
     select = lambda mask, a, b: jax.tree.map(lambda u, v: jnp.where(mask.reshape(mask.shape + (1,) * (u.ndim - 1)), u, v), a, b)
 
     ids0 = jnp.arange(lanes)
@@ -281,7 +282,7 @@ def run_queue(
 
     def refill(state):
         ids, lane, out, next_id = state
-        done = (ids < n) & ~jax.vmap(lambda l: _running(l, tau1, settings))(lane)
+        done = (ids < n) & ~running(lane)
         out = jax.tree.map(lambda o, v: o.at[jnp.where(done, ids, n)].set(v, mode="drop"), out, finish(lane))
         new_ids = next_id + jnp.cumsum(done) - 1
         take = done & (new_ids < n)
@@ -291,11 +292,10 @@ def run_queue(
 
     def body(state):
         ids, lane, out, next_id = state
-        running = (ids < n) & jax.vmap(lambda l: _running(l, tau1, settings))(lane)
-        lane = select(running, advance(rho[jnp.minimum(ids, n - 1)], kappa[jnp.minimum(ids, n - 1)], lane), lane)
-        state = ids, lane, out, next_id
-        ended = jnp.any((ids < n) & ~jax.vmap(lambda l: _running(l, tau1, settings))(lane))
-        return jax.lax.cond(ended, refill, lambda s: s, state)
+        k = jnp.minimum(ids, n - 1)
+        lane = select((ids < n) & running(lane), advance(rho[k], kappa[k], lane), lane)
+        ended = jnp.any((ids < n) & ~running(lane))
+        return jax.lax.cond(ended, refill, lambda s: s, (ids, lane, out, next_id))
 
     state = ids0, start(ids0), out0, jnp.asarray(lanes)
     _, _, out, _ = jax.lax.while_loop(lambda s: jnp.any(s[0] < n), body, state)
