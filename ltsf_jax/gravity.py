@@ -25,28 +25,26 @@ which is ``Omega^2 (y^2 - 3 z^2)/2`` to leading order (Hill's tidal potential).
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 
-def battin_f(q: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
-    """Battin's ``f(q) = (1+q)^(3/2) - 1``, evaluated without cancellation for small ``q``."""
-    q = jnp.asarray(q)
-    return q * (3.0 + 3.0 * q + q * q) / (1.0 + (1.0 + q) * jnp.sqrt(1.0 + q))
+def _s(x, y, z, rho):
+    """``s = (|r|^2 - 2 rho z)/rho^2``: ``|r - R|^2 = rho^2 (1 + s)``."""
+    return (x * x + y * y + z * z - 2.0 * rho * z) / (rho * rho)
 
 
 def tidal_components(x, y, z, rho):
     """`tidal_acceleration` on separate coordinates (any equal shapes): ``(a_x, a_y, a_z)``.
 
-    Elementwise, with one square root and one division per point: the form the batched loops use
-    (a structure-of-arrays state keeps every lane's coordinate contiguous).
+    Elementwise, with one square root per point: the form the batched loops use (a
+    structure-of-arrays state keeps every lane's coordinate contiguous).
     """
-    s = (x * x + y * y + z * z - 2.0 * rho * z) / (rho * rho)
+    s = _s(x, y, z, rho)
     q = (1.0 + s) * jnp.sqrt(1.0 + s)  # (1+s)^(3/2) = |r - R|^3 / r_O^3
     inv = 1.0 / ((1.0 + q) * q)
     c = (1.0 + q) * inv  # (1+s)^(-3/2)
-    fs = s * (3.0 + 3.0 * s + s * s) * inv  # battin_f(s) (1+s)^(-3/2)
+    fs = s * (3.0 + 3.0 * s + s * s) * inv  # Battin f(s) (1+s)^(-3/2), f = s (3 + 3s + s^2)/(1 + q)
     return x * fs, -y * c, (z - rho) * fs
 
 
@@ -61,7 +59,7 @@ def tidal_acceleration(r: Float[Array, "... 3"], rho) -> Float[Array, "... 3"]:
 
 def tidal_potential_components(x, y, z, rho):
     """`tidal_potential` on separate coordinates (any equal shapes)."""
-    s = (x * x + y * y + z * z - 2.0 * rho * z) / (rho * rho)
+    s = _s(x, y, z, rho)
     rs, w = rho * s, jnp.sqrt(1.0 + s)
     return 0.5 * y * y - rs * rs * (2.0 + w) / (2.0 * w * (1.0 + w) ** 2)
 

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 import ltsf_jax as lj
-from ltsf_jax.gravity import battin_f, tidal_acceleration, tidal_acceleration_m_s2, tidal_potential
+from ltsf_jax.gravity import tidal_acceleration, tidal_acceleration_m_s2, tidal_potential
 
 DPS = 50
 
@@ -101,18 +101,6 @@ def _naive_si(r_m, params, dtype):
 @pytest.fixture(scope="module")
 def pts():
     return _points()
-
-
-def test_battin_f_against_mpmath():
-    """``f(q) = (1+q)^(3/2) - 1`` to ~1 ulp, also where the direct form cancels (q -> 0)."""
-    q = np.concatenate([-(10.0 ** np.linspace(-15, -0.3, 40)), 10.0 ** np.linspace(-15, 1, 40), [0.0]])
-    got = np.asarray(battin_f(jnp.asarray(q)))
-    with mpmath.workdps(DPS):
-        ref = np.array([float((1 + mpmath.mpf(float(v))) ** mpmath.mpf(1.5) - 1) for v in q])
-    nz = ref != 0
-    rel = np.abs(got[nz] - ref[nz]) / np.abs(ref[nz])
-    assert rel.max() < 4e-16, rel.max()
-    assert got[~nz] == 0.0
 
 
 def test_stable_form_float64_matches_mpmath_and_naive_does_not(params, pts):
