@@ -112,8 +112,9 @@ explore(0.3, -2.0, 1, ORBITS)
 # `ltsf_jax.boundary` (a soft minimum of tether-tension and angle/spin margins along the
 # pre-stretched run; `g > 0` on the regular side). Derivatives `dg/d|omega0|` are exact
 # (`jax.jvp` through `diffrax.diffeqsolve`). The root is accepted as the critical value only
-# if the motion classes change within `check_width` of it; otherwise the class bisection
-# is returned, with the reason in `note` and Newton's history kept.
+# if the motion classes change within `check_width` of it, both at `root ± check_width` and
+# by the class bisection (which the search runs for this check); otherwise the class
+# bisection is returned, with the reason in `note` and Newton's history kept.
 
 # %%
 t = time.perf_counter()
