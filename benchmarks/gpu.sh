@@ -3,7 +3,8 @@
 #
 # 1. On a machine with registry access and the GPU host's Python version and platform,
 #    from the repository root, fetch every wheel the run needs:
-#        pip download -d wheels "jax[cuda12]==$(python -c 'import jax; print(jax.__version__)')" ".[bench,test]"
+#        pip download -d wheels "jax[cuda12]==$(python -c 'import jax; print(jax.__version__)')" ".[bench,test]" setuptools wheel
+#    (setuptools and wheel: the project's build backend, installed from the same folder).
 # 2. Copy the repository and wheels/ to the GPU host; there, from the repository root:
 #        bash benchmarks/gpu.sh wheels gpu_results
 #    It installs from the wheels only (no network), checks that jax sees the GPU, runs the
