@@ -11,7 +11,6 @@ lanes, each lane taking the next run of the queue when its run ends.
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Callable, NamedTuple
 
@@ -53,6 +52,8 @@ class LoopSettings(eqx.Module):
 
     ``reduce_held``: with the mother held and the ideal constraint, integrate S1 and S2 as
     two independent 4-state problems (exact, about 2x cheaper) instead of 18 states.
+    ``reduce_plane``: otherwise, where the motion stays in the situation's plane exactly
+    (situation 1, or the ideal constraint), integrate the 12 in-plane components.
     ``lanes``: concurrent lanes of a batched run (`run_queue`); it sets the speed, not the
     arithmetic of a run. Default ``None``: `CPU_LANES` on a CPU (measured best of 256–2048
     on 2 cores, `benchmarks/README.md`), every run of the batch at once on an accelerator.
@@ -63,6 +64,7 @@ class LoopSettings(eqx.Module):
     max_steps: int = eqx.field(static=True, default=167936)
     solver: str = eqx.field(static=True, default="tsit5")
     reduce_held: bool = eqx.field(static=True, default=True)
+    reduce_plane: bool = eqx.field(static=True, default=True)
     lanes: int | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
@@ -83,12 +85,18 @@ class _System(NamedTuple):
 
     States are tuples of component arrays (structure of arrays): under ``vmap`` every
     component is contiguous over the lanes, and each step is a few elementwise kernels.
+    ``accelerations``: the positions in the field's output that are accelerations (the
+    others are copies of state velocities). ``count``: the element count of the error
+    norm (that of the full 18-state model for the in-plane layout, whose dropped
+    components are exactly zero, so both take the same steps).
     """
 
     field: Callable
     observe: Callable  # y -> (alpha, alpha', (d01, d02)) in rad, Omega, L0
     jacobi: Callable
     state: Callable  # full (2, 3, 3) state -> the loop's component tuple
+    accelerations: tuple
+    count: int | None = None
 
 
 def _full_system(model: Model):
@@ -101,7 +109,32 @@ def _full_system(model: Model):
         return alpha, omega, dist
 
     jacobi = lambda c: jacobi_components(c, model)
-    return _System(full_field_components, observe, jacobi, full_components)
+    return _System(full_field_components, observe, jacobi, full_components, tuple(range(9, 18)))
+
+
+def _in_plane_system(model: Model):
+    """The full model on the 12 in-plane components (positions and velocities of S0, S1, S2).
+
+    Exact for in-plane starts (every start of `ltsf_jax.initial.initial_full`) when the
+    out-of-plane acceleration of an in-plane state is zero: in situation 1 (tidal,
+    Coriolis and tether forces all lie in the orbital plane) and under the ideal
+    constraint. The dropped components enter the full-model functions as the Python
+    constant 0.0, so XLA removes the arithmetic on them.
+    """
+    full = _full_system(model)
+    normal = next(k for k in range(3) if not (model.situation.e_a[k] or model.situation.e_b[k]))
+    kept = tuple(i for i in range(18) if i % 3 != normal)
+    where = {i: j for j, i in enumerate(kept)}
+    expand = lambda c: tuple(c[where[i]] if i in where else 0.0 for i in range(18))
+    compress = lambda c: tuple(c[i] for i in kept)
+    return _System(
+        lambda tau, c, model: compress(full.field(tau, expand(c), model)),
+        lambda c: full.observe(expand(c)),
+        lambda c: full.jacobi(expand(c)),
+        lambda y0: compress(full.state(y0)),
+        tuple(where[i] for i in full.accelerations if i in where),
+        18,
+    )
 
 
 def _held_pair_system(model: Model):
@@ -125,25 +158,47 @@ def _held_pair_system(model: Model):
         return alpha, omega, [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
 
     jacobi = lambda xi: reduced_jacobi_components(xi[:4], model) + reduced_jacobi_components(xi[4:], model)
-    return _System(field, observe, jacobi, state)
+    return _System(field, observe, jacobi, state, (1, 3, 5, 7))
 
 
-def _system(model: Model, reduce_held: bool, stacked: bool) -> _System:
+def _system(model: Model, settings: LoopSettings, stacked: bool) -> _System:
     """The layout for ``model``; ``stacked``: one ``(n_state,)`` array instead of a tuple.
 
     Batched (`run_queue`), the tuple gives each component its own contiguous lane array;
     for one unbatched run the stacked array keeps the kernels few (measured 4x faster).
     """
     ideal = model.control == "ideal" or model.situation.suppressed_axis is None
-    system = _held_pair_system(model) if reduce_held and model.mother_held and ideal else _full_system(model)
+    if settings.reduce_held and model.mother_held and ideal:
+        system = _held_pair_system(model)
+    elif settings.reduce_plane and ideal:
+        system = _in_plane_system(model)
+    else:
+        system = _full_system(model)
     if not stacked:
         return system
-    return _System(
-        lambda tau, y, model: jnp.stack(system.field(tau, tuple(y), model)),
-        lambda y: system.observe(tuple(y)),
-        lambda y: system.jacobi(tuple(y)),
-        lambda y0: jnp.stack(system.state(y0)),
+    return system._replace(
+        field=lambda tau, y, model: jnp.stack(system.field(tau, tuple(y), model)),
+        observe=lambda y: system.observe(tuple(y)),
+        jacobi=lambda y: system.jacobi(tuple(y)),
+        state=lambda y0: jnp.stack(system.state(y0)),
     )
+
+
+def _buffered(system: _System, one) -> Callable:
+    """The system's field with each acceleration divided by ``one`` (a traced exact 1.0).
+
+    XLA's CPU fusion recomputes cheap expressions inside every kernel that uses them; a
+    division is "expensive", so it is kept in its own buffer. Without it every later
+    stage recomputes the earlier stages' accelerations (measured: 2x the arithmetic,
+    1.4x the time of a batched step). ``x / 1.0`` is exact.
+    """
+    def field(tau, y, model):
+        k = system.field(tau, y, model)
+        if not isinstance(k, tuple):
+            return k
+        return tuple(u / one if i in system.accelerations else u for i, u in enumerate(k))
+
+    return field
 
 
 def _wrap(angle):
@@ -168,7 +223,7 @@ class _Lane(NamedTuple):
 
 
 def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
-    system = _system(model, settings.reduce_held, stacked)
+    system = _system(model, settings, stacked)
     y = system.state(y0)
     alpha0, omega0, d0 = system.observe(y)
     zero = jnp.zeros_like(alpha0)
@@ -197,12 +252,12 @@ def _running(lane: _Lane, tau1, settings: LoopSettings):
 def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: bool) -> _Lane:
     """One try of the adaptive loop: a step, accepted or not, and the controller's next dt."""
     tableau, order = TABLEAUS[settings.solver]
-    system = _system(model, settings.reduce_held, stacked)
+    system = _system(model, settings, stacked)
     tau, y, diag = lane.tau, lane.y, lane.diag
     dt = jnp.minimum(lane.dt, tau1 - tau)
-    y1, y_err, f1 = erk_step(system.field, tau, y, lane.f0, dt, model, tableau)
-    err = rms_error_ratio(y, y1, y_err, settings.rtol, settings.atol)
-    finite = functools.reduce(jnp.logical_and, [jnp.isfinite(u) for u in y1]) & jnp.isfinite(err)
+    y1, y_err, f1 = erk_step(_buffered(system, tau1 / tau1), tau, y, lane.f0, dt, model, tableau)
+    err = rms_error_ratio(y, y1, y_err, settings.rtol, settings.atol, system.count)  # NaN if y1 is not finite
+    finite = jnp.isfinite(err)
     accept = finite & (err <= 1.0)
     factor = jnp.where(err > 0, _SAFETY * err ** (-1.0 / order), _FACTOR_MAX)
     factor = jnp.where(finite, jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX), _FACTOR_MIN)

@@ -54,7 +54,7 @@ from .classify import Diagnostics, classify
 from .diagnose import LoopSettings
 from .dynamics import make_model
 from .storage import ChunkStore, SweepSpec, open_store
-from .sweep import dispatch_chunk
+from .sweep import dispatch_chunk, host_threads
 
 EXECUTORS = ("serial", "ray")
 _FIELDS = tuple(f.name for f in dataclasses.fields(Diagnostics))
@@ -81,15 +81,17 @@ class ChunkKernel:
 
     Calling it with 1-D lanes (``theta0`` rad, ``omega_ratio``, ``rho``, ``kappa``, at most
     ``spec.batch`` of them) pads them to ``lanes`` (``spec.batch`` rounded up to a multiple
-    of the device count, repeating the last lane), places them with a ``NamedSharding``
-    over the ``"batch"`` axis of a 1-D ``Mesh``, runs the one-device chunk executable on
-    each shard, and returns the diagnostics and ``motion`` of the given lanes as NumPy.
+    of the slice count, repeating the last lane), runs the one-device chunk executable on
+    each slice (`ltsf_jax.sweep.dispatch_chunk`: ``threads`` per device, default
+    `ltsf_jax.sweep.host_threads`), and returns the diagnostics and ``motion`` of the
+    given lanes as NumPy.
     """
 
-    def __init__(self, spec: SweepSpec, devices=None):
+    def __init__(self, spec: SweepSpec, devices=None, threads=None):
         self.spec = spec
         self.devices = resolve_devices(devices)
-        n = len(self.devices)
+        self.threads = host_threads(self.devices, spec.batch) if threads is None else int(threads)
+        n = len(self.devices) * self.threads
         self.lanes = math.ceil(spec.batch / n) * n
         model = make_model(spec.params.rho, spec.params.kappa, spec.situation, mother=spec.mother, control=spec.control)
         self._model = model
@@ -97,7 +99,7 @@ class ChunkKernel:
         self._tau1 = 2.0 * math.pi * spec.orbits
 
     def _launch(self, lanes: list[np.ndarray], tau1: float):
-        return dispatch_chunk(self._model, lanes, tau1, self.spec.prestretch, self._settings, self.devices)
+        return dispatch_chunk(self._model, lanes, tau1, self.spec.prestretch, self._settings, self.devices, self.threads)
 
     def __call__(self, theta0, omega_ratio, rho, kappa) -> dict[str, np.ndarray]:
         lanes = [np.asarray(a, dtype=float) for a in (theta0, omega_ratio, rho, kappa)]
@@ -255,8 +257,12 @@ class _Worker:
     """Body of the Ray actor: one compiled `ChunkKernel` writing into the shared store."""
 
     def __init__(self, spec: SweepSpec, store_path: str, x64: bool, devices):
+        import ray
+
         jax.config.update("jax_enable_x64", bool(x64))
-        self.kernel = ChunkKernel(spec, devices)
+        cpus = int(ray.get_runtime_context().get_assigned_resources().get("CPU", 1))
+        threads = min(host_threads(resolve_devices(devices), spec.batch), max(1, cpus))  # the actor's share of the cores
+        self.kernel = ChunkKernel(spec, devices, threads=threads)
         self.store = ChunkStore.open(store_path, spec, create=False)
 
     def warm_up(self) -> float:

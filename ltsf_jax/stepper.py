@@ -55,11 +55,17 @@ def erk_step(
     return y1, err, ks[-1]
 
 
-def rms_error_ratio(y0: PyTree, y1: PyTree, err: PyTree, rtol: float, atol: float) -> Float[Array, ""]:
-    """diffrax's RMS norm of ``err / (atol + rtol max(|y0|, |y1|))`` over every element."""
-    total, count = 0.0, 0
+def rms_error_ratio(y0: PyTree, y1: PyTree, err: PyTree, rtol: float, atol: float, count: int | None = None) -> Float[Array, ""]:
+    """diffrax's RMS norm of ``err / (atol + rtol max(|y0|, |y1|))`` over every element.
+
+    NaN when an element of ``y1`` is not finite, so that one check of the ratio covers
+    the whole new state. ``count``: the number of elements the mean is taken over
+    (default: those given); a reduced state whose dropped elements are exactly zero
+    passes the full state's count and gets the full state's norm.
+    """
+    total, size = 0.0, 0
     for a, b, e in zip(jax.tree.leaves(y0), jax.tree.leaves(y1), jax.tree.leaves(err)):
         scale = atol + rtol * jnp.maximum(jnp.abs(a), jnp.abs(b))
-        total = total + jnp.sum((e / scale) ** 2)
-        count += e.size
-    return jnp.sqrt(total / count)
+        total = total + jnp.sum((e / scale) ** 2 + jnp.where(jnp.isfinite(b), 0.0, jnp.nan))
+        size += e.size
+    return jnp.sqrt(total / (size if count is None else count))

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import equinox as eqx
 import jax
@@ -65,25 +67,48 @@ def default_chunk_size() -> int:
     return 2048 if jax.default_backend() == "cpu" else 65536
 
 
-def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSettings, devices=None) -> list:
-    """Start one chunk on ``devices`` (one equal slice of the lanes each) and return the outputs.
+def host_threads(devices, runs: int) -> int:
+    """Concurrent slices per device for a chunk of ``runs``: on a CPU host, the cores this
+    process may use divided among the ``devices``, but no slice under 2 runs (a
+    one-run slice compiles to scalar code, whose last bits differ); 1 on an accelerator
+    (one slice fills it)."""
+    if jax.default_backend() != "cpu":
+        return 1
+    cores = max(1, len(os.sched_getaffinity(0)) // len(devices))
+    return max(1, min(cores, runs // (2 * len(devices))))
 
-    XLA runs a while-loop on one CPU thread, so on a CPU host with several (forced host)
-    devices the slices run concurrently, one core each. Every slice runs the same
-    one-device executable, so the results are those of a single-device run, bit for bit.
-    ``lanes``: ``(theta0, omega_ratio, rho, kappa)`` of equal length, a multiple of the
-    device count; ``devices=None`` uses the default device only.
+
+def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSettings, devices=None, threads: int = 1) -> list:
+    """Run one chunk on ``devices``: equal slices of the lanes, ``threads`` per device
+    (see `host_threads`).
+
+    Every slice runs the same one-device executable, so the results do not depend on
+    how the slices are placed. On a CPU the slices of a device run in concurrent
+    threads, one core each: XLA spreads the small kernels of *one* loop over the cores
+    at a high synchronisation cost (measured 1.7x the time of two concurrent loops).
+    ``lanes``: ``(theta0, omega_ratio, rho, kappa)`` of equal length, a multiple of
+    ``len(devices) * threads``; ``devices=None`` uses the default device only.
+    Returns the slices' `Diagnostics`, in order.
     """
-    if devices is None or tuple(devices) == (jax.devices()[0],):  # uncommitted arrays: one shared compile
-        return [_run_chunk(model, *(jnp.asarray(a) for a in lanes), jnp.asarray(tau1), prestretch, settings)]
-    n = len(lanes[0]) // len(devices)
+    devices = (jax.devices()[0],) if devices is None else tuple(devices)
+    n_slices = len(devices) * int(threads)
+    n = len(lanes[0]) // n_slices
     dyn, static = eqx.partition(model, eqx.is_array)
-    outs = []
-    for i, dev in enumerate(devices):  # asynchronous dispatch: the devices run concurrently
-        put = lambda a, dev=dev: jax.device_put(jnp.asarray(a), dev)
+
+    def run(i):
+        dev = devices[i % len(devices)]
+        if len(devices) == 1 and dev == jax.devices()[0]:
+            put = jnp.asarray  # uncommitted arrays: one shared compile
+        else:
+            put = lambda a: jax.device_put(jnp.asarray(a), dev)
         lane_model = eqx.combine(jax.tree.map(put, dyn), static)
-        outs.append(_run_chunk(lane_model, *(put(a[i * n: (i + 1) * n]) for a in lanes), put(tau1), prestretch, settings))
-    return outs
+        out = _run_chunk(lane_model, *(put(a[i * n: (i + 1) * n]) for a in lanes), put(tau1), prestretch, settings)
+        return jax.block_until_ready(out)
+
+    if n_slices == 1:
+        return [run(0)]
+    with ThreadPoolExecutor(n_slices) as pool:
+        return list(pool.map(run, range(n_slices)))
 
 
 @eqx.filter_jit
@@ -137,8 +162,9 @@ def run_points(
     if any(a.shape != (n,) for a in lanes):
         raise ValueError(f"theta0, omega_ratio, rho and kappa must be 1-D of one length, got shapes {[a.shape for a in lanes]}")
     devices = tuple(jax.local_devices()) if devices is None else tuple(devices)
-    n_dev = len(devices)
-    chunk_size = math.ceil(min(int(chunk_size), n) / n_dev) * n_dev
+    threads = host_threads(devices, min(int(chunk_size), n))
+    n_slices = len(devices) * threads
+    chunk_size = math.ceil(min(int(chunk_size), n) / n_slices) * n_slices
     n_chunks = math.ceil(n / chunk_size)
     order = np.argsort(-np.abs(lanes[1]), kind="stable")
     pad = n_chunks * chunk_size - n
@@ -148,7 +174,7 @@ def run_points(
     parts = []
     for k in tqdm(range(n_chunks), desc=f"situation {model.situation.number}", unit="chunk", disable=not progress):
         sl = slice(k * chunk_size, (k + 1) * chunk_size)
-        outs = jax.device_get(dispatch_chunk(model, [a[sl] for a in lanes], tau1, prestretch, settings, devices))
+        outs = jax.device_get(dispatch_chunk(model, [a[sl] for a in lanes], tau1, prestretch, settings, devices, threads))
         parts.append({f: np.concatenate([np.asarray(getattr(o, f)) for o in outs]) for f in fields})
     result = {}
     for f in fields:
