@@ -50,9 +50,10 @@ def _lane_efficiency(steps, chunk):
     return tot / box
 
 
-def _queue_efficiency(steps, omega_ratio, chunk, lanes):
+def _queue_efficiency(steps, omega_ratio, chunk, lanes, slices):
     """The same ratio for `run_queue`: runs taken in the sweep's order (decreasing
-    ``|omega|``, chunks of ``chunk``) by the first free of ``lanes`` lanes."""
+    ``|omega|``, chunks of ``chunk``, each split into ``slices`` strided slices) by the
+    first free of ``lanes`` lanes of their slice."""
     import heapq
 
     import numpy as np
@@ -60,12 +61,13 @@ def _queue_efficiency(steps, omega_ratio, chunk, lanes):
     steps = np.asarray(steps, dtype=float)[np.argsort(-np.abs(omega_ratio), kind="stable")]
     tot, box = 0.0, 0.0
     for k in range(0, steps.size, chunk):
-        s = steps[k:k + chunk]
-        ends = [0.0] * min(lanes, s.size)
-        for x in s:
-            heapq.heappush(ends, heapq.heappop(ends) + x)
-        tot += s.sum()
-        box += len(ends) * max(ends)
+        for i in range(slices):
+            s = steps[k:k + chunk][i::slices]
+            ends = [0.0] * min(lanes, s.size)
+            for x in s:
+                heapq.heappush(ends, heapq.heappop(ends) + x)
+            tot += s.sum()
+            box += len(ends) * max(ends)
     return tot / box
 
 
@@ -86,11 +88,10 @@ def worker(args) -> dict:
         import jax
 
         import ltsf_jax as lj
-        from ltsf_jax.diagnose import CPU_LANES
-        from ltsf_jax.sweep import default_chunk_size, run_points
+        from ltsf_jax.diagnose import default_lanes
+        from ltsf_jax.sweep import default_chunk_size, host_threads, run_points
 
         chunk = default_chunk_size()
-        lanes = CPU_LANES if jax.default_backend() == "cpu" else chunk
 
         def run(th, om):
             return run_points(B.PARAMS, 1, th, om, orbits=args.orbits, rtol=args.rtol, atol=args.atol, progress=False)
@@ -140,7 +141,9 @@ def worker(args) -> dict:
         if args.worker == "project":
             entry["alpha_T"] = (th[:N_REF] + out["total_rotation"][:N_REF]).tolist()
             entry["steps"] = int(out["num_steps"].sum())
-            entry["lane_eff"] = _queue_efficiency(out["num_steps"], om, min(chunk, n), lanes)
+            c = min(chunk, n)
+            k = host_threads(jax.local_devices(), c)
+            entry["lane_eff"] = _queue_efficiency(out["num_steps"], om, c, default_lanes(c // k), k)
             entry["classes"] = np.asarray(lj.classify(lj.Diagnostics(**out))).tolist()
             entry["failed"] = int(np.sum(out["status"] != 0))
         else:

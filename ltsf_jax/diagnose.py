@@ -38,7 +38,7 @@ from .params import FormationParams
 from .stepper import erk_step, rms_error_ratio
 
 _SAFETY, _FACTOR_MIN, _FACTOR_MAX = 0.9, 0.2, 10.0
-CPU_LANES = 512  # default concurrent lanes of `run_queue` on a CPU
+CPU_LANES = 256  # at most this many concurrent lanes of `run_queue` on a CPU by default
 # name -> (tableau, order used by the controller: that of the error estimate + 1)
 TABLEAUS = {
     "tsit5": (diffrax.Tsit5.tableau, 5),
@@ -55,8 +55,10 @@ class LoopSettings(eqx.Module):
     ``reduce_plane``: otherwise, where the motion stays in the situation's plane exactly
     (situation 1, or the ideal constraint), integrate the 12 in-plane components.
     ``lanes``: concurrent lanes of a batched run (`run_queue`); it sets the speed, not the
-    arithmetic of a run. Default ``None``: `CPU_LANES` on a CPU (measured best of 256–2048
-    on 2 cores, `benchmarks/README.md`), every run of the batch at once on an accelerator.
+    arithmetic of a run. Default ``None``: on a CPU, a quarter of the batch's runs within
+    [64, `CPU_LANES`] (fewer lanes idle less at the end of the queue, more lanes spread the
+    loop's fixed cost per step; measured best on 512 to 4096 runs, `benchmarks/README.md`);
+    every run of the batch at once on an accelerator.
     """
 
     rtol: float = eqx.field(static=True, default=1e-8)
@@ -78,6 +80,11 @@ class LoopSettings(eqx.Module):
             raise ValueError(f"max_steps must be an integer >= 1, got {self.max_steps!r}")
         if self.lanes is not None and self.lanes < 1:
             raise ValueError(f"lanes must be None or an integer >= 1, got {self.lanes!r}")
+
+
+def default_lanes(n: int) -> int:
+    """Concurrent lanes of `run_queue` for ``n`` runs when `LoopSettings.lanes` is None."""
+    return min(CPU_LANES, max(64, n // 4)) if jax.default_backend() == "cpu" else n
 
 
 class _System(NamedTuple):
@@ -249,8 +256,11 @@ def _running(lane: _Lane, tau1, settings: LoopSettings):
     return lane.alive & (lane.tau < tau1) & (lane.tries < settings.max_steps)
 
 
-def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: bool) -> _Lane:
-    """One try of the adaptive loop: a step, accepted or not, and the controller's next dt."""
+def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: bool, active=True) -> _Lane:
+    """One try of the adaptive loop: a step, accepted or not, and the controller's next dt.
+
+    ``active=False`` leaves the lane as it is (a batched lane whose run has ended).
+    """
     tableau, order = TABLEAUS[settings.solver]
     system = _system(model, settings, stacked)
     tau, y, diag = lane.tau, lane.y, lane.diag
@@ -258,7 +268,7 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
     y1, y_err, f1 = erk_step(_buffered(system, tau1 / tau1), tau, y, lane.f0, dt, model, tableau)
     err = rms_error_ratio(y, y1, y_err, settings.rtol, settings.atol, system.count)  # NaN if y1 is not finite
     finite = jnp.isfinite(err)
-    accept = finite & (err <= 1.0)
+    accept = finite & (err <= 1.0) & active
     factor = jnp.where(err > 0, _SAFETY * err ** (-1.0 / order), _FACTOR_MAX)
     factor = jnp.where(finite, jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX), _FACTOR_MIN)
     alpha1, omega1, d1 = system.observe(y1)
@@ -282,9 +292,9 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
     keep = lambda a, b: jax.tree.map(lambda u, v: jnp.where(accept, u, v), a, b)
     tau, y, f0, diag, alpha_prev = keep((tau + dt, y1, f1, new, alpha1), (tau, y, lane.f0, diag, lane.alpha_prev))
     sign_prev = jnp.where(accept & (sign1 != 0), sign1, lane.sign_prev)
-    alive = dt * factor > 1e-12 * tau1
-    return lane._replace(tau=tau, dt=dt * factor, y=y, f0=f0, diag=diag, alpha_prev=alpha_prev,
-                         sign_prev=sign_prev, tries=lane.tries + 1, alive=alive)
+    alive = jnp.where(active, dt * factor > 1e-12 * tau1, lane.alive)
+    return lane._replace(tau=tau, dt=jnp.where(active, dt * factor, lane.dt), y=y, f0=f0, diag=diag, alpha_prev=alpha_prev,
+                         sign_prev=sign_prev, tries=lane.tries + jnp.asarray(active, int), alive=alive)
 
 
 def _finish(lane: _Lane, tau1) -> Diagnostics:
@@ -324,10 +334,10 @@ def run_queue(
     any two builds). Runs are taken in input order; ``rho``, ``kappa``: per run.
     """
     n = y0.shape[0]
-    lanes = min(settings.lanes or (CPU_LANES if jax.default_backend() == "cpu" else n), n)
+    lanes = min(settings.lanes or default_lanes(n), n)
     lane_model = lambda r, k: eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k))
     start = jax.vmap(lambda i: _start(lane_model(rho[i], kappa[i]), y0[i], settings, stacked=False))
-    advance = jax.vmap(lambda r, k, lane: _advance(lane_model(r, k), lane, tau1, settings, stacked=False))
+    advance = jax.vmap(lambda r, k, lane, active: _advance(lane_model(r, k), lane, tau1, settings, stacked=False, active=active))
     finish = jax.vmap(lambda lane: _finish(lane, tau1))
     running = jax.vmap(lambda lane: _running(lane, tau1, settings))
     select = lambda mask, a, b: jax.tree.map(lambda u, v: jnp.where(mask.reshape(mask.shape + (1,) * (u.ndim - 1)), u, v), a, b)
@@ -348,7 +358,7 @@ def run_queue(
     def body(state):
         ids, lane, out, next_id = state
         k = jnp.minimum(ids, n - 1)
-        lane = select((ids < n) & running(lane), advance(rho[k], kappa[k], lane), lane)
+        lane = advance(rho[k], kappa[k], lane, (ids < n) & running(lane))
         ended = jnp.any((ids < n) & ~running(lane))
         return jax.lax.cond(ended, refill, lambda s: s, (ids, lane, out, next_id))
 

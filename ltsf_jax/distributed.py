@@ -57,7 +57,6 @@ from .storage import ChunkStore, SweepSpec, open_store
 from .sweep import dispatch_chunk, host_threads
 
 EXECUTORS = ("serial", "ray")
-_FIELDS = tuple(f.name for f in dataclasses.fields(Diagnostics))
 
 
 def resolve_devices(devices=None) -> tuple:
@@ -107,8 +106,7 @@ class ChunkKernel:
         if not 1 <= n <= self.lanes or any(a.shape != (n,) for a in lanes):
             raise ValueError(f"a chunk takes 1 to {self.lanes} lanes of equal 1-D shape, got {[a.shape for a in lanes]}")
         lanes = [np.concatenate([a, np.full(self.lanes - n, a[-1])]) for a in lanes]
-        outs = jax.device_get(self._launch(lanes, self._tau1))
-        res = {f: np.concatenate([np.asarray(getattr(o, f)) for o in outs])[:n] for f in _FIELDS}
+        res = {f: v[:n] for f, v in self._launch(lanes, self._tau1).items()}
         res["motion"] = np.asarray(classify(Diagnostics(**res), self.spec.collapse_threshold))
         return res
 
@@ -117,7 +115,7 @@ class ChunkKernel:
         t = time.perf_counter()
         lanes = self.spec.chunk_lanes(0)[:4]
         lanes = [np.concatenate([a, np.full(self.lanes - a.size, a[-1])]) for a in lanes]
-        jax.block_until_ready(self._launch(lanes, 2e-6 * math.pi))
+        self._launch(lanes, 2e-6 * math.pi)
         return time.perf_counter() - t
 
     def compute(self, k: int) -> dict[str, np.ndarray]:

@@ -78,21 +78,20 @@ def host_threads(devices, runs: int) -> int:
     return max(1, min(cores, runs // (2 * len(devices))))
 
 
-def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSettings, devices=None, threads: int = 1) -> list:
-    """Run one chunk on ``devices``: equal slices of the lanes, ``threads`` per device
-    (see `host_threads`).
+def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSettings, devices=None, threads: int = 1) -> dict[str, np.ndarray]:
+    """Run one chunk on ``devices``, ``threads`` slices per device (see `host_threads`).
 
-    Every slice runs the same one-device executable, so the results do not depend on
-    how the slices are placed. On a CPU the slices of a device run in concurrent
-    threads, one core each: XLA spreads the small kernels of *one* loop over the cores
-    at a high synchronisation cost (measured 1.7x the time of two concurrent loops).
-    ``lanes``: ``(theta0, omega_ratio, rho, kappa)`` of equal length, a multiple of
-    ``len(devices) * threads``; ``devices=None`` uses the default device only.
-    Returns the slices' `Diagnostics`, in order.
+    Slice ``i`` of ``k`` takes every ``k``-th lane from lane ``i`` (the chunk comes sorted
+    by expected length, so each slice gets its share of long and short runs). Every slice
+    runs the same one-device executable, so the results do not depend on the placement.
+    On a CPU the slices run in concurrent threads, one core each: XLA spreads the small
+    kernels of *one* loop over the cores at a high synchronisation cost (measured: 1.7x
+    the time of two concurrent loops). ``lanes``: ``(theta0, omega_ratio, rho, kappa)``
+    of equal length, a multiple of ``len(devices) * threads``; ``devices=None``: the
+    default device. Returns the `Diagnostics` fields as NumPy arrays, in lane order.
     """
     devices = (jax.devices()[0],) if devices is None else tuple(devices)
-    n_slices = len(devices) * int(threads)
-    n = len(lanes[0]) // n_slices
+    k = len(devices) * int(threads)
     dyn, static = eqx.partition(model, eqx.is_array)
 
     def run(i):
@@ -102,13 +101,14 @@ def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSe
         else:
             put = lambda a: jax.device_put(jnp.asarray(a), dev)
         lane_model = eqx.combine(jax.tree.map(put, dyn), static)
-        out = _run_chunk(lane_model, *(put(a[i * n: (i + 1) * n]) for a in lanes), put(tau1), prestretch, settings)
-        return jax.block_until_ready(out)
+        out = _run_chunk(lane_model, *(put(a[i::k]) for a in lanes), put(tau1), prestretch, settings)
+        return {f.name: np.asarray(getattr(out, f.name)) for f in dataclasses.fields(Diagnostics)}
 
-    if n_slices == 1:
-        return [run(0)]
-    with ThreadPoolExecutor(n_slices) as pool:
-        return list(pool.map(run, range(n_slices)))
+    if k == 1:
+        return run(0)
+    with ThreadPoolExecutor(k) as pool:
+        parts = list(pool.map(run, range(k)))
+    return {f: np.stack([p[f] for p in parts], axis=1).reshape(-1) for f in parts[0]}
 
 
 @eqx.filter_jit
@@ -170,14 +170,12 @@ def run_points(
     pad = n_chunks * chunk_size - n
     lanes = [np.concatenate([a[order], np.full(pad, a[order][-1])]) for a in lanes]
     tau1 = 2.0 * math.pi * orbits
-    fields = [f.name for f in dataclasses.fields(Diagnostics)]
     parts = []
     for k in tqdm(range(n_chunks), desc=f"situation {model.situation.number}", unit="chunk", disable=not progress):
         sl = slice(k * chunk_size, (k + 1) * chunk_size)
-        outs = jax.device_get(dispatch_chunk(model, [a[sl] for a in lanes], tau1, prestretch, settings, devices, threads))
-        parts.append({f: np.concatenate([np.asarray(getattr(o, f)) for o in outs]) for f in fields})
+        parts.append(dispatch_chunk(model, [a[sl] for a in lanes], tau1, prestretch, settings, devices, threads))
     result = {}
-    for f in fields:
+    for f in parts[0]:
         flat = np.concatenate([p[f] for p in parts])[:n]
         result[f] = np.empty_like(flat)
         result[f][order] = flat

@@ -189,6 +189,41 @@ def test_held_mother_pair_reduction_equals_full(params, situation):
     np.testing.assert_allclose(pair.total_rotation, full.total_rotation, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.parametrize("situation, mother", [(1, "free"), (2, "free"), (3, "held")])
+def test_in_plane_reduction_equals_full(params, situation, mother):
+    """The 12 in-plane components give the 18-state loop's steps and diagnostics.
+
+    Exact in situation 1 and under the ideal constraint, with the error norm over the full
+    state's count: the same accepted steps (allowed 2 apart: rounding near a rejection
+    threshold) and diagnostics to round-off on smooth (pre-stretched, taut) one-orbit
+    runs (situation 3: held mother, spinning starts; it has no pendulum domain, and a free
+    mother collapses its tethers within an orbit). With a finite-gain control the out-of-plane motion is not exactly zero, and
+    the loop keeps all 18 components.
+    """
+    import jax.numpy as jnp
+
+    from ltsf_jax.diagnose import LoopSettings, _system
+    from ltsf_jax.dynamics import make_model
+    from ltsf_jax.sweep import _run_chunk
+
+    model = make_model(params.rho, params.kappa, situation, mother=mother)
+    th = jnp.array([0.3, -0.8, 0.0])
+    om = jnp.array([-3.0, 3.5, -4.0]) if situation == 3 else jnp.array([-0.5, 0.7, 0.2])  # 3: no pendulum domain
+    args = (model, th, om, jnp.full(3, params.rho), jnp.full(3, params.kappa), jnp.asarray(2 * math.pi), True)
+    full = _run_chunk(*args, LoopSettings(reduce_held=False, reduce_plane=False))
+    plane = _run_chunk(*args, LoopSettings(reduce_held=False, reduce_plane=True))
+    assert np.all(np.asarray(full.status) == 0) and np.all(np.asarray(full.min_distance_01) > 1.0)
+    assert np.max(np.abs(np.asarray(full.num_steps) - np.asarray(plane.num_steps))) <= 2
+    for name in ("min_distance_01", "min_distance_02", "total_rotation", "max_abs_angle"):
+        np.testing.assert_allclose(getattr(plane, name), getattr(full, name), rtol=0, atol=1e-9, err_msg=name)
+    np.testing.assert_allclose(plane.jacobi_drift, full.jacobi_drift, rtol=0, atol=1e-12)
+    y0 = lj.initial_full(model, 0.3, -0.5, True)
+    assert len(_system(model, LoopSettings(reduce_held=False), stacked=False).state(y0)) == 12
+    pd = make_model(params.rho, params.kappa, situation, mother=mother, control="pd")
+    expected = 12 if situation == 1 else 18  # situation 1 has no suppressed axis
+    assert len(_system(pd, LoopSettings(reduce_held=False), stacked=False).state(y0)) == expected
+
+
 def test_diagnostics_from_samples_rules():
     """The sampled-record path applies the same SPEC §7 rules (used by the testbed's camera record)."""
     from ltsf_jax.classify import diagnostics_from_samples
