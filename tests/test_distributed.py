@@ -99,10 +99,14 @@ def test_multi_device_equals_serial(reference, tmp_path):
         spec = SweepSpec.make(lj.FormationParams(), 1, TH, OM, orbits=0.5, chunk_size=4)
         kernel = ChunkKernel(spec)  # all devices
         lanes = [np.resize(a, kernel.lanes) for a in spec.chunk_lanes(0)[:4]]
-        outs = kernel._launch(lanes, 1e-3)  # one slice per device
-        used = set()
-        for o in outs:
-            used |= o.min_distance_01.devices()
+        sw = sys.modules["ltsf_jax.sweep"]  # (the package exports the function sweep)
+        used, run = set(), sw._run_chunk
+        def spy(model, theta0, *rest):  # record where each slice runs
+            used.update(theta0.devices())
+            return run(model, theta0, *rest)
+        sw._run_chunk = spy
+        kernel._launch(lanes, 1e-3)  # one slice per device
+        sw._run_chunk = run
         shards = [len(used)]
         _, rep = sweep_to_store(lj.FormationParams(), 1, TH, OM, {str(path)!r}, **KW)
         print(json.dumps(dict(devices=len(jax.devices()), kernel_devices=len(kernel.devices), shards=shards[0], report_devices=rep.devices)))
