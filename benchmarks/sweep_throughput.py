@@ -84,7 +84,11 @@ def worker(args) -> dict:
         out = fn()
         return out, time.perf_counter() - w, time.process_time() - c
 
-    if args.worker == "project":
+    if args.worker == "project-wide":  # the project as the `ltsf` command runs it
+        from ltsf_jax.backend import prefer_wide_vectors
+
+        assert prefer_wide_vectors(), "XLA_FLAGS names a vector width already"
+    if args.worker in ("project", "project-wide"):
         import jax
 
         import ltsf_jax as lj
@@ -130,7 +134,9 @@ def worker(args) -> dict:
         th, om = B.sample_points(n)
         # baselines take full initial states (computed outside the timing; the project
         # builds them inside its compiled chunk)
-        a, b = (th, om) if args.worker == "project" else (B.initial_states(th, om), None)
+        a, b = (th, om) if args.worker in ("project", "project-wide") else (B.initial_states(th, om), None)
+        if args.worker in ("project", "project-wide") and n < chunk:
+            run(a, b)  # a chunk of n runs is another compiled shape: compile it outside the timing
         walls, cpus = [], []
         for _ in range(args.repeats if n <= 1024 else 1):
             out, w, c = timed(lambda: run(a, b))
@@ -138,7 +144,7 @@ def worker(args) -> dict:
             cpus.append(c)
         entry = {"n": n, "wall_s": statistics.median(walls), "cpu_s": statistics.median(cpus), "walls": walls,
                  "max_rss_mb": B.max_rss_mb()}
-        if args.worker == "project":
+        if args.worker in ("project", "project-wide"):
             entry["alpha_T"] = (th[:N_REF] + out["total_rotation"][:N_REF]).tolist()
             entry["steps"] = int(out["num_steps"].sum())
             c = min(chunk, n)
@@ -238,7 +244,8 @@ def main(argv=None):
           f"vs rtol 1e-13: median {np.median(ref_self):.1e}, max {ref_self.max():.1e} rad\n")
 
     results = {}
-    for method, msizes in (("project", sizes), ("numba", sizes),
+    projects = ("project",) if args.inprocess else ("project", "project-wide")  # a flag needs a fresh process
+    for method, msizes in (*((m, sizes) for m in projects), ("numba", sizes),
                            ("diffrax", [n for n in sizes if n <= args.diffrax_max] or sizes[:1])):
         t = time.perf_counter()
         results[method] = spawn(method, msizes, args)
@@ -254,7 +261,7 @@ def main(argv=None):
     eff_table = {}
     for n in sizes:
         row_times = {}
-        for method in ("project", "diffrax", "numba", "scipy"):
+        for method in (*projects, "diffrax", "numba", "scipy"):
             r = results[method]
             measured = sorted(int(k) for k in r["sizes"])
             key = str(n) if str(n) in r["sizes"] else str(measured[-1])
@@ -273,8 +280,8 @@ def main(argv=None):
             lane = f"{e['lane_eff']:.2f}" if "lane_eff" in e else "n/a"
             if method == "diffrax" and "lane_eff_accepted" in e:
                 lane += f" ({e['lane_eff_accepted']:.2f})"
-            label = {"project": "project run_points", "diffrax": "(a) vmap diffeqsolve", "numba": "(b) numba Tsit5",
-                     "scipy": "(c) scipy RK45"}[method]
+            label = {"project": "project run_points", "project-wide": "project, 512-bit vectors (as `ltsf` runs it)",
+                     "diffrax": "(a) vmap diffeqsolve", "numba": "(b) numba Tsit5", "scipy": "(c) scipy RK45"}[method]
             ex = f" (extrap. from N={key})" if extrap else ""
             rows.append(
                 f"| {n} | {label}{ex} | {ms_w:.2f} | {ms_c:.2f} | {1e3 / ms_w:.0f} | {r['compile_s']:.1f} | "
@@ -282,8 +289,11 @@ def main(argv=None):
                 f"{100 * gflops / peak:.2f}% ({100 * gflops_step / peak:.1f}%) | {np.median(err):.1e} / {err.max():.1e} | "
                 f"{e.get('steps', 0) / (int(key) * args.orbits):.0f} | {cls} |")
         p = row_times["project"]
-        ratios.append(f"| {n} | " + " | ".join(
-            f"{row_times[m][0] / p[0]:.2f}× ({row_times[m][1] / p[1]:.2f}×)" for m in ("diffrax", "numba", "scipy")) + " |")
+        cells = [f"{row_times[m][0] / p[0]:.2f}× ({row_times[m][1] / p[1]:.2f}×)" for m in ("diffrax", "numba", "scipy")]
+        if "project-wide" in row_times:
+            w = row_times["project-wide"]
+            cells.append(f"{row_times['numba'][0] / w[0]:.2f}× ({row_times['numba'][1] / w[1]:.2f}×)")
+        ratios.append(f"| {n} | " + " | ".join(cells) + " |")
         eff_table[n] = row_times
     print("| N | method | ms / traj-orbit (wall) | CPU ms / traj-orbit | traj-orbits/s | compile s | peak RSS MiB | "
           "lane eff. | GFLOP/s RHS (step) | FLOP share RHS (step) | final-angle err med / max [rad] | steps / traj-orbit | "
@@ -291,13 +301,14 @@ def main(argv=None):
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
     print("\nSpeed-up of the project over each baseline (time ratio baseline / project, wall (CPU)):\n")
-    print("| N | vs (a) vmap diffeqsolve | vs (b) numba Tsit5 | vs (c) scipy RK45 |")
-    print("|---|---|---|---|")
+    wide = " 512-bit project vs (b) |" if "project-wide" in projects else ""
+    print("| N | vs (a) vmap diffeqsolve | vs (b) numba Tsit5 | vs (c) scipy RK45 |" + wide)
+    print("|---|---|---|---|" + ("---|" if wide else ""))
     print("\n".join(ratios))
     print("\npeak RSS (VmHWM) of each worker after imports and before compiling: " + ", ".join(
-        f"{m} {results[m]['rss_start_mb']:.0f} MiB" for m in ("project", "numba", "diffrax", "scipy")))
+        f"{m} {results[m]['rss_start_mb']:.0f} MiB" for m in (*projects, "numba", "diffrax", "scipy")))
     print(f"failed lanes: " + ", ".join(
-        f"{m} {sum(e.get('failed', 0) for e in results[m]['sizes'].values())}" for m in ("project", "numba", "diffrax")))
+        f"{m} {sum(e.get('failed', 0) for e in results[m]['sizes'].values())}" for m in (*projects, "numba", "diffrax")))
     print(f"load average at end: {os.getloadavg()}")
     if args.json:
         with open(args.json, "w") as fh:

@@ -1,6 +1,7 @@
 """The ``ltsf`` command line: ``domain``, ``simulate`` and ``table`` (``ltsf CMD --help``).
 
-Switches float64 on (SPEC §2) and prints input errors as one line, without a traceback.
+Switches float64 on (SPEC §2), asks XLA for wide CPU vectors (`ltsf_jax.backend`) and
+prints input errors as one line, without a traceback.
 """
 
 from __future__ import annotations
@@ -62,7 +63,9 @@ def _domain(args):
 
     t = time.perf_counter()
     kw = dict(orbits=args.orbits, mother=args.mother, collapse_threshold=args.threshold, rtol=args.rtol, atol=args.atol,
-              chunk_size=args.chunk_size, progress=not args.quiet)
+              progress=not args.quiet)
+    if args.chunk_size is not None:
+        kw["chunk_size"] = args.chunk_size
     if args.store is None and (args.executor != "serial" or args.address is not None):
         raise ValueError("--executor ray and --address need --store (the workers write into it)")
     if args.store is not None:  # resumable: computes only the chunks not yet in the store
@@ -155,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--theta0", type=_range, default=_range("-1.5:1.5:25"), help="theta0 grid START:STOP:N in rad, inside (-pi/2, pi/2) (default -1.5:1.5:25)")
     p.add_argument("--omega", type=_range, default=_range("-6:6:49"), help="omega0/Omega grid START:STOP:N (default -6:6:49)")
     p.add_argument("--threshold", type=float, default=0.95, help="tether collapse threshold as a fraction of L0 (default 0.95)")
-    p.add_argument("--chunk-size", type=int, default=2048, help="runs per compiled batch, one progress tick (default 2048)")
+    p.add_argument("--chunk-size", type=int, default=None, help="runs per compiled batch, one progress tick (default: 8192 on a CPU, 65536 on an accelerator; with --store 2048, the store's tile)")
     p.add_argument("--out", help="write the dataset to this zarr store")
     p.add_argument("--store", help="resumable chunked zarr store: each finished chunk is written at once; rerunning the same command computes only the missing chunks (a store with other settings is refused)")
     p.add_argument("--executor", choices=("serial", "ray"), default="serial", help="where chunks run: this process (default) or a Ray cluster (needs --store)")
@@ -196,7 +199,10 @@ def _join_negative_ranges(argv: list[str]) -> list[str]:
 def main(argv=None) -> int:
     import jax
 
+    from .backend import prefer_wide_vectors
+
     jax.config.update("jax_enable_x64", True)
+    prefer_wide_vectors()
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(_join_negative_ranges(argv))
     try:

@@ -196,8 +196,8 @@ def _buffered(system: _System, one) -> Callable:
 
     XLA's CPU fusion recomputes cheap expressions inside every kernel that uses them; a
     division is "expensive", so it is kept in its own buffer. Without it every later
-    stage recomputes the earlier stages' accelerations (measured: 2x the arithmetic,
-    1.4x the time of a batched step). ``x / 1.0`` is exact.
+    stage recomputes the earlier stages' accelerations (measured on a CPU: 1.6x the
+    arithmetic and 1.8x the time of a batched step). ``x / 1.0`` is exact.
     """
     def field(tau, y, model):
         k = system.field(tau, y, model)

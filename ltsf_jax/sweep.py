@@ -62,19 +62,21 @@ def check_grid(name: str, values, *, open_bound: float | None = None) -> np.ndar
 
 
 def default_chunk_size() -> int:
-    """Runs per compiled batch: 2048 on a CPU (a progress tick every few seconds per
-    orbit), 65536 on an accelerator (enough lanes to fill it)."""
-    return 2048 if jax.default_backend() == "cpu" else 65536
+    """Runs per compiled batch: 8192 on a CPU (a progress tick every ~6 s per orbit on 2
+    cores; measured 17 % faster than 2048, whose queues idle longer at their ends), 65536
+    on an accelerator (enough lanes to fill it)."""
+    return 8192 if jax.default_backend() == "cpu" else 65536
 
 
 def host_threads(devices, runs: int) -> int:
     """Concurrent slices per device for a chunk of ``runs``: on a CPU host, the cores this
-    process may use divided among the ``devices``, but no slice under 2 runs (a
-    one-run slice compiles to scalar code, whose last bits differ); 1 on an accelerator
-    (one slice fills it)."""
+    process may use divided among the ``devices``, but no slice under 2 runs (measured:
+    a one-run slice compiles to a program whose results differ from a batch's in the
+    last bits); 1 on an accelerator (one slice fills it)."""
     if jax.default_backend() != "cpu":
         return 1
-    cores = max(1, len(os.sched_getaffinity(0)) // len(devices))
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)  # (macOS: no affinity)
+    cores = max(1, usable // len(devices))
     return max(1, min(cores, runs // (2 * len(devices))))
 
 
