@@ -32,6 +32,7 @@ from .dynamics import (
     reduced_field_components,
     reduced_jacobi_components,
 )
+from .elementary import arctan2
 from .initial import initial_full
 from .integrate import check_finite, check_orbits, default_max_steps
 from .params import FormationParams
@@ -111,7 +112,7 @@ def _full_system(model: Model):
 
     def observe(c):
         rel = [[c[9 * p + 3 + k] - c[9 * p + k] for k in range(3)] for p in range(2)]  # S1 - S0, pos/vel
-        alpha, omega = angle_rate_components(*(component_along(rel[p], e) for e in (sit.e_a, sit.e_b) for p in range(2)))
+        alpha, omega = angle_rate_components(*(component_along(rel[p], e) for e in (sit.e_a, sit.e_b) for p in range(2)), arctan2=arctan2)
         dist = [jnp.sqrt(sum((c[3 * b + k] - c[k]) ** 2 for k in range(3))) for b in (1, 2)]
         return alpha, omega, dist
 
@@ -161,7 +162,7 @@ def _held_pair_system(model: Model):
         return reduced_field_components(tau, xi[:4], model) + reduced_field_components(tau, xi[4:], model)
 
     def observe(xi):
-        alpha, omega = angle_rate_components(*xi[:4])
+        alpha, omega = angle_rate_components(*xi[:4], arctan2=arctan2)
         return alpha, omega, [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
 
     jacobi = lambda xi: reduced_jacobi_components(xi[:4], model) + reduced_jacobi_components(xi[4:], model)

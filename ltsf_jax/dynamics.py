@@ -220,6 +220,7 @@ def angle_and_rate(xi: Float[Array, "... 4"]) -> tuple[Float[Array, "..."], Floa
     return angle_rate_components(xi[..., 0], xi[..., 1], xi[..., 2], xi[..., 3])
 
 
-def angle_rate_components(a, da, b, db):
-    """`angle_and_rate` on the components ``(a, a', b, b')``."""
-    return jnp.arctan2(a, b), (b * da - a * db) / (a * a + b * b)
+def angle_rate_components(a, da, b, db, arctan2=jnp.arctan2):
+    """`angle_and_rate` on the components ``(a, a', b, b')`` (``arctan2``: which one, e.g.
+    `ltsf_jax.elementary.arctan2`, which vectorizes on a CPU)."""
+    return arctan2(a, b), (b * da - a * db) / (a * a + b * b)
