@@ -351,10 +351,21 @@ def numba_warmup():
 # --------------------------------------------------------------------------------------
 # (c) scipy
 # --------------------------------------------------------------------------------------
-def scipy_solve(y0: np.ndarray, orbits: float, rtol: float, atol: float, method: str = "RK45") -> dict:
-    """Baseline (c): ``solve_ivp`` per initial condition (final state only)."""
+def python_rhs(y, rho, kappa):
+    """`_rhs` interpreted (numba's ``py_func``; only its gravity helper stays compiled):
+    the right-hand side as a Python user hands it to scipy."""
+    out = np.empty(18)
+    _rhs.py_func(y, out, rho, kappa)
+    return out
+
+
+def scipy_solve(y0: np.ndarray, orbits: float, rtol: float, atol: float, method: str = "RK45", rhs=None) -> dict:
+    """Baseline (c): ``solve_ivp`` per initial condition (final state only); ``rhs``:
+    the right-hand side ``(y, rho, kappa) -> dy`` (default the compiled `rhs_flat`)."""
+    rhs = rhs_flat if rhs is None else rhs
+
     def fun(t, y):
-        return rhs_flat(y, RHO, KAPPA)
+        return rhs(y, RHO, KAPPA)
 
     y1 = np.empty_like(y0)
     nfev = np.empty(y0.shape[0], dtype=np.int64)

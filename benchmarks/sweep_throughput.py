@@ -7,7 +7,9 @@ Methods (situation 1, paper parameters, unstretched domain-map starts, rtol/atol
   ``SaveAt(t1=True)``), same chunk size;
 - ``numba``: (b) ``njit(parallel=True)`` adaptive Tsit5 loop, prange over initial
   conditions on all cores, same controller and per-step diagnostics;
-- ``scipy``: (c) ``solve_ivp`` (RK45) in a Python loop on a subset, extrapolated.
+- ``scipy``: (c) ``solve_ivp`` (RK45) in a Python loop on a subset, extrapolated, with
+  the numba right-hand side (its best case); ``scipy-py``: (c') the same with that
+  right-hand side interpreted (as a Python user would write it).
 
 Each method runs in its own worker process (fresh compile, its own peak RSS). Times are
 medians over ``--repeats``; wall and process CPU time (all threads) are both given, since
@@ -121,12 +123,13 @@ def worker(args) -> dict:
 
         def run(th, om):
             return B.numba_tsit5(th, args.orbits, args.rtol, args.atol)
-    elif args.worker == "scipy":
+    elif args.worker in ("scipy", "scipy-py"):
         B.numba_warmup()
         res["compile_s"] = 0.0
+        rhs = B.python_rhs if args.worker == "scipy-py" else None
 
         def run(th, om):
-            return B.scipy_solve(th, args.orbits, args.rtol, args.atol)
+            return B.scipy_solve(th, args.orbits, args.rtol, args.atol, rhs=rhs)
     else:
         raise SystemExit(f"unknown worker {args.worker}")
 
@@ -251,6 +254,7 @@ def main(argv=None):
         results[method] = spawn(method, msizes, args)
         print(f"[{method} done in {time.perf_counter() - t:.0f} s]", file=sys.stderr)
     results["scipy"] = spawn("scipy", [args.scipy_subset], args)
+    results["scipy-py"] = spawn("scipy-py", [args.scipy_subset], args)
 
     rows, ratios = [], []
     cls_ref = {n: np.array(results["numba"]["sizes"][str(n)]["classes"]) for n in sizes}
@@ -261,7 +265,7 @@ def main(argv=None):
     eff_table = {}
     for n in sizes:
         row_times = {}
-        for method in (*projects, "diffrax", "numba", "scipy"):
+        for method in (*projects, "diffrax", "numba", "scipy", "scipy-py"):
             r = results[method]
             measured = sorted(int(k) for k in r["sizes"])
             key = str(n) if str(n) in r["sizes"] else str(measured[-1])
@@ -281,7 +285,8 @@ def main(argv=None):
             if method == "diffrax" and "lane_eff_accepted" in e:
                 lane += f" ({e['lane_eff_accepted']:.2f})"
             label = {"project": "project run_points", "project-wide": "project, 512-bit vectors (as `ltsf` runs it)",
-                     "diffrax": "(a) vmap diffeqsolve", "numba": "(b) numba Tsit5", "scipy": "(c) scipy RK45"}[method]
+                     "diffrax": "(a) vmap diffeqsolve", "numba": "(b) numba Tsit5", "scipy": "(c) scipy RK45",
+                     "scipy-py": "(c') scipy RK45, Python RHS"}[method]
             ex = f" (extrap. from N={key})" if extrap else ""
             rows.append(
                 f"| {n} | {label}{ex} | {ms_w:.2f} | {ms_c:.2f} | {1e3 / ms_w:.0f} | {r['compile_s']:.1f} | "
@@ -289,7 +294,7 @@ def main(argv=None):
                 f"{100 * gflops / peak:.2f}% ({100 * gflops_step / peak:.1f}%) | {np.median(err):.1e} / {err.max():.1e} | "
                 f"{e.get('steps', 0) / (int(key) * args.orbits):.0f} | {cls} |")
         p = row_times["project"]
-        cells = [f"{row_times[m][0] / p[0]:.2f}× ({row_times[m][1] / p[1]:.2f}×)" for m in ("diffrax", "numba", "scipy")]
+        cells = [f"{row_times[m][0] / p[0]:.2f}× ({row_times[m][1] / p[1]:.2f}×)" for m in ("diffrax", "numba", "scipy", "scipy-py")]
         if "project-wide" in row_times:
             w = row_times["project-wide"]
             cells.append(f"{row_times['numba'][0] / w[0]:.2f}× ({row_times['numba'][1] / w[1]:.2f}×)")
@@ -302,11 +307,11 @@ def main(argv=None):
     print("\n".join(rows))
     print("\nSpeed-up of the project over each baseline (time ratio baseline / project, wall (CPU)):\n")
     wide = " 512-bit project vs (b) |" if "project-wide" in projects else ""
-    print("| N | vs (a) vmap diffeqsolve | vs (b) numba Tsit5 | vs (c) scipy RK45 |" + wide)
-    print("|---|---|---|---|" + ("---|" if wide else ""))
+    print("| N | vs (a) vmap diffeqsolve | vs (b) numba Tsit5 | vs (c) scipy RK45 | vs (c') Python RHS |" + wide)
+    print("|---|---|---|---|---|" + ("---|" if wide else ""))
     print("\n".join(ratios))
     print("\npeak RSS (VmHWM) of each worker after imports and before compiling: " + ", ".join(
-        f"{m} {results[m]['rss_start_mb']:.0f} MiB" for m in (*projects, "numba", "diffrax", "scipy")))
+        f"{m} {results[m]['rss_start_mb']:.0f} MiB" for m in (*projects, "numba", "diffrax", "scipy", "scipy-py")))
     print(f"failed lanes: " + ", ".join(
         f"{m} {sum(e.get('failed', 0) for e in results[m]['sizes'].values())}" for m in (*projects, "numba", "diffrax")))
     print(f"load average at end: {os.getloadavg()}")
