@@ -150,7 +150,8 @@ def run_points(
     parameters per run; default: those of ``params`` for every point. Runs are queued by
     decreasing ``|omega_ratio|`` (long runs first, so that the short ones fill the end;
     results come back in the input order) and each chunk is split over ``devices``
-    (default: all local devices; see `dispatch_chunk`).
+    (default: all local devices) and, on a CPU, over threads, one per core
+    (`dispatch_chunk`, `host_threads`).
     """
     chunk_size = default_chunk_size() if chunk_size is None else chunk_size
     if int(chunk_size) < 1:
