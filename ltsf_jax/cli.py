@@ -202,7 +202,7 @@ def main(argv=None) -> int:
     from .backend import prefer_wide_vectors
 
     jax.config.update("jax_enable_x64", True)
-    prefer_wide_vectors()
+    prefer_wide_vectors(warn=False)  # (main may run inside a program that has started JAX)
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(_join_negative_ranges(argv))
     try:

@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+import warnings
 
 import jax.numpy as jnp
 import pytest
@@ -30,4 +31,7 @@ def test_prefer_wide_vectors_after_the_backend_started(monkeypatch):
     monkeypatch.delenv("XLA_FLAGS", raising=False)
     with pytest.warns(UserWarning, match="before the first computation"):
         assert prefer_wide_vectors() is False
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert prefer_wide_vectors(warn=False) is False
     assert "XLA_FLAGS" not in os.environ
