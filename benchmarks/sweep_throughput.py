@@ -39,6 +39,9 @@ sys.path.insert(0, HERE)
 N_REF = 8
 
 
+PROJECT_WORKERS = ("project", "project-wide")  # the library as imported; as the `ltsf` command runs it
+
+
 def _lane_efficiency(steps, chunk):
     """sum of lane steps / (lanes x max steps in its chunk), chunks of ``chunk`` lanes."""
     import numpy as np
@@ -90,7 +93,7 @@ def worker(args) -> dict:
         from ltsf_jax.backend import prefer_wide_vectors
 
         assert prefer_wide_vectors(), "XLA_FLAGS names a vector width already"
-    if args.worker in ("project", "project-wide"):
+    if args.worker in PROJECT_WORKERS:
         import jax
 
         import ltsf_jax as lj
@@ -137,8 +140,8 @@ def worker(args) -> dict:
         th, om = B.sample_points(n)
         # baselines take full initial states (computed outside the timing; the project
         # builds them inside its compiled chunk)
-        a, b = (th, om) if args.worker in ("project", "project-wide") else (B.initial_states(th, om), None)
-        if args.worker in ("project", "project-wide") and n < chunk:
+        a, b = (th, om) if args.worker in PROJECT_WORKERS else (B.initial_states(th, om), None)
+        if args.worker in PROJECT_WORKERS and n < chunk:
             run(a, b)  # a chunk of n runs is another compiled shape: compile it outside the timing
         walls, cpus = [], []
         for _ in range(args.repeats if n <= 1024 else 1):
@@ -147,7 +150,7 @@ def worker(args) -> dict:
             cpus.append(c)
         entry = {"n": n, "wall_s": statistics.median(walls), "cpu_s": statistics.median(cpus), "walls": walls,
                  "max_rss_mb": B.max_rss_mb()}
-        if args.worker in ("project", "project-wide"):
+        if args.worker in PROJECT_WORKERS:
             entry["alpha_T"] = (th[:N_REF] + out["total_rotation"][:N_REF]).tolist()
             entry["steps"] = int(out["num_steps"].sum())
             c = min(chunk, n)
@@ -247,7 +250,7 @@ def main(argv=None):
           f"vs rtol 1e-13: median {np.median(ref_self):.1e}, max {ref_self.max():.1e} rad\n")
 
     results = {}
-    projects = ("project",) if args.inprocess else ("project", "project-wide")  # a flag needs a fresh process
+    projects = PROJECT_WORKERS[:1] if args.inprocess else PROJECT_WORKERS  # a flag needs a fresh process
     for method, msizes in (*((m, sizes) for m in projects), ("numba", sizes),
                            ("diffrax", [n for n in sizes if n <= args.diffrax_max] or sizes[:1])):
         t = time.perf_counter()
