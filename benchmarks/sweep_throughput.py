@@ -3,6 +3,8 @@
 Methods (situation 1, paper parameters, unstretched domain-map starts, rtol/atol as given):
 
 - ``project``: ``ltsf_jax.sweep.run_points`` (the batched core of ``sweep``);
+  ``project-xla-default``: the same compiled with XLA's default CPU options instead of
+  ``ltsf_jax.backend.CPU_COMPILER_OPTIONS`` (the lever's ratio, measured in this run);
 - ``diffrax``: (a) plain ``jax.vmap`` over ``diffrax.diffeqsolve`` (Tsit5, PIDController,
   ``SaveAt(t1=True)``), same chunk size;
 - ``numba``: (b) ``njit(parallel=True)`` adaptive Tsit5 loop, prange over initial
@@ -39,7 +41,7 @@ sys.path.insert(0, HERE)
 N_REF = 8
 
 
-PROJECT_WORKERS = ("project", "project-wide")  # the library as imported; as the `ltsf` command runs it
+PROJECT_WORKERS = ("project", "project-xla-default")  # the library; the same with XLA's default CPU compile options
 
 
 def _lane_efficiency(steps, chunk):
@@ -89,11 +91,12 @@ def worker(args) -> dict:
         out = fn()
         return out, time.perf_counter() - w, time.process_time() - c
 
-    if args.worker == "project-wide":  # the project as the `ltsf` command runs it
-        from ltsf_jax.backend import prefer_wide_vectors
-
-        assert prefer_wide_vectors(), "XLA_FLAGS names a vector width already"
     if args.worker in PROJECT_WORKERS:
+        import ltsf_jax.backend
+
+        tuned = ltsf_jax.backend.CPU_COMPILER_OPTIONS
+        if args.worker == "project-xla-default":  # the lever check: restored at the end (--inprocess)
+            ltsf_jax.backend.CPU_COMPILER_OPTIONS = {}
         import jax
 
         import ltsf_jax as lj
@@ -169,6 +172,8 @@ def worker(args) -> dict:
                 entry["classes"] = B.numba_classes(out).tolist()
                 entry["failed"] = int(np.sum(out["status"] != 0))
         res["sizes"][str(n)] = entry
+    if args.worker in PROJECT_WORKERS:
+        ltsf_jax.backend.CPU_COMPILER_OPTIONS = tuned
     return res
 
 
@@ -250,7 +255,7 @@ def main(argv=None):
           f"vs rtol 1e-13: median {np.median(ref_self):.1e}, max {ref_self.max():.1e} rad\n")
 
     results = {}
-    projects = PROJECT_WORKERS[:1] if args.inprocess else PROJECT_WORKERS  # a flag needs a fresh process
+    projects = PROJECT_WORKERS
     for method, msizes in (*((m, sizes) for m in projects), ("numba", sizes),
                            ("diffrax", [n for n in sizes if n <= args.diffrax_max] or sizes[:1])):
         t = time.perf_counter()
@@ -287,7 +292,7 @@ def main(argv=None):
             lane = f"{e['lane_eff']:.2f}" if "lane_eff" in e else "n/a"
             if method == "diffrax" and "lane_eff_accepted" in e:
                 lane += f" ({e['lane_eff_accepted']:.2f})"
-            label = {"project": "project run_points", "project-wide": "project, 512-bit vectors (as `ltsf` runs it)",
+            label = {"project": "project run_points", "project-xla-default": "project, XLA's default CPU options",
                      "diffrax": "(a) vmap diffeqsolve", "numba": "(b) numba Tsit5", "scipy": "(c) scipy RK45",
                      "scipy-py": "(c') scipy RK45, Python RHS"}[method]
             ex = f" (extrap. from N={key})" if extrap else ""
@@ -298,9 +303,8 @@ def main(argv=None):
                 f"{e.get('steps', 0) / (int(key) * args.orbits):.0f} | {cls} |")
         p = row_times["project"]
         cells = [f"{row_times[m][0] / p[0]:.2f}× ({row_times[m][1] / p[1]:.2f}×)" for m in ("diffrax", "numba", "scipy", "scipy-py")]
-        if "project-wide" in row_times:
-            w = row_times["project-wide"]
-            cells.append(f"{row_times['numba'][0] / w[0]:.2f}× ({row_times['numba'][1] / w[1]:.2f}×)")
+        d = row_times["project-xla-default"]
+        cells.append(f"{d[0] / p[0]:.2f}× ({d[1] / p[1]:.2f}×)")
         ratios.append(f"| {n} | " + " | ".join(cells) + " |")
         eff_table[n] = row_times
     print("| N | method | ms / traj-orbit (wall) | CPU ms / traj-orbit | traj-orbits/s | compile s | peak RSS MiB | "
@@ -309,9 +313,9 @@ def main(argv=None):
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
     print("\nSpeed-up of the project over each baseline (time ratio baseline / project, wall (CPU)):\n")
-    wide = " 512-bit project vs (b) |" if "project-wide" in projects else ""
-    print("| N | vs (a) vmap diffeqsolve | vs (b) numba Tsit5 | vs (c) scipy RK45 | vs (c') Python RHS |" + wide)
-    print("|---|---|---|---|---|" + ("---|" if wide else ""))
+    print("| N | vs (a) vmap diffeqsolve | vs (b) numba Tsit5 | vs (c) scipy RK45 | vs (c') Python RHS | "
+          "vs the project with XLA's default CPU options (`ltsf_jax.backend.CPU_COMPILER_OPTIONS`) |")
+    print("|---|---|---|---|---|---|")
     print("\n".join(ratios))
     print("\npeak RSS (VmHWM) of each worker after imports and before compiling: " + ", ".join(
         f"{m} {results[m]['rss_start_mb']:.0f} MiB" for m in (*projects, "numba", "diffrax", "scipy", "scipy-py")))

@@ -1,37 +1,49 @@
-"""XLA CPU settings for entry points (the ``ltsf`` command, benchmarks, notebooks).
+"""XLA compile options for the project's hot loops, set per compiled program.
 
-XLA reads its flags once, when JAX starts its backend (the first computation), so these
-are functions for a program's entry point to call, not import side effects.
+Options given to one compile (``jax.jit(..., compiler_options=...)``) change only that
+program: no ``XLA_FLAGS``, nothing set on import, nothing for the caller to do before
+JAX starts.
 """
 
 from __future__ import annotations
 
-import os
-import warnings
+import functools
+import threading
+from typing import Callable
 
-WIDE_VECTORS = "--xla_cpu_prefer_vector_width=512"
+import equinox as eqx
+import jax
+
+CPU_COMPILER_OPTIONS: dict = {"xla_cpu_prefer_vector_width": 512}
+"""Options of a `cpu_tuned_jit` program that runs on a CPU.
+
+512-bit vectors: eight float64 lanes per instruction on an AVX-512 CPU (others keep
+their widest). It changes how many lanes an instruction computes, not the arithmetic:
+measured on the sweep loop, the same diagnostics bit for bit and 8-20 % faster
+(`benchmarks/README.md`). Set it to ``{}`` before the first call for XLA's default."""
 
 
-def prefer_wide_vectors(warn: bool = True) -> bool:
-    """Ask XLA's CPU code generator for 512-bit vectors (AVX-512; other CPUs keep theirs).
+def _platform(tree) -> str:
+    """The platform of the first JAX array in ``tree``; the default backend's if none."""
+    for leaf in jax.tree.leaves(tree):
+        if isinstance(leaf, jax.Array):
+            return next(iter(leaf.devices())).platform
+    return jax.default_backend()
 
-    The vector width sets how many lanes one instruction computes, not the arithmetic:
-    measured on the 2-core AVX-512 box, a batched sweep runs 8 % faster and returns the
-    same diagnostics bit for bit (1024 domain-map runs of 2 orbits). Appends
-    `WIDE_VECTORS` to ``XLA_FLAGS``; returns whether it did. Does nothing once the backend
-    has started (and warns, unless ``warn=False``: for an entry point that may also be
-    called inside a running program, as the CLI's ``main``), and nothing when
-    ``XLA_FLAGS`` already names a vector width.
-    """
-    from jax._src import xla_bridge
 
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_prefer_vector_width" in flags:
-        return False
-    if xla_bridge.backends_are_initialized():
-        if warn:
-            warnings.warn("prefer_wide_vectors: JAX's backend has started already; call it before the first computation",
-                          stacklevel=2)
-        return False
-    os.environ["XLA_FLAGS"] = f"{flags} {WIDE_VECTORS}".strip()
-    return True
+def cpu_tuned_jit(fun: Callable) -> Callable:
+    """`equinox.filter_jit` of ``fun``, compiled with `CPU_COMPILER_OPTIONS` when its
+    arrays live on a CPU and with XLA's defaults elsewhere (accelerators)."""
+    compiled: dict[tuple, Callable] = {}
+    lock = threading.Lock()  # (the sweep calls from one thread per core)
+
+    @functools.wraps(fun)
+    def call(*args, **kwargs):
+        options = CPU_COMPILER_OPTIONS if _platform((args, kwargs)) == "cpu" else {}
+        key = tuple(sorted(options.items()))
+        with lock:
+            if key not in compiled:
+                compiled[key] = eqx.filter_jit(fun, compiler_options=dict(options) or None)
+        return compiled[key](*args, **kwargs)
+
+    return call

@@ -1,7 +1,6 @@
 """The ``ltsf`` command line: ``domain``, ``simulate`` and ``table`` (``ltsf CMD --help``).
 
-Switches float64 on (SPEC §2), asks XLA for wide CPU vectors (`ltsf_jax.backend`) and
-prints input errors as one line, without a traceback.
+Switches float64 on (SPEC §2) and prints input errors as one line, without a traceback.
 """
 
 from __future__ import annotations
@@ -199,10 +198,7 @@ def _join_negative_ranges(argv: list[str]) -> list[str]:
 def main(argv=None) -> int:
     import jax
 
-    from .backend import prefer_wide_vectors
-
     jax.config.update("jax_enable_x64", True)
-    prefer_wide_vectors(warn=False)  # (main may run inside a program that has started JAX)
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(_join_negative_ranges(argv))
     try:

@@ -26,6 +26,7 @@ import xarray as xr
 from tqdm.auto import tqdm
 
 from . import __version__
+from .backend import cpu_tuned_jit
 from .classify import SOLVE_STATUS_MEANINGS, Diagnostics, Motion, classify
 from .diagnose import LoopSettings, run_queue
 from .dynamics import make_model
@@ -113,7 +114,7 @@ def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSe
     return {f: np.stack([p[f] for p in parts], axis=1).reshape(-1) for f in parts[0]}
 
 
-@eqx.filter_jit
+@cpu_tuned_jit
 def _run_chunk(model, theta0, omega_ratio, rho, kappa, tau1, prestretch, settings):
     def initial(t, w, r, k):
         return initial_full(eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k)), t, w, prestretch)

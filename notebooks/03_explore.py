@@ -42,10 +42,6 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from ltsf_jax.backend import prefer_wide_vectors
-
-prefer_wide_vectors()  # 512-bit XLA vectors on AVX-512 CPUs: the same results, faster sweeps (before any computation)
-
 import ipywidgets as widgets
 import matplotlib.pyplot as plt
 import numpy as np

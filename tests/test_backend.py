@@ -1,37 +1,50 @@
-"""`ltsf_jax.backend`: the XLA flag is set before JAX starts and refused after."""
+"""`ltsf_jax.backend`: per-compile CPU options reach XLA and leave the sweep's results as they are."""
 
 import os
 import subprocess
 import sys
-import warnings
+import textwrap
 
+import jax
 import jax.numpy as jnp
-import pytest
+import numpy as np
 
-from ltsf_jax.backend import WIDE_VECTORS, prefer_wide_vectors
+import ltsf_jax.backend as backend
+from ltsf_jax import FormationParams
+from ltsf_jax.sweep import run_points
 
 
-def test_prefer_wide_vectors_before_the_backend_starts():
-    script = (
-        "import os, jax, jax.numpy as jnp\n"
-        "from ltsf_jax.backend import prefer_wide_vectors\n"
-        "first = prefer_wide_vectors()\n"
-        "flags = os.environ['XLA_FLAGS']\n"
-        "jnp.ones(2).block_until_ready()\n"  # the backend starts with the flag (an unknown flag would abort here)
-        "print(first, prefer_wide_vectors(), flags)\n"
-    )
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"} | {"JAX_PLATFORMS": "cpu"}
+def test_options_reach_the_compiler_of_that_program_only(tmp_path):
+    script = textwrap.dedent("""
+        import jax, jax.numpy as jnp
+        jax.config.update("jax_enable_x64", True)
+        from ltsf_jax.backend import cpu_tuned_jit
+        tuned = cpu_tuned_jit(lambda x, *, y: jnp.sin(x) * y)
+        plain = jax.jit(lambda x: jnp.cos(x))
+        print(float(tuned(jnp.ones(64), y=2.0)[0]), float(plain(jnp.ones(64))[0]))
+    """)
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"} | {
+        "JAX_PLATFORMS": "cpu", "XLA_FLAGS": f"--xla_dump_to={tmp_path}"}
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.split() == ["True", "False", WIDE_VECTORS]  # set once; the second call sees it
+    np.testing.assert_allclose([float(v) for v in out.stdout.split()], [np.sin(1.0) * 2.0, np.cos(1.0)], rtol=1e-14)
+    width = {p.name: "xla_cpu_prefer_vector_width: 512" in p.read_text() for p in tmp_path.glob("*lambda*.debug_options")}
+    assert sorted(width.values()) == [False, True], width  # the tuned program has it, the plain jit not
 
 
-def test_prefer_wide_vectors_after_the_backend_started(monkeypatch):
-    jnp.ones(1).block_until_ready()
-    monkeypatch.delenv("XLA_FLAGS", raising=False)
-    with pytest.warns(UserWarning, match="before the first computation"):
-        assert prefer_wide_vectors() is False
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        assert prefer_wide_vectors(warn=False) is False
-    assert "XLA_FLAGS" not in os.environ
+def test_platform_of_the_arguments():
+    assert backend._platform(((jnp.ones(2),), {})) == jax.devices()[0].platform
+    assert backend._platform(((1.0, "a"), {})) == jax.default_backend()  # no array: the default backend
+
+
+def test_sweep_results_bit_for_bit_with_xla_defaults(monkeypatch):
+    """The documented claim of `CPU_COMPILER_OPTIONS`: wider vectors, same arithmetic."""
+    th = np.linspace(-1.2, 1.2, 8)
+    om = np.linspace(-4.0, 4.0, 8)
+    kw = dict(orbits=0.3, progress=False)
+    tuned = run_points(FormationParams(), 1, th, om, **kw)
+    monkeypatch.setattr(backend, "CPU_COMPILER_OPTIONS", {})
+    default = run_points(FormationParams(), 1, th, om, **kw)
+    assert tuned.keys() == default.keys()
+    for name in tuned:
+        np.testing.assert_array_equal(tuned[name], default[name], err_msg=name)
