@@ -19,8 +19,9 @@ CPU_COMPILER_OPTIONS: dict = {"xla_cpu_prefer_vector_width": 512}
 
 512-bit vectors: eight float64 lanes per instruction on an AVX-512 CPU (others keep
 their widest). It changes how many lanes an instruction computes, not the arithmetic:
-measured on the sweep loop, the same diagnostics bit for bit and 8-20 % faster
-(`benchmarks/README.md`). Set it to ``{}`` before the first call for XLA's default."""
+measured on the sweep loop, the same diagnostics bit for bit and 8-30 % faster
+(`benchmarks/README.md`). ``{}`` gives XLA's defaults; the next call compiles with
+whatever this holds then (one compiled program per set of options)."""
 
 
 def _platform(tree) -> str:

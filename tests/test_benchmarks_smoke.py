@@ -30,10 +30,10 @@ def _run_smoke(script, *extra):
 def test_sweep_throughput_smoke():
     out = _run_smoke("sweep_throughput.py")
     assert "| N | method | ms / traj-orbit (wall)" in out
-    for label in ("project run_points", "(a) vmap diffeqsolve", "(b) numba Tsit5", "(c) scipy RK45"):
+    for label in ("project run_points", "project, XLA's default CPU options", "(a) vmap diffeqsolve", "(b) numba Tsit5", "(c) scipy RK45"):
         assert f"| 16 | {label}" in out, out
     assert "| N | vs (a) vmap diffeqsolve |" in out
-    assert "failed lanes: project 0, numba 0, diffrax 0" in out
+    assert "failed lanes: project 0, project-xla-default 0, numba 0, diffrax 0" in out
 
 
 def test_boundary_curves_smoke(tmp_path):
