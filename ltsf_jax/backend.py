@@ -1,4 +1,4 @@
-"""XLA compile options for the project's hot loops, set per compiled program.
+"""XLA compile options for the sweep's batched loop, set per compiled program.
 
 Options given to one compile (``jax.jit(..., compiler_options=...)``) change only that
 program: no ``XLA_FLAGS``, nothing set on import, nothing for the caller to do before

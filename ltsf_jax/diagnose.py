@@ -20,7 +20,6 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .backend import cpu_tuned_jit
 from .classify import SOLVE_MAX_STEPS, SOLVE_OK, SOLVE_STEP_UNDERFLOW, Diagnostics
 from .dynamics import (
     Model,
@@ -369,7 +368,7 @@ def run_queue(
     return out
 
 
-@cpu_tuned_jit
+@eqx.filter_jit
 def _diagnose_one(model, theta0, omega_ratio, tau1, prestretch, settings):
     return run_diagnostics(model, initial_full(model, theta0, omega_ratio, prestretch), tau1, settings)
 
