@@ -255,8 +255,7 @@ def main(argv=None):
           f"vs rtol 1e-13: median {np.median(ref_self):.1e}, max {ref_self.max():.1e} rad\n")
 
     results = {}
-    projects = PROJECT_WORKERS
-    for method, msizes in (*((m, sizes) for m in projects), ("numba", sizes),
+    for method, msizes in (*((m, sizes) for m in PROJECT_WORKERS), ("numba", sizes),
                            ("diffrax", [n for n in sizes if n <= args.diffrax_max] or sizes[:1])):
         t = time.perf_counter()
         results[method] = spawn(method, msizes, args)
@@ -273,7 +272,7 @@ def main(argv=None):
     eff_table = {}
     for n in sizes:
         row_times = {}
-        for method in (*projects, "diffrax", "numba", "scipy", "scipy-py"):
+        for method in (*PROJECT_WORKERS, "diffrax", "numba", "scipy", "scipy-py"):
             r = results[method]
             measured = sorted(int(k) for k in r["sizes"])
             key = str(n) if str(n) in r["sizes"] else str(measured[-1])
@@ -318,9 +317,9 @@ def main(argv=None):
     print("|---|---|---|---|---|---|")
     print("\n".join(ratios))
     print("\npeak RSS (VmHWM) of each worker after imports and before compiling: " + ", ".join(
-        f"{m} {results[m]['rss_start_mb']:.0f} MiB" for m in (*projects, "numba", "diffrax", "scipy", "scipy-py")))
+        f"{m} {results[m]['rss_start_mb']:.0f} MiB" for m in (*PROJECT_WORKERS, "numba", "diffrax", "scipy", "scipy-py")))
     print(f"failed lanes: " + ", ".join(
-        f"{m} {sum(e.get('failed', 0) for e in results[m]['sizes'].values())}" for m in (*projects, "numba", "diffrax")))
+        f"{m} {sum(e.get('failed', 0) for e in results[m]['sizes'].values())}" for m in (*PROJECT_WORKERS, "numba", "diffrax")))
     print(f"load average at end: {os.getloadavg()}")
     if args.json:
         with open(args.json, "w") as fh:
