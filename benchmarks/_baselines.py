@@ -218,6 +218,63 @@ def _observe(y):
     return alpha, omega, d1, d2
 
 
+# per-run fold of the diagnostics, shared by (b) and (b'): ``st`` = [min d01, min d02,
+# max |alpha|, total rotation, sign changes, slack fraction, Jacobi drift, accepted steps,
+# alpha0, Jacobi integral at 0, previous alpha, previous sign of the spin rate]
+_FOLD = 12
+
+
+@numba.njit(cache=True, inline="always")
+def _fold_start(st, y, rho, kappa):
+    alpha0, omega0, d1, d2 = _observe(y)
+    st[0], st[1], st[2], st[3], st[4], st[5], st[6], st[7] = d1, d2, abs(alpha0), 0.0, 0.0, 0.0, 0.0, 0.0
+    st[8], st[9], st[10] = alpha0, _jacobi(y, rho, kappa), alpha0
+    st[11] = 1.0 if omega0 > 0 else (-1.0 if omega0 < 0 else 0.0)
+
+
+@numba.njit(cache=True, inline="always")
+def _fold(st, y1, dt, tau1, rho, kappa):
+    """Fold the accepted state ``y1`` (flat (18,)) after a step ``dt`` into ``st``."""
+    alpha1, omega1, e1, e2 = _observe(y1)
+    da = alpha1 - st[10]
+    da -= 2.0 * math.pi * round(da / (2.0 * math.pi))
+    st[3] += da
+    ang = st[8] + st[3]
+    st[0] = min(st[0], e1)
+    st[1] = min(st[1], e2)
+    st[2] = max(st[2], abs(ang))
+    sg = 1.0 if omega1 > 0 else (-1.0 if omega1 < 0 else 0.0)
+    if sg != 0.0 and st[11] != 0.0 and sg != st[11]:
+        st[4] += 1.0
+    if sg != 0.0:
+        st[11] = sg
+    if e1 < 1.0 or e2 < 1.0:
+        st[5] += dt / tau1
+    st[6] = max(st[6], abs(_jacobi(y1, rho, kappa) - st[9]))
+    st[7] += 1.0
+    st[10] = alpha1
+
+
+@numba.njit(cache=True, inline="always")
+def _fold_out(st, diag, tau, tau1, alive, tries):
+    for i in range(8):
+        diag[i] = st[i]
+    diag[8] = 0.0 if tau >= tau1 else (1.0 if alive else 2.0)
+    diag[9] = tries
+
+
+@numba.njit(cache=True, inline="always")
+def _controller(err, dt, tau1):
+    """The project's step-size rule: ``(accept, next dt, alive)`` from the error ratio."""
+    finite = math.isfinite(err)
+    if err > 0.0:
+        factor = _SAFETY * err ** (-1.0 / _ORDER)
+    else:
+        factor = _FMAX
+    factor = min(max(factor, _FMIN), _FMAX) if finite else _FMIN
+    return finite and err <= 1.0, dt * factor, dt * factor > 1e-12 * tau1
+
+
 @numba.njit(cache=True)
 def _tsit5_one(y0, tau1, rtol, atol, max_steps, rho, kappa, dt0, yout, diag):
     """Adaptive Tsit5 with the project's controller and diagnostics; writes ``yout``, ``diag``.
@@ -230,13 +287,10 @@ def _tsit5_one(y0, tau1, rtol, atol, max_steps, rho, kappa, dt0, yout, diag):
     k = np.empty((7, n))
     yi = np.empty(n)
     y1 = np.empty(n)
+    st = np.empty(_FOLD)
     _rhs(y, k[0], rho, kappa)
-    alpha0, omega0, d1, d2 = _observe(y)
-    J0 = _jacobi(y, rho, kappa)
-    mind1, mind2, maxabs, rot, flips, slack, jdrift = d1, d2, abs(alpha0), 0.0, 0, 0.0, 0.0
-    sign_prev = 1.0 if omega0 > 0 else (-1.0 if omega0 < 0 else 0.0)
-    alpha_prev = alpha0
-    tau, dt, tries, accepted, alive = 0.0, dt0, 0, 0, True
+    _fold_start(st, y, rho, kappa)
+    tau, dt, tries, alive = 0.0, dt0, 0, True
     while alive and tau < tau1 and tries < max_steps:
         dt = min(dt, tau1 - tau)
         for s in range(6):
@@ -260,46 +314,19 @@ def _tsit5_one(y0, tau1, rtol, atol, max_steps, rho, kappa, dt0, yout, diag):
             err2 += r * r
             if not math.isfinite(y1[j]):
                 finite = False
-        err = math.sqrt(err2 / n)
-        if not math.isfinite(err):
-            finite = False
-        if err > 0.0:
-            factor = _SAFETY * err ** (-1.0 / _ORDER)
-        else:
-            factor = _FMAX
-        factor = min(max(factor, _FMIN), _FMAX) if finite else _FMIN
-        if finite and err <= 1.0:
-            alpha1, omega1, e1, e2 = _observe(y1)
-            da = alpha1 - alpha_prev
-            da -= 2.0 * math.pi * round(da / (2.0 * math.pi))
-            rot += da
-            ang = alpha0 + rot
-            mind1 = min(mind1, e1)
-            mind2 = min(mind2, e2)
-            maxabs = max(maxabs, abs(ang))
-            sg = 1.0 if omega1 > 0 else (-1.0 if omega1 < 0 else 0.0)
-            if sg != 0.0 and sign_prev != 0.0 and sg != sign_prev:
-                flips += 1
-            if sg != 0.0:
-                sign_prev = sg
-            if e1 < 1.0 or e2 < 1.0:
-                slack += dt / tau1
-            jdrift = max(jdrift, abs(_jacobi(y1, rho, kappa) - J0))
-            accepted += 1
+        err = math.sqrt(err2 / n) if finite else math.nan
+        accept, dt_next, alive = _controller(err, dt, tau1)
+        if accept:
+            _fold(st, y1, dt, tau1, rho, kappa)
             tau += dt
-            alpha_prev = alpha1
             for j in range(n):
                 y[j] = y1[j]
                 k[0, j] = k[6, j]
-        alive = dt * factor > 1e-12 * tau1
-        dt = dt * factor
+        dt = dt_next
         tries += 1
     for j in range(n):
         yout[j] = y[j]
-    diag[0], diag[1], diag[2], diag[3] = mind1, mind2, maxabs, rot
-    diag[4], diag[5], diag[6], diag[7] = flips, slack, jdrift, accepted
-    diag[8] = 0.0 if tau >= tau1 else (1.0 if alive else 2.0)
-    diag[9] = tries
+    _fold_out(st, diag, tau, tau1, alive, tries)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -323,11 +350,159 @@ def numba_tsit5(y0: np.ndarray, orbits: float, rtol: float, atol: float, max_ste
         _tsit5_one(flat[0], TWO_PI * orbits, rtol, atol, ms, RHO, KAPPA, DT0, yout[0], diag[0])
     else:
         _tsit5_batch(flat, TWO_PI * orbits, rtol, atol, ms, RHO, KAPPA, DT0, yout, diag)
+    return _numba_out(yout, diag)
+
+
+def _numba_out(yout: np.ndarray, diag: np.ndarray) -> dict:
     out = {name: diag[:, i] for i, name in enumerate(NUMBA_DIAG)}
     for name in ("spin_sign_changes", "num_steps", "status", "num_tries"):
         out[name] = out[name].astype(np.int64)
-    out["y1"] = yout.reshape(n, 2, 3, 3)
+    out["y1"] = yout.reshape(-1, 2, 3, 3)
     return out
+
+
+# --------------------------------------------------------------------------------------
+# (b') numba adaptive Tsit5, SIMD across lanes
+# --------------------------------------------------------------------------------------
+LANES = 16  # runs stepped together in one block (measured best of 8, 16, 64 on this CPU)
+_PLANE = 12  # in-plane state per lane: x, z of S0, S1, S2, then their x', z'
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _gravity_fs(x, z, rho):
+    """`_rhs`'s gravity + centrifugal factor ``f c`` at ``y = 0``."""
+    s = _tidal_s(x, 0.0, z, rho)
+    w = math.sqrt(1.0 + s)
+    c = 1.0 / ((1.0 + s) * w)
+    return s * (3.0 + 3.0 * s + s * s) / (1.0 + (1.0 + s) * w) * c
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _rhs_plane(x0, z0, x1, z1, x2, z2, vx0, vz0, vx1, vz1, vx2, vz2, rho, kappa):
+    """`_rhs` on the 12 in-plane components (situation 1 keeps y = 0 exactly), as scalars,
+    branch-free (the tension law as ``max(d - 1, 0)``) so that a loop over lanes vectorizes."""
+    f0, f1, f2 = _gravity_fs(x0, z0, rho), _gravity_fs(x1, z1, rho), _gravity_fs(x2, z2, rho)
+    sx1, sz1, sx2, sz2 = x1 - x0, z1 - z0, x2 - x0, z2 - z0
+    d1, d2 = math.sqrt(sx1 * sx1 + sz1 * sz1), math.sqrt(sx2 * sx2 + sz2 * sz2)
+    g1, g2 = kappa * max(d1 - 1.0, 0.0) / d1, kappa * max(d2 - 1.0, 0.0) / d2
+    return (vx0, vz0, vx1, vz1, vx2, vz2,
+            ((x0 * f0 + 2.0 * vz0) + g1 * sx1) + g2 * sx2, (((z0 - rho) * f0 - 2.0 * vx0) + g1 * sz1) + g2 * sz2,
+            (x1 * f1 + 2.0 * vz1) - g1 * sx1, ((z1 - rho) * f1 - 2.0 * vx1) - g1 * sz1,
+            (x2 * f2 + 2.0 * vz2) - g2 * sx2, ((z2 - rho) * f2 - 2.0 * vx2) - g2 * sz2)
+
+
+def _lane_step_source() -> str:
+    """Source of ``_lane_step``: one Tsit5 step of every lane, each lane's step written out
+    as straight-line code (stages, solution, error norm) so that its intermediates stay in
+    registers and the loop over lanes compiles to vector instructions. The sums keep the
+    order of `_tsit5_one`, so both take the same steps."""
+    n = _PLANE
+    ks = lambda m: ", ".join(f"k{m}_{c}" for c in range(n))
+    lines = ["def _lane_step(Y, K0, Y1, K6, ERR, DT, rho, kappa, rtol, atol):", "    for j in range(LANES):",
+             "        dt = DT[j]"]
+    lines += [f"        y{c} = Y[{c}, j]; k0_{c} = K0[{c}, j]" for c in range(n)]
+    for st in range(6):
+        for c in range(n):
+            terms = " + ".join(f"{float(_A[st, m])!r} * k{m}_{c}" for m in range(st + 1))
+            lines.append(f"        s{c} = y{c} + dt * ({terms})")
+        lines.append(f"        {ks(st + 1)} = _rhs_plane({', '.join(f's{c}' for c in range(n))}, rho, kappa)")
+    lines.append("        err2 = 0.0")
+    for c in range(n):
+        terms = " + ".join(f"{float(_E[m])!r} * k{m}_{c}" for m in range(7))
+        lines += [f"        r = dt * ({terms}) / (atol + rtol * max(abs(y{c}), abs(s{c})))",
+                  "        err2 += r * r", f"        Y1[{c}, j] = s{c}; K6[{c}, j] = k6_{c}"]
+    lines.append("        ERR[j] = err2")
+    return "\n".join(lines)
+
+
+_ns = {"LANES": LANES, "_rhs_plane": _rhs_plane, "max": max, "abs": abs}
+exec(_lane_step_source(), _ns)  # generated source: not cacheable, compiled once per process (~s)
+_lane_step = numba.njit(inline="always", error_model="numpy")(_ns["_lane_step"])
+_PLANE_INDEX = np.array([0, 2, 3, 5, 6, 8, 9, 11, 12, 14, 15, 17])  # flat (18,) index of each in-plane component
+
+
+@numba.njit(error_model="numpy")
+def _lane_block(y0s, runs, tau1, rtol, atol, max_steps, rho, kappa, dt0, yout, diag):
+    """Runs ``runs`` (rows of ``y0s`` (n, 18)) on `LANES` lanes: a lane whose run ends
+    writes it out and takes the next one (the queue of `ltsf_jax.diagnose.run_queue`)."""
+    Y, Y1 = np.zeros((_PLANE, LANES)), np.zeros((_PLANE, LANES))
+    K0, K6 = np.zeros((_PLANE, LANES)), np.zeros((_PLANE, LANES))
+    ERR, DT = np.zeros(LANES), np.full(LANES, dt0)
+    run, tau, dt, tries = np.full(LANES, -1), np.zeros(LANES), np.zeros(LANES), np.zeros(LANES, np.int64)
+    alive = np.zeros(LANES, np.bool_)
+    st = np.zeros((LANES, _FOLD))
+    flat = np.zeros(18)
+    nxt, busy = 0, 0
+    while True:
+        for j in range(LANES):
+            if run[j] >= 0 and not (alive[j] and tau[j] < tau1 and tries[j] < max_steps):
+                for c in range(_PLANE):
+                    yout[run[j], _PLANE_INDEX[c]] = Y[c, j]
+                _fold_out(st[j], diag[run[j]], tau[j], tau1, alive[j], tries[j])
+                run[j], busy = -1, busy - 1
+            if run[j] < 0 and nxt < runs.size:
+                run[j], nxt, busy = runs[nxt], nxt + 1, busy + 1
+                y = y0s[run[j]]
+                yout[run[j]] = y  # out-of-plane components stay as they start (zero)
+                for c in range(_PLANE):
+                    Y[c, j] = y[_PLANE_INDEX[c]]
+                k = _rhs_plane(Y[0, j], Y[1, j], Y[2, j], Y[3, j], Y[4, j], Y[5, j], Y[6, j], Y[7, j], Y[8, j],
+                               Y[9, j], Y[10, j], Y[11, j], rho, kappa)
+                for c in range(_PLANE):
+                    K0[c, j] = k[c]
+                _fold_start(st[j], y, rho, kappa)
+                tau[j], dt[j], tries[j], alive[j] = 0.0, dt0, 0, True
+        if busy == 0:
+            return
+        for j in range(LANES):
+            DT[j] = min(dt[j], tau1 - tau[j]) if run[j] >= 0 else dt0  # idle lanes step their last state
+        _lane_step(Y, K0, Y1, K6, ERR, DT, rho, kappa, rtol, atol)
+        for j in range(LANES):
+            if run[j] < 0:
+                continue
+            finite = True
+            for c in range(_PLANE):
+                finite &= math.isfinite(Y1[c, j])
+            err = math.sqrt(ERR[j] / 18.0) if finite else math.nan  # the 18-state norm (y = 0 exactly)
+            accept, dt[j], alive[j] = _controller(err, DT[j], tau1)
+            if accept:
+                for c in range(_PLANE):
+                    flat[_PLANE_INDEX[c]] = Y1[c, j]
+                _fold(st[j], flat, DT[j], tau1, rho, kappa)
+                tau[j] += DT[j]
+                for c in range(_PLANE):
+                    Y[c, j], K0[c, j] = Y1[c, j], K6[c, j]
+            tries[j] += 1
+
+
+@numba.njit(parallel=True, error_model="numpy")
+def _lane_batch(y0s, order, blocks, tau1, rtol, atol, max_steps, rho, kappa, dt0, yout, diag):
+    for b in numba.prange(blocks):
+        _lane_block(y0s, order[b::blocks], tau1, rtol, atol, max_steps, rho, kappa, dt0, yout, diag)
+
+
+def lane_blocks(n: int, runs_per_lane: int = 8) -> int:
+    """Blocks of `numba_lanes` for ``n`` runs: ~``runs_per_lane`` runs per lane, at least one per thread."""
+    return min(n, max(numba.get_num_threads(), n // (LANES * runs_per_lane)))
+
+
+def numba_lanes(y0: np.ndarray, orbits: float, rtol: float, atol: float, max_steps: int | None = None,
+                runs_per_lane: int = 8) -> dict:
+    """Baseline (b'): `numba_tsit5`'s steps and diagnostics, `LANES` runs per SIMD block.
+
+    Situation 1 in-plane starts only. Runs go longest first (largest initial relative
+    speed, i.e. ``|omega0|``), dealt round-robin to ``n / (LANES runs_per_lane)`` blocks
+    spread over the numba threads (`lane_blocks`). Same output as `numba_tsit5`.
+    """
+    n = y0.shape[0]
+    flat = np.ascontiguousarray(y0.reshape(n, 18), dtype=np.float64)
+    if np.any(flat[:, 1::3] != 0.0):
+        raise ValueError("numba_lanes integrates in-plane (y = 0) situation-1 starts only")
+    order = np.argsort(-np.hypot(flat[:, 12] - flat[:, 9], flat[:, 14] - flat[:, 11]), kind="stable")
+    yout, diag = np.zeros_like(flat), np.zeros((n, len(NUMBA_DIAG)))
+    ms = default_max_steps(orbits) if max_steps is None else int(max_steps)
+    _lane_batch(flat, order, lane_blocks(n, runs_per_lane), TWO_PI * orbits, rtol, atol, ms, RHO, KAPPA, DT0, yout, diag)
+    return _numba_out(yout, diag)
 
 
 def numba_classes(out: dict, collapse_threshold: float = 0.95) -> np.ndarray:
@@ -338,10 +513,13 @@ def numba_classes(out: dict, collapse_threshold: float = 0.95) -> np.ndarray:
     return np.asarray(lj.classify(lj.Diagnostics(**fields), collapse_threshold))
 
 
-def numba_warmup():
-    """Compile (or load from cache) the numba kernels; returns the seconds it took."""
+def numba_warmup(lanes: bool = False):
+    """Compile (or load from cache) the numba kernels (``lanes``: also `numba_lanes`'s,
+    compiled afresh in every process); returns the seconds it took."""
     t = time.perf_counter()
     y0 = initial_states(np.array([0.1, 0.2]), np.array([-1.0, 1.0]))
+    if lanes:
+        numba_lanes(y0, 0.01, 1e-6, 1e-7)
     numba_tsit5(y0, 0.01, 1e-6, 1e-7)
     numba_tsit5(y0[:1], 0.01, 1e-6, 1e-7)
     rhs_flat(y0[0].reshape(18), RHO, KAPPA)

@@ -9,6 +9,9 @@ Methods (situation 1, paper parameters, unstretched domain-map starts, rtol/atol
   ``SaveAt(t1=True)``), same chunk size;
 - ``numba``: (b) ``njit(parallel=True)`` adaptive Tsit5 loop, prange over initial
   conditions on all cores, same controller and per-step diagnostics;
+- ``numba-lanes``: (b') the same steps and diagnostics with 16 runs per SIMD block and the
+  step written out as straight-line code (a hand-fused kernel: what vector instructions
+  across lanes reach on this CPU when no intermediate goes to memory);
 - ``scipy``: (c) ``solve_ivp`` (RK45) in a Python loop on a subset, extrapolated, with
   the numba right-hand side (its best case); ``scipy-py``: (c') the same with that
   right-hand side interpreted (as a Python user would write it).
@@ -124,11 +127,12 @@ def worker(args) -> dict:
         _, t_first, _ = timed(lambda: run(y0, None))
         _, t_second, _ = timed(lambda: run(y0, None))
         res["compile_s"] = max(t_first - t_second, 0.0)
-    elif args.worker == "numba":
-        res["compile_s"] = B.numba_warmup()  # includes loading the on-disk cache when present
+    elif args.worker in ("numba", "numba-lanes"):
+        res["compile_s"] = B.numba_warmup(lanes=args.worker == "numba-lanes")  # includes loading numba's disk cache
+        solve = B.numba_lanes if args.worker == "numba-lanes" else B.numba_tsit5
 
         def run(th, om):
-            return B.numba_tsit5(th, args.orbits, args.rtol, args.atol)
+            return solve(th, args.orbits, args.rtol, args.atol)
     elif args.worker in ("scipy", "scipy-py"):
         B.numba_warmup()
         res["compile_s"] = 0.0
@@ -168,9 +172,11 @@ def worker(args) -> dict:
                 entry["lane_eff"] = _lane_efficiency(out["num_tries"], min(args.chunk_size, n))
                 entry["lane_eff_accepted"] = _lane_efficiency(out["num_steps"], min(args.chunk_size, n))
                 entry["failed"] = int(np.sum(out["status"] != 0))
-            if args.worker == "numba":
+            if args.worker in ("numba", "numba-lanes"):
                 entry["classes"] = B.numba_classes(out).tolist()
                 entry["failed"] = int(np.sum(out["status"] != 0))
+            if args.worker == "numba-lanes":
+                entry["lane_eff"] = _queue_efficiency(out["num_steps"], om, n, B.LANES, B.lane_blocks(n))
         res["sizes"][str(n)] = entry
     if args.worker in PROJECT_WORKERS:
         ltsf_jax.backend.CPU_COMPILER_OPTIONS = tuned
@@ -255,7 +261,7 @@ def main(argv=None):
           f"vs rtol 1e-13: median {np.median(ref_self):.1e}, max {ref_self.max():.1e} rad\n")
 
     results = {}
-    for method, msizes in (*((m, sizes) for m in PROJECT_WORKERS), ("numba", sizes),
+    for method, msizes in (*((m, sizes) for m in PROJECT_WORKERS), ("numba", sizes), ("numba-lanes", sizes),
                            ("diffrax", [n for n in sizes if n <= args.diffrax_max] or sizes[:1])):
         t = time.perf_counter()
         results[method] = spawn(method, msizes, args)
@@ -272,7 +278,7 @@ def main(argv=None):
     eff_table = {}
     for n in sizes:
         row_times = {}
-        for method in (*PROJECT_WORKERS, "diffrax", "numba", "scipy", "scipy-py"):
+        for method in (*PROJECT_WORKERS, "diffrax", "numba", "numba-lanes", "scipy", "scipy-py"):
             r = results[method]
             measured = sorted(int(k) for k in r["sizes"])
             key = str(n) if str(n) in r["sizes"] else str(measured[-1])
@@ -292,7 +298,8 @@ def main(argv=None):
             if method == "diffrax" and "lane_eff_accepted" in e:
                 lane += f" ({e['lane_eff_accepted']:.2f})"
             label = {"project": "project run_points", "project-xla-default": "project, XLA's default CPU options",
-                     "diffrax": "(a) vmap diffeqsolve", "numba": "(b) numba Tsit5", "scipy": "(c) scipy RK45",
+                     "diffrax": "(a) vmap diffeqsolve", "numba": "(b) numba Tsit5",
+                     "numba-lanes": "(b') numba Tsit5, SIMD across lanes", "scipy": "(c) scipy RK45",
                      "scipy-py": "(c') scipy RK45, Python RHS"}[method]
             ex = f" (extrap. from N={key})" if extrap else ""
             rows.append(
@@ -301,7 +308,7 @@ def main(argv=None):
                 f"{100 * gflops / peak:.2f}% ({100 * gflops_step / peak:.1f}%) | {np.median(err):.1e} / {err.max():.1e} | "
                 f"{e.get('steps', 0) / (int(key) * args.orbits):.0f} | {cls} |")
         p = row_times["project"]
-        cells = [f"{row_times[m][0] / p[0]:.2f}× ({row_times[m][1] / p[1]:.2f}×)" for m in ("diffrax", "numba", "scipy", "scipy-py")]
+        cells = [f"{row_times[m][0] / p[0]:.2f}× ({row_times[m][1] / p[1]:.2f}×)" for m in ("diffrax", "numba", "numba-lanes", "scipy", "scipy-py")]
         d = row_times["project-xla-default"]
         cells.append(f"{d[0] / p[0]:.2f}× ({d[1] / p[1]:.2f}×)")
         ratios.append(f"| {n} | " + " | ".join(cells) + " |")
@@ -312,14 +319,14 @@ def main(argv=None):
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
     print("\nSpeed-up of the project over each baseline (time ratio baseline / project, wall (CPU)):\n")
-    print("| N | vs (a) vmap diffeqsolve | vs (b) numba Tsit5 | vs (c) scipy RK45 | vs (c') Python RHS | "
-          "vs the project with XLA's default CPU options (`ltsf_jax.backend.CPU_COMPILER_OPTIONS`) |")
-    print("|---|---|---|---|---|---|")
+    print("| N | vs (a) vmap diffeqsolve | vs (b) numba Tsit5 | vs (b') numba, SIMD across lanes | vs (c) scipy RK45 | "
+          "vs (c') Python RHS | vs the project with XLA's default CPU options (`ltsf_jax.backend.CPU_COMPILER_OPTIONS`) |")
+    print("|---|---|---|---|---|---|---|")
     print("\n".join(ratios))
     print("\npeak RSS (VmHWM) of each worker after imports and before compiling: " + ", ".join(
-        f"{m} {results[m]['rss_start_mb']:.0f} MiB" for m in (*PROJECT_WORKERS, "numba", "diffrax", "scipy", "scipy-py")))
+        f"{m} {results[m]['rss_start_mb']:.0f} MiB" for m in (*PROJECT_WORKERS, "numba", "numba-lanes", "diffrax", "scipy", "scipy-py")))
     print(f"failed lanes: " + ", ".join(
-        f"{m} {sum(e.get('failed', 0) for e in results[m]['sizes'].values())}" for m in (*PROJECT_WORKERS, "numba", "diffrax")))
+        f"{m} {sum(e.get('failed', 0) for e in results[m]['sizes'].values())}" for m in (*PROJECT_WORKERS, "numba", "numba-lanes", "diffrax")))
     print(f"load average at end: {os.getloadavg()}")
     if args.json:
         with open(args.json, "w") as fh:

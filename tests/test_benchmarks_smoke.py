@@ -30,10 +30,11 @@ def _run_smoke(script, *extra):
 def test_sweep_throughput_smoke():
     out = _run_smoke("sweep_throughput.py")
     assert "| N | method | ms / traj-orbit (wall)" in out
-    for label in ("project run_points", "project, XLA's default CPU options", "(a) vmap diffeqsolve", "(b) numba Tsit5", "(c) scipy RK45"):
+    for label in ("project run_points", "project, XLA's default CPU options", "(a) vmap diffeqsolve", "(b) numba Tsit5",
+                  "(b') numba Tsit5, SIMD across lanes", "(c) scipy RK45"):
         assert f"| 16 | {label}" in out, out
     assert "| N | vs (a) vmap diffeqsolve |" in out
-    assert "failed lanes: project 0, project-xla-default 0, numba 0, diffrax 0" in out
+    assert "failed lanes: project 0, project-xla-default 0, numba 0, numba-lanes 0, diffrax 0" in out
 
 
 def test_boundary_curves_smoke(tmp_path):
@@ -87,3 +88,31 @@ def test_numba_baseline_matches_project_loop(params):
         alpha_T = float(B.final_angle(nb["y1"][0]))
         assert float(B.angle_error(alpha_T, theta0 + float(d.total_rotation))) < 1e-10
         assert math.isfinite(alpha_T)
+
+
+def test_numba_lanes_is_numba_tsit5():
+    """Baseline (b') takes (b)'s steps: the same arithmetic, 16 runs per SIMD block.
+
+    40 domain-map starts (slack bounces, spins, |omega0/Omega| up to 6), 0.3 orbit, more
+    runs than lanes (lanes refill from the queue), and a step budget that stops some
+    runs: every diagnostic, status and final state equal. Measured: bit for bit equal
+    (2048 runs of one orbit, too); the tolerance only allows for a compiler that
+    contracts to fused multiply-adds.
+    """
+    sys.path.insert(0, BENCH)
+    try:
+        import _baselines as B
+    finally:
+        sys.path.remove(BENCH)
+    y0 = B.initial_states(*B.sample_points(40))
+    for max_steps in (None, 900):
+        a = B.numba_lanes(y0, 0.3, 1e-8, 1e-9, max_steps=max_steps)
+        b = B.numba_tsit5(y0, 0.3, 1e-8, 1e-9, max_steps=max_steps)
+        for name in ("num_steps", "num_tries", "status", "spin_sign_changes"):
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+        for name in ("min_distance_01", "min_distance_02", "max_abs_angle", "total_rotation", "slack_fraction",
+                     "jacobi_drift", "y1"):
+            np.testing.assert_allclose(a[name], b[name], rtol=1e-9, atol=1e-12, err_msg=name)
+    assert np.any(b["status"] == 1) and np.any(b["status"] == 0)  # the budget stopped some runs, not all
+    with pytest.raises(ValueError, match="in-plane"):
+        B.numba_lanes(y0 + 1e-3, 0.1, 1e-8, 1e-9)
