@@ -18,8 +18,10 @@ Methods (situation 1, paper parameters, unstretched domain-map starts, rtol/atol
 
 Each method runs in its own worker process (fresh compile, its own peak RSS). Times are
 medians over ``--repeats``; wall and process CPU time (all threads) are both given, since
-the 2-core machine is shared. Error: final angle ``alpha(T)`` of the first 8 points
-(the same 8 for every N) against diffrax Dopri8 at rtol 1e-12; classes: agreement with
+the 2-core machine is shared. With ``--rounds R`` the project and numba workers run R
+times in turn (project, ..., numba, project, ...) and their times are medians over the
+rounds, which spreads the box's slow spells over every method. Error: final angle
+``alpha(T)`` of the first 8 points (the same 8 for every N) against diffrax Dopri8 at rtol 1e-12; classes: agreement with
 the numba baseline's classes on all N points.
 
 Usage::
@@ -45,6 +47,21 @@ N_REF = 8
 
 
 PROJECT_WORKERS = ("project", "project-xla-default")  # the library; the same with XLA's default CPU compile options
+ROUNDS_WORKERS = (*PROJECT_WORKERS, "numba", "numba-lanes")  # the methods each of ``--rounds`` runs again
+
+
+def _merge_round(acc: dict, new: dict) -> dict:
+    """Fold another round of one method into ``acc``: times become medians over rounds
+    (``round_walls``/``round_cpus`` keep each round's), memory the maximum."""
+    acc["compile_s"] = statistics.median([*acc.setdefault("round_compile_s", [acc["compile_s"]]), new["compile_s"]])
+    acc["round_compile_s"].append(new["compile_s"])
+    for n, e in new["sizes"].items():
+        a = acc["sizes"][n]
+        a.setdefault("round_walls", [a["wall_s"]]).append(e["wall_s"])
+        a.setdefault("round_cpus", [a["cpu_s"]]).append(e["cpu_s"])
+        a["wall_s"], a["cpu_s"] = statistics.median(a["round_walls"]), statistics.median(a["round_cpus"])
+        a["max_rss_mb"] = max(a["max_rss_mb"], e["max_rss_mb"])
+    return acc
 
 
 def _lane_efficiency(steps, chunk):
@@ -205,6 +222,8 @@ def main(argv=None):
     ap.add_argument("--atol", type=float, default=1e-9)
     ap.add_argument("--chunk-size", type=int, default=256, help="lanes per chunk of (a); the project runs with its defaults")
     ap.add_argument("--repeats", type=int, default=2, help="repeats per size (sizes > 1024: one)")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="run the project and numba workers this many times in turn; times are medians over rounds")
     ap.add_argument("--diffrax-max", type=int, default=1024, help="largest N run with (a); above: extrapolated")
     ap.add_argument("--scipy-subset", type=int, default=3, help="points run with (c), extrapolated to every N")
     ap.add_argument("--smoke", action="store_true", help="tiny configuration (seconds)")
@@ -215,7 +234,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.smoke:
         args.sizes, args.orbits, args.chunk_size, args.repeats = "16,32", 0.05, 16, 1
-        args.diffrax_max, args.scipy_subset, args.inprocess = 32, 1, True
+        args.diffrax_max, args.scipy_subset, args.inprocess, args.rounds = 32, 1, True, 2
     if args.worker:
         print("RESULT " + json.dumps(worker(args)))
         return
@@ -233,7 +252,7 @@ def main(argv=None):
     print(f"machine: {B.machine_line()}")
     print(f"load average at start: {os.getloadavg()}")
     print(f"config: situation 1, unstretched starts theta0~U(-1.5,1.5), omega/Omega~U(-6,6), orbits={args.orbits}, "
-          f"rtol={args.rtol}, atol={args.atol}, chunk_size={args.chunk_size}, repeats={args.repeats}\n")
+          f"rtol={args.rtol}, atol={args.atol}, chunk_size={args.chunk_size}, repeats={args.repeats}, rounds={args.rounds}\n")
 
     # FLOP counts (XLA cost analysis) and the machine's FLOP limit (big float64 matmul)
     model = lj.make_model(B.RHO, B.KAPPA, 1)
@@ -261,11 +280,13 @@ def main(argv=None):
           f"vs rtol 1e-13: median {np.median(ref_self):.1e}, max {ref_self.max():.1e} rad\n")
 
     results = {}
-    for method, msizes in (*((m, sizes) for m in PROJECT_WORKERS), ("numba", sizes), ("numba-lanes", sizes),
-                           ("diffrax", [n for n in sizes if n <= args.diffrax_max] or sizes[:1])):
-        t = time.perf_counter()
-        results[method] = spawn(method, msizes, args)
-        print(f"[{method} done in {time.perf_counter() - t:.0f} s]", file=sys.stderr)
+    for r in range(args.rounds):  # rounds interleave the compared methods; (a) and (c) run once
+        once = [("diffrax", [n for n in sizes if n <= args.diffrax_max] or sizes[:1])] if r == 0 else []
+        for method, msizes in (*((m, sizes) for m in ROUNDS_WORKERS), *once):
+            t = time.perf_counter()
+            out = spawn(method, msizes, args)
+            results[method] = out if r == 0 else _merge_round(results[method], out)
+            print(f"[round {r + 1}: {method} done in {time.perf_counter() - t:.0f} s]", file=sys.stderr)
     results["scipy"] = spawn("scipy", [args.scipy_subset], args)
     results["scipy-py"] = spawn("scipy-py", [args.scipy_subset], args)
 
