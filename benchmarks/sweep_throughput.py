@@ -242,7 +242,6 @@ def main(argv=None):
     import numpy as np
 
     import _baselines as B
-    import jax
     import jax.numpy as jnp
     import ltsf_jax as lj
     from ltsf_jax.stepper import erk_step, rms_error_ratio
@@ -346,7 +345,7 @@ def main(argv=None):
     print("\n".join(ratios))
     print("\npeak RSS (VmHWM) of each worker after imports and before compiling: " + ", ".join(
         f"{m} {results[m]['rss_start_mb']:.0f} MiB" for m in (*PROJECT_WORKERS, "numba", "numba-lanes", "diffrax", "scipy", "scipy-py")))
-    print(f"failed lanes: " + ", ".join(
+    print("failed lanes: " + ", ".join(
         f"{m} {sum(e.get('failed', 0) for e in results[m]['sizes'].values())}" for m in (*PROJECT_WORKERS, "numba", "numba-lanes", "diffrax")))
     print(f"load average at end: {os.getloadavg()}")
     if args.json:
