@@ -114,8 +114,7 @@ def worker(args) -> dict:
     if args.worker in PROJECT_WORKERS:
         import ltsf_jax.backend
 
-        tuned = ltsf_jax.backend.CPU_COMPILER_OPTIONS
-        if args.worker == "project-xla-default":  # the lever check: restored at the end (--inprocess)
+        if args.worker == "project-xla-default":  # the lever check (`spawn` restores it --inprocess)
             ltsf_jax.backend.CPU_COMPILER_OPTIONS = {}
         import jax
 
@@ -195,8 +194,6 @@ def worker(args) -> dict:
             if args.worker == "numba-lanes":
                 entry["lane_eff"] = _queue_efficiency(out["num_steps"], om, n, B.LANES, B.lane_blocks(n))
         res["sizes"][str(n)] = entry
-    if args.worker in PROJECT_WORKERS:
-        ltsf_jax.backend.CPU_COMPILER_OPTIONS = tuned
     return res
 
 
@@ -205,8 +202,14 @@ def spawn(method, sizes, args) -> dict:
            "--orbits", str(args.orbits), "--rtol", str(args.rtol), "--atol", str(args.atol),
            "--chunk-size", str(args.chunk_size), "--repeats", str(args.repeats)]
     if args.inprocess:
+        import ltsf_jax.backend
+
         sub = argparse.Namespace(**{**vars(args), "worker": method, "sizes": ",".join(map(str, sizes))})
-        return worker(sub)
+        tuned = ltsf_jax.backend.CPU_COMPILER_OPTIONS
+        try:
+            return worker(sub)
+        finally:  # a worker may change the options of this shared process
+            ltsf_jax.backend.CPU_COMPILER_OPTIONS = tuned
     p = subprocess.run(cmd, capture_output=True, text=True)
     if p.returncode != 0:
         raise RuntimeError(f"worker {method} failed:\n{p.stderr[-4000:]}")
