@@ -21,8 +21,8 @@ medians over ``--repeats``; wall and process CPU time (all threads) are both giv
 the 2-core machine is shared. With ``--rounds R`` the project and numba workers run R
 times in turn (project, ..., numba, project, ...) and their times are medians over the
 rounds, which spreads the box's slow spells over every method. Error: final angle
-``alpha(T)`` of the first 8 points (the same 8 for every N) against diffrax Dopri8 at rtol 1e-12; classes: agreement with
-the numba baseline's classes on all N points.
+``alpha(T)`` of the first 8 points (the same 8 for every N) against diffrax Dopri8 at
+rtol 1e-12; classes: agreement with the numba baseline's classes on all N points.
 
 Usage::
 
@@ -53,8 +53,9 @@ ROUNDS_WORKERS = (*PROJECT_WORKERS, "numba", "numba-lanes")  # the methods each 
 def _merge_round(acc: dict, new: dict) -> dict:
     """Fold another round of one method into ``acc``: times become medians over rounds
     (``round_walls``/``round_cpus`` keep each round's), memory the maximum."""
-    acc["compile_s"] = statistics.median([*acc.setdefault("round_compile_s", [acc["compile_s"]]), new["compile_s"]])
-    acc["round_compile_s"].append(new["compile_s"])
+    compiles = acc.setdefault("round_compile_s", [acc["compile_s"]])
+    compiles.append(new["compile_s"])
+    acc["compile_s"] = statistics.median(compiles)
     for n, e in new["sizes"].items():
         a = acc["sizes"][n]
         a.setdefault("round_walls", [a["wall_s"]]).append(e["wall_s"])
