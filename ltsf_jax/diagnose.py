@@ -93,8 +93,9 @@ class _System(NamedTuple):
 
     States are tuples of component arrays (structure of arrays): under ``vmap`` every
     component is contiguous over the lanes, and each step is a few elementwise kernels.
-    ``accelerations``: the positions in the field's output that are accelerations (the
-    others are copies of state velocities). ``count``: the element count of the error
+    ``accelerations``: the positions in the field's output that are accelerations;
+    ``copies``: ``{output position: state position}`` for the others, which are the
+    state's velocities as they are. ``count``: the element count of the error
     norm (that of the full 18-state model for the in-plane layout, whose dropped
     components are exactly zero, so both take the same steps).
     """
@@ -104,7 +105,20 @@ class _System(NamedTuple):
     jacobi: Callable
     state: Callable  # full (2, 3, 3) state -> the loop's component tuple
     accelerations: tuple
+    copies: dict
     count: int | None = None
+
+    def pack(self, f):
+        """The part of a field value ``f`` that the loop carries: of a component tuple,
+        its accelerations (a stacked array is carried whole)."""
+        return tuple(f[i] for i in self.accelerations) if isinstance(f, tuple) else f
+
+    def unpack(self, carried, y):
+        """The field value at ``y`` from what `pack` kept (the velocities are ``y``'s own)."""
+        if not isinstance(y, tuple):
+            return carried
+        acc = dict(zip(self.accelerations, carried))
+        return tuple(acc[i] if i in acc else y[self.copies[i]] for i in range(len(y)))
 
 
 def _full_system(model: Model):
@@ -117,7 +131,7 @@ def _full_system(model: Model):
         return alpha, omega, dist
 
     jacobi = lambda c: jacobi_components(c, model)
-    return _System(full_field_components, observe, jacobi, full_components, tuple(range(9, 18)))
+    return _System(full_field_components, observe, jacobi, full_components, tuple(range(9, 18)), {i: i + 9 for i in range(9)})
 
 
 def _in_plane_system(model: Model):
@@ -141,6 +155,7 @@ def _in_plane_system(model: Model):
         lambda c: full.jacobi(expand(c)),
         lambda y0: compress(full.state(y0)),
         tuple(where[i] for i in full.accelerations if i in where),
+        {where[i]: where[j] for i, j in full.copies.items() if i in where},
         18,
     )
 
@@ -166,7 +181,7 @@ def _held_pair_system(model: Model):
         return alpha, omega, [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
 
     jacobi = lambda xi: reduced_jacobi_components(xi[:4], model) + reduced_jacobi_components(xi[4:], model)
-    return _System(field, observe, jacobi, state, (1, 3, 5, 7))
+    return _System(field, observe, jacobi, state, (1, 3, 5, 7), {0: 1, 2: 3, 4: 5, 6: 7})
 
 
 def _system(model: Model, settings: LoopSettings, stacked: bool) -> _System:
@@ -209,6 +224,13 @@ def _buffered(system: _System, one) -> Callable:
     return field
 
 
+def _buffered_mask(mask, one):
+    """``mask`` in its own buffer (as 0/1 divided by ``one``, a traced exact 1.0; see
+    `_buffered`), so that each of the ~50 select kernels that use it reads it instead of
+    recomputing it."""
+    return jnp.where(mask, 1.0, 0.0) / one > 0.5
+
+
 def _wrap(angle):
     """Angle difference brought into [-pi, pi] (steps turn far less than pi)."""
     return angle - 2.0 * math.pi * jnp.round(angle / (2.0 * math.pi))
@@ -220,7 +242,7 @@ class _Lane(NamedTuple):
     tau: Float[Array, ""]
     dt: Float[Array, ""]
     y: Array | tuple
-    f0: Array | tuple
+    f0: Array | tuple  # the field at (tau, y), as `_System.pack` keeps it
     diag: Diagnostics
     alpha0: Float[Array, ""]
     jacobi0: Float[Array, ""]
@@ -249,7 +271,7 @@ def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
         status=jnp.array(SOLVE_OK),
     )
     dt0 = 0.02 * 2.0 * math.pi / jnp.sqrt(model.kappa)  # 1/50 of the tether period 2 pi/sqrt(kappa)
-    return _Lane(zero, dt0, y, system.field(zero, y, model), diag, alpha0, system.jacobi(y), alpha0,
+    return _Lane(zero, dt0, y, system.pack(system.field(zero, y, model)), diag, alpha0, system.jacobi(y), alpha0,
                  jnp.sign(omega0), jnp.array(0), jnp.array(True))
 
 
@@ -266,10 +288,11 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
     system = _system(model, settings, stacked)
     tau, y, diag = lane.tau, lane.y, lane.diag
     dt = jnp.minimum(lane.dt, tau1 - tau)
-    y1, y_err, f1 = erk_step(_buffered(system, tau1 / tau1), tau, y, lane.f0, dt, model, tableau)
+    one = tau1 / tau1
+    y1, y_err, f1 = erk_step(_buffered(system, one), tau, y, system.unpack(lane.f0, y), dt, model, tableau)
     err = rms_error_ratio(y, y1, y_err, settings.rtol, settings.atol, system.count)  # NaN if y1 is not finite
     finite = jnp.isfinite(err)
-    accept = finite & (err <= 1.0) & active
+    accept = _buffered_mask(finite & (err <= 1.0) & active, one)
     factor = jnp.where(err > 0, _SAFETY * err ** (-1.0 / order), _FACTOR_MAX)
     factor = jnp.where(finite, jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX), _FACTOR_MIN)
     alpha1, omega1, d1 = system.observe(y1)
@@ -291,7 +314,7 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
         status=diag.status,
     )
     keep = lambda a, b: jax.tree.map(lambda u, v: jnp.where(accept, u, v), a, b)
-    tau, y, f0, diag, alpha_prev = keep((tau + dt, y1, f1, new, alpha1), (tau, y, lane.f0, diag, lane.alpha_prev))
+    tau, y, f0, diag, alpha_prev = keep((tau + dt, y1, system.pack(f1), new, alpha1), (tau, y, lane.f0, diag, lane.alpha_prev))
     sign_prev = jnp.where(accept & (sign1 != 0), sign1, lane.sign_prev)
     alive = jnp.where(active, dt * factor > 1e-12 * tau1, lane.alive)
     return lane._replace(tau=tau, dt=jnp.where(active, dt * factor, lane.dt), y=y, f0=f0, diag=diag, alpha_prev=alpha_prev,
