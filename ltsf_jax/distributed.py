@@ -259,7 +259,8 @@ class _Worker:
 
         jax.config.update("jax_enable_x64", bool(x64))
         cpus = int(ray.get_runtime_context().get_assigned_resources().get("CPU", 1))
-        threads = min(host_threads(resolve_devices(devices), spec.batch), max(1, cpus))  # the actor's share of the cores
+        devices = resolve_devices(devices)
+        threads = min(host_threads(devices, spec.batch), max(1, cpus))  # the actor's share of the cores
         self.kernel = ChunkKernel(spec, devices, threads=threads)
         self.store = ChunkStore.open(store_path, spec, create=False)
 

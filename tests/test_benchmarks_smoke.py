@@ -57,6 +57,16 @@ def test_work_precision_smoke():
         assert f"| {label} | 1e-06 |" in out, out
 
 
+def test_loop_ab_smoke():
+    """Two copies of one revision, imported side by side in one process, give the same results."""
+    if subprocess.run(["git", "-C", BENCH, "rev-parse", "HEAD"], capture_output=True).returncode != 0:
+        pytest.skip("not a git checkout")
+    out = _run_smoke("loop_ab.py", "--base", "HEAD", "--head", "HEAD")
+    assert "| A: HEAD |" in out and "| B: HEAD |" in out, out
+    assert "speedup of B over A, paired per round: median" in out
+    assert "results: bit for bit the same" in out, out
+
+
 def test_numba_baseline_matches_project_loop(params):
     """Same controller, tableau and diagnostics: numba Tsit5 equals the project's loop.
 

@@ -1,0 +1,116 @@
+"""Paired A/B of two versions of the sweep's loop in one process: does a lever win?
+
+Timings of separate processes on this shared box move by 10-30 % from run to run, more
+than most loop levers change. This script takes the ``ltsf_jax`` package of two versions
+(``--base``: a git revision, default ``HEAD``; ``--head``: a revision, default the
+working tree), installs each under another package name in a temporary folder (the
+package imports itself only relatively; the script checks), imports both into one
+process and times ``sweep.run_points`` on the same starts in turn, A B then B A, round
+after round. Each round's speedup is the ratio of two neighbouring runs, so the box's
+slow spells mostly cancel; the table gives its median and range over the rounds, the
+time per lane-step of each version, and whether both give the same diagnostics bit for
+bit. Starts: the domain-map points of ``sweep_throughput.py`` (situation 1, paper
+parameters, unstretched), default tolerances.
+
+Usage::
+
+    python benchmarks/loop_ab.py --base HEAD~1                          # 2 cores, N = 8192, 1 orbit, 8 rounds
+    python benchmarks/loop_ab.py --base HEAD~1 --one-core --n 4096 --orbits 0.5 --rounds 12
+    python benchmarks/loop_ab.py --smoke                                # seconds: HEAD against the working tree
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import io
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+_ABSOLUTE = re.compile(r"^\s*(from|import)\s+ltsf_jax\b", re.M)
+
+
+def export(rev: str | None, dest: str) -> str:
+    """Write revision ``rev``'s ``ltsf_jax`` (``None``: the working tree's) to the folder ``dest``."""
+    if rev is None:
+        shutil.copytree(os.path.join(ROOT, "ltsf_jax"), dest, ignore=shutil.ignore_patterns("__pycache__"))
+    else:
+        tar = subprocess.run(["git", "-C", ROOT, "archive", rev, "ltsf_jax"], capture_output=True, check=True).stdout
+        unpack = dest + ".tar"
+        with tarfile.open(fileobj=io.BytesIO(tar)) as t:
+            t.extractall(unpack, filter="data")
+        os.rename(os.path.join(unpack, "ltsf_jax"), dest)
+        os.rmdir(unpack)
+    for name in os.listdir(dest):
+        if name.endswith(".py") and _ABSOLUTE.search(open(os.path.join(dest, name)).read()):
+            raise SystemExit(f"{rev or 'working tree'}: ltsf_jax/{name} imports ltsf_jax absolutely; the copies would share it")
+    return os.path.basename(dest)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--base", default="HEAD", help="git revision of version A (default HEAD)")
+    ap.add_argument("--head", default=None, help="git revision of version B (default: the working tree)")
+    ap.add_argument("--n", type=int, default=8192, help="starts per call (default 8192, one CPU chunk)")
+    ap.add_argument("--orbits", type=float, default=1.0)
+    ap.add_argument("--rounds", type=int, default=8, help="rounds of A B (odd rounds B A); default 8")
+    ap.add_argument("--one-core", action="store_true", help="pin the process to one core (the loop alone, no thread layout)")
+    ap.add_argument("--smoke", action="store_true", help="N = 64, 0.02 orbit, 2 rounds")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.n, args.orbits, args.rounds = 64, 0.02, 2
+    if args.one_core:
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # before JAX starts its threads
+
+    with tempfile.TemporaryDirectory() as tmp:
+        names = [export(args.base, os.path.join(tmp, "ltsf_ab_a")), export(args.head, os.path.join(tmp, "ltsf_ab_b"))]
+        sys.path.insert(0, tmp)
+        sys.path.insert(0, HERE)
+        import _baselines as B  # noqa: E402  (enables float64)
+        import numpy as np  # noqa: E402
+
+        sweeps = [importlib.import_module(f"{m}.sweep") for m in names]
+        params = [importlib.import_module(f"{m}.params").FormationParams() for m in names]
+        th, om = B.sample_points(args.n)
+        run = lambda k, orbits: sweeps[k].run_points(params[k], 1, th, om, orbits=orbits, progress=False)
+        for k in (0, 1):
+            run(k, min(args.orbits, 0.02))  # compile
+        walls, outs = [[], []], [None, None]
+        for r in range(args.rounds):
+            for k in ((0, 1) if r % 2 == 0 else (1, 0)):
+                t = time.perf_counter()
+                outs[k] = run(k, args.orbits)
+                walls[k].append(time.perf_counter() - t)
+
+    walls = np.array(walls)
+    steps = [int(np.sum(o["num_steps"])) for o in outs]
+    same = all(np.array_equal(outs[0][f], outs[1][f]) for f in outs[0])
+    labels = [f"A: {args.base}", f"B: {args.head or 'working tree'}"]
+    print(f"N = {args.n}, {args.orbits:g} orbit(s), {args.rounds} rounds, {'one core' if args.one_core else 'all cores'}, "
+          f"rtol 1e-8 (the sweep's defaults)\n")
+    print("| version | ms / traj-orbit (median) | ns per lane-step (min / median) | accepted steps |")
+    print("|---|---|---|---|")
+    for k in (0, 1):
+        ns = walls[k] / steps[k] * 1e9
+        print(f"| {labels[k]} | {1e3 * np.median(walls[k]) / (args.n * args.orbits):.3f} | {ns.min():.0f} / {np.median(ns):.0f} "
+              f"| {steps[k]} |")
+    speedup = walls[0] / walls[1]
+    print(f"\nspeedup of B over A, paired per round: median {np.median(speedup):.3f}, range [{speedup.min():.3f}, "
+          f"{speedup.max():.3f}]")
+    if same:
+        print("results: bit for bit the same")
+    else:
+        diff = {f: float(np.max(np.abs(outs[0][f].astype(float) - outs[1][f].astype(float)))) for f in outs[0]}
+        print("results differ: max |B - A| " + ", ".join(f"{f} {d:.2e}" for f, d in diff.items() if d))
+
+
+if __name__ == "__main__":
+    main()
