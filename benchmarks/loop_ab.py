@@ -49,9 +49,12 @@ def export(rev: str | None, dest: str) -> str:
             t.extractall(unpack, filter="data")
         os.rename(os.path.join(unpack, "ltsf_jax"), dest)
         os.rmdir(unpack)
-    for name in os.listdir(dest):
-        if name.endswith(".py") and _ABSOLUTE.search(open(os.path.join(dest, name)).read()):
-            raise SystemExit(f"{rev or 'working tree'}: ltsf_jax/{name} imports ltsf_jax absolutely; the copies would share it")
+    for name in sorted(os.listdir(dest)):
+        if not name.endswith(".py"):
+            continue
+        with open(os.path.join(dest, name)) as f:
+            if _ABSOLUTE.search(f.read()):
+                raise SystemExit(f"{rev or 'working tree'}: ltsf_jax/{name} imports ltsf_jax absolutely; the copies would share it")
     return os.path.basename(dest)
 
 
