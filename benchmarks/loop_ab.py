@@ -44,11 +44,11 @@ def export(rev: str | None, dest: str) -> str:
         shutil.copytree(os.path.join(ROOT, "ltsf_jax"), dest, ignore=shutil.ignore_patterns("__pycache__"))
     else:
         tar = subprocess.run(["git", "-C", ROOT, "archive", rev, "ltsf_jax"], capture_output=True, check=True).stdout
-        unpack = dest + ".tar"
+        extracted = dest + "_archive"  # git archive keeps the ltsf_jax/ prefix
         with tarfile.open(fileobj=io.BytesIO(tar)) as t:
-            t.extractall(unpack, filter="data")
-        os.rename(os.path.join(unpack, "ltsf_jax"), dest)
-        os.rmdir(unpack)
+            t.extractall(extracted, filter="data")
+        os.rename(os.path.join(extracted, "ltsf_jax"), dest)
+        os.rmdir(extracted)
     for name in sorted(os.listdir(dest)):
         if not name.endswith(".py"):
             continue
