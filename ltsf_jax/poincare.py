@@ -49,6 +49,14 @@ Two remedies are offered:
   makes the field smooth; DP is then the exact derivative of a *smoothed* model, whose
   map differs from the exact law's by ``O(kappa delta)`` in the tension.
 
+In both, the step that reaches a switch is under error control, and near a switch
+the tangent's error of a straddling step is of order ``kappa dt / rtol``: the controller
+creeps up to the switch in shrinking steps. Each segment therefore has a step floor of
+16 ulps of its horizon (~9e-14 over 4 orbits), taken as it is (its tangent error is then
+~1e2 tolerances once per switch at rtol 1e-11): without it the steps could shrink to a
+few ulps of ``tau`` and be rejected until ``max_steps`` (measured: 557,056 tries, 18 s,
+for one Newton iterate of `ltsf_jax.periodic.periodic_orbit`).
+
 ``kink="step"`` integrates straight through the switches. Measured (tests): on a return
 with slack bounces, with the tangent under error control (Dopri8, rtol 1e-11), ``events``
 and ``step`` agree to 3e-9, because the controller rejects steps across a switch until
@@ -113,6 +121,7 @@ _VELOCITY_INDEX = (1, 3)
 # Root finder of every event: the event functions below are arranged to go from > 0 to
 # <= 0 at the event (diffrax `direction=False`), so bisection needs no sign detection.
 _ROOT_FINDER = optx.Bisection(rtol=1e-14, atol=1e-12, flip=True)
+_DT_FLOOR_ULPS = 16  # smallest step of an event-ended segment, in ulps of its horizon
 
 
 # ----------------------------------------------------------------------------------------
@@ -264,6 +273,10 @@ def _segment(system: _System, tau0, state0, tau1, args, *, solver, rtol, atol, m
             start = jnp.minimum(start, 1.0)
         return jnp.where(t == kw["t0"], start, value)
 
+    # Step floor (module docstring, "The slack/taut kink"): an event fires only on an
+    # accepted step, and at rtol 1e-11 steps of 3 ulps of tau across a kink were still
+    # rejected, until max_steps.
+    dtmin = _DT_FLOOR_ULPS * jnp.finfo(jnp.result_type(float)).eps * jnp.maximum(jnp.maximum(jnp.abs(tau0), jnp.abs(tau1)), 1.0)
     return diffrax.diffeqsolve(
         diffrax.ODETerm(system.field),
         solver,
@@ -273,7 +286,7 @@ def _segment(system: _System, tau0, state0, tau1, args, *, solver, rtol, atol, m
         y0=state0,
         args=args,
         saveat=diffrax.SaveAt(t1=True),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, dtmin=dtmin),
         event=diffrax.Event(cond, root_finder=_ROOT_FINDER, direction=False),
         max_steps=max_steps,
         throw=False,
@@ -309,8 +322,16 @@ def _restart_loop(system: _System, tau0, state0, tau_end, *, direction, both, ma
 
     def body(c: _LoopState) -> _LoopState:
         s_sec = _sign_after(system, _section_value, c.state, c.sec_root)
+        armed = jnp.asarray(True)  # a section event of this segment is a crossing to record
         if both:
             sec_sign, sec_start = s_sec, jnp.asarray(1.0)
+        elif system.kink_events:
+            # The segment's event function is min(section, kink): a section function that
+            # starts negative (``a`` moving the recorded way, as from a crossing) would mask
+            # every kink until the opposite crossing. There the opposite crossing ends the
+            # segment instead (not recorded), and the next segment starts armed.
+            armed = -direction * s_sec > 0
+            sec_sign, sec_start = jnp.where(armed, -direction, direction), jnp.asarray(1.0)
         else:
             sec_sign, sec_start = -direction, -direction * s_sec
         if system.kink_events:
@@ -330,7 +351,7 @@ def _restart_loop(system: _System, tau0, state0, tau_end, *, direction, both, ma
         else:
             ev_sec, ev_kink = any_event, jnp.asarray(False)
         xif = system.xi(yf)
-        record = ok & ev_sec & (xif[2] > 0) & (c.count < max_points)
+        record = ok & ev_sec & armed & (xif[2] > 0) & (c.count < max_points)
         i = jnp.minimum(c.count, max_points - 1)
         put = lambda buf, val: jnp.where(record, buf.at[i].set(val), buf)
         t_buf = put(c.t_buf, tf)

@@ -6,6 +6,7 @@ form, no L0 unit), and central finite differences of the map.
 """
 
 import diffrax
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -25,11 +26,8 @@ def _start_si(params, theta0, omega_ratio, d0=1.0):
     return np.array([d * np.sin(theta0), d * np.cos(theta0), w0 * d * np.cos(theta0), -w0 * d * np.sin(theta0)])
 
 
-def _reference_crossings(params, s0, orbits, direction=-1):
-    """Situation 1, reduced model (S0 held), from SPEC §1 in SI; scipy DOP853 events.
-
-    ``s0 = (x, z, x', z')`` of S1 in SI; returns crossing times (s) and ``(x', z, z')``.
-    """
+def _reference_rhs(params):
+    """Situation 1, reduced model (S0 held), from SPEC §1 in SI: ``s = (x, z, x', z')`` of S1."""
     m, L0, EA, W, mu = params.mass_kg, params.rest_length_m, params.axial_stiffness_N, params.orbit_rate_rad_s, params.mu_m3_s2
     rO = (mu / W**2) ** (1 / 3)
 
@@ -43,12 +41,18 @@ def _reference_crossings(params, s0, orbits, direction=-1):
         az = -mu * rel_z / r3 + W**2 * (z - rO) - 2 * W * vx - tm * z / d
         return [vx, vz, ax, az]
 
+    return rhs
+
+
+def _reference_crossings(params, s0, orbits, direction=-1):
+    """`_reference_rhs` from ``s0`` (SI); scipy DOP853 events: crossing times (s) and ``(x', z, z')``."""
+
     def event(t, s):
         return s[0]
 
     event.direction = direction
-    T = orbits * 2 * np.pi / W
-    sol = solve_ivp(rhs, (0, T), list(s0), method="DOP853", rtol=1e-13, atol=[1e-9, 1e-9, 1e-12, 1e-12], events=event)
+    T = orbits * 2 * np.pi / params.orbit_rate_rad_s
+    sol = solve_ivp(_reference_rhs(params), (0, T), list(s0), method="DOP853", rtol=1e-13, atol=[1e-9, 1e-9, 1e-12, 1e-12], events=event)
     t_ev, s_ev = sol.t_events[0], sol.y_events[0]
     keep = s_ev[:, 1] > 0
     return t_ev[keep], s_ev[keep][:, [2, 1, 3]]  # (x', z, z')
@@ -276,3 +280,68 @@ def test_section_matrix_round_trip(params):
     # situation 3: (x', y, y') = (a', -b, -b') since e_b = -y
     M3 = pc.section_matrix(params, 3)
     assert M3[1, 2] == -params.rest_length_m
+
+
+
+# A slack start on the section (a Newton iterate of `periodic_orbit` at omega0/Omega = -1.72)
+# whose return crosses the slack/taut kink 30 times before the next crossing.
+_SLACK_X = np.array([float.fromhex(h) for h in ("-0x1.b8ce43cbe5674p+0", "0x1.ff737ee670665p-1", "0x1.19d73ec49eccfp-57")])
+
+
+def _slack_reference(params, tau_end):
+    """scipy on SPEC §1 in SI from `_SLACK_X`: kink times and direction -1 crossings, in tau."""
+    L0, W = params.rest_length_m, params.orbit_rate_rad_s
+    xp, z, zp = pc.section_matrix(params, 1)[:, 1:] @ _SLACK_X  # SI (x', z, z') on x = 0
+
+    def kink(t, s):
+        return np.hypot(s[0], s[1]) - L0
+
+    def section(t, s):
+        return s[0]
+
+    section.direction = -1
+    ref = solve_ivp(_reference_rhs(params), (0, tau_end / W), [0.0, z, xp, zp], method="DOP853", rtol=1e-13,
+                    atol=[1e-9, 1e-9, 1e-12, 1e-12], events=[kink, section])
+    return ref.t_events[0] * W, ref.t_events[1][1:] * W  # the start itself is a crossing
+
+
+def _slack_segment(params, kink_events, args):
+    model = lj.make_model(params.rho, params.kappa, 1, mother="held")
+    system = pc._System(model, True, 3, kink_events)
+    state = (pc._embed(jnp.asarray(_SLACK_X)), jnp.asarray(pc._E))
+    s_sec = pc._sign_after(system, pc._section_value, state, jnp.asarray(True))
+    k_sign = pc._sign_after(system, pc._strain, state, jnp.asarray(False)) if kink_events else jnp.asarray(1.0)
+    sol = jax.jit(lambda: pc._segment(system, 0.0, state, 8 * np.pi, args(s_sec, k_sign), solver=diffrax.Dopri8(),
+                                      rtol=1e-11, atol=1e-11, max_steps=20000))()
+    return sol, system
+
+
+def test_steps_across_a_kink_do_not_stall(params):
+    """Integrating through the kinks (``kink="step"``) from `_SLACK_X`, the controller once
+    crept up to a kink at tau = 5.1166 in steps that ended at 3 ulps of tau (2.7e-15) and
+    were rejected until max_steps. With the step floor of `_segment` the solve reaches the
+    next crossing, at scipy's time (this bouncing orbit's own reference moves by 5e-7
+    between DOP853 tolerances 1e-12 and 3e-14, hence the tolerance)."""
+    sol, _ = _slack_segment(params, False, lambda s_sec, k: (1.0, s_sec, k))
+    assert sol.result == diffrax.RESULTS.event_occurred
+    _, crossings = _slack_reference(params, 7.0)
+    np.testing.assert_allclose(float(sol.ts[-1]), crossings[0], rtol=1e-6)
+
+
+def test_kink_events_from_a_crossing_stop_at_every_kink(params):
+    """From a start on a crossing of the recorded direction (a < 0 just after it), every
+    kink of the return ends a segment: 30 kinks (scipy), the opposite crossing and the
+    return make 32 segments, and the first segment ends at the first kink."""
+    _, crossings = _slack_reference(params, 7.0)
+    kinks, _ = _slack_reference(params, crossings[0])
+    model = lj.make_model(params.rho, params.kappa, 1, mother="held")
+    c = pc._restart_loop(pc._System(model, True, 0, True), 0.0, pc._embed(jnp.asarray(_SLACK_X)), 8 * np.pi,
+                         direction=jnp.asarray(-1.0), both=False, max_points=1, max_segments=1000, solver=diffrax.Dopri8(),
+                         rtol=1e-11, atol=1e-11, max_steps=20000, skip_start=True)
+    assert kinks.size == 30 and int(c.count) == 1 and not bool(c.failed)
+    assert int(c.n_segments) == kinks.size + 2
+    np.testing.assert_allclose(float(c.t_buf[0]), crossings[0], rtol=1e-6)
+    sol, system = _slack_segment(params, True, lambda s_sec, k: (-1.0, 1.0, k))  # the armed first segment
+    assert sol.result == diffrax.RESULTS.event_occurred
+    np.testing.assert_allclose(float(sol.ts[-1]), kinks[0], rtol=1e-9)
+    assert abs(float(pc._strain(system, jax.tree_util.tree_map(lambda u: u[-1], sol.ys)))) < 1e-10
