@@ -50,6 +50,8 @@ from .poincare import (
     _default_steps,
     _embed,
     _map_internal,
+    _one_at_a_time,
+    _over_starts,
     _restart_loop,
     _System,
     section_matrix,
@@ -192,18 +194,10 @@ def _periodic_internal(model: Model, theta0, omega_ratio, direction, *, on_secti
 @eqx.filter_jit
 def _periodic_impl(rho, kappa, theta0, omega_ratio, direction, *, situation, smoothing, on_section, max_iterations, tolerance,
                    max_step, opts, sequential):
-    """The batch of `_periodic_internal`; ``sequential``: one start after the other
-    (``lax.map``) instead of ``vmap``. Under ``vmap`` every Newton iteration and every
-    solve runs as long as the batch's slowest start, on all lanes: on a CPU a 48-start
-    curve with two slack starts took 34-46 s batched and 5.3 s one after the other (0.31
-    vs 0.41 s for 8 starts that all converge fast), so a CPU runs them in sequence; an
-    accelerator runs the lanes in parallel and keeps ``vmap``."""
     model = make_model(rho, kappa, situation, mother="held", smoothing=smoothing)
     fn = lambda th, w, d: _periodic_internal(model, th, w, d, on_section=on_section, max_iterations=max_iterations,
                                               tolerance=tolerance, max_step=max_step, opts=opts)
-    if sequential:
-        return jax.lax.map(lambda a: fn(*a), (theta0, omega_ratio, direction))
-    return jax.vmap(fn)(theta0, omega_ratio, direction)
+    return _over_starts(fn, theta0, omega_ratio, direction, sequential=sequential)
 
 
 def _periodic_call(params, situation, theta0, omega_ratio, *, direction, kink, smoothing, max_iterations, tolerance,
@@ -239,7 +233,7 @@ def _periodic_call(params, situation, theta0, omega_ratio, *, direction, kink, s
                 horizon=2.0 * math.pi * horizon_orbits)
     out = _periodic_impl(params.rho, params.kappa, theta0.reshape(-1), omega_ratio.reshape(-1), d.reshape(-1), situation=sit,
                          smoothing=smoothing, on_section=on_section, max_iterations=max_iterations, tolerance=tolerance,
-                         max_step=max_step, opts=opts, sequential=jax.default_backend() == "cpu")
+                         max_step=max_step, opts=opts, sequential=_one_at_a_time())
     M = section_matrix(params, sit)
     Ms, Mi = jnp.asarray(M[:, 1:]), jnp.asarray(np.linalg.pinv(M)[1:, :])
     lam_max = jnp.max(jnp.abs(out["lam"]), axis=-1)

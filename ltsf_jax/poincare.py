@@ -297,6 +297,25 @@ def _ok(result):
     return (result == diffrax.RESULTS.successful) | (result == diffrax.RESULTS.event_occurred)
 
 
+def _one_at_a_time() -> bool:
+    """Whether `_over_starts` runs the starts in sequence: on a CPU (see there)."""
+    return jax.default_backend() == "cpu"
+
+
+def _over_starts(fn, *args, sequential: bool):
+    """``fn`` over the leading axis of ``args``: ``vmap``, or ``lax.map`` if ``sequential``.
+
+    Under ``vmap`` every solve and every segment loop runs as long as the batch's slowest
+    start, on all lanes. On a CPU, where lanes do not run in parallel, one start after the
+    other is faster (measured, 2 cores: 16 section-crossing runs of 10 orbits 1.99 -> 0.99 s;
+    16 map Jacobians 0.54 -> 0.27 s; a 48-start `ltsf_jax.periodic.lambda_max_curve`
+    with two slack starts 34-46 -> 4-5 s); an accelerator keeps ``vmap``.
+    """
+    if sequential:
+        return jax.lax.map(lambda a: fn(*a), args)
+    return jax.vmap(fn)(*args)
+
+
 class _LoopState(eqx.Module):
     tau: Array
     state: object
@@ -451,7 +470,7 @@ def _refine_crossings(system: _System, tau_end, y0, *, direction, both, max_poin
 
 @eqx.filter_jit
 def _points_impl(rho, kappa, theta0, omega_ratio, tau_end, *, situation, reduced, mother, control, gains, prestretch, smoothing,
-                 direction, method, max_points, n_samples, solver, rtol, atol, max_steps, max_segments):
+                 direction, method, max_points, n_samples, solver, rtol, atol, max_steps, max_segments, sequential):
     model = make_model(rho, kappa, situation, mother="held" if reduced else mother, control=control, gains=gains, smoothing=smoothing)
     system = _System(model, reduced, 0, False)
     both = direction == 0
@@ -470,7 +489,7 @@ def _points_impl(rho, kappa, theta0, omega_ratio, tau_end, *, situation, reduced
         return _refine_crossings(system, tau_end, y0, direction=d, both=both, max_points=max_points, n_samples=n_samples,
                                  solver=solver, rtol=rtol, atol=atol, max_steps=max_steps)
 
-    return jax.vmap(one)(theta0, omega_ratio)
+    return _over_starts(one, theta0, omega_ratio, sequential=sequential)
 
 
 def poincare_points(
@@ -538,7 +557,7 @@ def poincare_points(
         situation=sit, reduced=reduced, mother=mother, control=control, gains=tuple(gains), prestretch=bool(prestretch),
         smoothing=smoothing, direction=direction, method=method, max_points=max_points,
         n_samples=int(math.ceil(samples_per_orbit * orbits)) + 1, solver=solver or diffrax.Tsit5(),
-        rtol=rtol, atol=atol, max_steps=max_steps, max_segments=4 * max_points + 8,
+        rtol=rtol, atol=atol, max_steps=max_steps, max_segments=4 * max_points + 8, sequential=_one_at_a_time(),
     )
     M = jnp.asarray(section_matrix(params, sit))
     pts = jnp.where(good[..., None], xi_c @ M.T, jnp.nan)
@@ -620,7 +639,8 @@ class PoincareMap(eqx.Module):
 
 
 @eqx.filter_jit
-def _map_impl(rho, kappa, x, *, situation, smoothing, direction, tangent, kink_events, with_jacobian, solver, rtol, atol, max_steps, horizon):
+def _map_impl(rho, kappa, x, *, situation, smoothing, direction, tangent, kink_events, with_jacobian, solver, rtol, atol, max_steps, horizon,
+              sequential):
     model = make_model(rho, kappa, situation, mother="held", smoothing=smoothing)
     d = jnp.asarray(float(direction))
 
@@ -631,7 +651,7 @@ def _map_impl(rho, kappa, x, *, situation, smoothing, direction, tangent, kink_e
             DP = jnp.full((3, 3), jnp.nan)
         return Px, DP, tau, ok
 
-    return jax.vmap(one)(x)
+    return _over_starts(one, x, sequential=sequential)
 
 
 def _map_call(params, situation, point, *, direction, kink, smoothing, tangent, with_jacobian, solver, rtol, atol, max_steps, horizon_orbits):
@@ -654,7 +674,7 @@ def _map_call(params, situation, point, *, direction, kink, smoothing, tangent, 
     Px, DP, tau, ok = _map_impl(
         params.rho, params.kappa, x, situation=sit, smoothing=smoothing, direction=direction, tangent=tangent,
         kink_events=(kink == "events"), with_jacobian=with_jacobian, solver=solver or diffrax.Dopri8(), rtol=rtol, atol=atol,
-        max_steps=max_steps, horizon=jnp.asarray(2.0 * math.pi * horizon_orbits),
+        max_steps=max_steps, horizon=jnp.asarray(2.0 * math.pi * horizon_orbits), sequential=_one_at_a_time(),
     )
     Ms, Mi = jnp.asarray(M[:, 1:]), jnp.asarray(Minv[1:, :])
     image = Px @ Ms.T
