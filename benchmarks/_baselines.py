@@ -510,6 +510,7 @@ def numba_classes(out: dict, collapse_threshold: float = 0.95) -> np.ndarray:
     fields = {k: jnp.asarray(out[k]) for k in ("min_distance_01", "min_distance_02", "max_abs_angle", "total_rotation",
                                                  "spin_sign_changes", "slack_fraction", "jacobi_drift", "num_steps", "status")}
     fields["angle_min"] = fields["angle_max"] = jnp.zeros_like(fields["total_rotation"])  # unused by classify
+    fields["num_rejected_steps"] = jnp.asarray(out["num_tries"] - out["num_steps"])
     return np.asarray(lj.classify(lj.Diagnostics(**fields), collapse_threshold))
 
 

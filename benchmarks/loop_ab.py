@@ -95,7 +95,7 @@ def main(argv=None):
 
     walls = np.array(walls)
     steps = [int(np.sum(o["num_steps"])) for o in outs]
-    same = all(np.array_equal(outs[0][f], outs[1][f]) for f in outs[0])
+    same = all(np.array_equal(outs[0][f], outs[1][f]) for f in outs[0].keys() & outs[1].keys())  # fields both have
     labels = [f"A: {args.base}", f"B: {args.head or 'working tree'}"]
     print(f"N = {args.n}, {args.orbits:g} orbit(s), {args.rounds} rounds, {'one core' if args.one_core else 'all cores'}, "
           f"rtol 1e-8 (the sweep's defaults)\n")

@@ -55,7 +55,8 @@ class Diagnostics(eqx.Module):
 
     Distances are in units of ``L0`` (``d/L0``), angles in rad, ``jacobi_drift`` is
     ``max_t |J(t) - J(0)|`` over ``Omega^2 L0^2`` (per unit mass); ``slack_fraction`` is the
-    share of the horizon with at least one tether slack (``d < L0``).
+    share of the horizon with at least one tether slack (``d < L0``); ``num_steps`` and
+    ``num_rejected_steps`` count the solver's accepted and rejected step tries.
     """
 
     min_distance_01: Float[Array, "*batch"]
@@ -68,6 +69,7 @@ class Diagnostics(eqx.Module):
     slack_fraction: Float[Array, "*batch"]
     jacobi_drift: Float[Array, "*batch"]
     num_steps: Int[Array, "*batch"]
+    num_rejected_steps: Int[Array, "*batch"]
     status: Int[Array, "*batch"]
 
 
@@ -110,5 +112,6 @@ def diagnostics_from_samples(
         slack_fraction=jnp.mean(jnp.any(dist < 1.0, axis=-1)),
         jacobi_drift=jnp.asarray(jnp.nan),
         num_steps=jnp.asarray(angle.size),
+        num_rejected_steps=jnp.asarray(0),
         status=jnp.asarray(SOLVE_OK),
     )

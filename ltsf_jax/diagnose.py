@@ -268,6 +268,7 @@ def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
         slack_fraction=zero,
         jacobi_drift=zero,
         num_steps=jnp.array(0),
+        num_rejected_steps=jnp.array(0),  # set by `_finish`
         status=jnp.array(SOLVE_OK),
     )
     dt0 = 0.02 * 2.0 * math.pi / jnp.sqrt(model.kappa)  # 1/50 of the tether period 2 pi/sqrt(kappa)
@@ -311,6 +312,7 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
         slack_fraction=diag.slack_fraction + jnp.where((d1[0] < 1.0) | (d1[1] < 1.0), dt, 0.0) / tau1,
         jacobi_drift=jnp.maximum(diag.jacobi_drift, jnp.abs(system.jacobi(y1) - lane.jacobi0)),
         num_steps=diag.num_steps + 1,
+        num_rejected_steps=diag.num_rejected_steps,
         status=diag.status,
     )
     keep = lambda a, b: jax.tree.map(lambda u, v: jnp.where(accept, u, v), a, b)
@@ -323,7 +325,7 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
 
 def _finish(lane: _Lane, tau1) -> Diagnostics:
     status = jnp.where(lane.tau >= tau1, SOLVE_OK, jnp.where(lane.alive, SOLVE_MAX_STEPS, SOLVE_STEP_UNDERFLOW))
-    return eqx.tree_at(lambda d: d.status, lane.diag, status)
+    return eqx.tree_at(lambda d: (d.num_rejected_steps, d.status), lane.diag, (lane.tries - lane.diag.num_steps, status))
 
 
 def run_diagnostics(model: Model, y0: Float[Array, "2 3 3"], tau1: Float[Array, ""], settings: LoopSettings) -> Diagnostics:

@@ -298,7 +298,7 @@ def _ok(result):
 
 
 def _one_at_a_time() -> bool:
-    """Whether `_over_starts` runs the starts in sequence: on a CPU (see there)."""
+    """Whether `_over_starts` may run the starts in sequence: on a CPU (see there)."""
     return jax.default_backend() == "cpu"
 
 
@@ -306,10 +306,13 @@ def _over_starts(fn, *args, sequential: bool):
     """``fn`` over the leading axis of ``args``: ``vmap``, or ``lax.map`` if ``sequential``.
 
     Under ``vmap`` every solve and every segment loop runs as long as the batch's slowest
-    start, on all lanes. On a CPU, where lanes do not run in parallel, one start after the
-    other is faster (measured, 2 cores: 16 section-crossing runs of 10 orbits 1.99 -> 0.99 s;
-    16 map Jacobians 0.54 -> 0.27 s; a 48-start `ltsf_jax.periodic.lambda_max_curve`
-    with two slack starts 34-46 -> 4-5 s); an accelerator keeps ``vmap``.
+    start, on all lanes; it pays where the lanes' work is alike and cheap (XLA vectorizes
+    across them), and costs where it differs. Measured on this 2-core CPU, vmap -> one
+    start after the other: 48 `ltsf_jax.periodic.periodic_orbit` searches with two
+    slack starts 34-46 -> 4-5 s; 128 map Jacobians by the variational equations 4.8 ->
+    2.1 s; 64 section-crossing runs by restarts 4.7 -> 3.2 s; but 128 primal maps 0.17
+    -> 0.56 s, Jacobians by ``jacfwd`` 0.68 -> 1.45 s, crossings by ``refine`` 4.2 ->
+    7.0 s. So those three keep ``vmap``, as every path does on an accelerator.
     """
     if sequential:
         return jax.lax.map(lambda a: fn(*a), args)
@@ -557,7 +560,8 @@ def poincare_points(
         situation=sit, reduced=reduced, mother=mother, control=control, gains=tuple(gains), prestretch=bool(prestretch),
         smoothing=smoothing, direction=direction, method=method, max_points=max_points,
         n_samples=int(math.ceil(samples_per_orbit * orbits)) + 1, solver=solver or diffrax.Tsit5(),
-        rtol=rtol, atol=atol, max_steps=max_steps, max_segments=4 * max_points + 8, sequential=_one_at_a_time(),
+        rtol=rtol, atol=atol, max_steps=max_steps, max_segments=4 * max_points + 8,
+        sequential=_one_at_a_time() and method == "restart",
     )
     M = jnp.asarray(section_matrix(params, sit))
     pts = jnp.where(good[..., None], xi_c @ M.T, jnp.nan)
@@ -674,7 +678,8 @@ def _map_call(params, situation, point, *, direction, kink, smoothing, tangent, 
     Px, DP, tau, ok = _map_impl(
         params.rho, params.kappa, x, situation=sit, smoothing=smoothing, direction=direction, tangent=tangent,
         kink_events=(kink == "events"), with_jacobian=with_jacobian, solver=solver or diffrax.Dopri8(), rtol=rtol, atol=atol,
-        max_steps=max_steps, horizon=jnp.asarray(2.0 * math.pi * horizon_orbits), sequential=_one_at_a_time(),
+        max_steps=max_steps, horizon=jnp.asarray(2.0 * math.pi * horizon_orbits),
+        sequential=_one_at_a_time() and with_jacobian and tangent == "variational",
     )
     Ms, Mi = jnp.asarray(M[:, 1:]), jnp.asarray(Minv[1:, :])
     image = Px @ Ms.T

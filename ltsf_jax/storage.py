@@ -46,7 +46,7 @@ from .params import FormationParams
 from .situations import get_situation
 from .sweep import _VARIABLES, check_grid
 
-STORE_FORMAT = 1
+STORE_FORMAT = 2  # 2: with num_rejected_steps
 
 #: Accepted short names of parameter axes -> `FormationParams` field (the dataset dim).
 PARAM_ALIASES = {
@@ -60,7 +60,7 @@ _PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(FormationParams))
 _PARAM_UNITS = {"mass_kg": "kg", "rest_length_m": "m", "axial_stiffness_N": "N", "orbit_rate_rad_s": "rad/s", "mu_m3_s2": "m^3/s^2"}
 
 # Variables and their on-disk dtype / fill value for unfinished cells.
-_INT_VARS = {"spin_sign_changes", "num_steps", "status"}
+_INT_VARS = {"spin_sign_changes", "num_steps", "num_rejected_steps", "status"}
 _DATA_VARS = ("motion",) + tuple(_VARIABLES)
 _NOT_COMPARED = {"ltsf_jax_version", "note"}  # recorded, not part of the settings
 
@@ -398,8 +398,10 @@ def check_compatible(path, spec: SweepSpec) -> None:
         attrs = dict(group.attrs)
     except Exception as err:
         raise ValueError(f"{path} exists but is not a readable zarr store ({err}); remove it or choose another --store path") from None
-    if attrs.get("ltsf_store_format") != STORE_FORMAT:
-        raise ValueError(f"{path} exists but is not an ltsf sweep store (format {STORE_FORMAT}); remove it or choose another path")
+    found = attrs.get("ltsf_store_format")
+    if found != STORE_FORMAT:
+        what = "is not an ltsf sweep store" if found is None else f"is an ltsf sweep store of format {found}"
+        raise ValueError(f"{path} exists but {what}; this version writes format {STORE_FORMAT}: remove it or choose another path")
     want = _jsonable(spec.attrs())
     diffs = [
         f"{key} = {attrs.get(key, '<absent>')!r} in the store, {want.get(key, '<absent>')!r} in this run"

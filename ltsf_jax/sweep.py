@@ -46,6 +46,7 @@ _VARIABLES = {
     "slack_fraction": ("1", "fraction of the horizon with a slack tether"),
     "jacobi_drift": ("Omega^2 L0^2", "max |J(t) - J(0)| per unit mass"),
     "num_steps": ("1", "accepted steps"),
+    "num_rejected_steps": ("1", "rejected step tries"),
     "status": ("1", "solver status code"),
 }
 

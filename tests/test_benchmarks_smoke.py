@@ -87,6 +87,7 @@ def test_numba_baseline_matches_project_loop(params):
         nb = B.numba_tsit5(B.initial_states([theta0], [w], prestretch=True), 1.0, 1e-8, 1e-9)
         assert int(nb["status"][0]) == 0
         assert abs(int(nb["num_steps"][0]) - int(d.num_steps)) <= 2
+        assert abs(int(nb["num_tries"][0] - nb["num_steps"][0]) - int(d.num_rejected_steps)) <= 2
         assert float(d.min_distance_01) > 1.0  # taut throughout
         np.testing.assert_allclose(nb["min_distance_01"][0], float(d.min_distance_01), rtol=0, atol=1e-10)
         np.testing.assert_allclose(nb["min_distance_02"][0], float(d.min_distance_02), rtol=0, atol=1e-10)

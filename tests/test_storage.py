@@ -131,6 +131,11 @@ def test_refuses_other_settings(params, tmp_path):
         sweep_to_store(params, 1, TH, OM, other, **KW)
     with pytest.raises(ValueError, match="no sweep store"):
         open_store(tmp_path / "absent.zarr")
+    import zarr
+
+    zarr.open_group(str(path), mode="r+").attrs["ltsf_store_format"] = 1  # as written before num_rejected_steps
+    with pytest.raises(ValueError, match="format 1; this version writes format 2"):
+        sweep_to_store(params, 1, TH, OM, path, **KW)
 
 
 def test_parameter_axes_equal_separate_sweeps(params, tmp_path):

@@ -275,6 +275,7 @@ def test_queue_runs_every_point_as_the_one_sample_loop(params):
     for lanes in (1, 4, n, 64):
         out = eqx.filter_jit(run_queue)(model, y0, jnp.asarray(rho), jnp.asarray(kappa), tau1, LoopSettings(max_steps=20000, lanes=lanes))
         np.testing.assert_array_equal(out.num_steps, ref.num_steps)
+        np.testing.assert_array_equal(out.num_rejected_steps, ref.num_rejected_steps)
         np.testing.assert_array_equal(out.status, ref.status)
         for f in ("min_distance_01", "min_distance_02", "max_abs_angle", "total_rotation", "jacobi_drift"):
             np.testing.assert_allclose(getattr(out, f), getattr(ref, f), rtol=1e-9, atol=1e-12, err_msg=f"{f}, {lanes} lanes")
@@ -285,3 +286,6 @@ def test_queue_runs_every_point_as_the_one_sample_loop(params):
     assert {int(s) for s in np.asarray(ref.status)} == {SOLVE_OK, SOLVE_MAX_STEPS}
     np.testing.assert_array_equal(out.status, ref.status)
     np.testing.assert_array_equal(out.num_steps, ref.num_steps)
+    # a run stopped by the budget has tried exactly max_steps steps, accepted or not
+    stopped = np.asarray(out.status) == SOLVE_MAX_STEPS
+    np.testing.assert_array_equal((out.num_steps + out.num_rejected_steps)[stopped], budget.max_steps)
