@@ -310,7 +310,7 @@ def _over_starts(fn, *args, sequential: bool):
     across them), and costs where it differs. Measured on this 2-core CPU, vmap -> one
     start after the other: 48 `ltsf_jax.periodic.periodic_orbit` searches with two
     slack starts 34-46 -> 4-5 s; 128 map Jacobians by the variational equations 4.8 ->
-    2.1 s; 64 section-crossing runs by restarts 4.7 -> 3.2 s; but 128 primal maps 0.17
+    2.1-3.0 s; 64 section-crossing runs by restarts 4.7 -> 3.2-4.2 s; but 128 primal maps 0.17
     -> 0.56 s, Jacobians by ``jacfwd`` 0.68 -> 1.45 s, crossings by ``refine`` 4.2 ->
     7.0 s. So those three keep ``vmap``, as every path does on an accelerator.
     """
