@@ -39,23 +39,26 @@ The slack/taut kink
 The tension ``kappa max(d - 1, 0)`` is continuous at ``d = L0`` but its derivative jumps.
 The flow stays ``C^1`` across a transversal switch (the saltation matrix is the identity,
 because the field is continuous), so ``DP`` is well defined; but an adaptive step that
-straddles the switch loses order and the tangent carries an ``O(dt^2)`` error of the jump.
+straddles the switch loses order: the state carries an ``O(dt^2)`` error of the jump, and
+the tangent, whose field itself jumps, an ``O(dt)`` one (measured: proportional to dt).
 Two remedies are offered:
 
 - ``kink="events"``: every switch ``d = 1`` is located as an event and the solve is
-  restarted there, so no step straddles it; ``Phi`` is the product of the segment
-  Jacobians (no correction term, since the field is continuous). Exact law, exact DP.
+  restarted there, so only the step that reaches it straddles it; ``Phi`` is the product
+  of the segment Jacobians (no correction term, since the field is continuous). Exact
+  law, exact DP.
 - ``smoothing=delta > 0``: the model's softplus law (`ltsf_jax.tether.positive_part`)
   makes the field smooth; DP is then the exact derivative of a *smoothed* model, whose
   map differs from the exact law's by ``O(kappa delta)`` in the tension.
 
-In both, the step that reaches a switch is under error control, and near a switch
-the tangent's error of a straddling step is of order ``kappa dt / rtol``: the controller
-creeps up to the switch in shrinking steps. Each segment therefore has a step floor of
-16 ulps of its horizon (~9e-14 over 4 orbits), taken as it is (its tangent error is then
-~1e2 tolerances once per switch at rtol 1e-11): without it the steps could shrink to a
-few ulps of ``tau`` and be rejected until ``max_steps`` (measured: 557,056 tries, 18 s,
-for one Newton iterate of `ltsf_jax.periodic.periodic_orbit`).
+With the exact law (events, or ``kink="step"`` below) the step that reaches a switch is
+under error control, and a straddling step's tangent error, in units of the tolerance,
+is of order ``kappa dt / rtol``: the controller creeps up to the switch in shrinking
+steps. Each segment therefore has a step floor of 16 ulps of its horizon (~9e-14 over 4
+orbits), taken as it is (its tangent error is then ~1e2 tolerances, once per switch, at
+rtol 1e-11): without it the steps could shrink to a few ulps of ``tau`` and be rejected
+until ``max_steps`` (measured: 557,056 tries, 18 s, for one Newton iterate of
+`ltsf_jax.periodic.periodic_orbit`).
 
 ``kink="step"`` integrates straight through the switches. Measured (tests): on a return
 with slack bounces, with the tangent under error control (Dopri8, rtol 1e-11), ``events``
