@@ -282,7 +282,6 @@ def test_section_matrix_round_trip(params):
     assert M3[1, 2] == -params.rest_length_m
 
 
-
 # A slack start on the section (a Newton iterate of `periodic_orbit` at omega0/Omega = -1.72)
 # whose return crosses the slack/taut kink 30 times before the next crossing.
 _SLACK_X = np.array([float.fromhex(h) for h in ("-0x1.b8ce43cbe5674p+0", "0x1.ff737ee670665p-1", "0x1.19d73ec49eccfp-57")])
@@ -332,8 +331,8 @@ def test_kink_events_from_a_crossing_stop_at_every_kink(params):
     """From a start on a crossing of the recorded direction (a < 0 just after it), every
     kink of the return ends a segment: 30 kinks (scipy), the opposite crossing and the
     return make 32 segments, and the first segment ends at the first kink."""
-    _, crossings = _slack_reference(params, 7.0)
-    kinks, _ = _slack_reference(params, crossings[0])
+    kinks, crossings = _slack_reference(params, 7.0)
+    kinks = kinks[kinks < crossings[0]]  # those of the return
     model = lj.make_model(params.rho, params.kappa, 1, mother="held")
     c = pc._restart_loop(pc._System(model, True, 0, True), 0.0, pc._embed(jnp.asarray(_SLACK_X)), 8 * np.pi,
                          direction=jnp.asarray(-1.0), both=False, max_points=1, max_segments=1000, solver=diffrax.Dopri8(),
