@@ -10,6 +10,8 @@ import math
 import sys
 import time
 
+_SOLVERS = ("tsit5", "dopri5", "dopri8", "blanes_moan4")  # `ltsf_jax.diagnose.SOLVERS`, without importing jax for --help
+
 
 def _range(text: str):
     """``START:STOP:N`` -> ``numpy.linspace(START, STOP, N)`` (``pi`` allowed in START/STOP)."""
@@ -62,7 +64,7 @@ def _domain(args):
 
     t = time.perf_counter()
     kw = dict(orbits=args.orbits, mother=args.mother, collapse_threshold=args.threshold, rtol=args.rtol, atol=args.atol,
-              progress=not args.quiet)
+              solver=args.solver, steps_per_orbit=args.steps_per_orbit, progress=not args.quiet)
     if args.chunk_size is not None:
         kw["chunk_size"] = args.chunk_size
     if args.store is None and (args.executor != "serial" or args.address is not None):
@@ -157,6 +159,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--theta0", type=_range, default=_range("-1.5:1.5:25"), help="theta0 grid START:STOP:N in rad, inside (-pi/2, pi/2) (default -1.5:1.5:25)")
     p.add_argument("--omega", type=_range, default=_range("-6:6:49"), help="omega0/Omega grid START:STOP:N (default -6:6:49)")
     p.add_argument("--threshold", type=float, default=0.95, help="tether collapse threshold as a fraction of L0 (default 0.95)")
+    p.add_argument("--solver", choices=_SOLVERS, default="tsit5",
+                   help="tsit5 (default, adaptive: --rtol/--atol), dopri5, dopri8, or blanes_moan4: fixed-step symplectic "
+                        "splitting with exact Coriolis rotation, --steps-per-orbit steps per orbit (faster maps, looser runs)")
+    p.add_argument("--steps-per-orbit", type=int, default=1024, help="steps per orbit of --solver blanes_moan4 (default 1024)")
     p.add_argument("--chunk-size", type=int, default=None, help="runs per compiled batch, one progress tick (default: 8192 on a CPU, 65536 on an accelerator; with --store 2048, the store's tile)")
     p.add_argument("--out", help="write the dataset to this zarr store")
     p.add_argument("--store", help="resumable chunked zarr store: each finished chunk is written at once; rerunning the same command computes only the missing chunks (a store with other settings is refused)")

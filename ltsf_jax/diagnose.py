@@ -1,10 +1,12 @@
-"""A run that keeps only its diagnostics: the adaptive loop behind `ltsf_jax.sweep`.
+"""A run that keeps only its diagnostics: the loop behind `ltsf_jax.sweep`.
 
 Instead of saving a trajectory, the loop steps an embedded Runge–Kutta pair (Tsit5 by
 default, unrolled by `ltsf_jax.stepper.erk_step`) with an integral step-size controller
 (the same rule as ``diffrax.PIDController`` with its default coefficients: RMS error
-norm, safety 0.9, factor in [0.2, 10]) and folds every accepted state into
-`ltsf_jax.classify.Diagnostics`. Memory per run is a few scalars. `run_diagnostics` is
+norm, safety 0.9, factor in [0.2, 10]), or a fixed-step symplectic splitting
+(``solver="blanes_moan4"``: `ltsf_jax.stepper.splitting_step`, the Coriolis rotation
+exact), and folds every accepted state into `ltsf_jax.classify.Diagnostics`. Memory per
+run is a few scalars. `run_diagnostics` is
 the one-sample loop; `run_queue` runs a batch of them on a fixed number of ``vmap``-ed
 lanes, each lane taking the next run of the queue when its run ends.
 """
@@ -36,7 +38,7 @@ from .elementary import arctan2
 from .initial import initial_full
 from .integrate import check_finite, check_orbits, default_max_steps
 from .params import FormationParams
-from .stepper import erk_step, rms_error_ratio
+from .stepper import BLANES_MOAN_6B, erk_step, rms_error_ratio, splitting_step
 
 _SAFETY, _FACTOR_MIN, _FACTOR_MAX = 0.9, 0.2, 10.0
 CPU_LANES = 256  # at most this many concurrent lanes of `run_queue` on a CPU by default
@@ -46,6 +48,9 @@ TABLEAUS = {
     "dopri5": (diffrax.Dopri5.tableau, 5),
     "dopri8": (diffrax.Dopri8.tableau, 8),
 }
+# name -> (kick weights, flight weights) of a fixed-step splitting (`ltsf_jax.stepper`)
+SPLITTINGS = {"blanes_moan4": BLANES_MOAN_6B}
+SOLVERS = tuple(TABLEAUS) + tuple(SPLITTINGS)
 
 
 class LoopSettings(eqx.Module):
@@ -55,6 +60,10 @@ class LoopSettings(eqx.Module):
     two independent 4-state problems (exact, about 2x cheaper) instead of 18 states.
     ``reduce_plane``: otherwise, where the motion stays in the situation's plane exactly
     (situation 1, or the ideal constraint), integrate the 12 in-plane components.
+    ``solver``: an adaptive pair of `TABLEAUS` (``rtol``, ``atol`` set its steps) or a
+    fixed-step splitting of `SPLITTINGS`, which takes ``steps_per_orbit`` steps per
+    ``2 pi`` of ``tau`` (the horizon's count rounded up; it needs ``control`` "ideal" or
+    "none": its kicks must not depend on the velocities).
     ``lanes``: concurrent lanes of a batched run (`run_queue`); it sets the speed, not the
     arithmetic of a run. Default ``None``: on a CPU, a quarter of the batch's runs within
     [64, `CPU_LANES`] (fewer lanes idle less at the end of the queue, more lanes spread the
@@ -66,21 +75,37 @@ class LoopSettings(eqx.Module):
     atol: float = eqx.field(static=True, default=1e-9)
     max_steps: int = eqx.field(static=True, default=167936)
     solver: str = eqx.field(static=True, default="tsit5")
+    steps_per_orbit: int = eqx.field(static=True, default=1024)
     reduce_held: bool = eqx.field(static=True, default=True)
     reduce_plane: bool = eqx.field(static=True, default=True)
     lanes: int | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
-        if self.solver not in TABLEAUS:
-            raise ValueError(f"solver must be one of {tuple(TABLEAUS)}, got {self.solver!r}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
         for name in ("rtol", "atol"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {v!r}")
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be an integer >= 1, got {self.max_steps!r}")
+        if not (self.steps_per_orbit >= 1 and self.steps_per_orbit == int(self.steps_per_orbit)):
+            raise ValueError(f"steps_per_orbit must be an integer >= 1, got {self.steps_per_orbit!r}")
         if self.lanes is not None and self.lanes < 1:
             raise ValueError(f"lanes must be None or an integer >= 1, got {self.lanes!r}")
+
+
+def loop_settings(orbits: float, *, rtol: float = 1e-8, atol: float = 1e-9, max_steps: int | None = None,
+                  solver: str = "tsit5", steps_per_orbit: int = 1024) -> LoopSettings:
+    """`LoopSettings` from the keywords of the entry points (`diagnose`, `ltsf_jax.sweep`, ...).
+
+    ``max_steps=None``: `ltsf_jax.integrate.default_max_steps` for an adaptive solver, the
+    horizon's step count (and a margin of 2) for a splitting.
+    """
+    if max_steps is None:
+        fixed = solver in SPLITTINGS and steps_per_orbit >= 1
+        max_steps = math.ceil(orbits * steps_per_orbit) + 2 if fixed else default_max_steps(orbits, rtol)
+    return LoopSettings(rtol=float(rtol), atol=float(atol), max_steps=int(max_steps), solver=solver, steps_per_orbit=steps_per_orbit)
 
 
 def default_lanes(n: int) -> int:
@@ -97,7 +122,10 @@ class _System(NamedTuple):
     ``copies``: ``{output position: state position}`` for the others, which are the
     state's velocities as they are. ``count``: the element count of the error
     norm (that of the full 18-state model for the in-plane layout, whose dropped
-    components are exactly zero, so both take the same steps).
+    components are exactly zero, so both take the same steps). ``coriolis``: pairs
+    ``(i, k)`` of state positions of the velocities that the Coriolis term turns,
+    ``(v_i, v_k)' = (2 v_k, -2 v_i)`` (P7: ``v_i`` along x, ``v_k`` along z); the rest of
+    the acceleration depends on the positions only (for `splitting_step`).
     """
 
     field: Callable
@@ -107,6 +135,7 @@ class _System(NamedTuple):
     accelerations: tuple
     copies: dict
     count: int | None = None
+    coriolis: tuple = ()
 
     def pack(self, f):
         """The part of a field value ``f`` that the loop carries: of a component tuple,
@@ -131,7 +160,11 @@ def _full_system(model: Model):
         return alpha, omega, dist
 
     jacobi = lambda c: jacobi_components(c, model)
-    return _System(full_field_components, observe, jacobi, full_components, tuple(range(9, 18)), {i: i + 9 for i in range(9)})
+    # with the ideal constraint on x or z, the constrained velocity stays 0 and so does its turn
+    turns = model.control == "none" or sit.suppressed_axis is None
+    coriolis = tuple((9 + 3 * b, 11 + 3 * b) for b in range(3)) if turns else ()
+    return _System(full_field_components, observe, jacobi, full_components, tuple(range(9, 18)), {i: i + 9 for i in range(9)},
+                   coriolis=coriolis)
 
 
 def _in_plane_system(model: Model):
@@ -157,6 +190,7 @@ def _in_plane_system(model: Model):
         tuple(where[i] for i in full.accelerations if i in where),
         {where[i]: where[j] for i, j in full.copies.items() if i in where},
         18,
+        tuple((where[i], where[k]) for i, k in full.coriolis if i in where and k in where),
     )
 
 
@@ -181,7 +215,8 @@ def _held_pair_system(model: Model):
         return alpha, omega, [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
 
     jacobi = lambda xi: reduced_jacobi_components(xi[:4], model) + reduced_jacobi_components(xi[4:], model)
-    return _System(field, observe, jacobi, state, (1, 3, 5, 7), {0: 1, 2: 3, 4: 5, 6: 7})
+    coriolis = ((1, 3), (5, 7)) if (sit.e_a, sit.e_b) == ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)) else ()  # the x-z plane
+    return _System(field, observe, jacobi, state, (1, 3, 5, 7), {0: 1, 2: 3, 4: 5, 6: 7}, coriolis=coriolis)
 
 
 def _system(model: Model, settings: LoopSettings, stacked: bool) -> _System:
@@ -222,6 +257,54 @@ def _buffered(system: _System, one) -> Callable:
         return tuple(u / one if i in system.accelerations else u for i, u in enumerate(k))
 
     return field
+
+
+def check_solver(model: Model, settings: LoopSettings) -> None:
+    """Refuse a splitting solver where the acceleration depends on velocities beyond Coriolis."""
+    if settings.solver in SPLITTINGS and model.control == "pd" and model.situation.suppressed_axis is not None:
+        raise ValueError(f"solver {settings.solver!r} needs control 'ideal' or 'none' in situation "
+                         f"{model.situation.number} (its kicks must not depend on velocities), got control 'pd'")
+
+
+class _Splitting(NamedTuple):
+    """The three parts `ltsf_jax.stepper.splitting_step` takes, for a tuple layout."""
+
+    kick_field: Callable
+    kick: Callable
+    flight: Callable
+
+
+def _splitting(system: _System, model: Model, dt, scheme, one) -> _Splitting:
+    """Kicks by the velocity-free acceleration (the field at zero velocity: tidal, tether and
+    ideal-constraint terms, SPEC §1, §3) and exact Coriolis flights of ``a_k dt``: turned
+    velocities rotate by ``2 a_k dt``, their positions advance by the integral of that."""
+    velocities = set(system.accelerations)
+    position_of = {j: i for i, j in system.copies.items()}
+    turned = {j: (p, q) for p, q in system.coriolis for j in (p, q)}
+    h = [a * dt for a in scheme[1]]
+    cos2, sin2 = [jnp.cos(2.0 * u) for u in h], [jnp.sin(2.0 * u) for u in h]
+    half_sin2, sin_sq = [0.5 * u for u in sin2], [jnp.sin(u) ** 2 for u in h]  # int_0^h of sin 2s, cos 2s
+
+    def kick_field(tau, y):
+        g = system.field(tau, tuple(0.0 if i in velocities else u for i, u in enumerate(y)), model)
+        return tuple(g[i] / one for i in system.accelerations)  # `_buffered`: one kernel per stage
+
+    def kick(y, g, w):
+        acc = dict(zip(system.accelerations, g))
+        return tuple(u + w * acc[i] if i in acc else u for i, u in enumerate(y))
+
+    def flight(y, k):
+        out = list(y)
+        for j, i in position_of.items():
+            if j in turned:
+                p, q = turned[j]
+                out[i] = y[i] + (y[p] * half_sin2[k] + y[q] * sin_sq[k] if j == p else -y[p] * sin_sq[k] + y[q] * half_sin2[k])
+                out[j] = y[p] * cos2[k] + y[q] * sin2[k] if j == p else -y[p] * sin2[k] + y[q] * cos2[k]
+            else:
+                out[i] = y[i] + h[k] * y[j]
+        return tuple(out)
+
+    return _Splitting(kick_field, kick, flight)
 
 
 def _buffered_mask(mask, one):
@@ -272,8 +355,12 @@ def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
         status=jnp.array(SOLVE_OK),
     )
     dt0 = 0.02 * 2.0 * math.pi / jnp.sqrt(model.kappa)  # 1/50 of the tether period 2 pi/sqrt(kappa)
-    return _Lane(zero, dt0, y, system.pack(system.field(zero, y, model)), diag, alpha0, system.jacobi(y), alpha0,
-                 jnp.sign(omega0), jnp.array(0), jnp.array(True))
+    if settings.solver in SPLITTINGS:  # carries the kicks' acceleration instead of the field
+        g = _splitting(_system(model, settings, False), model, dt0, SPLITTINGS[settings.solver], 1.0).kick_field(zero, tuple(y))
+        f0 = jnp.stack(g) if stacked else g
+    else:
+        f0 = system.pack(system.field(zero, y, model))
+    return _Lane(zero, dt0, y, f0, diag, alpha0, system.jacobi(y), alpha0, jnp.sign(omega0), jnp.array(0), jnp.array(True))
 
 
 def _running(lane: _Lane, tau1, settings: LoopSettings):
@@ -281,21 +368,37 @@ def _running(lane: _Lane, tau1, settings: LoopSettings):
 
 
 def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: bool, active=True) -> _Lane:
-    """One try of the adaptive loop: a step, accepted or not, and the controller's next dt.
+    """One try of the loop: a step, accepted or not, and the next dt.
 
-    ``active=False`` leaves the lane as it is (a batched lane whose run has ended).
+    ``active=False`` leaves the lane as it is (a batched lane whose run has ended). A
+    splitting solver's steps are all accepted unless the new state is not finite, which
+    ends the run.
     """
-    tableau, order = TABLEAUS[settings.solver]
     system = _system(model, settings, stacked)
     tau, y, diag = lane.tau, lane.y, lane.diag
-    dt = jnp.minimum(lane.dt, tau1 - tau)
     one = tau1 / tau1
-    y1, y_err, f1 = erk_step(_buffered(system, one), tau, y, system.unpack(lane.f0, y), dt, model, tableau)
-    err = rms_error_ratio(y, y1, y_err, settings.rtol, settings.atol, system.count)  # NaN if y1 is not finite
-    finite = jnp.isfinite(err)
-    accept = _buffered_mask(finite & (err <= 1.0) & active, one)
-    factor = jnp.where(err > 0, _SAFETY * err ** (-1.0 / order), _FACTOR_MAX)
-    factor = jnp.where(finite, jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX), _FACTOR_MIN)
+    if settings.solver in SPLITTINGS:
+        scheme = SPLITTINGS[settings.solver]
+        n = jnp.ceil(settings.steps_per_orbit * tau1 / (2.0 * math.pi))
+        dt = tau1 / n
+        parts = _splitting(_system(model, settings, False), model, dt, scheme, one)
+        y1, f1 = splitting_step(*parts, tau, tuple(y), tuple(lane.f0), dt, scheme)
+        y1, f1 = (jnp.stack(y1), jnp.stack(f1)) if stacked else (y1, f1)
+        finite = jnp.isfinite(system.jacobi(y1))
+        accept = _buffered_mask(finite & active, one)
+        tau_next = jnp.where(diag.num_steps + 1 >= n, tau1, tau + dt)  # n steps land on tau1
+        dt_next, alive_next = dt, finite
+    else:
+        tableau, order = TABLEAUS[settings.solver]
+        dt = jnp.minimum(lane.dt, tau1 - tau)
+        y1, y_err, f1 = erk_step(_buffered(system, one), tau, y, system.unpack(lane.f0, y), dt, model, tableau)
+        err = rms_error_ratio(y, y1, y_err, settings.rtol, settings.atol, system.count)  # NaN if y1 is not finite
+        finite = jnp.isfinite(err)
+        accept = _buffered_mask(finite & (err <= 1.0) & active, one)
+        factor = jnp.where(err > 0, _SAFETY * err ** (-1.0 / order), _FACTOR_MAX)
+        factor = jnp.where(finite, jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX), _FACTOR_MIN)
+        tau_next, f1, dt_next = tau + dt, system.pack(f1), dt * factor
+        alive_next = dt_next > 1e-12 * tau1
     alpha1, omega1, d1 = system.observe(y1)
     rotation = diag.total_rotation + _wrap(alpha1 - lane.alpha_prev)
     angle = lane.alpha0 + rotation  # unwrapped alpha
@@ -316,10 +419,10 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
         status=diag.status,
     )
     keep = lambda a, b: jax.tree.map(lambda u, v: jnp.where(accept, u, v), a, b)
-    tau, y, f0, diag, alpha_prev = keep((tau + dt, y1, system.pack(f1), new, alpha1), (tau, y, lane.f0, diag, lane.alpha_prev))
+    tau, y, f0, diag, alpha_prev = keep((tau_next, y1, f1, new, alpha1), (tau, y, lane.f0, diag, lane.alpha_prev))
     sign_prev = jnp.where(accept & (sign1 != 0), sign1, lane.sign_prev)
-    alive = jnp.where(active, dt * factor > 1e-12 * tau1, lane.alive)
-    return lane._replace(tau=tau, dt=jnp.where(active, dt * factor, lane.dt), y=y, f0=f0, diag=diag, alpha_prev=alpha_prev,
+    alive = jnp.where(active, alive_next, lane.alive)
+    return lane._replace(tau=tau, dt=jnp.where(active, dt_next, lane.dt), y=y, f0=f0, diag=diag, alpha_prev=alpha_prev,
                          sign_prev=sign_prev, tries=lane.tries + jnp.asarray(active, int), alive=alive)
 
 
@@ -411,10 +514,16 @@ def diagnose(
     rtol: float = 1e-8,
     atol: float = 1e-9,
     max_steps: int | None = None,
+    solver: str = "tsit5",
+    steps_per_orbit: int = 1024,
 ) -> Diagnostics:
-    """Diagnostics of one run (the one-sample function that `ltsf_jax.sweep` batches)."""
+    """Diagnostics of one run (the one-sample function that `ltsf_jax.sweep` batches).
+
+    ``solver``, ``steps_per_orbit``: as in `LoopSettings`; the rest as in `ltsf_jax.sweep`.
+    """
     model = make_model(params.rho, params.kappa, situation, mother=mother, control=control)
     theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
     orbits = check_orbits(orbits)
-    settings = LoopSettings(rtol=rtol, atol=atol, max_steps=default_max_steps(orbits, rtol) if max_steps is None else int(max_steps))
+    settings = loop_settings(orbits, rtol=rtol, atol=atol, max_steps=max_steps, solver=solver, steps_per_orbit=steps_per_orbit)
+    check_solver(model, settings)
     return _diagnose_one(model, jnp.asarray(theta0), jnp.asarray(omega_ratio), jnp.asarray(2 * math.pi * orbits), prestretch, settings)

@@ -51,7 +51,6 @@ import xarray as xr
 from tqdm.auto import tqdm
 
 from .classify import Diagnostics, classify
-from .diagnose import LoopSettings
 from .dynamics import make_model
 from .storage import ChunkStore, SweepSpec, open_store
 from .sweep import dispatch_chunk, host_threads
@@ -94,7 +93,7 @@ class ChunkKernel:
         self.lanes = math.ceil(spec.batch / n) * n
         model = make_model(spec.params.rho, spec.params.kappa, spec.situation, mother=spec.mother, control=spec.control)
         self._model = model
-        self._settings = LoopSettings(rtol=spec.rtol, atol=spec.atol, max_steps=spec.max_steps)
+        self._settings = spec.loop_settings()
         self._tau1 = 2.0 * math.pi * spec.orbits
 
     def _launch(self, lanes: list[np.ndarray], tau1: float):
@@ -178,6 +177,8 @@ def sweep_to_store(
     rtol: float = 1e-8,
     atol: float = 1e-9,
     max_steps: int | None = None,
+    solver: str = "tsit5",
+    steps_per_orbit: int = 1024,
     chunk_size: int = 2048,
     executor: str = "serial",
     address: str | None = None,
@@ -216,7 +217,7 @@ def sweep_to_store(
     spec = SweepSpec.make(
         params, situation, theta0, omega_ratio, param_axes=param_axes, paired=paired, orbits=orbits,
         collapse_threshold=collapse_threshold, mother=mother, control=control, prestretch=prestretch, rtol=rtol,
-        atol=atol, max_steps=max_steps, chunk_size=chunk_size,
+        atol=atol, max_steps=max_steps, solver=solver, steps_per_orbit=steps_per_orbit, chunk_size=chunk_size,
     )
     cstore = ChunkStore.open(store, spec)
     pending = cstore.pending()

@@ -1,10 +1,17 @@
-"""An unrolled explicit Runge–Kutta step for the batched loops.
+"""Unrolled one-step methods for the batched loops: embedded Runge–Kutta pairs and splittings.
 
 diffrax's explicit Runge–Kutta solvers run their stages in a ``lax.scan`` (small compile
 time, good on accelerators); inside a ``vmap``-ed while-loop on a CPU that scan costs
 several times the vector field itself. `erk_step` takes the same Butcher tableau
 (``diffrax.Tsit5.tableau`` by default) and writes the stages out, so XLA fuses them.
 It is checked against ``diffrax.Tsit5().step`` in the tests.
+
+`splitting_step` is a symmetric kick–flight splitting for ``x'' = g(x) + C x'`` with a
+constant skew ``C`` (the Coriolis term, SPEC §1 P7): kicks ``x' += h g(x)`` alternate
+with the exact flow of ``x'' = C x'`` (free flight in the rotating frame), so the
+Coriolis rotation is treated exactly. Both parts are exact flows of a Hamiltonian with
+the rotating frame's magnetic-like symplectic form, so the step is symplectic and
+time-symmetric, and the Jacobi integral stays bounded. Coefficients: `BLANES_MOAN_6B`.
 """
 
 from __future__ import annotations
@@ -69,3 +76,42 @@ def rms_error_ratio(y0: PyTree, y1: PyTree, err: PyTree, rtol: float, atol: floa
         total = total + jnp.sum((e / scale) ** 2 + jnp.where(jnp.isfinite(b), 0.0, jnp.nan))
         size += e.size
     return jnp.sqrt(total / (size if count is None else count))
+
+
+# Blanes & Moan (2002), J. Comput. Appl. Math. 142, 313, Table 3, SRKN_6^b: order 4, seven
+# kicks around six flights (``(kick weights, flight weights)``; the last kick's field is
+# the next step's first, so 6 field evaluations per step). A Nyström method needs
+# [B, [B, [B, A]]] = 0, which holds with the Coriolis term in the flight: [B, [A, B]] is
+# a position-only kick (2 g'(x) g(x)).
+_B1, _B2, _B3 = 0.0829844064174052, 0.396309801498368, -0.0390563049223486
+_A1, _A2 = 0.245298957184271, 0.604872665711080
+BLANES_MOAN_6B = (
+    (_B1, _B2, _B3, 1.0 - 2.0 * (_B1 + _B2 + _B3), _B3, _B2, _B1),
+    (_A1, _A2, 0.5 - _A1 - _A2, 0.5 - _A1 - _A2, _A2, _A1),
+)
+
+
+def splitting_step(
+    kick_field: Callable,
+    kick: Callable,
+    flight: Callable,
+    tau: Float[Array, ""],
+    y: PyTree,
+    g0: PyTree,
+    dt: Float[Array, ""],
+    scheme=BLANES_MOAN_6B,
+) -> tuple[PyTree, PyTree]:
+    """One step of a kick–flight splitting: returns ``(y1, kick_field(tau + dt, y1))``.
+
+    ``kick_field(tau, y)``: the velocity-free accelerations ``g(x)`` at ``y``;
+    ``kick(y, g, h)``: ``y`` with its velocities advanced by ``h g``; ``flight(y, k)``:
+    the exact flow of ``x'' = C x'`` over the ``k``-th flight, ``scheme[1][k] * dt``.
+    ``g0 = kick_field(tau, y)`` (the previous step's last one).
+    """
+    kicks, flights = scheme
+    g = g0
+    for k, a in enumerate(flights):
+        y = flight(kick(y, g, kicks[k] * dt), k)
+        tau = tau + a * dt
+        g = kick_field(tau, y)
+    return kick(y, g, kicks[-1] * dt), g

@@ -41,12 +41,14 @@ import xarray as xr
 
 from . import __version__
 from .classify import SOLVE_STATUS_MEANINGS, Motion
-from .integrate import check_orbits, default_max_steps
+from .diagnose import LoopSettings, check_solver, loop_settings
+from .dynamics import make_model
+from .integrate import check_orbits
 from .params import FormationParams
 from .situations import get_situation
 from .sweep import _VARIABLES, check_grid
 
-STORE_FORMAT = 2  # 2: with num_rejected_steps
+STORE_FORMAT = 3  # 2: with num_rejected_steps; 3: with solver, steps_per_orbit
 
 #: Accepted short names of parameter axes -> `FormationParams` field (the dataset dim).
 PARAM_ALIASES = {
@@ -108,6 +110,8 @@ class SweepSpec:
     rtol: float
     atol: float
     max_steps: int
+    solver: str
+    steps_per_orbit: int
     tile: tuple[int, ...]
 
     @classmethod
@@ -128,6 +132,8 @@ class SweepSpec:
         rtol: float = 1e-8,
         atol: float = 1e-9,
         max_steps: int | None = None,
+        solver: str = "tsit5",
+        steps_per_orbit: int = 1024,
         chunk_size: int = 2048,
     ) -> "SweepSpec":
         """Validate the arguments of `ltsf_jax.distributed.sweep_to_store` into a spec.
@@ -174,12 +180,18 @@ class SweepSpec:
         mother = sit.default_mother if mother is None else mother
         if mother not in ("free", "held"):
             raise ValueError(f"mother must be 'free', 'held' or None, got {mother!r}")
+        settings = loop_settings(orbits, rtol=rtol, atol=atol, max_steps=max_steps, solver=solver, steps_per_orbit=steps_per_orbit)
+        check_solver(make_model(params.rho, params.kappa, sit, mother=mother, control=control), settings)
         return cls(
             params=params, situation=sit.number, theta0=tuple(float(v) for v in th), omega_ratio=tuple(float(v) for v in om),
             paired=bool(paired), param_axes=tuple(axes), orbits=orbits, collapse_threshold=float(collapse_threshold),
-            mother=mother, control=str(control), prestretch=bool(prestretch), rtol=float(rtol), atol=float(atol),
-            max_steps=default_max_steps(orbits, rtol) if max_steps is None else int(max_steps), tile=tile,
+            mother=mother, control=str(control), prestretch=bool(prestretch), rtol=settings.rtol, atol=settings.atol,
+            max_steps=settings.max_steps, solver=settings.solver, steps_per_orbit=int(settings.steps_per_orbit), tile=tile,
         )
+
+    def loop_settings(self) -> LoopSettings:
+        """The `ltsf_jax.diagnose.LoopSettings` of the spec."""
+        return LoopSettings(rtol=self.rtol, atol=self.atol, max_steps=self.max_steps, solver=self.solver, steps_per_orbit=self.steps_per_orbit)
 
     # --- layout ---------------------------------------------------------------------
     @property
@@ -255,7 +267,8 @@ class SweepSpec:
         out |= {
             "situation": self.situation, "mother": self.mother, "control": self.control, "orbits": self.orbits,
             "collapse_threshold": self.collapse_threshold, "prestretch": int(self.prestretch), "rtol": self.rtol,
-            "atol": self.atol, "max_steps": self.max_steps, "paired": int(self.paired), "chunk_tile": list(self.tile),
+            "atol": self.atol, "max_steps": self.max_steps, "solver": self.solver, "steps_per_orbit": self.steps_per_orbit,
+            "paired": int(self.paired), "chunk_tile": list(self.tile),
             "param_axes": [name for name, _ in self.param_axes], "ltsf_store_format": STORE_FORMAT,
             "ltsf_jax_version": __version__,
             "note": "classes near a boundary depend on the horizon and the collapse threshold (SPEC §7)",

@@ -28,10 +28,10 @@ from tqdm.auto import tqdm
 from . import __version__
 from .backend import cpu_tuned_jit
 from .classify import SOLVE_STATUS_MEANINGS, Diagnostics, Motion, classify
-from .diagnose import LoopSettings, run_queue
+from .diagnose import LoopSettings, check_solver, loop_settings, run_queue
 from .dynamics import make_model
 from .initial import initial_full
-from .integrate import check_orbits, default_max_steps
+from .integrate import check_orbits
 from .params import FormationParams
 from .situations import get_situation
 
@@ -137,6 +137,8 @@ def run_points(
     rtol: float = 1e-8,
     atol: float = 1e-9,
     max_steps: int | None = None,
+    solver: str = "tsit5",
+    steps_per_orbit: int = 1024,
     chunk_size: int | None = None,
     progress: bool = True,
     rho: np.ndarray | None = None,
@@ -160,7 +162,8 @@ def run_points(
         raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     model = make_model(params.rho, params.kappa, situation, mother=mother, control=control)
     orbits = check_orbits(orbits)
-    settings = LoopSettings(rtol=float(rtol), atol=float(atol), max_steps=default_max_steps(orbits, rtol) if max_steps is None else int(max_steps))
+    settings = loop_settings(orbits, rtol=rtol, atol=atol, max_steps=max_steps, solver=solver, steps_per_orbit=steps_per_orbit)
+    check_solver(model, settings)
     n = theta0.size
     lanes = [theta0, omega_ratio, np.full(n, params.rho) if rho is None else rho, np.full(n, params.kappa) if kappa is None else kappa]
     lanes = [np.asarray(a, dtype=float) for a in lanes]
@@ -202,6 +205,8 @@ def sweep(
     rtol: float = 1e-8,
     atol: float = 1e-9,
     max_steps: int | None = None,
+    solver: str = "tsit5",
+    steps_per_orbit: int = 1024,
     chunk_size: int | None = None,
     progress: bool = True,
 ) -> xr.Dataset:
@@ -214,7 +219,12 @@ def sweep(
     - ``orbits``: horizon; ``collapse_threshold``: tether collapse below this fraction
       of ``L0``.
     - ``mother``, ``control``, ``prestretch``, ``rtol``, ``atol``, ``max_steps``: as in
-      `ltsf_jax.simulate`.
+      `ltsf_jax.simulate` (``max_steps=None``: `ltsf_jax.diagnose.loop_settings`).
+    - ``solver``: ``"tsit5"`` (default; adaptive, ``rtol``/``atol`` set its steps),
+      ``"dopri5"``, ``"dopri8"``, or ``"blanes_moan4"``, a fixed-step symplectic splitting
+      with the Coriolis rotation exact and ``steps_per_orbit`` steps per orbit (the
+      tolerances unused; measured 3-6x faster per map at 97-98 % class agreement with a
+      tight reference, `benchmarks/README.md`; `ltsf_jax.diagnose.LoopSettings`).
     - ``chunk_size``: runs per compiled batch, one tick of the progress bar (memory is
       O(chunk_size); the batch runs on `ltsf_jax.diagnose.LoopSettings` ``lanes``);
       default `default_chunk_size`.
@@ -237,7 +247,8 @@ def sweep(
         coords = {"theta0": th, "omega_ratio": om}
     out = run_points(
         params, sit, th_flat, om_flat, orbits=orbits, mother=mother, control=control, prestretch=prestretch,
-        rtol=rtol, atol=atol, max_steps=max_steps, chunk_size=chunk_size, progress=progress,
+        rtol=rtol, atol=atol, max_steps=max_steps, solver=solver, steps_per_orbit=steps_per_orbit, chunk_size=chunk_size,
+        progress=progress,
     )
     diag = Diagnostics(**out)
     motion = np.asarray(classify(diag, collapse_threshold)).reshape(shape)
@@ -264,6 +275,8 @@ def sweep(
             "prestretch": int(prestretch),
             "rtol": float(rtol),
             "atol": float(atol),
+            "solver": solver,
+            "steps_per_orbit": int(steps_per_orbit),
             "ltsf_jax_version": __version__,
             "note": "classes near a boundary depend on the horizon and the collapse threshold (SPEC §7)",
         }
