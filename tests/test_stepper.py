@@ -54,3 +54,48 @@ def test_rms_error_ratio_is_diffraxs_norm():
     assert float(rms_error_ratio(y0, y1, err, rtol, atol, count=14)) == pytest.approx(expected / math.sqrt(2), rel=1e-14)
     for bad in (jnp.inf, -jnp.inf, jnp.nan):
         assert np.isnan(float(rms_error_ratio(y0, y1.at[4].set(bad), err, rtol, atol)))
+
+
+def _splitting_flow(model, settings, y0, orbits, steps_per_orbit):
+    """The full state after ``orbits`` of `splitting_step` on the loop's layout for ``settings``."""
+    from ltsf_jax.diagnose import SPLITTINGS, _splitting, _system
+    from ltsf_jax.stepper import splitting_step
+
+    system = _system(model, settings, stacked=False)
+    n = round(orbits * steps_per_orbit)
+    dt = 2 * math.pi * orbits / n
+    scheme = SPLITTINGS["blanes_moan4"]
+    parts = _splitting(system, model, dt, scheme, 1.0)
+
+    @jax.jit
+    def run(y0):
+        y = system.state(y0)
+        g = parts.kick_field(0.0, y)
+        y, _ = jax.lax.fori_loop(0, n, lambda k, c: splitting_step(*parts, k * dt, c[0], c[1], dt, scheme), (y, g))
+        return jnp.stack(y)
+
+    return np.asarray(run(y0)), system
+
+
+@pytest.mark.parametrize("reduce_plane", [True, False])
+def test_splitting_is_fourth_order_against_scipy(params, reduce_plane):
+    """A taut start of situation 1 (mother free), one orbit: the splitting's error against
+    scipy's DOP853 at rtol 1e-13 falls 16-fold per halving of the step (order 4), on the
+    12 in-plane components and on all 18, whose flights turn the velocities exactly."""
+    from scipy.integrate import solve_ivp
+
+    from ltsf_jax.diagnose import LoopSettings
+
+    model = lj.make_model(params.rho, params.kappa, 1)
+    y0 = lj.initial_full(model, 0.3, -0.5, True)
+    field = jax.jit(lambda t, y: lj.full_vector_field(t, y.reshape(2, 3, 3), model).reshape(-1))
+    ref = solve_ivp(lambda t, y: np.asarray(field(t, jnp.asarray(y))), (0.0, 2 * math.pi), np.asarray(y0).reshape(-1),
+                    method="DOP853", rtol=1e-13, atol=1e-14).y[:, -1].reshape(2, 3, 3)
+    settings = LoopSettings(solver="blanes_moan4", reduce_plane=reduce_plane)
+    errors = []
+    for spo in (1024, 2048, 4096):
+        y, system = _splitting_flow(model, settings, y0, 1.0, spo)
+        errors.append(np.max(np.abs(y - np.asarray(system.state(ref)))))
+    assert errors[0] < 1e-6  # measured 4.4e-7, 2.5e-8, 1.5e-9 (Tsit5 at rtol 1e-8: 2.7e-7 in 1686 steps)
+    for coarse, fine in zip(errors, errors[1:]):
+        assert 11 < coarse / fine < 22

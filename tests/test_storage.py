@@ -117,6 +117,7 @@ def test_refuses_other_settings(params, tmp_path):
         (dict(chunk_size=6), "chunk_tile"),
         (dict(collapse_threshold=0.9), "collapse_threshold"),
         (dict(mother="held"), "mother"),
+        (dict(solver="blanes_moan4"), "solver = 'tsit5' in the store, 'blanes_moan4' in this run"),
         (dict(params=lj.FormationParams(mass_kg=10e3)), "param_mass_kg"),
         (dict(omega_ratio=OM + 0.1), "omega_ratio grid"),
         (dict(param_axes={"m": [1e4, 2e4]}), "param_axes"),
@@ -165,3 +166,15 @@ def test_cli_domain_store_resumes(tmp_path, capsys):
     assert "need --store" in capsys.readouterr().err
     assert main(argv[:3] + ["--orbits", "1"] + argv[5:]) == 2
     assert "orbits = 0.5 in the store, 1.0 in this run" in capsys.readouterr().err
+    split = str(tmp_path / "split.zarr")  # the splitting solver through the CLI into a store
+    assert main(argv[:-1] + [split, "--solver", "blanes_moan4", "--steps-per-orbit", "512"]) == 0
+    ds = open_store(split)
+    assert ds.attrs["solver"] == "blanes_moan4" and ds.attrs["steps_per_orbit"] == 512
+    assert np.all(ds["num_steps"].values == 256)  # 512 per orbit over ORBITS = 0.5
+
+
+def test_cli_solver_choices_are_the_loops():
+    from ltsf_jax.cli import _SOLVERS
+    from ltsf_jax.diagnose import SOLVERS
+
+    assert _SOLVERS == SOLVERS

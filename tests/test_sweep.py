@@ -289,3 +289,59 @@ def test_queue_runs_every_point_as_the_one_sample_loop(params):
     # a run stopped by the budget has tried exactly max_steps steps, accepted or not
     stopped = np.asarray(out.status) == SOLVE_MAX_STEPS
     np.testing.assert_array_equal((out.num_steps + out.num_rejected_steps)[stopped], budget.max_steps)
+
+
+SPLIT = dict(solver="blanes_moan4")
+
+
+@pytest.mark.parametrize("situation, mother", [(1, "free"), (1, "held"), (2, "held")])
+def test_splitting_run_matches_a_tight_reference(params, situation, mother):
+    """A taut (pre-stretched) run of one orbit with the fixed-step splitting against the
+    adaptive loop at rtol 1e-11: the final angle within 1e-7 (measured 1.2e-9 at most),
+    the extremes within 1e-5 (they are taken over the step points, ~10x fewer here, of
+    a motion with a fast tether oscillation: measured 1.6e-6), exactly 1024 accepted steps and no rejected one, on the
+    in-plane, held-pair and (situation 2) Coriolis-free layouts."""
+    kw = dict(orbits=1.0, prestretch=True, mother=mother)
+    ref = lj.diagnose(params, situation, 0.3, -0.5, rtol=1e-11, atol=1e-12, **kw)
+    d = lj.diagnose(params, situation, 0.3, -0.5, **SPLIT, **kw)
+    assert float(ref.slack_fraction) == 0.0
+    for name, tol in (("total_rotation", 1e-7), ("angle_max", 1e-5), ("min_distance_01", 1e-5), ("min_distance_02", 1e-5)):
+        assert abs(float(getattr(d, name)) - float(getattr(ref, name))) < tol, name
+    assert (int(d.num_steps), int(d.num_rejected_steps), int(d.status)) == (1024, 0, 0)
+
+
+def test_splitting_keeps_the_jacobi_integral_bounded(params):
+    """Symplectic: the splitting's Jacobi-integral error does not grow with the horizon
+    (2 -> 16 orbits: measured x1.001 at 256 steps per orbit), while the adaptive Tsit5 at
+    rtol 1e-6, with 8x more steps per orbit, drifts (x31 measured)."""
+    kw = dict(prestretch=True)
+    split = [float(lj.diagnose(params, 1, 0.3, -0.5, orbits=n, steps_per_orbit=256, **SPLIT, **kw).jacobi_drift) for n in (2, 16)]
+    tsit = [float(lj.diagnose(params, 1, 0.3, -0.5, orbits=n, rtol=1e-6, atol=1e-7, **kw).jacobi_drift) for n in (2, 16)]
+    assert 0 < split[1] < 1.1 * split[0] < 1e-6
+    assert tsit[1] > 5 * tsit[0]
+
+
+def test_splitting_published_classes_and_batch(params):
+    """SPEC §7's published situation-1 classes (as in `test_published_situation1_classes`)
+    with the splitting; the batched sweep equals per-point runs on the regular lanes, to
+    the 1e-3 of `test_batch_equals_loop_and_chunking` (round-off of two compiled programs
+    that the slack bounces amplify: measured 9e-5)."""
+    om = [-0.6, -1.2, -1.6, -2.0]
+    ds = lj.sweep(params, 1, [0.0] * 4, om, paired=True, progress=False, **SPLIT)
+    assert [Motion(int(c)) for c in ds["motion"]] == [Motion.PENDULUM, Motion.PENDULUM, Motion.IRREGULAR, Motion.SPINNING]
+    assert ds.attrs["solver"] == "blanes_moan4" and ds.attrs["steps_per_orbit"] == 1024
+    assert np.all(np.asarray(ds["num_steps"]) == 10240) and np.all(np.asarray(ds["num_rejected_steps"]) == 0)
+    for k in (0, 3):
+        d = lj.diagnose(params, 1, 0.0, om[k], **SPLIT)
+        assert float(d.total_rotation) == pytest.approx(float(ds["total_rotation"][k]), rel=1e-3)
+
+
+def test_splitting_refuses_velocity_dependent_control(params):
+    with pytest.raises(ValueError, match="solver 'blanes_moan4' needs control 'ideal' or 'none'.*got control 'pd'"):
+        lj.sweep(params, 2, [0.0], [1.0], control="pd", progress=False, **SPLIT)
+    with pytest.raises(ValueError, match="steps_per_orbit must be an integer >= 1"):
+        lj.diagnose(params, 1, 0.0, 1.0, steps_per_orbit=0, **SPLIT)
+    with pytest.raises(ValueError, match="solver must be one of .*blanes_moan4"):
+        lj.diagnose(params, 1, 0.0, 1.0, solver="rk4")
+    # situation 1 has no suppressed axis: there 'pd' is a no-op and the splitting runs
+    assert int(lj.diagnose(params, 1, 0.0, 1.0, orbits=0.1, control="pd", **SPLIT).status) == 0
