@@ -4,7 +4,9 @@ Runs the situation-1 domain map on an ``N x N`` grid (default 64 x 64, 10 orbits
 with the sweep's defaults (rtol 1e-8, atol 1e-9) and with a tight reference (rtol 1e-11,
 atol 1e-12 by default) — and prints the share of cells whose class agrees, where the
 disagreeing cells lie (their ``theta0``, ``omega0/Omega`` and both classes), and the wall
-time of each run. ``python benchmarks/class_agreement.py [--n 64] [--orbits 10]``.
+time of each run. ``python benchmarks/class_agreement.py [--n 64] [--orbits 10]``;
+``--solver blanes_moan4 [--steps-per-orbit 1024]`` runs the compared map with the
+fixed-step splitting instead of the default Tsit5 (the reference stays adaptive).
 """
 
 from __future__ import annotations
@@ -28,12 +30,15 @@ def main(argv=None):
     ap.add_argument("--situation", type=int, default=1)
     ap.add_argument("--ref-rtol", type=float, default=1e-11)
     ap.add_argument("--ref-atol", type=float, default=1e-12)
+    ap.add_argument("--solver", default="tsit5", help="solver of the compared map (the reference is always tsit5)")
+    ap.add_argument("--steps-per-orbit", type=int, default=1024, help="steps per orbit of --solver blanes_moan4")
     args = ap.parse_args(argv)
     p = lj.FormationParams()
     th = np.linspace(-1.5, 1.5, args.n)
     om = np.linspace(-6.0, 6.0, args.n)
     runs = {}
-    for name, tol in (("default", dict()), ("reference", dict(rtol=args.ref_rtol, atol=args.ref_atol))):
+    compared = dict(solver=args.solver, steps_per_orbit=args.steps_per_orbit) if args.solver != "tsit5" else {}
+    for name, tol in (("default", compared), ("reference", dict(rtol=args.ref_rtol, atol=args.ref_atol))):
         t = time.perf_counter()
         runs[name] = lj.sweep(p, args.situation, th, om, orbits=args.orbits, progress=False, **tol)
         print(f"{name:>9}: {tol or 'rtol 1e-8, atol 1e-9'}: {time.perf_counter() - t:.0f} s wall, "

@@ -10,7 +10,8 @@ after round. Each round's speedup is the ratio of two neighbouring runs, so the 
 slow spells mostly cancel; the table gives its median and range over the rounds, the
 time per lane-step of each version, and whether both give the same diagnostics bit for
 bit. Starts: the domain-map points of ``sweep_throughput.py`` (situation 1, paper
-parameters, unstretched), default tolerances.
+parameters, unstretched), default tolerances; ``--solver blanes_moan4`` (both versions
+must know it) times the fixed-step splitting instead.
 
 Usage::
 
@@ -67,6 +68,8 @@ def main(argv=None):
     ap.add_argument("--rounds", type=int, default=8, help="rounds of A B (odd rounds B A); default 8")
     ap.add_argument("--one-core", action="store_true", help="pin the process to one core (the loop alone, no thread layout)")
     ap.add_argument("--smoke", action="store_true", help="N = 64, 0.02 orbit, 2 rounds")
+    ap.add_argument("--solver", default=None, help="solver of both versions' run_points (default: theirs)")
+    ap.add_argument("--steps-per-orbit", type=int, default=1024, help="with --solver blanes_moan4")
     args = ap.parse_args(argv)
     if args.smoke:
         args.n, args.orbits, args.rounds = 64, 0.02, 2
@@ -83,7 +86,8 @@ def main(argv=None):
         sweeps = [importlib.import_module(f"{m}.sweep") for m in names]
         params = [importlib.import_module(f"{m}.params").FormationParams() for m in names]
         th, om = B.sample_points(args.n)
-        run = lambda k, orbits: sweeps[k].run_points(params[k], 1, th, om, orbits=orbits, progress=False)
+        solver = dict(solver=args.solver, steps_per_orbit=args.steps_per_orbit) if args.solver else {}
+        run = lambda k, orbits: sweeps[k].run_points(params[k], 1, th, om, orbits=orbits, progress=False, **solver)
         for k in (0, 1):
             run(k, min(args.orbits, 0.02))  # compile
         walls, outs = [[], []], [None, None]
@@ -98,7 +102,7 @@ def main(argv=None):
     same = all(np.array_equal(outs[0][f], outs[1][f]) for f in outs[0].keys() & outs[1].keys())  # fields both have
     labels = [f"A: {args.base}", f"B: {args.head or 'working tree'}"]
     print(f"N = {args.n}, {args.orbits:g} orbit(s), {args.rounds} rounds, {'one core' if args.one_core else 'all cores'}, "
-          f"rtol 1e-8 (the sweep's defaults)\n")
+          f"{args.solver or 'rtol 1e-8 (the sweep defaults)'}\n")
     print("| version | ms / traj-orbit (median) | ns per lane-step (min / median) | accepted steps |")
     print("|---|---|---|---|")
     for k in (0, 1):

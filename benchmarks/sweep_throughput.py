@@ -5,6 +5,9 @@ Methods (situation 1, paper parameters, unstretched domain-map starts, rtol/atol
 - ``project``: ``ltsf_jax.sweep.run_points`` (the batched core of ``sweep``);
   ``project-xla-default``: the same compiled with XLA's default CPU options instead of
   ``ltsf_jax.backend.CPU_COMPILER_OPTIONS`` (the lever's ratio, measured in this run);
+  ``project-splitting``: ``run_points`` with ``solver="blanes_moan4"``, the fixed-step
+  symplectic splitting (``--split-steps`` per orbit; tolerances unused; its 6 kick
+  fields per step are counted as 6 RHS);
 - ``diffrax``: (a) plain ``jax.vmap`` over ``diffrax.diffeqsolve`` (Tsit5, PIDController,
   ``SaveAt(t1=True)``), same chunk size;
 - ``numba``: (b) ``njit(parallel=True)`` adaptive Tsit5 loop, prange over initial
@@ -46,7 +49,8 @@ sys.path.insert(0, HERE)
 N_REF = 8
 
 
-PROJECT_WORKERS = ("project", "project-xla-default")  # the library; the same with XLA's default CPU compile options
+# the library; the same with XLA's default CPU compile options; with the splitting solver
+PROJECT_WORKERS = ("project", "project-xla-default", "project-splitting")
 ROUNDS_WORKERS = (*PROJECT_WORKERS, "numba", "numba-lanes")  # the methods each of ``--rounds`` runs again
 
 
@@ -125,8 +129,10 @@ def worker(args) -> dict:
 
         chunk = default_chunk_size()
 
+        split = dict(solver="blanes_moan4", steps_per_orbit=args.split_steps) if args.worker == "project-splitting" else {}
+
         def run(th, om):
-            return run_points(B.PARAMS, 1, th, om, orbits=args.orbits, rtol=args.rtol, atol=args.atol, progress=False)
+            return run_points(B.PARAMS, 1, th, om, orbits=args.orbits, rtol=args.rtol, atol=args.atol, progress=False, **split)
 
         th, om = B.sample_points(min(chunk, max(int(s) for s in args.sizes.split(","))))
         _, t_first, _ = timed(lambda: run(th, om))
@@ -201,7 +207,7 @@ def worker(args) -> dict:
 def spawn(method, sizes, args) -> dict:
     cmd = [sys.executable, os.path.abspath(__file__), "--worker", method, "--sizes", ",".join(map(str, sizes)),
            "--orbits", str(args.orbits), "--rtol", str(args.rtol), "--atol", str(args.atol),
-           "--chunk-size", str(args.chunk_size), "--repeats", str(args.repeats)]
+           "--chunk-size", str(args.chunk_size), "--repeats", str(args.repeats), "--split-steps", str(args.split_steps)]
     if args.inprocess:
         import ltsf_jax.backend
 
@@ -226,6 +232,7 @@ def main(argv=None):
     ap.add_argument("--atol", type=float, default=1e-9)
     ap.add_argument("--chunk-size", type=int, default=256, help="lanes per chunk of (a); the project runs with its defaults")
     ap.add_argument("--repeats", type=int, default=2, help="repeats per size (sizes > 1024: one)")
+    ap.add_argument("--split-steps", type=int, default=1024, help="steps per orbit of project-splitting")
     ap.add_argument("--rounds", type=int, default=1,
                     help="run the project and numba workers this many times in turn; times are medians over rounds")
     ap.add_argument("--diffrax-max", type=int, default=1024, help="largest N run with (a); above: extrapolated")
@@ -322,6 +329,7 @@ def main(argv=None):
             if method == "diffrax" and "lane_eff_accepted" in e:
                 lane += f" ({e['lane_eff_accepted']:.2f})"
             label = {"project": "project run_points", "project-xla-default": "project, XLA's default CPU options",
+                     "project-splitting": f"project run_points, blanes_moan4 ({args.split_steps} steps / orbit)",
                      "diffrax": "(a) vmap diffeqsolve", "numba": "(b) numba Tsit5",
                      "numba-lanes": "(b') numba Tsit5, SIMD across lanes", "scipy": "(c) scipy RK45",
                      "scipy-py": "(c') scipy RK45, Python RHS"}[method]
@@ -335,6 +343,8 @@ def main(argv=None):
         cells = [f"{row_times[m][0] / p[0]:.2f}× ({row_times[m][1] / p[1]:.2f}×)" for m in ("diffrax", "numba", "numba-lanes", "scipy", "scipy-py")]
         d = row_times["project-xla-default"]
         cells.append(f"{d[0] / p[0]:.2f}× ({d[1] / p[1]:.2f}×)")
+        sp, nb = row_times["project-splitting"], row_times["numba"]
+        cells.append(f"{p[0] / sp[0]:.2f}× ({p[1] / sp[1]:.2f}×); vs (b) {nb[0] / sp[0]:.2f}× ({nb[1] / sp[1]:.2f}×)")
         ratios.append(f"| {n} | " + " | ".join(cells) + " |")
         eff_table[n] = row_times
     print("| N | method | ms / traj-orbit (wall) | CPU ms / traj-orbit | traj-orbits/s | compile s | peak RSS MiB | "
@@ -344,8 +354,9 @@ def main(argv=None):
     print("\n".join(rows))
     print("\nSpeed-up of the project over each baseline (time ratio baseline / project, wall (CPU)):\n")
     print("| N | vs (a) vmap diffeqsolve | vs (b) numba Tsit5 | vs (b') numba, SIMD across lanes | vs (c) scipy RK45 | "
-          "vs (c') Python RHS | vs the project with XLA's default CPU options (`ltsf_jax.backend.CPU_COMPILER_OPTIONS`) |")
-    print("|---|---|---|---|---|---|---|")
+          "vs (c') Python RHS | vs the project with XLA's default CPU options (`ltsf_jax.backend.CPU_COMPILER_OPTIONS`) | "
+          "splitting over the project (and over (b)) |")
+    print("|---|---|---|---|---|---|---|---|")
     print("\n".join(ratios))
     print("\npeak RSS (VmHWM) of each worker after imports and before compiling: " + ", ".join(
         f"{m} {results[m]['rss_start_mb']:.0f} MiB" for m in (*PROJECT_WORKERS, "numba", "numba-lanes", "diffrax", "scipy", "scipy-py")))

@@ -9,6 +9,8 @@ orbit for a sweep of tolerances (atol = rtol / 10), single trajectory per solve:
 - ``project tsit5 / dopri5 / dopri8``: the project's diagnostics loop
   (``ltsf_jax.diagnose.run_diagnostics`` with ``LoopSettings(solver=...)``; one compile per
   tolerance, since the settings are static);
+- ``project blanes_moan4``: the same loop with the fixed-step symplectic splitting
+  (``--steps`` steps per orbit; tolerances unused);
 - ``numba Tsit5``: baseline (b) of ``_baselines.py`` on one trajectory (serial call);
 - ``scipy DOP853 / RK45``: ``solve_ivp`` with the numba RHS (fewer tolerances; slow).
 
@@ -69,12 +71,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rtols", default="1e-5,1e-6,1e-7,1e-8,1e-9,1e-10")
     ap.add_argument("--scipy-rtols", default="1e-6,1e-8")
+    ap.add_argument("--steps", default="256,512,1024,2048,4096", help="steps per orbit of the splitting")
     ap.add_argument("--orbits", type=float, default=1.0)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--smoke", action="store_true")
     args = ap.parse_args(argv)
     if args.smoke:
-        args.rtols, args.scipy_rtols, args.orbits, args.repeats = "1e-6", "1e-6", 0.05, 1
+        args.rtols, args.scipy_rtols, args.steps, args.orbits, args.repeats = "1e-6", "1e-6", "512", 0.05, 1
     rtols = [float(r) for r in args.rtols.split(",")]
     scipy_rtols = [float(r) for r in args.scipy_rtols.split(",") if r]
     orbits = args.orbits
@@ -91,10 +94,11 @@ def main(argv=None):
     print(f"reference: diffrax Dopri8 rtol 1e-13; vs scipy DOP853 rtol 1e-13: final state {np.abs(ref - sc_ref).max():.1e}, "
           f"final angle {float(B.angle_error(B.final_angle(sc_ref), alpha_ref)):.1e}\n")
 
-    rows = []  # (method, rtol, wall, cpu, steps, angle err, state err)
+    rows = []  # (method, setting, wall, cpu, steps, angle err, state err)
 
     def add(method, rtol, out, wall, cpu, steps, alpha, y1=None):
-        rows.append((method, rtol, wall, cpu, int(steps), float(B.angle_error(alpha, alpha_ref)),
+        setting = rtol if isinstance(rtol, str) else f"rtol {rtol:.0e}"
+        rows.append((method, setting, wall, cpu, int(steps), float(B.angle_error(alpha, alpha_ref)),
                      float(np.abs(y1 - ref).max()) if y1 is not None else float("nan")))
 
     from ltsf_jax.integrate import default_max_steps
@@ -114,6 +118,10 @@ def main(argv=None):
             out, w, c = _time(lambda: jax.device_get(_project(model, jnp.asarray(y0[0]), jnp.asarray(tau1), st)),
                               args.repeats)
             add(f"project {solver}", rtol, out, w, c, out.num_steps, THETA0 + float(out.total_rotation))
+    for spo in (int(k) for k in args.steps.split(",")):
+        st = LoopSettings(solver="blanes_moan4", steps_per_orbit=spo, max_steps=ms)
+        out, w, c = _time(lambda: jax.device_get(_project(model, jnp.asarray(y0[0]), jnp.asarray(tau1), st)), args.repeats)
+        add("project blanes_moan4", f"{spo} steps / orbit", out, w, c, out.num_steps, THETA0 + float(out.total_rotation))
 
     B.numba_warmup()
     for rtol in rtols:
@@ -125,11 +133,11 @@ def main(argv=None):
             out, w, c = _time(lambda: B.scipy_solve(y0, orbits, rtol, rtol / 10, method=method), 1)
             add(f"scipy {method}", rtol, out, w, c, out["num_steps"][0], B.final_angle(out["y1"][0]), out["y1"][0])
 
-    print("| method | rtol | wall ms / orbit | CPU ms / orbit | steps / orbit | final-angle err [rad] | final-state err |")
+    print("| method | setting | wall ms / orbit | CPU ms / orbit | steps / orbit | final-angle err [rad] | final-state err |")
     print("|---|---|---|---|---|---|---|")
     for m, r, w, c, s, ea, es in rows:
         es_s = f"{es:.1e}" if math.isfinite(es) else "n/a"
-        print(f"| {m} | {r:.0e} | {1e3 * w / orbits:.2f} | {1e3 * c / orbits:.2f} | {s / orbits:.0f} | {ea:.1e} | {es_s} |")
+        print(f"| {m} | {r} | {1e3 * w / orbits:.2f} | {1e3 * c / orbits:.2f} | {s / orbits:.0f} | {ea:.1e} | {es_s} |")
 
     # time at matched accuracy: log-log interpolation of wall time at given final-angle errors
     targets = (1e-9, 1e-11, 1e-12)

@@ -30,11 +30,11 @@ def _run_smoke(script, *extra):
 def test_sweep_throughput_smoke():
     out = _run_smoke("sweep_throughput.py")
     assert "| N | method | ms / traj-orbit (wall)" in out
-    for label in ("project run_points", "project, XLA's default CPU options", "(a) vmap diffeqsolve", "(b) numba Tsit5",
-                  "(b') numba Tsit5, SIMD across lanes", "(c) scipy RK45"):
+    for label in ("project run_points", "project, XLA's default CPU options", "project run_points, blanes_moan4 (1024 steps / orbit)",
+                  "(a) vmap diffeqsolve", "(b) numba Tsit5", "(b') numba Tsit5, SIMD across lanes", "(c) scipy RK45"):
         assert f"| 16 | {label}" in out, out
     assert "| N | vs (a) vmap diffeqsolve |" in out
-    assert "failed lanes: project 0, project-xla-default 0, numba 0, numba-lanes 0, diffrax 0" in out
+    assert "failed lanes: project 0, project-xla-default 0, project-splitting 0, numba 0, numba-lanes 0, diffrax 0" in out
 
 
 def test_boundary_curves_smoke(tmp_path):
@@ -52,9 +52,17 @@ def test_boundary_curves_smoke(tmp_path):
 
 def test_work_precision_smoke():
     out = _run_smoke("work_precision.py")
-    assert "| method | rtol | wall ms / orbit" in out
+    assert "| method | setting | wall ms / orbit" in out
     for label in ("diffrax Tsit5", "diffrax Dopri8", "project tsit5", "project dopri8", "numba Tsit5", "scipy DOP853"):
-        assert f"| {label} | 1e-06 |" in out, out
+        assert f"| {label} | rtol 1e-06 |" in out, out
+    assert "| project blanes_moan4 | 512 steps / orbit |" in out, out
+
+
+def test_map_work_precision_smoke():
+    p = subprocess.run([sys.executable, os.path.join(BENCH, "map_work_precision.py"), "--n", "4", "--orbits", "0.05",
+                        "--rtols", "1e-6", "--steps", "512"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "| tsit5 rtol 1e-06 |" in p.stdout and "| blanes_moan4 512 / orbit |" in p.stdout, p.stdout
 
 
 def test_loop_ab_smoke():
