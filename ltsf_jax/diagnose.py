@@ -302,7 +302,7 @@ def _splitting(system: _System, model: Model, dt, scheme, one) -> _Splitting:
                 out[j] = y[p] * cos2[k] + y[q] * sin2[k] if j == p else -y[p] * sin2[k] + y[q] * cos2[k]
             else:
                 out[i] = y[i] + h[k] * y[j]
-        return tuple(u / one for u in out)
+        return tuple(u / one if i in velocities else u for i, u in enumerate(out))
 
     return _Splitting(kick_field, kick, flight)
 
