@@ -185,7 +185,7 @@ def worker(args) -> dict:
             entry["steps"] = int(out["num_steps"].sum())
             c = min(chunk, n)
             k = host_threads(jax.local_devices(), c)
-            entry["lane_eff"] = _queue_efficiency(out["num_steps"], om, c, default_lanes(c // k), k)
+            entry["lane_eff"] = _queue_efficiency(out["num_steps"], om, c, default_lanes(c // k, bool(split)), k)
             entry["classes"] = np.asarray(lj.classify(lj.Diagnostics(**out))).tolist()
             entry["failed"] = int(np.sum(out["status"] != 0))
         else:

@@ -42,6 +42,7 @@ from .stepper import BLANES_MOAN_6B, erk_step, rms_error_ratio, splitting_step
 
 _SAFETY, _FACTOR_MIN, _FACTOR_MAX = 0.9, 0.2, 10.0
 CPU_LANES = 256  # at most this many concurrent lanes of `run_queue` on a CPU by default
+CPU_LANES_FIXED_STEP = 1024  # the same for a splitting solver, whose runs all take the same steps
 # name -> (tableau, order used by the controller: that of the error estimate + 1)
 TABLEAUS = {
     "tsit5": (diffrax.Tsit5.tableau, 5),
@@ -67,7 +68,8 @@ class LoopSettings(eqx.Module):
     ``lanes``: concurrent lanes of a batched run (`run_queue`); it sets the speed, not the
     arithmetic of a run. Default ``None``: on a CPU, a quarter of the batch's runs within
     [64, `CPU_LANES`] (fewer lanes idle less at the end of the queue, more lanes spread the
-    loop's fixed cost per step; measured best on 512 to 4096 runs, `benchmarks/README.md`);
+    loop's fixed cost per step; measured best on 512 to 4096 runs, `benchmarks/README.md`;
+    `CPU_LANES_FIXED_STEP` for a splitting, see `default_lanes`);
     every run of the batch at once on an accelerator.
     """
 
@@ -108,9 +110,16 @@ def loop_settings(orbits: float, *, rtol: float = 1e-8, atol: float = 1e-9, max_
     return LoopSettings(rtol=float(rtol), atol=float(atol), max_steps=int(max_steps), solver=solver, steps_per_orbit=steps_per_orbit)
 
 
-def default_lanes(n: int) -> int:
-    """Concurrent lanes of `run_queue` for ``n`` runs when `LoopSettings.lanes` is None."""
-    return min(CPU_LANES, max(64, n // 4)) if jax.default_backend() == "cpu" else n
+def default_lanes(n: int, fixed_step: bool = False) -> int:
+    """Concurrent lanes of `run_queue` for ``n`` runs when `LoopSettings.lanes` is None.
+
+    ``fixed_step``: for a splitting solver, up to `CPU_LANES_FIXED_STEP` (no lane waits for
+    a longer run there; measured 1.05x / 1.08x faster with 512 / 1024 lanes than with 256,
+    2048 no better, `benchmarks/README.md`).
+    """
+    if jax.default_backend() != "cpu":
+        return n
+    return min(CPU_LANES_FIXED_STEP if fixed_step else CPU_LANES, max(64, n // 4))
 
 
 class _System(NamedTuple):
@@ -463,7 +472,7 @@ def run_queue(
     any two builds). Runs are taken in input order; ``rho``, ``kappa``: per run.
     """
     n = y0.shape[0]
-    lanes = min(settings.lanes or default_lanes(n), n)
+    lanes = min(settings.lanes or default_lanes(n, settings.solver in SPLITTINGS), n)
     lane_model = lambda r, k: eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k))
     start = jax.vmap(lambda i: _start(lane_model(rho[i], kappa[i]), y0[i], settings, stacked=False))
     advance = jax.vmap(lambda r, k, lane, active: _advance(lane_model(r, k), lane, tau1, settings, stacked=False, active=active))
