@@ -58,7 +58,7 @@ def main(argv=None):
         return lj.sweep(p, 1, th, om, orbits=args.orbits, progress=False, **kw)
 
     ref = sweep(rtol=args.ref_rtol, atol=args.ref_rtol / 10)
-    settings = [(f"tsit5 rtol {r:.0e}", dict(rtol=float(r), atol=float(r) / 10)) for r in args.rtols.split(",") if r]
+    settings = [(f"tsit5 rtol {float(r):.0e}", dict(rtol=float(r), atol=float(r) / 10)) for r in args.rtols.split(",") if r]
     settings += [(f"blanes_moan4 {k} / orbit", dict(solver="blanes_moan4", steps_per_orbit=int(k))) for k in args.steps.split(",") if k]
     print("| setting | wall ms / traj-orbit | steps / orbit | final-angle err median / p75 / p90 [rad] | Jacobi drift median | classes = reference |")
     print("|---|---|---|---|---|---|")

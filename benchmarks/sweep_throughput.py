@@ -274,9 +274,21 @@ def main(argv=None):
         return y1, f1, rms_error_ratio(y, y1, e, 1e-8, 1e-9)
 
     f_step = B.cost_flops(step, y, y, 0.01)
+    from ltsf_jax.diagnose import SPLITTINGS, LoopSettings, _splitting, _system
+    from ltsf_jax.dynamics import full_components
+    from ltsf_jax.stepper import splitting_step
+
+    full = _system(model, LoopSettings(solver="blanes_moan4", reduce_plane=False), stacked=False)
+
+    def split_step(y, g0, dt):  # the 18-state splitting step with its own kick fields (g0 carried in)
+        parts = _splitting(full, model, dt, SPLITTINGS["blanes_moan4"], 1.0)
+        return splitting_step(*parts, 0.0, full_components(y), tuple(g0), dt)
+
+    f_split = B.cost_flops(split_step, y, jnp.zeros(9), 0.01)
     peak = B.matmul_peak_gflops(1024 if args.smoke else 2048)
-    print(f"XLA cost analysis: RHS {f_rhs:.0f} flops (+ transcendentals), Tsit5 step incl. error norm {f_step:.0f} flops; "
-          f"counted work = accepted steps x 6 RHS = {6 * f_rhs:.0f} flops/step (whole-step count in brackets)")
+    print(f"XLA cost analysis: RHS {f_rhs:.0f} flops (+ transcendentals), Tsit5 step incl. error norm {f_step:.0f} flops, "
+          f"splitting step (6 kick fields, 6 flights) {f_split:.0f} flops; counted work = accepted steps x 6 RHS = "
+          f"{6 * f_rhs:.0f} flops/step (whole-step count in brackets: the splitting's for its row, Tsit5's for the others)")
     print(f"FLOP limit: float64 numpy matmul on all cores, measured now: {peak:.1f} GFLOP/s\n")
 
     # reference
@@ -319,7 +331,7 @@ def main(argv=None):
             row_times[method] = ms_w, ms_c
             err = B.angle_error(np.array(e["alpha_T"]), alpha_ref[: len(e["alpha_T"])])
             gflops = e["steps"] * 6 * f_rhs / e["wall_s"] / 1e9
-            gflops_step = e["steps"] * f_step / e["wall_s"] / 1e9
+            gflops_step = e["steps"] * (f_split if method == "project-splitting" else f_step) / e["wall_s"] / 1e9
             cls = ""
             if "classes" in e and not extrap and method != "numba":
                 cls = f"{100 * np.mean(np.array(e['classes']) == cls_ref[n]):.1f}%"
