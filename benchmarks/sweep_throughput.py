@@ -281,7 +281,7 @@ def main(argv=None):
     full = _system(model, LoopSettings(solver="blanes_moan4", reduce_plane=False), stacked=False)
 
     def split_step(y, g0, dt):  # the 18-state splitting step with its own kick fields (g0 carried in)
-        parts = _splitting(full, model, dt, SPLITTINGS["blanes_moan4"], 1.0)
+        parts = _splitting(full, model, dt, SPLITTINGS["blanes_moan4"], dt / dt)  # buffered as in the loop (traced 1.0)
         return splitting_step(*parts, 0.0, full_components(y), tuple(g0), dt)
 
     f_split = B.cost_flops(split_step, y, jnp.zeros(9), 0.01)

@@ -23,6 +23,7 @@
 # 3. Sensitivities of the critical value to the physical parameters by the
 #    implicit-function theorem (`lj.critical_sensitivities`), checked by finite differences.
 # 4. The taut boundary as a curve over `theta0` (`lj.boundary_curve`) on a domain map.
+# 5. The same map with the fixed-step symplectic splitting (`solver="blanes_moan4"`).
 #
 # **Sizes.** `SMOKE` (env `LTSF_SMOKE`, default `1`): 2-orbit horizon, 3 points on the
 # boundary curve, a 5 x 13 map. Full size (`LTSF_SMOKE=0 python notebooks/run.py 03`):
@@ -208,6 +209,34 @@ classes_legend = ax.get_legend()
 plotting.boundary_overlay(ax, curve, marker="o", ms=3)
 ax.legend(loc="upper left", fontsize="small")
 ax.add_artist(classes_legend)
+plt.show()
+
+# %% [markdown]
+# ## 5. A faster map: the fixed-step symplectic splitting
+#
+# `solver="blanes_moan4"` steps every run with a fourth-order symplectic splitting
+# (Blanes & Moan's SRKN6b) whose flights turn the velocities by the Coriolis term exactly,
+# at `steps_per_orbit` fixed steps, instead of the adaptive Tsit5. It keeps the Jacobi
+# integral bounded and needs no error control, so every lane takes the same steps. On a
+# 64 x 64 situation-1 map of 10 orbits it is several times faster at 97-98 % class
+# agreement with a tight reference (Tsit5 at rtol 1e-8: 98.5 %); its runs are less
+# accurate where the tethers go slack and taut again (`benchmarks/README.md`). Below: the
+# map of section 4 both ways, and the cells whose class differs.
+
+# %%
+timings = {}
+for label, kw in (("tsit5 (default)", {}), ("blanes_moan4", dict(solver="blanes_moan4", steps_per_orbit=1024))):
+    lj.sweep(params, 1, MAP_THETA0[:1], MAP_OMEGA[:2], orbits=0.01, progress=False, **kw)  # compile outside the timing
+    t = time.perf_counter()
+    timings[label] = (lj.sweep(params, 1, MAP_THETA0, MAP_OMEGA, orbits=ORBITS, progress=False, **kw), time.perf_counter() - t)
+fast = timings["blanes_moan4"][0]
+agree = float((fast["motion"] == ds["motion"]).mean())
+print(", ".join(f"{k}: {v[1]:.1f} s" for k, v in timings.items()) + f"; classes agree on {100 * agree:.1f} % of {ds['motion'].size} cells")
+fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+for ax, (label, (d, _)) in zip(axes, timings.items()):
+    plotting.domain_map(d, ax=ax, title=label)
+differ = np.argwhere(np.asarray(fast["motion"] != ds["motion"]))
+axes[1].plot(MAP_OMEGA[differ[:, 1]], MAP_THETA0[differ[:, 0]], "kx", ms=8, label="class differs")
 plt.show()
 
 # %%

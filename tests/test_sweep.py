@@ -343,5 +343,9 @@ def test_splitting_refuses_velocity_dependent_control(params):
         lj.diagnose(params, 1, 0.0, 1.0, steps_per_orbit=0, **SPLIT)
     with pytest.raises(ValueError, match="solver must be one of .*blanes_moan4"):
         lj.diagnose(params, 1, 0.0, 1.0, solver="rk4")
-    # situation 1 has no suppressed axis: there 'pd' is a no-op and the splitting runs
-    assert int(lj.diagnose(params, 1, 0.0, 1.0, orbits=0.1, control="pd", **SPLIT).status) == 0
+    # situation 1 has no suppressed axis: there 'pd' is a no-op and the splitting runs,
+    # ceil(orbits x steps_per_orbit) steps to the horizon (100 x 0.3 is 29.999999999999996)
+    d = lj.diagnose(params, 1, 0.0, 1.0, orbits=0.3, steps_per_orbit=100, control="pd", **SPLIT)
+    assert (int(d.status), int(d.num_steps)) == (0, 30)
+    d = lj.diagnose(params, 1, 0.0, 1.0, orbits=0.0049, steps_per_orbit=100, **SPLIT)
+    assert (int(d.status), int(d.num_steps)) == (0, 1)
