@@ -226,7 +226,7 @@ plt.show()
 # %%
 timings = {}
 for label, kw in (("tsit5 (default)", {}), ("blanes_moan4", dict(solver="blanes_moan4", steps_per_orbit=1024))):
-    lj.sweep(params, 1, MAP_THETA0[:1], MAP_OMEGA[:2], orbits=0.01, progress=False, **kw)  # compile outside the timing
+    lj.sweep(params, 1, MAP_THETA0, MAP_OMEGA, orbits=ORBITS, progress=False, **kw)  # compiles: time the second call
     t = time.perf_counter()
     timings[label] = (lj.sweep(params, 1, MAP_THETA0, MAP_OMEGA, orbits=ORBITS, progress=False, **kw), time.perf_counter() - t)
 fast = timings["blanes_moan4"][0]
