@@ -223,7 +223,7 @@ def sweep(
     - ``solver``: ``"tsit5"`` (default; adaptive, ``rtol``/``atol`` set its steps),
       ``"dopri5"``, ``"dopri8"``, or ``"blanes_moan4"``, a fixed-step symplectic splitting
       with the Coriolis rotation exact and ``steps_per_orbit`` steps per orbit (the
-      tolerances unused; measured 3-6x faster per map at 97-98 % class agreement with a
+      tolerances unused; measured 3-7x faster per map at 97-98 % class agreement with a
       tight reference, `benchmarks/README.md`; `ltsf_jax.diagnose.LoopSettings`).
     - ``chunk_size``: runs per compiled batch, one tick of the progress bar (memory is
       O(chunk_size); the batch runs on `ltsf_jax.diagnose.LoopSettings` ``lanes``);
