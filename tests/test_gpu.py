@@ -14,14 +14,16 @@ from ltsf_jax.sweep import run_points
 pytestmark = pytest.mark.gpu
 
 
-def test_gpu_sweep_matches_cpu(params):
-    """Classes equal and taut-lane diagnostics to 1e-6 between a GPU and a CPU run."""
+@pytest.mark.parametrize("solver", [{}, {"solver": "blanes_moan4"}], ids=["tsit5", "blanes_moan4"])
+def test_gpu_sweep_matches_cpu(params, solver):
+    """Classes equal and taut-lane diagnostics to 1e-6 between a GPU and a CPU run, with
+    the adaptive loop and with the fixed-step splitting."""
     gpus = [d for d in jax.devices() if d.platform == "gpu"]
     if not gpus:
         pytest.skip("no CUDA device visible to jax")
     rng = np.random.default_rng(0)
     th, om = rng.uniform(-1.2, 1.2, 256), rng.uniform(-4.0, 4.0, 256)
-    kw = dict(orbits=1.0, prestretch=True, progress=False)
+    kw = dict(orbits=1.0, prestretch=True, progress=False, **solver)
     gpu = run_points(params, 2, th, om, devices=gpus[:1], **kw)
     cpu = run_points(params, 2, th, om, devices=jax.devices("cpu")[:1], **kw)
     cls = lambda out: np.asarray(lj.classify(lj.Diagnostics(**out)))
