@@ -36,6 +36,7 @@ import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
+DEFAULT_SETTINGS = "rtol 1e-8 (the sweep's defaults)"
 _ABSOLUTE = re.compile(r"^\s*(from|import)\s+ltsf_jax\b", re.M)
 
 
@@ -102,7 +103,7 @@ def main(argv=None):
     same = all(np.array_equal(outs[0][f], outs[1][f]) for f in outs[0].keys() & outs[1].keys())  # fields both have
     labels = [f"A: {args.base}", f"B: {args.head or 'working tree'}"]
     print(f"N = {args.n}, {args.orbits:g} orbit(s), {args.rounds} rounds, {'one core' if args.one_core else 'all cores'}, "
-          f"{args.solver or 'rtol 1e-8 (the sweep defaults)'}\n")
+          f"{args.solver or DEFAULT_SETTINGS}\n")
     print("| version | ms / traj-orbit (median) | ns per lane-step (min / median) | accepted steps |")
     print("|---|---|---|---|")
     for k in (0, 1):
