@@ -135,3 +135,12 @@ def test_numba_lanes_is_numba_tsit5():
     assert np.any(b["status"] == 1) and np.any(b["status"] == 0)  # the budget stopped some runs, not all
     with pytest.raises(ValueError, match="in-plane"):
         B.numba_lanes(y0 + 1e-3, 0.1, 1e-8, 1e-9)
+
+
+def test_xla_cpu_ceiling_smoke():
+    """The synthetic kernel chain compiles to the kernels it claims, and XLA counts its flops."""
+    out = _run_smoke("xla_cpu_ceiling.py")
+    rows = [[c.strip() for c in ln.strip("|").split("|")] for ln in out.splitlines() if ln.startswith("| 256 |")]
+    assert [r[2] for r in rows] == ["1", "4"], out
+    assert [int(r[3]) for r in rows] == [65, 17], out  # 64 arrays: one kernel each, or 4 per kernel (+ the loop's counter)
+    assert all(r[4] == "1.00" for r in rows), out
