@@ -144,3 +144,13 @@ def test_xla_cpu_ceiling_smoke():
     assert [r[2] for r in rows] == ["1", "4"], out
     assert [int(r[3]) for r in rows] == [65, 17], out  # 64 arrays: one kernel each, or 4 per kernel (+ the loop's counter)
     assert all(r[4] == "1.00" for r in rows), out
+
+
+def test_kink_substeps_smoke():
+    """The kink-aware splitting predicts switches on unstretched starts and beats the plain one at its own step count."""
+    out = _run_smoke("kink_substeps.py")
+    rows = {r[1]: r for r in ([c.strip() for c in ln.strip("|").split("|")] for ln in out.splitlines() if ln.startswith("| 0.02 |"))}
+    assert len(rows) == 5, out
+    median = lambda label: float(rows[label][3].split("/")[0])
+    assert median("kink-aware, 256 steps / orbit") < median("plain, 256 steps / orbit"), out
+    assert int(rows["kink-aware, 256 steps / orbit"][5]) >= 1 and int(rows["plain, 256 steps / orbit"][5]) == 0, out
