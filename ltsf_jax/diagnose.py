@@ -286,7 +286,15 @@ class _Splitting(NamedTuple):
 def _splitting(system: _System, model: Model, dt, scheme, one) -> _Splitting:
     """Kicks by the velocity-free acceleration (the field at zero velocity: tidal, tether and
     ideal-constraint terms, SPEC §1, §3) and exact Coriolis flights of ``a_k dt``: turned
-    velocities rotate by ``2 a_k dt``, their positions advance by the integral of that."""
+    velocities rotate by ``2 a_k dt``, their positions advance by the integral of that.
+
+    For XLA's CPU kernels (one per lane array, `_buffered`): a flight's new velocities get
+    their own buffers, and its positions are written with them, ``x + (sin 2u / 2) v' -
+    sin^2 u J v'`` (``u = a_k dt``, ``J (v_x, v_z) = (v_z, -v_x)``; the same integral as with the kicked velocities ``v``,
+    ``x + (sin 2u / 2) v + sin^2 u J v``, as ``v' = (cos 2u + sin 2u J) v``), so a
+    position's kernel reads three arrays instead of five and no kernel but the next
+    velocities' reads the kick field, which XLA then computes inside them (measured
+    together 1.065x, `benchmarks/README.md`)."""
     velocities = set(system.accelerations)
     position_of = {j: i for i, j in system.copies.items()}
     turned = {j: (p, q) for p, q in system.coriolis for j in (p, q)}
@@ -296,7 +304,7 @@ def _splitting(system: _System, model: Model, dt, scheme, one) -> _Splitting:
 
     def kick_field(tau, y):
         g = system.field(tau, tuple(0.0 if i in velocities else u for i, u in enumerate(y)), model)
-        return tuple(g[i] / one for i in system.accelerations)  # `_buffered`: one kernel per stage
+        return tuple(g[i] for i in system.accelerations)  # unbuffered: only the next kick's velocities read them
 
     def kick(y, g, w):
         acc = dict(zip(system.accelerations, g))
@@ -304,14 +312,16 @@ def _splitting(system: _System, model: Model, dt, scheme, one) -> _Splitting:
 
     def flight(y, k):
         out = list(y)
-        for j, i in position_of.items():
-            if j in turned:
-                p, q = turned[j]
-                out[i] = y[i] + (y[p] * half_sin2[k] + y[q] * sin_sq[k] if j == p else -y[p] * sin_sq[k] + y[q] * half_sin2[k])
-                out[j] = y[p] * cos2[k] + y[q] * sin2[k] if j == p else -y[p] * sin2[k] + y[q] * cos2[k]
+        for j in position_of:  # the new velocities, each in its own buffer
+            p, q = turned.get(j, (j, None))
+            out[j] = (y[j] if q is None else y[p] * cos2[k] + y[q] * sin2[k] if j == p else -y[p] * sin2[k] + y[q] * cos2[k]) / one
+        for j, i in position_of.items():  # the positions, from the new velocities
+            p, q = turned.get(j, (j, None))
+            if q is None:
+                out[i] = y[i] + h[k] * out[j]
             else:
-                out[i] = y[i] + h[k] * y[j]
-        return tuple(u / one if i in velocities else u for i, u in enumerate(out))  # buffered: measured 1.05x
+                out[i] = y[i] + (out[p] * half_sin2[k] - out[q] * sin_sq[k] if j == p else out[q] * half_sin2[k] + out[p] * sin_sq[k])
+        return tuple(out)
 
     return _Splitting(kick_field, kick, flight)
 
