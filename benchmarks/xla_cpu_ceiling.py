@@ -82,9 +82,9 @@ def make_trip(kernels: int, window: int, flops: int, outputs: int = 1):
     return trip
 
 
-def fusions_per_trip(run, carry, one) -> int:
-    """Kernels in the loop body of the compiled program (optimized HLO)."""
-    text = jax.jit(run, compiler_options=CPU_COMPILER_OPTIONS).lower(carry, one).compile().as_text()
+def loop_body_kernels(text: str) -> list[tuple[int, int]]:
+    """``(lane-array reads, ops)`` of each kernel in the largest while-loop body of an
+    optimized HLO text; a lane array is an operand of the kernel's own output shape."""
     comps, cur = {}, None
     for line in text.splitlines():
         m = re.match(r"^(?:ENTRY )?%?([\w.\-]+) .*\{$", line)
@@ -94,7 +94,62 @@ def fusions_per_trip(run, carry, one) -> int:
         elif cur is not None:
             comps[cur].append(line)
     bodies = [re.search(r"body=%?([\w.\-]+)", ln).group(1) for lines in comps.values() for ln in lines if " while(" in ln]
-    return max(sum(" fusion(" in ln for ln in comps[b]) for b in bodies)
+    body = comps[max(bodies, key=lambda b: sum(" fusion(" in ln for ln in comps[b]))]
+    shapes = dict(m.groups() for m in (re.match(r"\s*(?:ROOT )?%(\S+) = (\S+) ", ln) for ln in body) if m)
+    out = []
+    for ln in body:
+        m = re.search(r"= (\S+) fusion\((.*?)\), kind=.*calls=%?([\w.\-]+)", ln)
+        if m:
+            shape, operands, callee = m.groups()
+            lane = re.match(r"\w+\[(\d+)", shape)
+            reads = sum(1 for o in re.findall(r"%([\w.\-]+)", operands)
+                        if lane and re.match(r"\w+\[" + lane.group(1) + r"\]", shapes.get(o, "")))
+            ops = sum(1 for x in comps[callee] if re.search(r"= \S+ (?!parameter|constant|broadcast|bitcast|get-tuple-element)\w", x))
+            out.append((reads, ops))
+    return out
+
+
+def compiled_text(fun, *args) -> str:
+    return jax.jit(fun, compiler_options=CPU_COMPILER_OPTIONS).lower(*args).compile().as_text()
+
+
+def sweep_loops(solvers=("tsit5", "blanes_moan4"), n: int = 8192, orbits: float = 0.5):
+    """The sweep's own loop per solver: kernels, lane-array accesses and ops per trip of
+    its optimized HLO (`run_points`' program for one slice), and for the fixed-step
+    splitting (every lane steps every trip) the cache traffic per second of a timed
+    `run_points` call of ``n`` runs (2 slices of 1024 lanes in 2 threads)."""
+    import _baselines as B
+    import equinox as eqx
+
+    import ltsf_jax as lj
+    from ltsf_jax.diagnose import loop_settings
+    from ltsf_jax.sweep import _run_chunk, run_points
+
+    p = lj.FormationParams()
+    model = lj.make_model(p.rho, p.kappa, 1)
+    th, om = B.sample_points(n)
+    rows = []
+    for solver in solvers:
+        settings = loop_settings(orbits, solver=solver)
+        runs = n // 2  # one slice
+        args = (model, jnp.asarray(th[:runs]), jnp.asarray(om[:runs]), jnp.full(runs, p.rho), jnp.full(runs, p.kappa),
+                jnp.asarray(2 * np.pi * orbits), False, settings)
+        dyn, static = eqx.partition(args, eqx.is_array)
+        kernels = loop_body_kernels(compiled_text(lambda d: _run_chunk.__wrapped__(*eqx.combine(d, static)), dyn))
+        accesses = sum(r for r, _ in kernels) + len(kernels)
+        ops = sum(o for _, o in kernels)
+        gbs = None
+        if solver != "tsit5":
+            run = lambda: run_points(p, 1, th, om, orbits=orbits, progress=False, solver=solver)
+            run()
+            walls = []
+            for _ in range(3):
+                t = time.perf_counter()
+                out = run()
+                walls.append(time.perf_counter() - t)
+            gbs = accesses * 8 * float(np.sum(out["num_steps"])) / np.median(walls) / 1e9
+        rows.append((solver, len(kernels), accesses, ops, gbs))
+    return rows
 
 
 def main(argv=None):
@@ -120,8 +175,8 @@ def main(argv=None):
     print(f"# XLA:CPU ceiling of a loop of small elementwise kernels — {time.strftime('%Y-%m-%d %H:%M')}\n")
     print(f"machine: {B.machine_line()}")
     print(f"load average at start: {os.getloadavg()}")
-    peak = B.matmul_peak_gflops(1024 if args.smoke else 2048)
-    print(f"FLOP limit: float64 numpy matmul on all cores, measured now: {peak:.1f} GFLOP/s")
+    peak = B.matmul_peak_gflops(1024 if args.smoke else 2048, repeats=3 if args.smoke else 10)
+    print(f"FLOP limit: float64 numpy matmul on all cores, best of 10, measured now: {peak:.1f} GFLOP/s")
     print(f"{args.kernels} lane arrays per trip, 4 inputs each, window of {args.window} lane arrays, {args.threads} threads "
           f"(one loop each), XLA options {CPU_COMPILER_OPTIONS}\n")
     print("| lanes | flops / element / array | arrays per kernel | kernels per trip (HLO) | XLA flops per trip / own count "
@@ -135,7 +190,7 @@ def main(argv=None):
         carry = tuple(jnp.asarray(np.random.default_rng(k).uniform(0.5, 1.0, lanes)) for k in range(args.window))
         carry = carry if outputs == 1 else jnp.stack(carry)
         one = jnp.asarray(1.0)
-        kernels = fusions_per_trip(run, carry, one)
+        kernels = len(loop_body_kernels(compiled_text(run, carry, one)))
         xla = B.cost_flops(trip, carry, one)
         own = args.kernels * lanes * per_kernel
         f = jax.jit(run, compiler_options=CPU_COMPILER_OPTIONS)
@@ -155,6 +210,14 @@ def main(argv=None):
         gbs = 5 * 8 * lanes * args.kernels * trips * args.threads / np.median(walls) / 1e9  # 4 reads + 1 write
         print(f"| {lanes} | {flops} | {outputs} | {kernels} | {xla / own:.2f} | {ns_kernel:.0f} | {gflops.max():.1f} / "
               f"{np.median(gflops):.1f} | {100 * np.median(gflops) / peak:.1f} % | {gbs:.0f} |")
+    if not args.smoke:
+        print("\nThe sweep's loops (situation 1, default settings), from their optimized HLO:\n")
+        print("| solver | kernels per trip | lane-array reads + writes per trip | ops per lane per trip | ops per kernel "
+              "| cache traffic of a timed run_points (N = 8192, 0.5 orbit, 2 threads) |")
+        print("|---|---|---|---|---|---|")
+        for solver, k, acc, ops, gbs in sweep_loops():
+            traffic = "— (lanes idle and retry)" if gbs is None else f"{gbs:.0f} GB/s"
+            print(f"| {solver} | {k} | {acc} | {ops} | {ops / k:.1f} | {traffic} |")
     print(f"\nload average at end: {os.getloadavg()}")
 
 
