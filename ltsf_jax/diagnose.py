@@ -289,12 +289,12 @@ def _splitting(system: _System, model: Model, dt, scheme, one) -> _Splitting:
     velocities rotate by ``2 a_k dt``, their positions advance by the integral of that.
 
     For XLA's CPU kernels (one per lane array, `_buffered`): a flight's new velocities get
-    their own buffers, and its positions are written with them, ``x + (sin 2u / 2) v' -
-    sin^2 u J v'`` (``u = a_k dt``, ``J (v_x, v_z) = (v_z, -v_x)``; the same integral as with the kicked velocities ``v``,
-    ``x + (sin 2u / 2) v + sin^2 u J v``, as ``v' = (cos 2u + sin 2u J) v``), so a
-    position's kernel reads three arrays instead of five and no kernel but the next
-    velocities' reads the kick field, which XLA then computes inside them (measured
-    together 1.065x, `benchmarks/README.md`)."""
+    their own buffers, and its positions are written with them as
+    ``x + (sin 2u / 2) v' - sin^2 u J v'`` (``u = a_k dt``, ``J (v_x, v_z) = (v_z, -v_x)``),
+    the same integral as ``x + (sin 2u / 2) v + sin^2 u J v`` with the kicked velocities
+    ``v = (cos 2u - sin 2u J) v'``. So a position's kernel reads three arrays instead of
+    five, and only the next velocities' kernels read the kick field, which XLA then
+    computes inside them (both measured together: 1.065x, `benchmarks/README.md`)."""
     velocities = set(system.accelerations)
     position_of = {j: i for i, j in system.copies.items()}
     turned = {j: (p, q) for p, q in system.coriolis for j in (p, q)}
