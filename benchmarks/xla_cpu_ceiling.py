@@ -2,8 +2,8 @@
 
 XLA's CPU backend compiles the batched loop into one kernel per lane array (it emits no
 multi-output fusions), each doing a few flops per element and reading its inputs from
-cache; one trip of the splitting loop is 233 such kernels of ~8 operations each
-(`benchmarks/README.md`). This synthetic loop has that shape and nothing else: each trip
+cache; one trip of the splitting's loop is ~200 such kernels of ~10 operations each (the
+script prints the sweep's own counts at the end). This synthetic loop has that shape and nothing else: each trip
 computes ``--kernels`` new lane arrays, each from four earlier ones (1, 2, K/2 and K
 arrays back, K = ``--window`` carried arrays, so that the working set is that of the
 sweep's loop) by a chain of multiply-adds of ``F`` flops per element, kept in its own
@@ -11,11 +11,13 @@ buffer (divided by a traced 1.0, as the sweep's buffers). Two copies run in two 
 one per core, as the sweep's slices do. Printed per lanes per array and F: GFLOP/s by
 the script's own count (checked against XLA's cost analysis of one trip), the share of
 the float64 matmul peak measured in the same run, and the bytes the kernels read and
-write per second.
+write per second. Then, for the sweep's loops (Tsit5 and the splitting), the kernels,
+lane-array reads and writes and operations per trip of their optimized HLO, and the
+splitting's cache traffic in a timed `run_points` call.
 
 Usage::
 
-    python benchmarks/xla_cpu_ceiling.py              # ~1 minute
+    python benchmarks/xla_cpu_ceiling.py              # ~2 minutes
     python benchmarks/xla_cpu_ceiling.py --smoke      # seconds
 """
 
@@ -210,14 +212,14 @@ def main(argv=None):
         gbs = 5 * 8 * lanes * args.kernels * trips * args.threads / np.median(walls) / 1e9  # 4 reads + 1 write
         print(f"| {lanes} | {flops} | {outputs} | {kernels} | {xla / own:.2f} | {ns_kernel:.0f} | {gflops.max():.1f} / "
               f"{np.median(gflops):.1f} | {100 * np.median(gflops) / peak:.1f} % | {gbs:.0f} |")
-    if not args.smoke:
-        print("\nThe sweep's loops (situation 1, default settings), from their optimized HLO:\n")
-        print("| solver | kernels per trip | lane-array reads + writes per trip | ops per lane per trip | ops per kernel "
-              "| cache traffic of a timed run_points (N = 8192, 0.5 orbit, 2 threads) |")
-        print("|---|---|---|---|---|---|")
-        for solver, k, acc, ops, gbs in sweep_loops():
-            traffic = "— (lanes idle and retry)" if gbs is None else f"{gbs:.0f} GB/s"
-            print(f"| {solver} | {k} | {acc} | {ops} | {ops / k:.1f} | {traffic} |")
+    n, orbits = (64, 0.02) if args.smoke else (8192, 0.5)
+    print("\nThe sweep's loops (situation 1, default settings), from their optimized HLO:\n")
+    print("| solver | kernels per trip | lane-array reads + writes per trip | ops per lane per trip | ops per kernel "
+          f"| cache traffic of a timed run_points (N = {n}, {orbits:g} orbit, 2 threads) |")
+    print("|---|---|---|---|---|---|")
+    for solver, k, acc, ops, gbs in sweep_loops(n=n, orbits=orbits):
+        traffic = "— (lanes idle and retry)" if gbs is None else f"{gbs:.0f} GB/s"
+        print(f"| {solver} | {k} | {acc} | {ops} | {ops / k:.1f} | {traffic} |")
     print(f"\nload average at end: {os.getloadavg()}")
 
 

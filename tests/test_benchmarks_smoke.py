@@ -144,6 +144,11 @@ def test_xla_cpu_ceiling_smoke():
     assert [r[2] for r in rows] == ["1", "4"], out
     assert [int(r[3]) for r in rows] == [65, 17], out  # 64 arrays: one kernel each, or 4 per kernel (+ the loop's counter)
     assert all(r[4] == "1.00" for r in rows), out
+    cells = ([c.strip() for c in ln.strip("|").split("|")] for ln in out.splitlines())
+    loops = {r[0]: r for r in cells if r[0] in ("tsit5", "blanes_moan4")}
+    assert set(loops) == {"tsit5", "blanes_moan4"}, out
+    assert all(int(r[1]) > 50 and int(r[2]) > int(r[1]) for r in loops.values()), out  # kernels, and more accesses than kernels
+    assert loops["blanes_moan4"][5].endswith("GB/s"), out
 
 
 def test_kink_substeps_smoke():
