@@ -101,6 +101,8 @@ def main(argv=None):
     p = lj.FormationParams()
     model = lj.make_model(p.rho, p.kappa, 1)
     system = _system(model, loop_settings(1.0, solver="blanes_moan4"), stacked=False)  # the 12 in-plane components
+    if system.coriolis != ((6, 7), (8, 9), (10, 11)):  # `first_switch` reads this layout
+        raise SystemExit(f"unexpected state layout of the in-plane loop: Coriolis pairs {system.coriolis}")
     th, om = B.sample_points(args.n)
     y0 = jax.vmap(lambda t, w: jnp.stack(system.state(lj.initial_full(model, t, w))))(jnp.asarray(th), jnp.asarray(om))
     print(f"# kink-aware sub-steps of the splitting — {time.strftime('%Y-%m-%d %H:%M')}\n")
