@@ -300,7 +300,7 @@ def _splitting(system: _System, model: Model, dt, scheme, one) -> _Splitting:
     turned = {j: (p, q) for p, q in system.coriolis for j in (p, q)}
     h = [a * dt for a in scheme[1]]
     cos2, sin2 = [jnp.cos(2.0 * u) for u in h], [jnp.sin(2.0 * u) for u in h]
-    half_sin2, sin_sq = [0.5 * u for u in sin2], [jnp.sin(u) ** 2 for u in h]  # int_0^h of sin 2s, cos 2s
+    half_sin2, sin_sq = [0.5 * u for u in sin2], [jnp.sin(u) ** 2 for u in h]  # int_0^u of cos 2s, sin 2s
 
     def kick_field(tau, y):
         g = system.field(tau, tuple(0.0 if i in velocities else u for i, u in enumerate(y)), model)
