@@ -15,9 +15,9 @@ orbit for a sweep of tolerances (atol = rtol / 10), single trajectory per solve:
 - ``scipy DOP853 / RK45``: ``solve_ivp`` with the numba RHS (fewer tolerances; slow).
 
 Reference: diffrax Dopri8 at rtol 1e-13, checked against scipy DOP853 at rtol 1e-13.
-Error: final angle ``alpha(T)`` (every method; the project's loop returns only
-diagnostics, ``alpha(T) = alpha0 + total_rotation``) and max-norm final-state error in
-units of L0 / Omega L0 where the method returns the state. Times: median of
+Error: final angle ``alpha(T)`` (every method; for the project's loop
+``alpha(T) = alpha0 + total_rotation``) and max-norm final-state error in units of
+L0 / Omega L0 (the project's loop: `Diagnostics.final_position`, ``.final_velocity``). Times: median of
 ``--repeats`` calls after a warm-up call, wall and process CPU.
 
 Usage::
@@ -54,6 +54,11 @@ THETA0, OMEGA = 0.3, -0.5
 @eqx.filter_jit
 def _project(model, y0, tau1, settings):
     return run_diagnostics(model, y0, tau1, settings)
+
+
+def _final(diag):
+    """The loop's final state as a ``(2, 3, 3)`` array (positions, velocities)."""
+    return np.stack([np.asarray(diag.final_position), np.asarray(diag.final_velocity)])
 
 
 def _time(fn, repeats):
@@ -117,11 +122,11 @@ def main(argv=None):
             st = LoopSettings(rtol=rtol, atol=rtol / 10, max_steps=ms, solver=solver)
             out, w, c = _time(lambda: jax.device_get(_project(model, jnp.asarray(y0[0]), jnp.asarray(tau1), st)),
                               args.repeats)
-            add(f"project {solver}", rtol, out, w, c, out.num_steps, THETA0 + float(out.total_rotation))
+            add(f"project {solver}", rtol, out, w, c, out.num_steps, THETA0 + float(out.total_rotation), _final(out))
     for spo in (int(k) for k in args.steps.split(",")):
         st = LoopSettings(solver="blanes_moan4", steps_per_orbit=spo, max_steps=ms)
         out, w, c = _time(lambda: jax.device_get(_project(model, jnp.asarray(y0[0]), jnp.asarray(tau1), st)), args.repeats)
-        add("project blanes_moan4", f"{spo} steps / orbit", out, w, c, out.num_steps, THETA0 + float(out.total_rotation))
+        add("project blanes_moan4", f"{spo} steps / orbit", out, w, c, out.num_steps, THETA0 + float(out.total_rotation), _final(out))
 
     B.numba_warmup()
     for rtol in rtols:

@@ -57,6 +57,12 @@ class Diagnostics(eqx.Module):
     ``max_t |J(t) - J(0)|`` over ``Omega^2 L0^2`` (per unit mass); ``slack_fraction`` is the
     share of the horizon with at least one tether slack (``d < L0``); ``num_steps`` and
     ``num_rejected_steps`` count the solver's accepted and rejected step tries.
+
+    Where the run ended (set by the solvers' loops; ``None`` where unknown, as for a
+    sampled record): ``final_position`` (units of ``L0``) and ``final_velocity`` (units of
+    ``Omega L0``), indexed ``[..., body S0/S1/S2, x/y/z of the orbital frame]`` as in
+    `ltsf_jax.integrate.Trajectory`, at ``final_time`` (``tau = Omega t``, rad): the
+    horizon, or for a failed solve (``status != 0``) the last accepted step.
     """
 
     min_distance_01: Float[Array, "*batch"]
@@ -71,6 +77,9 @@ class Diagnostics(eqx.Module):
     num_steps: Int[Array, "*batch"]
     num_rejected_steps: Int[Array, "*batch"]
     status: Int[Array, "*batch"]
+    final_position: Float[Array, "*batch 3 3"] | None = None
+    final_velocity: Float[Array, "*batch 3 3"] | None = None
+    final_time: Float[Array, "*batch"] | None = None
 
 
 def classify(diag: Diagnostics, collapse_threshold: float = 0.95) -> Int[Array, "*batch"]:

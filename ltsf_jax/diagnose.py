@@ -13,6 +13,7 @@ lanes, each lane taking the next run of the queue when its run ends.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Callable, NamedTuple
 
@@ -27,12 +28,14 @@ from .dynamics import (
     Model,
     angle_rate_components,
     component_along,
+    embed_in_plane,
     full_components,
     full_field_components,
     jacobi_components,
     make_model,
     reduced_field_components,
     reduced_jacobi_components,
+    stack_full,
 )
 from .elementary import arctan2
 from .initial import initial_full
@@ -134,7 +137,8 @@ class _System(NamedTuple):
     components are exactly zero, so both take the same steps). ``coriolis``: pairs
     ``(i, k)`` of state positions of the velocities that the Coriolis term turns,
     ``(v_i, v_k)' = (2 v_k, -2 v_i)`` (P7: ``v_i`` along x, ``v_k`` along z); the rest of
-    the acceleration depends on the positions only (for `splitting_step`).
+    the acceleration depends on the positions only (for `splitting_step`). ``full``: the
+    inverse of ``state``, the loop's state as a full ``(2, 3, 3)`` state.
     """
 
     field: Callable
@@ -145,6 +149,7 @@ class _System(NamedTuple):
     copies: dict
     count: int | None = None
     coriolis: tuple = ()
+    full: Callable | None = None
 
     def pack(self, f):
         """The part of a field value ``f`` that the loop carries: of a component tuple,
@@ -173,7 +178,7 @@ def _full_system(model: Model):
     turns = model.control == "none" or sit.suppressed_axis is None
     coriolis = tuple((9 + 3 * b, 11 + 3 * b) for b in range(3)) if turns else ()
     return _System(full_field_components, observe, jacobi, full_components, tuple(range(9, 18)), {i: i + 9 for i in range(9)},
-                   coriolis=coriolis)
+                   coriolis=coriolis, full=stack_full)
 
 
 def _in_plane_system(model: Model):
@@ -200,6 +205,7 @@ def _in_plane_system(model: Model):
         {where[i]: where[j] for i, j in full.copies.items() if i in where},
         18,
         tuple((where[i], where[k]) for i, k in full.coriolis if i in where and k in where),
+        lambda c: stack_full(tuple(jnp.zeros_like(c[0]) if isinstance(u, float) else u for u in expand(c))),
     )
 
 
@@ -223,9 +229,14 @@ def _held_pair_system(model: Model):
         alpha, omega = angle_rate_components(*xi[:4], arctan2=arctan2)
         return alpha, omega, [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
 
+    def full(xi):  # S0 at the origin, at rest (`ltsf_jax.initial`)
+        at_rest = [jnp.zeros_like(xi[0])] * 3
+        rows = [[at_rest] + [embed_in_plane(xi[4 * i + p], xi[4 * i + 2 + p], sit) for i in range(2)] for p in range(2)]
+        return jnp.stack([jnp.stack([jnp.stack(r) for r in body]) for body in rows])
+
     jacobi = lambda xi: reduced_jacobi_components(xi[:4], model) + reduced_jacobi_components(xi[4:], model)
     coriolis = ((1, 3), (5, 7)) if (sit.e_a, sit.e_b) == ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)) else ()  # the x-z plane
-    return _System(field, observe, jacobi, state, (1, 3, 5, 7), {0: 1, 2: 3, 4: 5, 6: 7}, coriolis=coriolis)
+    return _System(field, observe, jacobi, state, (1, 3, 5, 7), {0: 1, 2: 3, 4: 5, 6: 7}, coriolis=coriolis, full=full)
 
 
 def _system(model: Model, settings: LoopSettings, stacked: bool) -> _System:
@@ -248,6 +259,7 @@ def _system(model: Model, settings: LoopSettings, stacked: bool) -> _System:
         observe=lambda y: system.observe(tuple(y)),
         jacobi=lambda y: system.jacobi(tuple(y)),
         state=lambda y0: jnp.stack(system.state(y0)),
+        full=lambda y: system.full(tuple(y)),
     )
 
 
@@ -452,9 +464,13 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
                          sign_prev=sign_prev, tries=lane.tries + jnp.asarray(active, int), alive=alive)
 
 
-def _finish(lane: _Lane, tau1) -> Diagnostics:
+def _finish(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: bool) -> Diagnostics:
+    """The lane's diagnostics with what is set once, when its run ends: status, rejected
+    steps and where it ended (for a splitting whose state turned non-finite, that state)."""
     status = jnp.where(lane.tau >= tau1, SOLVE_OK, jnp.where(lane.alive, SOLVE_MAX_STEPS, SOLVE_STEP_UNDERFLOW))
-    return eqx.tree_at(lambda d: (d.num_rejected_steps, d.status), lane.diag, (lane.tries - lane.diag.num_steps, status))
+    y = _system(model, settings, stacked).full(lane.y)
+    return dataclasses.replace(lane.diag, num_rejected_steps=lane.tries - lane.diag.num_steps, status=status,
+                               final_position=y[0], final_velocity=y[1], final_time=lane.tau)
 
 
 def run_diagnostics(model: Model, y0: Float[Array, "2 3 3"], tau1: Float[Array, ""], settings: LoopSettings) -> Diagnostics:
@@ -468,7 +484,7 @@ def run_diagnostics(model: Model, y0: Float[Array, "2 3 3"], tau1: Float[Array, 
         lambda lane: _advance(model, lane, tau1, settings, stacked=True),
         _start(model, y0, settings, stacked=True),
     )
-    return _finish(lane, tau1)
+    return _finish(model, lane, tau1, settings, stacked=True)
 
 
 def run_queue(
@@ -493,29 +509,38 @@ def run_queue(
     lane_model = lambda r, k: eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k))
     start = jax.vmap(lambda i: _start(lane_model(rho[i], kappa[i]), y0[i], settings, stacked=False))
     advance = jax.vmap(lambda r, k, lane, active: _advance(lane_model(r, k), lane, tau1, settings, stacked=False, active=active))
-    finish = jax.vmap(lambda lane: _finish(lane, tau1))
+    finish = jax.vmap(lambda lane: _finish(model, lane, tau1, settings, stacked=False))
     running = jax.vmap(lambda lane: _running(lane, tau1, settings))
-    select = lambda mask, a, b: jax.tree.map(lambda u, v: jnp.where(mask.reshape(mask.shape + (1,) * (u.ndim - 1)), u, v), a, b)
 
     ids0 = jnp.arange(lanes)
     out0 = jax.tree.map(lambda u: jnp.zeros((n,) + u.shape[1:], u.dtype), finish(start(ids0)))
 
+    per_refill = max(1, lanes // 16)  # ended lanes written out and restarted per refill (in lane order)
+    ended = lambda ids, lane: (ids < n) & ~running(lane)
+
     def refill(state):
         ids, lane, out, next_id = state
-        done = (ids < n) & ~running(lane)
-        out = jax.tree.map(lambda o, v: o.at[jnp.where(done, ids, n)].set(v, mode="drop"), out, finish(lane))
-        new_ids = next_id + jnp.cumsum(done) - 1
-        take = done & (new_ids < n)
-        ids = jnp.where(done, jnp.where(take, new_ids, n), ids)
-        lane = select(take, start(jnp.minimum(new_ids, n - 1)), lane)
-        return ids, lane, out, next_id + jnp.sum(done)
+        slots = jnp.nonzero(ended(ids, lane), size=per_refill, fill_value=lanes)[0]
+        valid = slots < lanes
+        at = jnp.minimum(slots, lanes - 1)
+        out = jax.tree.map(lambda o, v: o.at[jnp.where(valid, ids[at], n)].set(v, mode="drop"), out,
+                           finish(jax.tree.map(lambda u: u[at], lane)))
+        new_ids = next_id + jnp.arange(per_refill)
+        take = valid & (new_ids < n)
+        ids = ids.at[jnp.where(valid, slots, lanes)].set(jnp.where(take, new_ids, n), mode="drop")
+        lane = jax.tree.map(lambda u, v: u.at[jnp.where(take, slots, lanes)].set(v, mode="drop"), lane,
+                            start(jnp.minimum(new_ids, n - 1)))
+        return ids, lane, out, next_id + jnp.sum(valid)
 
     def body(state):
         ids, lane, out, next_id = state
         k = jnp.minimum(ids, n - 1)
         lane = advance(rho[k], kappa[k], lane, (ids < n) & running(lane))
-        ended = jnp.any((ids < n) & ~running(lane))
-        return jax.lax.cond(ended, refill, lambda s: s, (ids, lane, out, next_id))
+        # Refills as a loop of up to `per_refill` lanes each, not a `cond` over all lanes:
+        # XLA copied 15-27 lane arrays through the `cond`'s idle branch on every trip (a
+        # loop of no trips copies 5), and a refill's scatters cost per lane it covers
+        # (`benchmarks/README.md`: the final state's cost, 3-5 % with the `cond`, is gone).
+        return jax.lax.while_loop(lambda s: jnp.any(ended(s[0], s[1])), refill, (ids, lane, out, next_id))
 
     state = ids0, start(ids0), out0, jnp.asarray(lanes)
     _, _, out, _ = jax.lax.while_loop(lambda s: jnp.any(s[0] < n), body, state)

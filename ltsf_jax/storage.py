@@ -4,8 +4,9 @@ A sweep (SPEC §7) over ``theta0 × omega_ratio`` (or paired ``point``\\ s), opt
 times parameter axes (``EA``, ``L0``, ``m``, ``Omega``, ...: `PARAM_ALIASES`), is split
 into *chunks*: tiles of the grid that are one compiled batch each. The store holds
 
-- every variable of `ltsf_jax.sweep.sweep` (``motion`` and the diagnostics) on the full
-  grid, zarr-chunked exactly on the tiles, so every chunk is written by one writer into
+- every variable of `ltsf_jax.sweep.sweep` (``motion``, the diagnostics and the final
+  state, which has trailing ``body`` and ``axis`` dims) on the full grid, zarr-chunked
+  exactly on the tiles, so every chunk is written by one writer into
   its own zarr chunks (safe for concurrent workers without locks);
 - ``done``: one ``int8`` flag per chunk (one zarr chunk each), set to 1 only after all
   variables of the chunk are written: a crash or ``kill -9`` mid-chunk leaves the flag 0
@@ -46,9 +47,9 @@ from .dynamics import make_model
 from .integrate import check_orbits
 from .params import FormationParams
 from .situations import get_situation
-from .sweep import _VARIABLES, check_grid
+from .sweep import _STATE_VARIABLES, _VARIABLES, STATE_COORDS, check_grid
 
-STORE_FORMAT = 3  # 2: with num_rejected_steps; 3: with solver, steps_per_orbit
+STORE_FORMAT = 4  # 2: with num_rejected_steps; 3: with solver, steps_per_orbit; 4: with the final state
 
 #: Accepted short names of parameter axes -> `FormationParams` field (the dataset dim).
 PARAM_ALIASES = {
@@ -63,12 +64,18 @@ _PARAM_UNITS = {"mass_kg": "kg", "rest_length_m": "m", "axial_stiffness_N": "N",
 
 # Variables and their on-disk dtype / fill value for unfinished cells.
 _INT_VARS = {"spin_sign_changes", "num_steps", "num_rejected_steps", "status"}
-_DATA_VARS = ("motion",) + tuple(_VARIABLES)
+_DATA_VARS = ("motion",) + tuple(_VARIABLES) + tuple(_STATE_VARIABLES)
+_STATE_SHAPE = tuple(len(v) for v in STATE_COORDS.values())  # trailing (body, axis) of the state variables
 _NOT_COMPARED = {"ltsf_jax_version", "note"}  # recorded, not part of the settings
 
 
 def _dtype(name: str):
     return np.int8 if name == "motion" else np.int64 if name in _INT_VARS else np.float64
+
+
+def _trailing(name: str) -> tuple[int, ...]:
+    """The shape a variable has per run: ``(3, 3)`` for the final state, else ``()``."""
+    return _STATE_SHAPE if name in _STATE_VARIABLES else ()
 
 
 def _fill(name: str):
@@ -290,14 +297,16 @@ class SweepSpec:
         """The empty store as a Dataset (unfinished cells: NaN / -1; ``done`` all 0)."""
         ds = xr.Dataset(coords={k: xr.Variable(*v) for k, v in self.coords().items()})
         for name in _DATA_VARS:
-            ds[name] = (self.dims, np.full(self.shape, _fill(name), dtype=_dtype(name)))
+            dims = self.dims + (tuple(STATE_COORDS) if _trailing(name) else ())
+            ds[name] = (dims, np.full(self.shape + _trailing(name), _fill(name), dtype=_dtype(name)))
+        ds = ds.assign_coords(STATE_COORDS)
         ds["motion"].attrs.update({
             "long_name": "motion class (SPEC §7)",
             "flag_values": [int(m) for m in Motion],
             "flag_meanings": " ".join(m.label.replace("-", "_") for m in Motion),
             "missing_value_note": "-1: chunk not computed yet (see done)",
         })
-        for name, (units, long_name) in _VARIABLES.items():
+        for name, (units, long_name) in (_VARIABLES | _STATE_VARIABLES).items():
             ds[name].attrs.update(units=units, long_name=long_name)
         ds["status"].attrs.update(flag_values=[0, 1, 2], flag_meanings=SOLVE_STATUS_MEANINGS)
         ds["done"] = (self.chunk_dims, np.zeros(self.chunk_grid, dtype=np.int8), {
@@ -310,7 +319,7 @@ class SweepSpec:
     def encoding(self) -> dict:
         enc = {}
         for name in _DATA_VARS:
-            enc[name] = {"chunks": self.chunk_shape}
+            enc[name] = {"chunks": self.chunk_shape + _trailing(name)}
             if _dtype(name) is not np.float64:
                 enc[name]["fill_value"] = -1  # zarr fill only: xarray keeps integer dtypes
         enc["done"] = {"chunks": (1,) * len(self.chunk_grid), "fill_value": 0}
@@ -372,7 +381,7 @@ class ChunkStore:
         region = self.spec.chunk_region(k)
         shape = tuple(s.stop - s.start for s in region)
         for name in _DATA_VARS:
-            self._arrays[name][region] = np.asarray(results[name], dtype=_dtype(name)).reshape(shape)
+            self._arrays[name][region] = np.asarray(results[name], dtype=_dtype(name)).reshape(shape + _trailing(name))
         self._arrays["done"][self.spec.chunk_index(k)] = 1
 
     def dataset(self) -> xr.Dataset:

@@ -4,8 +4,8 @@
 queue (`ltsf_jax.diagnose.run_queue`), over chunks of a fixed size (one compile per
 chunk size; the last chunk is padded), with a tqdm progress bar over chunks, and returns a labelled `xarray.Dataset`: dims
 ``theta0`` × ``omega_ratio`` (grid) or ``point`` (paired points), the class ``motion``
-and the diagnostics as variables, parameters and settings as attributes. Memory per lane
-is a few scalars; no trajectory is stored.
+and the diagnostics as variables (the state where each run ended too), parameters and
+settings as attributes. Memory per lane is a few scalars; no trajectory is stored.
 
 Save and load: ``ds.to_zarr("map.zarr")`` / ``xarray.open_zarr("map.zarr")`` (or
 ``to_netcdf``).
@@ -48,6 +48,16 @@ _VARIABLES = {
     "num_steps": ("1", "accepted steps"),
     "num_rejected_steps": ("1", "rejected step tries"),
     "status": ("1", "solver status code"),
+    "final_time": ("rad", "Omega t at the end of the run: the horizon, or the last accepted step of a failed solve"),
+}
+#: Per-run variables over (body, axis) as well: the state at ``final_time``, orbital frame.
+_STATE_VARIABLES = {
+    "final_position": ("1", "position at final_time over L0"),
+    "final_velocity": ("1", "velocity at final_time over Omega L0"),
+}
+STATE_COORDS = {  # variable-length strings: zarr v3 specifies them (fixed-length ones warn)
+    "body": np.array(["S0", "S1", "S2"], dtype=object),
+    "axis": np.array(["x", "y", "z"], dtype=object),
 }
 
 
@@ -112,7 +122,7 @@ def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSe
         return run(0)
     with ThreadPoolExecutor(k) as pool:
         parts = list(pool.map(run, range(k)))
-    return {f: np.stack([p[f] for p in parts], axis=1).reshape(-1) for f in parts[0]}
+    return {f: np.stack([p[f] for p in parts], axis=1).reshape((-1,) + parts[0][f].shape[1:]) for f in parts[0]}
 
 
 @cpu_tuned_jit
@@ -230,8 +240,10 @@ def sweep(
       default `default_chunk_size`.
 
     **Returns:** an `xarray.Dataset` with ``motion`` (`Motion` codes, CF flags) and the
-    diagnostics of `ltsf_jax.classify.Diagnostics`; a lane whose solve failed has
-    ``motion = failed`` and keeps the diagnostics of what was integrated.
+    diagnostics of `ltsf_jax.classify.Diagnostics`, with ``final_position`` and
+    ``final_velocity`` over the extra dims ``body`` (S0, S1, S2) and ``axis`` (x, y, z);
+    a lane whose solve failed has ``motion = failed`` and keeps the diagnostics of what
+    was integrated.
     """
     sit = get_situation(situation)
     th = check_grid("theta0", theta0, open_bound=0.5 * math.pi)
@@ -260,6 +272,9 @@ def sweep(
     })
     for name, (units, long_name) in _VARIABLES.items():
         ds[name] = (dims, out[name].reshape(shape), {"units": units, "long_name": long_name})
+    for name, (units, long_name) in _STATE_VARIABLES.items():
+        ds[name] = (dims + tuple(STATE_COORDS), out[name].reshape(shape + (3, 3)), {"units": units, "long_name": long_name})
+    ds = ds.assign_coords(STATE_COORDS)
     ds["status"].attrs["flag_values"] = np.array([0, 1, 2], dtype=np.int64)
     ds["status"].attrs["flag_meanings"] = SOLVE_STATUS_MEANINGS
     ds["theta0"].attrs.update(units="rad", long_name="initial angle theta0")

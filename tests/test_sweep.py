@@ -226,6 +226,21 @@ def test_in_plane_reduction_equals_full(params, situation, mother):
     assert len(_system(pd, LoopSettings(reduce_held=False), stacked=False).state(y0)) == expected
 
 
+@pytest.mark.parametrize("situation, mother", [(1, "free"), (1, "held"), (2, "free"), (3, "held")])
+@pytest.mark.parametrize("stacked", [False, True])
+def test_loop_layouts_give_back_the_full_state(params, situation, mother, stacked):
+    """Each loop layout (18 components, 12 in-plane, 2 x 4 held pair) maps an in-plane
+    full state and back exactly: the final state of `Diagnostics` is the loop's own."""
+    from ltsf_jax.diagnose import LoopSettings, _system
+    from ltsf_jax.dynamics import make_model
+
+    model = make_model(params.rho, params.kappa, situation, mother=mother)
+    y0 = np.asarray(lj.initial_full(model, 0.4, -1.3, True))
+    for reduce in (False, True):
+        system = _system(model, LoopSettings(reduce_held=reduce, reduce_plane=reduce), stacked)
+        np.testing.assert_array_equal(system.full(system.state(y0)), y0)
+
+
 def test_diagnostics_from_samples_rules():
     """The sampled-record path applies the same SPEC §7 rules (used by the testbed's camera record)."""
     from ltsf_jax.classify import diagnostics_from_samples
@@ -279,7 +294,8 @@ def test_queue_runs_every_point_as_the_one_sample_loop(params):
         np.testing.assert_array_equal(out.num_steps, ref.num_steps)
         np.testing.assert_array_equal(out.num_rejected_steps, ref.num_rejected_steps)
         np.testing.assert_array_equal(out.status, ref.status)
-        for f in ("min_distance_01", "min_distance_02", "max_abs_angle", "total_rotation", "jacobi_drift"):
+        np.testing.assert_array_equal(out.final_time, tau1)
+        for f in ("min_distance_01", "min_distance_02", "max_abs_angle", "total_rotation", "jacobi_drift", "final_position", "final_velocity"):
             np.testing.assert_allclose(getattr(out, f), getattr(ref, f), rtol=1e-9, atol=1e-12, err_msg=f"{f}, {lanes} lanes")
     # A budget between the shortest and the longest run: the long ones fail, the others finish.
     budget = LoopSettings(max_steps=int(np.median(np.asarray(ref.num_steps))), lanes=3)
@@ -288,9 +304,17 @@ def test_queue_runs_every_point_as_the_one_sample_loop(params):
     assert {int(s) for s in np.asarray(ref.status)} == {SOLVE_OK, SOLVE_MAX_STEPS}
     np.testing.assert_array_equal(out.status, ref.status)
     np.testing.assert_array_equal(out.num_steps, ref.num_steps)
-    # a run stopped by the budget has tried exactly max_steps steps, accepted or not
+    # a run stopped by the budget has tried exactly max_steps steps, accepted or not, and
+    # keeps the state and time of its last accepted step
     stopped = np.asarray(out.status) == SOLVE_MAX_STEPS
     np.testing.assert_array_equal((out.num_steps + out.num_rejected_steps)[stopped], budget.max_steps)
+    np.testing.assert_array_equal(out.final_time[~stopped], tau1)
+    assert np.all(np.asarray(out.final_time)[stopped] < float(tau1)) and np.all(np.isfinite(np.asarray(out.final_position)))
+    for f in ("final_position", "final_velocity"):
+        np.testing.assert_allclose(getattr(out, f)[~stopped], getattr(ref, f)[~stopped], rtol=1e-9, atol=1e-12, err_msg=f)
+    # where a run stops mid-way, the two programs' round-off in the error norm has moved the
+    # controller's steps: the same step count ends 1.5e-8 apart in time (measured)
+    np.testing.assert_allclose(out.final_time[stopped], ref.final_time[stopped], rtol=1e-6)
 
 
 SPLIT = dict(solver="blanes_moan4")
