@@ -62,7 +62,8 @@ class Diagnostics(eqx.Module):
     sampled record): ``final_position`` (units of ``L0``) and ``final_velocity`` (units of
     ``Omega L0``), indexed ``[..., body S0/S1/S2, x/y/z of the orbital frame]`` as in
     `ltsf_jax.integrate.Trajectory`, at ``final_time`` (``tau = Omega t``, rad): the
-    horizon, or for a failed solve (``status != 0``) the last accepted step.
+    horizon, or for a failed solve (``status != 0``) the last accepted step (a splitting
+    solver's run that failed because its state turned non-finite keeps that state).
     """
 
     min_distance_01: Float[Array, "*batch"]
