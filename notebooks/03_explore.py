@@ -239,5 +239,26 @@ differ = np.argwhere(np.asarray(fast["motion"] != ds["motion"]))
 axes[1].plot(MAP_OMEGA[differ[:, 1]], MAP_THETA0[differ[:, 0]], "kx", ms=8, label="class differs")
 plt.show()
 
+# %% [markdown]
+# ## 6. Where each run ended
+#
+# Besides the diagnostics, every run of a map keeps its final state: `final_position`
+# (over `L0`) and `final_velocity` (over `Omega L0`), with dims `body` (S0, S1, S2) and
+# `axis` (x, y, z) of the orbital frame, at `final_time` (`Omega t`: the horizon, or the
+# last accepted step of a failed solve). Below: where S1 ended relative to the mother on
+# the map of section 4, coloured by class (pendulum-like runs end near the local
+# vertical, spinning ones anywhere on the circle, irregular ones also inside it).
+
+# %%
+rel = ds.final_position.sel(body="S1") - ds.final_position.sel(body="S0")
+fig, ax = plt.subplots(figsize=(4.5, 4.5))
+for m in lj.Motion:
+    cells = (ds["motion"] == int(m)).values
+    if cells.any():
+        ax.plot(rel.sel(axis="x").values[cells], rel.sel(axis="z").values[cells], ".", color=plotting.COLOURS[m], label=m.label)
+ax.set(xlabel="x (S1 - S0) / L0", ylabel="z (S1 - S0) / L0", aspect="equal", title=f"after {ORBITS:g} orbits")
+ax.legend(fontsize="small")
+plt.show()
+
 # %%
 print(f"notebook total: {time.perf_counter() - T0:.0f} s (SMOKE = {SMOKE})")
