@@ -28,11 +28,11 @@ from .dynamics import (
     Model,
     angle_rate_components,
     component_along,
-    embed_in_plane,
     full_components,
     full_field_components,
     jacobi_components,
     make_model,
+    plane_to_3d,
     reduced_field_components,
     reduced_jacobi_components,
     stack_full,
@@ -229,10 +229,11 @@ def _held_pair_system(model: Model):
         alpha, omega = angle_rate_components(*xi[:4], arctan2=arctan2)
         return alpha, omega, [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
 
-    def full(xi):  # S0 at the origin, at rest (`ltsf_jax.initial`)
-        at_rest = [jnp.zeros_like(xi[0])] * 3
-        rows = [[at_rest] + [embed_in_plane(xi[4 * i + p], xi[4 * i + 2 + p], sit) for i in range(2)] for p in range(2)]
-        return jnp.stack([jnp.stack([jnp.stack(r) for r in body]) for body in rows])
+    def full(xi):  # S0 at rest at the origin (`ltsf_jax.initial`), as in `reduced_to_full`
+        r = [plane_to_3d(xi[4 * i], xi[4 * i + 2], sit) for i in range(2)]
+        v = [plane_to_3d(xi[4 * i + 1], xi[4 * i + 3], sit) for i in range(2)]
+        at_rest = jnp.zeros_like(r[0])
+        return jnp.stack([jnp.stack([at_rest, *r]), jnp.stack([at_rest, *v])])
 
     jacobi = lambda xi: reduced_jacobi_components(xi[:4], model) + reduced_jacobi_components(xi[4:], model)
     coriolis = ((1, 3), (5, 7)) if (sit.e_a, sit.e_b) == ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)) else ()  # the x-z plane

@@ -47,7 +47,7 @@ from .dynamics import make_model
 from .integrate import check_orbits
 from .params import FormationParams
 from .situations import get_situation
-from .sweep import _STATE_VARIABLES, _VARIABLES, STATE_COORDS, check_grid
+from .sweep import _STATE_VARIABLES, _VARIABLES, STATE_COORDS, STATE_SHAPE, check_grid
 
 STORE_FORMAT = 4  # 2: with num_rejected_steps; 3: with solver, steps_per_orbit; 4: with the final state
 
@@ -65,7 +65,6 @@ _PARAM_UNITS = {"mass_kg": "kg", "rest_length_m": "m", "axial_stiffness_N": "N",
 # Variables and their on-disk dtype / fill value for unfinished cells.
 _INT_VARS = {"spin_sign_changes", "num_steps", "num_rejected_steps", "status"}
 _DATA_VARS = ("motion",) + tuple(_VARIABLES) + tuple(_STATE_VARIABLES)
-_STATE_SHAPE = tuple(len(v) for v in STATE_COORDS.values())  # trailing (body, axis) of the state variables
 _NOT_COMPARED = {"ltsf_jax_version", "note"}  # recorded, not part of the settings
 
 
@@ -75,7 +74,7 @@ def _dtype(name: str):
 
 def _trailing(name: str) -> tuple[int, ...]:
     """The shape a variable has per run: ``(3, 3)`` for the final state, else ``()``."""
-    return _STATE_SHAPE if name in _STATE_VARIABLES else ()
+    return STATE_SHAPE if name in _STATE_VARIABLES else ()
 
 
 def _fill(name: str):

@@ -59,6 +59,7 @@ STATE_COORDS = {  # variable-length strings: zarr v3 specifies them (fixed-lengt
     "body": np.array(["S0", "S1", "S2"], dtype=object),
     "axis": np.array(["x", "y", "z"], dtype=object),
 }
+STATE_SHAPE = tuple(len(v) for v in STATE_COORDS.values())  # (3, 3): the per-run shape of those variables
 
 
 def check_grid(name: str, values, *, open_bound: float | None = None) -> np.ndarray:
@@ -273,7 +274,7 @@ def sweep(
     for name, (units, long_name) in _VARIABLES.items():
         ds[name] = (dims, out[name].reshape(shape), {"units": units, "long_name": long_name})
     for name, (units, long_name) in _STATE_VARIABLES.items():
-        ds[name] = (dims + tuple(STATE_COORDS), out[name].reshape(shape + (3, 3)), {"units": units, "long_name": long_name})
+        ds[name] = (dims + tuple(STATE_COORDS), out[name].reshape(shape + STATE_SHAPE), {"units": units, "long_name": long_name})
     ds = ds.assign_coords(STATE_COORDS)
     ds["status"].attrs["flag_values"] = np.array([0, 1, 2], dtype=np.int64)
     ds["status"].attrs["flag_meanings"] = SOLVE_STATUS_MEANINGS
