@@ -1,4 +1,5 @@
-"""Matplotlib figures in the paper's style: domain maps, trajectories, distances and spin.
+"""Matplotlib figures in the paper's style: domain maps, trajectories, distances and spin,
+``|lambda|_max`` curves, boundary overlays.
 
 Every function takes an optional ``ax`` (or ``axes``) and returns the axes it drew on,
 so figures compose in notebooks.
@@ -11,7 +12,8 @@ import numpy as np
 from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.patches import Patch
 
-from .classify import Motion
+from ..analyses.classify import Motion
+from ..analyses.periodic import LambdaMaxCurve
 
 COLOURS = {
     Motion.PENDULUM: "#4c72b0",
@@ -92,9 +94,32 @@ def trajectory_summary(traj, title: str | None = None):
 
 
 def boundary_overlay(ax, curve, **style):
-    """Draw a `ltsf_jax.critical.boundary_curve` (``omega0/Omega = sign * omega_c``) on a domain map."""
+    """Draw a `ltsf_jax.boundary_curve` (``omega0/Omega = sign * omega_c``) on a domain map."""
     sign = curve.attrs.get("sign", -1)
     kw = dict(color="k", lw=1.5, label=f"{curve.attrs.get('boundary', '')} boundary")
     kw.update(style)
     ax.plot(sign * np.asarray(curve["omega_c"]), np.asarray(curve["theta0"]), **kw)
+    return ax
+
+
+def lambda_max_curve(curves, ax=None, *, labels=None):
+    """One or more `ltsf_jax.lambda_max_curve` results: ``|lambda|_max`` against
+    ``omega0/Omega`` on the paper's linear axis, with the line ``|lambda| = 1``.
+
+    Points where Newton did not converge or the orbit goes slack are drawn hollow.
+    """
+    if isinstance(curves, LambdaMaxCurve):
+        curves = [curves]
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 4))
+    for i, c in enumerate(curves):
+        label = labels[i] if labels else f"situation {c.situation} ({c.at})"
+        w, lam = np.asarray(c.omega_ratios), np.asarray(c.lambda_max)
+        good = np.asarray(c.converged) & np.asarray(c.taut)
+        (line,) = ax.plot(w[good], lam[good], ".", label=label)
+        ax.plot(w[~good], lam[~good], "o", mfc="none", color=line.get_color())
+    ax.axhline(1.0, color="k", lw=0.5)
+    ax.set_xlabel(r"$\omega_0/\Omega$")
+    ax.set_ylabel(r"$|\lambda|_{\max}$")
+    ax.legend()
     return ax

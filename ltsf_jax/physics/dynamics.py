@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Float
 
+from ..core.validation import check_choice, check_non_negative
 from .gravity import tidal_components, tidal_potential_components
 from .situations import Situation, get_situation
 from .tether import elastic_energy_components, pull_components
@@ -49,10 +49,8 @@ class Model(eqx.Module):
     smoothing: float = eqx.field(static=True)
 
     def __check_init__(self):
-        if self.control not in CONTROLS:
-            raise ValueError(f"control must be one of {CONTROLS}, got {self.control!r}")
-        if not (self.smoothing >= 0.0 and np.isfinite(self.smoothing)):
-            raise ValueError(f"smoothing must be a finite strain >= 0, got {self.smoothing!r}")
+        check_choice("control", self.control, CONTROLS)
+        check_non_negative("smoothing", self.smoothing)
 
 
 def make_model(
@@ -71,14 +69,12 @@ def make_model(
     (default: a 10 Omega, critically damped loop).
     """
     sit = get_situation(situation)
-    mother = sit.default_mother if mother is None else mother
-    if mother not in MOTHER_MODES:
-        raise ValueError(f"mother must be one of {MOTHER_MODES} or None, got {mother!r}")
-    kp, kd = gains
-    if not (np.isfinite(kp) and np.isfinite(kd) and kp >= 0 and kd >= 0):
-        raise ValueError(f"gains must be finite and >= 0, got {gains!r}")
+    mother = sit.default_mother if mother is None else check_choice("mother", mother, MOTHER_MODES)
+    if len(gains) != 2:
+        raise ValueError(f"gains must be a pair (kp, kd), got {gains!r}")
+    kp, kd = (check_non_negative(name, g) for name, g in zip(("gains kp", "gains kd"), gains))
     f = lambda v: jnp.asarray(v, dtype=float)
-    return Model(f(rho), f(kappa), f(kp), f(kd), sit, mother == "held", control, float(smoothing))
+    return Model(f(rho), f(kappa), f(kp), f(kd), sit, mother == "held", control, check_non_negative("smoothing", smoothing))
 
 
 def coriolis(v: Float[Array, "... 3"]) -> Float[Array, "... 3"]:

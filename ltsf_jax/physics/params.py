@@ -1,4 +1,4 @@
-"""Physical parameters of the formation (SPEC §1) and their dimensionless groups (§2).
+"""Physical parameters of the formation (docs/model.md §1) and their dimensionless groups (§2).
 
 Symbols
 -------
@@ -21,18 +21,13 @@ scale; ``sqrt(kappa)`` is the tether frequency in units of ``Omega``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import equinox as eqx
 
-
-def _check_positive_finite(name: str, value) -> None:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise ValueError(f"{name} must be finite and > 0 (allowed range (0, inf)), got {value!r}")
+from ..core.display import fields_repr
+from ..core.validation import check_positive
 
 
 class FormationParams(eqx.Module):
@@ -41,7 +36,7 @@ class FormationParams(eqx.Module):
     Every field must be finite and strictly positive; a ``ValueError`` naming the field
     is raised otherwise. Fields are Python floats (static for ``jit``): a new parameter
     set compiles a new solve. Differentiable studies (sensitivities) pass the
-    dimensionless groups as arrays instead (see `ltsf_jax.critical`).
+    dimensionless groups as arrays instead (see `ltsf_jax.analyses.sensitivity`).
     """
 
     mass_kg: float = 20e3
@@ -51,18 +46,20 @@ class FormationParams(eqx.Module):
     mu_m3_s2: float = 3.986004418e14
 
     def __check_init__(self):
-        for name in ("mass_kg", "rest_length_m", "axial_stiffness_N", "orbit_rate_rad_s", "mu_m3_s2"):
-            _check_positive_finite(name, getattr(self, name))
+        for f in dataclasses.fields(self):
+            check_positive(f.name, getattr(self, f.name))
+
+    __repr__ = fields_repr
 
     # --- derived SI quantities -------------------------------------------------------
     @property
     def orbit_radius_m(self) -> float:
-        """Circular-orbit radius ``r_O = (mu/Omega^2)^(1/3)`` (SPEC §1), m."""
+        """Circular-orbit radius ``r_O = (mu/Omega^2)^(1/3)`` (docs/model.md §1), m."""
         return (self.mu_m3_s2 / self.orbit_rate_rad_s**2) ** (1.0 / 3.0)
 
     @property
     def reference_length_m(self) -> float:
-        """Reference length ``l_r = (mu/Omega^2)^(1/3)`` of SPEC §2, m (equals ``r_O``)."""
+        """Reference length ``l_r = (mu/Omega^2)^(1/3)`` of docs/model.md §2, m (equals ``r_O``)."""
         return self.orbit_radius_m
 
     @property
@@ -77,10 +74,10 @@ class FormationParams(eqx.Module):
 
     @property
     def force_scale_N(self) -> float:
-        """Force unit ``m Omega^2 l_r`` of the dimensionless force ``F_bar`` (SPEC §2), N."""
+        """Force unit ``m Omega^2 l_r`` of the dimensionless force ``F_bar`` (docs/model.md §2), N."""
         return self.mass_kg * self.orbit_rate_rad_s**2 * self.reference_length_m
 
-    # --- dimensionless groups of SPEC §2 ----------------------------------------------
+    # --- dimensionless groups of docs/model.md §2 ----------------------------------------------
     @property
     def r_bar(self) -> float:
         """``r_bar = r_O / l_r`` (P12); 1 for a circular orbit."""
@@ -124,7 +121,7 @@ class FormationParams(eqx.Module):
 
 
 class DimensionlessGroups(eqx.Module):
-    """The groups of SPEC §2 that fix the dimensionless dynamics (P12–P14).
+    """The groups of docs/model.md §2 that fix the dimensionless dynamics (P12–P14).
 
     ``r_bar = r_O/l_r``, ``K_bar = EA/(m Omega^2 l_r)``, ``L0_bar = L0/l_r``;
     ``Omega_bar = 1`` by the choice of time unit. Two systems with equal groups have
@@ -136,8 +133,10 @@ class DimensionlessGroups(eqx.Module):
     L0_bar: float = FormationParams().L0_bar
 
     def __check_init__(self):
-        for name in ("r_bar", "K_bar", "L0_bar"):
-            _check_positive_finite(name, getattr(self, name))
+        for f in dataclasses.fields(self):
+            check_positive(f.name, getattr(self, f.name))
+
+    __repr__ = fields_repr
 
     @property
     def rho(self) -> float:

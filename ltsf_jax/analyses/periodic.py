@@ -1,11 +1,11 @@
 """Periodic orbits, characteristic multipliers and the stability verdict (SPEC §6, P21–P23).
 
 A periodic orbit of the reduced model (SPEC §5) is a fixed point ``P(x_p) = x_p`` of the
-Poincaré map of `ltsf_jax.poincare`. Its multipliers are the eigenvalues of ``DP(x_p)``;
+Poincaré map of `ltsf_jax.analyses.poincare`. Its multipliers are the eigenvalues of ``DP(x_p)``;
 the paper's verdict (P23) reads the largest modulus ``|lambda|_max``: ``< 1``
 asymptotically stable, ``> 1`` unstable, ``= 1`` undecided at first order.
 
-The model is conservative: the Jacobi integral ``J`` (`ltsf_jax.dynamics`) is constant
+The model is conservative: the Jacobi integral ``J`` (`ltsf_jax.physics.dynamics`) is constant
 along the flow, so ``J(P(x)) = J(x)`` and at a fixed point ``grad J^T (DP - I) = 0``. The
 multipliers of the 3-dimensional section map are then ``1`` (the direction along the
 one-parameter family of periodic orbits, i.e. the energy) and a pair ``lambda, 1/lambda``
@@ -26,6 +26,7 @@ tether length. The orbit found is checked to keep the tether taut over a whole p
 
 from __future__ import annotations
 
+import enum
 import math
 
 import diffrax
@@ -35,38 +36,42 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int
 
-from .dynamics import Model, make_model, reduced_jacobi_integral, reduced_vector_field
-from .initial import initial_reduced
-from .integrate import check_finite, check_orbits
-from .params import FormationParams
+from ..core.validation import check_array_finite, check_choice, check_finite, check_int, check_positive
+from ..physics.dynamics import Model, reduced_jacobi_integral, reduced_vector_field
+from ..physics.initial import initial_reduced
+from ..physics.params import FormationParams
+from ..physics.situations import get_situation
+from ..solvers.events import EventSystem, over_starts, restart_loop, sequential_on_cpu
+from ..solvers.options import RunOptions, run_options
 from .poincare import (
     KINKS,
-    _check_array_finite,
-    _check_choice,
-    _check_direction,
-    _check_positive_int,
-    _check_smoothing,
-    _check_tolerance,
-    _default_steps,
-    _embed,
-    _map_internal,
-    _one_at_a_time,
-    _over_starts,
-    _restart_loop,
-    _System,
+    MAP_DEFAULTS,
+    check_direction,
+    embed_section_point,
+    map_max_steps,
+    reduced_map_options,
+    return_map,
     section_matrix,
 )
-from .situations import get_situation
 
 AT = ("periodic", "initial")
 
 
-class Stability(eqx.Enumeration):
-    """Verdict of P23 from ``|lambda|_max`` (to within ``unit_tolerance``)."""
+class Stability(enum.IntEnum):
+    """Verdict of P23 from ``|lambda|_max`` (to within ``unit_tolerance``), stored as codes."""
 
-    stable = "asymptotically stable: |lambda|_max < 1 (P23)"
-    undecided = "undecided at first order: |lambda|_max = 1 (P23)"
-    unstable = "unstable: |lambda|_max > 1 (P23)"
+    STABLE = 0
+    UNDECIDED = 1
+    UNSTABLE = 2
+
+    @property
+    def label(self) -> str:
+        """The verdict in words."""
+        return {
+            Stability.STABLE: "asymptotically stable: |lambda|_max < 1 (P23)",
+            Stability.UNDECIDED: "undecided at first order: |lambda|_max = 1 (P23)",
+            Stability.UNSTABLE: "unstable: |lambda|_max > 1 (P23)",
+        }[self]
 
 
 class PeriodicOrbit(eqx.Module):
@@ -80,7 +85,7 @@ class PeriodicOrbit(eqx.Module):
     - ``jacobian`` (..., 3, 3): ``DP`` at ``point`` in SI section coordinates.
     - ``multipliers`` (..., 3): eigenvalues of ``DP``, by decreasing modulus.
     - ``lambda_max`` (...): ``|lambda|_max``.
-    - ``stability``: `Stability` verdict of P23.
+    - ``stability`` (...): `Stability` code of the P23 verdict (``Stability(int(s))``).
     - ``converged`` (...): ``|P(x) - x| < tolerance`` (in units of ``L0``, ``Omega L0``).
     - ``residual`` (...): that maximum norm of ``P(x) - x`` in the L0 unit.
     - ``iterations`` (...): Gauss–Newton iterations used.
@@ -98,7 +103,7 @@ class PeriodicOrbit(eqx.Module):
     jacobian: Float[Array, "... 3 3"]
     multipliers: Complex[Array, "... 3"]
     lambda_max: Float[Array, "..."]
-    stability: Stability
+    stability: Int[Array, "..."]
     converged: Bool[Array, "..."]
     residual: Float[Array, "..."]
     iterations: Int[Array, "..."]
@@ -110,11 +115,12 @@ class PeriodicOrbit(eqx.Module):
     jacobi_m2_s2: Float[Array, "..."]
 
 
-def verdict(lambda_max: Float[ArrayLike, ""], unit_tolerance: float = 1e-6) -> Stability:
-    """P23 from a scalar ``|lambda|_max``: stable below ``1 - tol``, unstable above ``1 + tol``."""
+def verdict(lambda_max: Float[ArrayLike, "*batch"], unit_tolerance: float = 1e-6) -> Int[Array, "*batch"]:
+    """`Stability` codes of P23 from ``|lambda|_max``: stable below ``1 - tol``, unstable
+    above ``1 + tol``, undecided between."""
     lm = jnp.asarray(lambda_max)
-    return Stability.where(lm > 1.0 + unit_tolerance, Stability.unstable,
-                           Stability.where(lm < 1.0 - unit_tolerance, Stability.stable, Stability.undecided))
+    return jnp.where(lm > 1.0 + unit_tolerance, int(Stability.UNSTABLE),
+                     jnp.where(lm < 1.0 - unit_tolerance, int(Stability.STABLE), int(Stability.UNDECIDED))).astype(jnp.int8)
 
 
 def multiplier_structure(multipliers: Complex[Array, "... 3"]) -> tuple[Float[Array, "..."], Float[Array, "..."]]:
@@ -138,7 +144,7 @@ def _min_strain(model: Model, x, tau, *, solver, rtol, atol, max_steps, n=1024):
     ts = jnp.linspace(0.0, jnp.where(jnp.isfinite(tau), tau, 1.0), n)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(lambda t, y, args: reduced_vector_field(t, y, model)), solver, t0=0.0, t1=ts[-1], dt0=None,
-        y0=_embed(x), saveat=diffrax.SaveAt(ts=ts), stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+        y0=embed_section_point(x), saveat=diffrax.SaveAt(ts=ts), stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
         max_steps=max_steps, throw=False,
     )
     return jnp.min(jnp.sqrt(sol.ys[:, 0] ** 2 + sol.ys[:, 2] ** 2)) - 1.0
@@ -150,17 +156,17 @@ def _periodic_internal(model: Model, theta0, omega_ratio, direction, *, on_secti
     if on_section:
         x0 = xi_seed[1:]
     else:
-        c = _restart_loop(_System(model, True, 0, opts["kink_events"]), 0.0, xi_seed, opts["horizon"], direction=direction,
-                          both=False, max_points=1, max_segments=100000, solver=opts["solver"], rtol=opts["rtol"],
-                          atol=opts["atol"], max_steps=opts["max_steps"], skip_start=(xi_seed[0] == 0.0))
+        c = restart_loop(EventSystem(model, True, 0, opts["kink_events"]), 0.0, xi_seed, opts["horizon"], direction=direction,
+                         both=False, max_points=1, max_segments=100000, solver=opts["solver"], rtol=opts["rtol"],
+                         atol=opts["atol"], max_steps=opts["max_steps"], skip_start=(xi_seed[0] == 0.0))
         x0 = c.state_buf[0, 1:]
-    J = lambda x: reduced_jacobi_integral(_embed(x), model)
+    J = lambda x: reduced_jacobi_integral(embed_section_point(x), model)
     J0 = J(x0)
     eye = jnp.eye(3)
 
     def evaluate(x, horizon):
-        return _map_internal(model, x, direction, tangent="variational", kink_events=opts["kink_events"], solver=opts["solver"],
-                             rtol=opts["rtol"], atol=opts["atol"], max_steps=opts["max_steps"], horizon=horizon)
+        return return_map(model, x, direction, tangent="variational", kink_events=opts["kink_events"], solver=opts["solver"],
+                          rtol=opts["rtol"], atol=opts["atol"], max_steps=opts["max_steps"], horizon=horizon)
 
     def body(c):
         x, it, stopped, _, _, _, _, _ = c
@@ -192,27 +198,63 @@ def _periodic_internal(model: Model, theta0, omega_ratio, direction, *, on_secti
 
 
 @eqx.filter_jit
-def _periodic_impl(rho, kappa, theta0, omega_ratio, direction, *, situation, smoothing, on_section, max_iterations, tolerance,
+def _periodic_impl(rho, kappa, theta0, omega_ratio, direction, *, situation, options, on_section, max_iterations, tolerance,
                    max_step, opts, sequential):
-    model = make_model(rho, kappa, situation, mother="held", smoothing=smoothing)
+    model = options.model_for(rho, kappa, situation)
     fn = lambda th, w, d: _periodic_internal(model, th, w, d, on_section=on_section, max_iterations=max_iterations,
                                               tolerance=tolerance, max_step=max_step, opts=opts)
-    return _over_starts(fn, theta0, omega_ratio, direction, sequential=sequential)
+    return over_starts(fn, theta0, omega_ratio, direction, sequential=sequential)
 
 
-def _periodic_call(params, situation, theta0, omega_ratio, *, direction, kink, smoothing, max_iterations, tolerance,
-                   unit_tolerance, max_step, solver, rtol, atol, max_steps, horizon_orbits):
+def periodic_orbit(
+    params: FormationParams,
+    situation,
+    theta0: Float[ArrayLike, "*batch"],
+    omega_ratio: Float[ArrayLike, "*batch"],
+    options: RunOptions | None = None,
+    *,
+    direction: int | None = None,
+    kink: str = "events",
+    max_iterations: int = 20,
+    tolerance: float = 1e-9,
+    unit_tolerance: float = 1e-6,
+    max_step: float = 0.05,
+    horizon_orbits: float = 4.0,
+    **settings,
+) -> PeriodicOrbit:
+    """Periodic orbit of the reduced model near ``(theta0, omega0/Omega)`` (docs/model.md §6, P21–P23).
+
+    Seeds at the pre-stretched start of docs/model.md §4 (or its first section crossing
+    when ``theta0 != 0``), fixes the seed's Jacobi integral and runs Gauss–Newton on
+    ``P(x) - x`` with the exact ``DP`` (`ltsf_jax.analyses.poincare`), then returns the
+    multipliers, ``|lambda|_max``, the verdict of P23 and the checks of the module
+    docstring.
+
+    **Arguments:**
+    - ``theta0`` (rad, in ``(-pi/2, pi/2)``), ``omega_ratio = omega0/Omega``: arrays
+      broadcast to a batch, solved in one call.
+    - ``options`` (`RunOptions`) and ``**settings``: tension law (``smoothing``), solver
+      (default Dopri8 at rtol and atol 1e-11) and step budget, as in
+      `ltsf_jax.analyses.poincare.poincare_map`.
+    - ``direction``: crossing direction of the section; ``None`` takes ``+1`` where
+      ``omega_ratio > 0`` and ``-1`` elsewhere.
+    - ``kink``: slack/taut switch handling (`ltsf_jax.analyses.poincare`).
+    - ``max_iterations``, ``tolerance`` (on ``|P(x) - x|`` in units of ``L0`` and
+      ``Omega L0``), ``max_step`` (largest Newton step, same units).
+    - ``unit_tolerance``: ``|lambda|_max`` within this of 1 counts as 1 (P23).
+    - ``horizon_orbits``: longest return time searched, orbital periods (longer returns
+      count as not converged).
+    """
+    options = reduced_map_options(run_options(options, settings, **MAP_DEFAULTS), "periodic_orbit")
     sit = get_situation(situation)
-    _check_choice("kink", kink, KINKS)
-    smoothing = _check_smoothing(smoothing)
-    rtol, atol = _check_tolerance("rtol", rtol), _check_tolerance("atol", atol)
-    tolerance = _check_tolerance("tolerance", tolerance)
-    unit_tolerance = _check_tolerance("unit_tolerance", unit_tolerance)
-    max_step = _check_tolerance("max_step", max_step)
-    max_iterations = _check_positive_int("max_iterations", max_iterations)
-    horizon_orbits = check_orbits(horizon_orbits)
-    theta0 = _check_array_finite("theta0", theta0)
-    omega_ratio = _check_array_finite("omega_ratio", omega_ratio)
+    check_choice("kink", kink, KINKS)
+    tolerance = check_positive("tolerance", tolerance)
+    unit_tolerance = check_positive("unit_tolerance", unit_tolerance)
+    max_step = check_positive("max_step", max_step)
+    max_iterations = check_int("max_iterations", max_iterations)
+    horizon_orbits = check_positive("horizon_orbits", horizon_orbits)
+    theta0 = check_array_finite("theta0", theta0)
+    omega_ratio = check_array_finite("omega_ratio", omega_ratio)
     theta0, omega_ratio = jnp.broadcast_arrays(theta0, omega_ratio)
     concrete = not isinstance(theta0, jax.core.Tracer) and not isinstance(omega_ratio, jax.core.Tracer)
     if concrete:
@@ -221,23 +263,22 @@ def _periodic_call(params, situation, theta0, omega_ratio, *, direction, kink, s
             raise ValueError("omega_ratio must be nonzero when theta0 = 0: that start is the static equilibrium, "
                              "where the Poincaré map is undefined (allowed range: omega_ratio != 0)")
         if np.any(np.abs(th) >= math.pi / 2):
-            raise ValueError(f"theta0 must lie in (-pi/2, pi/2) (SPEC §7), got {theta0!r}")
+            raise ValueError(f"theta0 must lie in (-pi/2, pi/2) (docs/model.md §7), got {theta0!r}")
     on_section = bool(concrete and np.all(np.asarray(theta0) == 0.0))
     shape = theta0.shape
     if direction is None:
         d = jnp.where(omega_ratio > 0, 1.0, -1.0)
     else:
-        d = jnp.full(shape, float(_check_direction(direction, allow_both=False)))
-    max_steps = _default_steps(horizon_orbits, rtol) if max_steps is None else _check_positive_int("max_steps", max_steps)
-    opts = dict(kink_events=(kink == "events"), solver=solver or diffrax.Dopri8(), rtol=rtol, atol=atol, max_steps=max_steps,
-                horizon=2.0 * math.pi * horizon_orbits)
+        d = jnp.full(shape, float(check_direction(direction, allow_both=False)))
+    max_steps = map_max_steps(horizon_orbits, options.rtol) if options.max_steps is None else options.max_steps
+    opts = dict(kink_events=(kink == "events"), solver=options.diffrax_solver(), rtol=options.rtol, atol=options.atol,
+                max_steps=max_steps, horizon=2.0 * math.pi * horizon_orbits)
     out = _periodic_impl(params.rho, params.kappa, theta0.reshape(-1), omega_ratio.reshape(-1), d.reshape(-1), situation=sit,
-                         smoothing=smoothing, on_section=on_section, max_iterations=max_iterations, tolerance=tolerance,
-                         max_step=max_step, opts=opts, sequential=_one_at_a_time())
+                         options=options, on_section=on_section, max_iterations=max_iterations, tolerance=tolerance,
+                         max_step=max_step, opts=opts, sequential=sequential_on_cpu())
     M = section_matrix(params, sit)
     Ms, Mi = jnp.asarray(M[:, 1:]), jnp.asarray(np.linalg.pinv(M)[1:, :])
     lam_max = jnp.max(jnp.abs(out["lam"]), axis=-1)
-    stability = jax.vmap(lambda lm: verdict(lm, unit_tolerance))(lam_max)
     W, L0 = params.orbit_rate_rad_s, params.rest_length_m
     r = lambda a, extra=(): a.reshape(shape + extra)
     return PeriodicOrbit(
@@ -246,7 +287,7 @@ def _periodic_call(params, situation, theta0, omega_ratio, *, direction, kink, s
         jacobian=r(Ms @ out["DP"] @ Mi, (3, 3)),
         multipliers=r(out["lam"], (3,)),
         lambda_max=r(lam_max),
-        stability=jax.tree_util.tree_map(lambda a: a.reshape(shape), stability),
+        stability=r(verdict(lam_max, unit_tolerance)),
         converged=r(out["conv"]),
         residual=r(out["res"]),
         iterations=r(out["it"]),
@@ -257,51 +298,6 @@ def _periodic_call(params, situation, theta0, omega_ratio, *, direction, kink, s
         taut=r(out["min_strain"] > 0.0),
         jacobi_m2_s2=r(out["J"] * (W * L0) ** 2),
     )
-
-
-def periodic_orbit(
-    params: FormationParams,
-    situation,
-    theta0: Float[ArrayLike, "*batch"],
-    omega_ratio: Float[ArrayLike, "*batch"],
-    *,
-    direction: int | None = None,
-    kink: str = "events",
-    smoothing: float = 0.0,
-    max_iterations: int = 20,
-    tolerance: float = 1e-9,
-    unit_tolerance: float = 1e-6,
-    max_step: float = 0.05,
-    solver: diffrax.AbstractSolver | None = None,
-    rtol: float = 1e-11,
-    atol: float = 1e-11,
-    max_steps: int | None = None,
-    horizon_orbits: float = 4.0,
-) -> PeriodicOrbit:
-    """Periodic orbit of the reduced model near ``(theta0, omega0/Omega)`` (SPEC §6, P21–P23).
-
-    Seeds at the pre-stretched start of SPEC §4 (or its first section crossing when
-    ``theta0 != 0``), fixes the seed's Jacobi integral and runs Gauss–Newton on
-    ``P(x) - x`` with the exact ``DP`` (`ltsf_jax.poincare`), then returns the multipliers,
-    ``|lambda|_max``, the verdict of P23 and the checks of the module docstring.
-
-    **Arguments:**
-    - ``theta0`` (rad, in ``(-pi/2, pi/2)``), ``omega_ratio = omega0/Omega``: arrays
-      broadcast to a batch, solved in one call.
-    - ``direction``: crossing direction of the section; ``None`` takes ``+1`` where
-      ``omega_ratio > 0`` and ``-1`` elsewhere.
-    - ``kink``, ``smoothing``: slack/taut switch handling (`ltsf_jax.poincare`).
-    - ``max_iterations``, ``tolerance`` (on ``|P(x) - x|`` in units of ``L0`` and
-      ``Omega L0``), ``max_step`` (largest Newton step, same units).
-    - ``unit_tolerance``: ``|lambda|_max`` within this of 1 counts as 1 (P23).
-    - ``solver`` (Dopri8 by default), ``rtol``, ``atol``, ``max_steps``,
-      ``horizon_orbits`` (longest return time searched, orbital periods; longer returns
-      count as not converged).
-    """
-    return _periodic_call(params, situation, theta0, omega_ratio, direction=direction, kink=kink, smoothing=smoothing,
-                          max_iterations=max_iterations, tolerance=tolerance, unit_tolerance=unit_tolerance,
-                          max_step=max_step, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
-                          horizon_orbits=horizon_orbits)
 
 
 class LambdaMaxCurve(eqx.Module):
@@ -317,7 +313,7 @@ class LambdaMaxCurve(eqx.Module):
     omega_ratios: Float[Array, " n"]
     lambda_max: Float[Array, " n"]
     multipliers: Complex[Array, "n 3"]
-    stability: Stability
+    stability: Int[Array, " n"]
     converged: Bool[Array, " n"]
     taut: Bool[Array, " n"]
     period_s: Float[Array, " n"]
@@ -330,6 +326,7 @@ def lambda_max_curve(
     params: FormationParams,
     situation,
     omega_ratios: Float[ArrayLike, " n"],
+    options: RunOptions | None = None,
     *,
     theta0: float = 0.0,
     at: str = "periodic",
@@ -339,46 +336,21 @@ def lambda_max_curve(
 
     The paper plots it for ``theta0 = 0``, ``omega0/Omega in [-6, 0]``, situations 1 and 2.
     ``at="periodic"`` solves for the periodic orbit at each ``omega0`` (`periodic_orbit`,
-    whose keyword arguments ``kwargs`` are passed on); ``at="initial"`` evaluates ``DP``
+    to which ``options`` and the keyword arguments ``kwargs`` go); ``at="initial"`` evaluates ``DP``
     at the start's section point without Newton (what a single-run study measures).
     ``omega_ratio = 0`` at ``theta0 = 0`` is the static equilibrium and is rejected.
     """
     sit = get_situation(situation)
-    _check_choice("at", at, AT)
+    check_choice("at", at, AT)
     theta0 = check_finite("theta0", theta0)
-    w = _check_array_finite("omega_ratios", omega_ratios)
+    w = check_array_finite("omega_ratios", omega_ratios)
     if w.ndim != 1:
         raise ValueError(f"omega_ratios must be a 1-d array, got shape {w.shape}")
     if at == "initial":
         kwargs = {**kwargs, "max_iterations": 1}
-    orb = periodic_orbit(params, sit, jnp.full(w.shape, theta0), w, **kwargs)
+    orb = periodic_orbit(params, sit, jnp.full(w.shape, theta0), w, options, **kwargs)
     converged = orb.converged if at == "periodic" else jnp.isfinite(orb.lambda_max)
     return LambdaMaxCurve(
         omega_ratios=w, lambda_max=orb.lambda_max, multipliers=orb.multipliers, stability=orb.stability,
         converged=converged, taut=orb.taut, period_s=orb.period_s, situation=sit.number, theta0=theta0, at=at,
     )
-
-
-def plot_lambda_max_curve(curves, ax=None, *, labels=None):
-    """Plot one or more `LambdaMaxCurve` (log ``|lambda|_max - 1`` is not used: the paper's
-    linear axis, with the line ``|lambda| = 1``). Needs matplotlib; returns the axes.
-
-    Points where Newton did not converge or the orbit goes slack are drawn hollow.
-    """
-    import matplotlib.pyplot as plt  # optional dependency
-
-    if isinstance(curves, LambdaMaxCurve):
-        curves = [curves]
-    if ax is None:
-        _, ax = plt.subplots(figsize=(7, 4))
-    for i, c in enumerate(curves):
-        label = labels[i] if labels else f"situation {c.situation} ({c.at})"
-        w, lam = np.asarray(c.omega_ratios), np.asarray(c.lambda_max)
-        good = np.asarray(c.converged) & np.asarray(c.taut)
-        (line,) = ax.plot(w[good], lam[good], ".", label=label)
-        ax.plot(w[~good], lam[~good], "o", mfc="none", color=line.get_color())
-    ax.axhline(1.0, color="k", lw=0.5)
-    ax.set_xlabel(r"$\omega_0/\Omega$")
-    ax.set_ylabel(r"$|\lambda|_{\max}$")
-    ax.legend()
-    return ax

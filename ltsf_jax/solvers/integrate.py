@@ -1,28 +1,26 @@
 """Single-trajectory simulation on `diffrax.diffeqsolve` (float64), SI in and out.
 
 `simulate` takes SI parameters and ``(theta0, omega_ratio)``; `simulate_dimensionless`
-takes the groups of SPEC §2. Both integrate in the internal L0 unit (`ltsf_jax.dynamics`)
-and never raise from inside JAX: a failed solve (max steps, non-finite state) comes back
-with ``success = False`` and its ``result`` code.
+takes the groups of docs/model.md §2. Both integrate in the internal L0 unit
+(`ltsf_jax.physics.dynamics`) and never raise from inside JAX: a failed solve (max steps,
+non-finite state) comes back with ``success = False`` and its ``result`` code.
 
-The tension switch (``d = L0``) makes the vector field's derivative jump. An adaptive
-Runge–Kutta step that straddles it loses order, so convergence in ``rtol`` is slower for
-unstretched starts with slack bounces; ``smoothing > 0`` (a strain, see
-`ltsf_jax.tether.positive_part`) replaces the kink by a softplus of that width.
+The tension switch (``d = L0``) makes the vector field's derivative jump, so an adaptive
+step that straddles it loses order; ``smoothing > 0`` replaces the kink by a softplus of
+that width (`ltsf_jax.physics.tether.positive_part`).
 """
 
 from __future__ import annotations
 
-import inspect
 import math
 
 import diffrax
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Bool, Float
 
-from .dynamics import (
+from ..core.validation import check_finite, check_int, check_positive
+from ..physics.dynamics import (
     Model,
     angle_and_rate,
     full_vector_field,
@@ -32,31 +30,14 @@ from .dynamics import (
     reduced_to_full,
     reduced_vector_field,
 )
-from .initial import initial_full, initial_reduced
-from .params import DimensionlessGroups, FormationParams
-from .situations import Situation, get_situation
+from ..physics.initial import initial_full, initial_reduced
+from ..physics.params import DimensionlessGroups, FormationParams
+from ..physics.situations import Situation, get_situation
+from .options import RunOptions, run_options
 
-MODELS = ("full", "reduced")
 SAVES_PER_ORBIT = 400
-
-
-def check_finite(name: str, value) -> float:
-    """``float(value)``, or a ``ValueError`` naming ``name`` if it is not a finite number."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite real number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite (allowed range (-inf, inf)), got {value!r}")
-    return v
-
-
-def check_orbits(orbits) -> float:
-    """Validate the horizon ``orbits`` (number of orbital periods, > 0)."""
-    v = check_finite("orbits", orbits)
-    if v <= 0.0:
-        raise ValueError(f"orbits must be > 0 (allowed range (0, inf)), got {orbits!r}")
-    return v
+DEFAULTS = dict(model="full", solver="tsit5", rtol=1e-8, atol=1e-9)
+"""The diffrax path's defaults for the `RunOptions` fields left ``None``."""
 
 
 def default_max_steps(orbits: float, rtol: float = 1e-8) -> int:
@@ -65,8 +46,7 @@ def default_max_steps(orbits: float, rtol: float = 1e-8) -> int:
     Tighter tolerances need more steps, as ``(1e-8/rtol)^(1/5)`` for a fifth-order pair;
     the budget grows by that factor (rounded up) below rtol 1e-8.
     """
-    if not (math.isfinite(rtol) and rtol > 0):
-        raise ValueError(f"rtol must be finite and > 0, got {rtol!r}")
+    rtol = check_positive("rtol", rtol)
     return (16384 * math.ceil(orbits) + 4096) * max(1, math.ceil((1e-8 / rtol) ** 0.2))
 
 
@@ -109,7 +89,7 @@ class Trajectory(eqx.Module):
 
     @property
     def angle_rad(self) -> Float[Array, " n"]:
-        """Unwrapped angle ``alpha`` of S1 about S0 in the situation's plane (SPEC §3), rad."""
+        """Unwrapped angle ``alpha`` of S1 about S0 in the situation's plane (docs/model.md §3), rad."""
         return jnp.unwrap(angle_and_rate(self._xi())[0])
 
     @property
@@ -118,7 +98,7 @@ class Trajectory(eqx.Module):
         return angle_and_rate(self._xi())[1]
 
     def jacobi_m2_s2(self, params: FormationParams) -> Float[Array, " n"]:
-        """Jacobi integral per unit mass (SPEC §6), m^2/s^2."""
+        """Jacobi integral per unit mass (docs/model.md §6), m^2/s^2."""
         model = make_model(params.rho, params.kappa, self.situation)
         L0, W = params.rest_length_m, params.orbit_rate_rad_s
         y = jnp.stack([self.positions_m / L0, self.velocities_m_s / (L0 * W)], axis=1)
@@ -161,51 +141,20 @@ def solve(
     )
 
 
-def _run(
-    rho,
-    kappa,
-    situation,
-    theta0,
-    omega_ratio,
-    *,
-    orbits,
-    n_save,
-    mother,
-    model,
-    control,
-    gains,
-    prestretch,
-    smoothing,
-    solver,
-    rtol,
-    atol,
-    max_steps,
-):
-    """Validate, solve in the L0 unit and return ``(solution, full states)``."""
+def _run(rho, kappa, situation, theta0, omega_ratio, options: RunOptions, n_save):
+    """Validate, solve in the L0 unit and return ``(solution, full states, situation)``."""
     sit = get_situation(situation)
     theta0 = check_finite("theta0", theta0)
     omega_ratio = check_finite("omega_ratio", omega_ratio)
-    orbits = check_orbits(orbits)
-    if model not in MODELS:
-        raise ValueError(f"model must be one of {MODELS}, got {model!r}")
-    if model == "reduced" and mother == "free":
-        raise ValueError("model='reduced' assumes the mother held at the origin (SPEC §5); use mother='held' or None")
-    n_save = int(SAVES_PER_ORBIT * orbits) + 1 if n_save is None else int(n_save)
-    if n_save < 2:
-        raise ValueError(f"n_save must be an integer >= 2, got {n_save!r}")
-    for name, tol in (("rtol", rtol), ("atol", atol)):
-        if not (np.isfinite(tol) and tol > 0):
-            raise ValueError(f"{name} must be finite and > 0, got {tol!r}")
-    max_steps = default_max_steps(orbits, rtol) if max_steps is None else int(max_steps)
-    if max_steps < 1:
-        raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
-    mdl = make_model(rho, kappa, sit, mother="held" if model == "reduced" else mother, control=control, gains=gains, smoothing=smoothing)
-    reduced = model == "reduced"
+    n_save = int(SAVES_PER_ORBIT * options.orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
+    max_steps = default_max_steps(options.orbits, options.rtol) if options.max_steps is None else options.max_steps
+    reduced = options.model == "reduced"
+    mdl = options.model_for(rho, kappa, sit)
     init = initial_reduced if reduced else initial_full
-    y0 = init(mdl, theta0, omega_ratio, prestretch)
+    y0 = init(mdl, theta0, omega_ratio, options.prestretch)
     sol = solve(
-        mdl, y0, jnp.asarray(2.0 * math.pi * orbits), n_save,
-        reduced=reduced, solver=solver or diffrax.Tsit5(), rtol=float(rtol), atol=float(atol), max_steps=max_steps,
+        mdl, y0, jnp.asarray(options.tau1), n_save,
+        reduced=reduced, solver=options.diffrax_solver(), rtol=float(options.rtol), atol=float(options.atol), max_steps=max_steps,
     )
     ys = reduced_to_full(sol.ys, sit) if reduced else sol.ys
     return sol, ys, sit
@@ -220,43 +169,26 @@ def simulate(
     situation,
     theta0: float,
     omega_ratio: float,
+    options: RunOptions | None = None,
     *,
-    orbits: float = 10.0,
     n_save: int | None = None,
-    mother: str | None = None,
-    model: str = "full",
-    control: str = "ideal",
-    gains: tuple[float, float] = (100.0, 20.0),
-    prestretch: bool = False,
-    smoothing: float = 0.0,
-    solver: diffrax.AbstractSolver | None = None,
-    rtol: float = 1e-8,
-    atol: float = 1e-9,
-    max_steps: int | None = None,
+    **settings,
 ) -> Trajectory:
-    """Simulate one formation from ``(theta0, omega_ratio)`` (SPEC §3–§5), SI out.
+    """Simulate one formation from ``(theta0, omega_ratio)`` (docs/model.md §3–§5), SI out.
 
     **Arguments:**
     - ``params``: `FormationParams` (SI).
-    - ``situation``: 1, 2 or 3 (SPEC §3).
+    - ``situation``: 1, 2 or 3 (docs/model.md §3).
     - ``theta0``: initial angle ``alpha0`` of S1 in the situation's plane, rad.
     - ``omega_ratio``: initial spin rate ``omega0/Omega`` (dimensionless).
-    - ``orbits``: horizon in orbital periods (> 0); ``n_save`` evenly spaced samples
-      (default 400 per orbit, endpoints included).
-    - ``mother``: ``"free"``, ``"held"`` or ``None`` (the situation's default).
-    - ``model``: ``"full"`` (18 states) or ``"reduced"`` (4 states, mother held, S2 = -S1).
-    - ``control``: out-of-plane suppression ``"ideal"``, ``"pd"`` (finite ``gains``
-      ``(kp, kd)`` in units of ``Omega^2``, ``Omega``) or ``"none"``.
-    - ``prestretch``: start at the static equilibrium length instead of ``L0``.
-    - ``smoothing``: softplus width (strain) of the tension switch; 0 = exact law.
-    - ``solver``, ``rtol``, ``atol``, ``max_steps``: diffrax settings (default Tsit5 with
-      a PID controller; tolerances apply to the state in units of ``L0`` and ``Omega L0``).
+    - ``options``: `RunOptions` (horizon, mother, control, start, model, solver and
+      tolerances); ``**settings``: any of its fields as keywords, overriding it. Defaults
+      here: the full model, Tsit5 at rtol 1e-8, atol 1e-9 (on the state in units of
+      ``L0`` and ``Omega L0``), a budget of `default_max_steps`.
+    - ``n_save``: evenly spaced samples (default 400 per orbit, endpoints included).
     """
-    sol, ys, sit = _run(
-        params.rho, params.kappa, situation, theta0, omega_ratio,
-        orbits=orbits, n_save=n_save, mother=mother, model=model, control=control, gains=gains,
-        prestretch=prestretch, smoothing=smoothing, solver=solver, rtol=rtol, atol=atol, max_steps=max_steps,
-    )
+    options = run_options(options, settings, **DEFAULTS)
+    sol, ys, sit = _run(params.rho, params.kappa, situation, theta0, omega_ratio, options, n_save)
     L0, W = params.rest_length_m, params.orbit_rate_rad_s
     return Trajectory(
         t_s=sol.ts / W,
@@ -268,7 +200,7 @@ def simulate(
         orbit_rate_rad_s=W,
         rest_length_m=L0,
         situation=sit,
-        model=model,
+        model=options.model,
     )
 
 
@@ -286,9 +218,19 @@ class DimensionlessTrajectory(eqx.Module):
     success: Bool[Array, ""]
 
 
-def simulate_dimensionless(groups: DimensionlessGroups, situation, theta0: float, omega_ratio: float, **kwargs) -> DimensionlessTrajectory:
-    """`simulate` in the dimensionless form of SPEC §2 (P12–P14); same keyword arguments."""
-    sol, ys, _ = _run(groups.rho, groups.kappa, situation, theta0, omega_ratio, **{**_DEFAULTS, **kwargs})
+def simulate_dimensionless(
+    groups: DimensionlessGroups,
+    situation,
+    theta0: float,
+    omega_ratio: float,
+    options: RunOptions | None = None,
+    *,
+    n_save: int | None = None,
+    **settings,
+) -> DimensionlessTrajectory:
+    """`simulate` in the dimensionless form of docs/model.md §2 (P12–P14); same arguments."""
+    options = run_options(options, settings, **DEFAULTS)
+    sol, ys, _ = _run(groups.rho, groups.kappa, situation, theta0, omega_ratio, options, n_save)
     return DimensionlessTrajectory(
         tau=sol.ts,
         positions=ys[:, 0] * groups.L0_bar,
@@ -296,9 +238,3 @@ def simulate_dimensionless(groups: DimensionlessGroups, situation, theta0: float
         result=sol.result,
         success=_success(sol, ys),
     )
-
-
-# `simulate`'s keyword defaults, read from its signature so the two entry points cannot drift apart.
-_DEFAULTS = {
-    name: p.default for name, p in inspect.signature(simulate).parameters.items() if p.kind is inspect.Parameter.KEYWORD_ONLY
-}

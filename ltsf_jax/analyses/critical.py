@@ -1,12 +1,17 @@
-"""Critical spin rates on a line ``theta0 = const`` by batched grid refinement (SPEC §7).
+"""Critical spin rates on a line ``theta0 = const`` (docs/model.md §7): class bisection and
+a gradient search on the smooth indicators.
 
 For one sign of ``omega0`` the classes along ``|omega0/Omega| in [lo, hi]`` give two
 critical values: the **pendulum limit**, the first ``|omega0/Omega|`` at which the
 motion stops being pendulum-like, and the **spinning onset**, from which on it is
-spinning (up to ``hi``). Each is bracketed on a coarse grid, then every bracket is
-refilled with ``points`` new runs per round — all brackets in one batched sweep — until
-its width is below ``tol``. In a chaotic zone the first/last change of class is what
-is refined; the result is the boundary of the grid-resolved class pattern.
+spinning (up to ``hi``).
+
+- `critical_values` brackets each on a coarse grid, then refills every bracket with
+  ``points`` new runs per round (all brackets in one batched sweep) until its width is
+  below ``tol``. In a chaotic zone the first/last change of class is what is refined.
+- `critical_omega` does that, or (``method="gradient"``) runs Newton with exact ``jvp``
+  derivatives on the smooth indicator of `ltsf_jax.analyses.boundary` (the taut
+  boundary) and checks that the classes change within a stated width of its root.
 """
 
 from __future__ import annotations
@@ -18,9 +23,13 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .classify import Diagnostics, Motion, classify
-from .params import FormationParams
-from .sweep import run_points
+from ..core.validation import check_angle, check_choice, check_fraction, check_int, check_positive
+from ..physics.params import FormationParams
+from ..solvers.batch import run_points
+from ..solvers.diagnostics import Diagnostics
+from ..solvers.options import RunOptions, run_options
+from .boundary import IndicatorSettings, indicator_jvp
+from .classify import Motion, classify
 
 
 class CriticalValues(eqx.Module):
@@ -54,9 +63,23 @@ def _brackets(x: np.ndarray, cls: np.ndarray) -> tuple[tuple[float, float] | Non
     return pend, spin
 
 
+def _brackets(x: np.ndarray, cls: np.ndarray) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
+    """(first pendulum→other, last non-spinning→spinning) brackets on a sorted line."""
+    not_pend = np.nonzero(cls != Motion.PENDULUM)[0]
+    pend = None
+    if not_pend.size and not_pend[0] > 0:
+        pend = (x[not_pend[0] - 1], x[not_pend[0]])
+    not_spin = np.nonzero(cls != Motion.SPINNING)[0]
+    spin = None
+    if not_spin.size and not_spin[-1] < x.size - 1:
+        spin = (x[not_spin[-1]], x[not_spin[-1] + 1])
+    return pend, spin
+
+
 def critical_values(
     params: FormationParams,
     situation,
+    options: RunOptions | None = None,
     *,
     theta0: float = 0.0,
     sign: int = -1,
@@ -64,30 +87,28 @@ def critical_values(
     hi: float = 6.0,
     points: int = 33,
     tol: float = 1e-3,
-    orbits: float = 10.0,
     collapse_threshold: float = 0.95,
     progress: bool = False,
-    **run_kwargs,
+    **settings,
 ) -> CriticalValues:
     """Bracket and refine the pendulum limit and spinning onset (see module docstring).
 
     ``sign`` is the sign of ``omega0`` (±1); ``[lo, hi]`` the searched ``|omega0/Omega|``;
-    ``points`` runs per bracket per round; ``tol`` the final bracket width. Further
-    keywords go to `ltsf_jax.sweep.run_points` (``mother``, ``rtol``, ...).
+    ``points`` runs per bracket per round; ``tol`` the final bracket width. ``options``
+    (`RunOptions`) and ``**settings``: the runs' settings, as in `ltsf_jax.sweep`.
     """
+    options = run_options(options, settings)
     if sign not in (-1, 1):
         raise ValueError(f"sign must be -1 or +1, got {sign!r}")
-    if not (math.isfinite(theta0) and abs(theta0) < 0.5 * math.pi):
-        raise ValueError(f"theta0 must lie in (-pi/2, pi/2), got {theta0!r}")
+    check_angle("theta0", theta0)
     if not (0.0 <= lo < hi and math.isfinite(hi)):
         raise ValueError(f"need 0 <= lo < hi < inf, got lo={lo!r}, hi={hi!r}")
-    if int(points) < 3 or not (tol > 0):
-        raise ValueError(f"points must be >= 3 and tol > 0, got points={points!r}, tol={tol!r}")
+    points = check_int("points", points, 3)
+    check_positive("tol", tol)
+    check_fraction("collapse_threshold", collapse_threshold)
 
-    run_kwargs.setdefault("chunk_size", int(points))  # every round reuses one compiled chunk shape
-
-    def classes(x):
-        out = run_points(params, situation, np.full(x.size, float(theta0)), sign * x, orbits=orbits, progress=progress, **run_kwargs)
+    def classes(x):  # every round reuses one compiled chunk shape
+        out = run_points(params, situation, np.full(x.size, float(theta0)), sign * x, options, progress=progress, chunk_size=points)
         return np.asarray(classify(Diagnostics(**out), collapse_threshold))
 
     x = np.linspace(lo, hi, int(points))
@@ -123,7 +144,7 @@ def critical_values(
     )
 
 
-# --- gradient-based search on the smooth indicators of `ltsf_jax.boundary` -----------------
+# --- gradient-based search on the smooth indicators of `ltsf_jax.analyses.boundary` -----
 
 METHODS = ("gradient", "bisection")
 
@@ -176,7 +197,7 @@ def _regular_class(boundary: str) -> int:
     return int(Motion.PENDULUM) if boundary == "pendulum" else int(Motion.SPINNING)
 
 
-def _newton_in_bracket(f, regular: float, other: float, xtol: float, gtol: float, max_iter: int):
+def newton_in_bracket(f, regular: float, other: float, xtol: float, gtol: float, max_iter: int):
     """Safeguarded Newton on ``g(x)`` with ``g(regular) > 0 >= g(other)``.
 
     Derivatives are trusted on the regular side only (``g > 0``: smooth, taut motion), so
@@ -210,14 +231,16 @@ def _newton_in_bracket(f, regular: float, other: float, xtol: float, gtol: float
     return lo, g_lo, max_iter, False, tuple(history)
 
 
+
+
 def critical_omega(
     params: FormationParams,
     situation,
+    options: RunOptions | None = None,
     *,
     theta0: float = 0.0,
     sign: int = -1,
     method: str = "gradient",
-    orbits: float = 10.0,
     lo: float = 0.0,
     hi: float = 6.0,
     tol: float = 1e-3,
@@ -226,54 +249,54 @@ def critical_omega(
     xtol: float = 1e-7,
     gtol: float = 1e-9,
     max_iter: int = 30,
-    settings=None,
+    indicator: IndicatorSettings | None = None,
     collapse_threshold: float = 0.95,
     check_width: float = 0.01,
+    **settings,
 ) -> CriticalResult:
     """Critical ``|omega0/Omega|`` (pendulum limit, spinning onset) by gradient or bisection.
 
-    Both methods start from the pre-stretched initial condition (see `ltsf_jax.boundary`:
-    the unstretched start is not differentiable). ``method="bisection"`` refines the class
-    change on grids of ``points`` runs to width ``tol`` (`critical_values`).
-    ``method="gradient"`` takes the class bracket of width ``coarse_tol``, widens it until the smooth indicator of `ltsf_jax.boundary` (the taut
-    boundary) changes sign across it, and runs a safeguarded Newton iteration with exact
-    derivatives (``jax.jvp`` through ``diffrax.diffeqsolve`` in forward mode) to ``|g| < gtol``
-    (units of the indicator) or a bracket narrower than ``xtol``.
-    It reports ``converged`` when Newton converged and the classes change within
-    ``check_width`` of the root: regular at ``value ∓ check_width`` towards the regular
-    side, not regular at the mirror point, and the class bisection (``method="bisection"``,
-    run for the check) within ``check_width``. Otherwise it returns the bisection value
-    with ``method="bisection"`` and the reason in ``note``: in a fragmented (chaotic)
-    zone the taut boundary and the class change part.
+    ``options`` (`RunOptions`) and ``**settings``: the runs' settings (mother, control,
+    tolerances, solver of the class runs, horizon), as in `ltsf_jax.sweep`; both methods
+    start pre-stretched (the unstretched start is not differentiable,
+    `ltsf_jax.analyses.boundary`), whatever ``prestretch`` says.
 
-    ``settings``: `ltsf_jax.boundary.IndicatorSettings` (temperature, tolerances, samples).
+    ``method="bisection"`` refines the class change on grids of ``points`` runs to width
+    ``tol`` (`critical_values`). ``method="gradient"`` takes the class bracket of width
+    ``coarse_tol``, widens it until the smooth indicator (the taut boundary) changes sign
+    across it, and runs a safeguarded Newton iteration with exact derivatives
+    (``jax.jvp`` through ``diffrax.diffeqsolve`` in forward mode) to ``|g| < gtol`` (units
+    of the indicator) or a bracket narrower than ``xtol``. It reports ``converged`` when
+    Newton converged and the classes change within ``check_width`` of the root: regular
+    at ``value ∓ check_width`` towards the regular side, not regular at the mirror point,
+    and the class bisection (run for the check) within ``check_width``. Otherwise it
+    returns the bisection value with ``method="bisection"`` and the reason in ``note``: in
+    a fragmented (chaotic) zone the taut boundary and the class change part.
+
+    ``indicator``: `ltsf_jax.analyses.boundary.IndicatorSettings` (samples, temperature;
+    tolerances default to a tenth of the runs').
     """
-    from .boundary import IndicatorSettings, indicator_jvp
-    from .dynamics import make_model
-
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    settings = IndicatorSettings(n_save=int(400 * orbits) + 1) if settings is None else settings
-    if not settings.prestretch:
-        raise ValueError("critical_omega needs settings.prestretch=True (the unstretched start is not differentiable)")
-    kw = dict(theta0=theta0, sign=sign, lo=lo, hi=hi, orbits=orbits, collapse_threshold=collapse_threshold, prestretch=True)
+    options = run_options(options, settings).replace(prestretch=True)
+    check_choice("method", method, METHODS)
+    indicator = (indicator or IndicatorSettings()).for_run(options)
+    kw = dict(theta0=theta0, sign=sign, lo=lo, hi=hi, collapse_threshold=collapse_threshold)
     fine_cache = []
 
     def bisection(b: str, note: str = "", history=()) -> BoundarySearch:
         if not fine_cache:
-            fine_cache.append(critical_values(params, situation, tol=tol, points=points, **kw))
+            fine_cache.append(critical_values(params, situation, options, tol=tol, points=points, **kw))
         fine = fine_cache[0]
         br = fine.pendulum_bracket if b == "pendulum" else fine.spinning_bracket
         return BoundarySearch(b, float(np.mean(br)), 0.5 * (br[1] - br[0]), bool(np.all(np.isfinite(br))), "bisection", fine.runs, br, note, history)
 
     if method == "bisection":
         return CriticalResult(int(situation), float(theta0), int(sign), bisection("pendulum"), bisection("spinning"))
-    coarse = critical_values(params, situation, tol=coarse_tol, points=points, **kw)
+    coarse = critical_values(params, situation, options, tol=coarse_tol, points=points, **kw)
     brackets = {"pendulum": coarse.pendulum_bracket, "spinning": coarse.spinning_bracket}
     if not any(np.all(np.isfinite(b)) for b in brackets.values()):
         raise ValueError(f"no class change for |omega0/Omega| in [lo, hi] = [{lo}, {hi}] at theta0 = {theta0}, sign {sign:+d}: nothing to bracket")
-    model = make_model(params.rho, params.kappa, situation)
-    tau1 = jnp.asarray(2.0 * math.pi * orbits)
+    model = options.model_for(params.rho, params.kappa, situation)
+    tau1 = jnp.asarray(options.tau1)
     out = {}
     for b in ("pendulum", "spinning"):
         bracket = brackets[b]
@@ -282,7 +305,7 @@ def critical_omega(
             continue
 
         def f(x, b=b):
-            g, dg = indicator_jvp(model, theta0, sign * x, jnp.array([1.0, 0.0, 0.0]), b, tau1, settings)
+            g, dg = indicator_jvp(model, theta0, sign * x, jnp.array([1.0, 0.0, 0.0]), b, tau1, indicator)
             return float(g), float(dg) * sign
 
         # regular side: small |omega| for the pendulum limit, large for the spinning onset
@@ -299,12 +322,12 @@ def critical_omega(
         if not g_reg > 0:
             out[b] = bisection(b, "fallback to bisection: the indicator has no positive (regular) side near the class bracket")
             continue
-        x, g, its, ok, hist = _newton_in_bracket(f, regular, other, xtol, gtol, max_iter)
+        x, g, its, ok, hist = newton_in_bracket(f, regular, other, xtol, gtol, max_iter)
         # The taut boundary counts as the critical value only if the classes change within
         # check_width of it: locally (regular at x -/+ check_width, not regular at the mirror
         # point), and the class bisection's change (the first/last one on its grids) too.
         inward = -check_width if b == "pendulum" else check_width
-        cls = _classes_at(params, situation, theta0, sign, np.array([x + inward, x - inward]), orbits, collapse_threshold, points)
+        cls = _classes_at(params, situation, options, theta0, sign, np.array([x + inward, x - inward]), collapse_threshold, points)
         regular_inside = int(cls[0]) == _regular_class(b)
         changed_outside = int(cls[1]) != _regular_class(b)
         fine = bisection(b)
@@ -323,134 +346,7 @@ def critical_omega(
     return CriticalResult(int(situation), float(theta0), int(sign), out["pendulum"], out["spinning"])
 
 
-def _classes_at(params, situation, theta0, sign, x, orbits, collapse_threshold, points):
+def _classes_at(params, situation, options, theta0, sign, x, collapse_threshold, points):
     xs = np.resize(x, max(int(points), x.size))  # pad to the compiled chunk shape of the bracket search
-    res = run_points(params, situation, np.full(xs.size, float(theta0)), sign * xs, orbits=orbits, prestretch=True, progress=False, chunk_size=int(points))
+    res = run_points(params, situation, np.full(xs.size, float(theta0)), sign * xs, options, progress=False, chunk_size=int(points))
     return np.asarray(classify(Diagnostics(**res), collapse_threshold))[: x.size]
-
-
-SENSITIVITY_PARAMETERS = ("axial_stiffness_N", "rest_length_m", "mass_kg", "orbit_rate_rad_s")
-
-
-def _internal_derivatives(params: FormationParams) -> dict[str, tuple[float, float]]:
-    """``(d rho/dp, d kappa/dp)`` for ``rho = (mu/Omega^2)^(1/3)/L0``, ``kappa = EA/(m Omega^2 L0)``."""
-    rho, kappa = params.rho, params.kappa
-    return {
-        "axial_stiffness_N": (0.0, kappa / params.axial_stiffness_N),
-        "rest_length_m": (-rho / params.rest_length_m, -kappa / params.rest_length_m),
-        "mass_kg": (0.0, -kappa / params.mass_kg),
-        "orbit_rate_rad_s": (-2.0 / 3.0 * rho / params.orbit_rate_rad_s, -2.0 * kappa / params.orbit_rate_rad_s),
-    }
-
-
-def critical_sensitivities(
-    params: FormationParams,
-    situation,
-    search: BoundarySearch,
-    *,
-    theta0: float = 0.0,
-    sign: int = -1,
-    orbits: float = 10.0,
-    settings=None,
-) -> dict[str, float]:
-    """``d|omega_c/Omega| / dp`` for ``p`` in EA, L0, m, Omega by the implicit-function theorem.
-
-    ``g(omega_c(p), p) = 0`` gives ``d omega_c/dp = -(dg/dp)/(dg/d omega)``; the
-    derivatives of the indicator come from ``jax.jvp`` through the solve, ``p`` enters only
-    through ``rho`` and ``kappa``. Units: per N, per m, per kg, per rad/s. ``search``
-    must be a converged gradient result of `critical_omega` with the same settings.
-    """
-    from .boundary import IndicatorSettings, indicator_jvp
-    from .dynamics import make_model
-
-    if search.method != "gradient" or not search.converged:
-        raise ValueError("critical_sensitivities needs a converged gradient search (the implicit-function theorem needs a smooth root)")
-    settings = IndicatorSettings(n_save=int(400 * orbits) + 1) if settings is None else settings
-    model = make_model(params.rho, params.kappa, situation)
-    tau1 = jnp.asarray(2.0 * math.pi * orbits)
-    w = sign * search.value
-    grads = [float(indicator_jvp(model, theta0, w, jnp.asarray(t, float), search.boundary, tau1, settings)[1]) for t in ((1, 0, 0), (0, 1, 0), (0, 0, 1))]
-    g_w, g_rho, g_kappa = grads
-    return {name: -sign * (g_rho * dr + g_kappa * dk) / g_w for name, (dr, dk) in _internal_derivatives(params).items()}
-
-
-def boundary_curve(
-    params: FormationParams,
-    situation,
-    boundary: str,
-    theta0,
-    *,
-    sign: int = -1,
-    start: float | None = None,
-    width: float = 0.05,
-    orbits: float = 10.0,
-    xtol: float = 1e-7,
-    gtol: float = 1e-9,
-    max_iter: int = 30,
-    settings=None,
-):
-    """The taut boundary ``|omega_c/Omega|(theta0)`` by continuation (`ltsf_jax.boundary`).
-
-    Walks the sorted ``theta0`` values (rad, inside ``(-pi/2, pi/2)``) outward from the one
-    nearest 0, each Newton iteration started from its neighbour's root inside a bracket
-    ``± width`` that is widened until the indicator changes sign. ``start`` seeds that first
-    point (default: the coarse class bracket of `critical_values` there). Returns an
-    `xarray.Dataset` over ``theta0`` with ``omega_c`` (``|omega0/Omega|``, NaN where not
-    found), ``converged`` and ``iterations``; each direction stops once a point fails (the
-    boundary has ended).
-    """
-    import xarray as xr
-
-    from .boundary import BOUNDARIES, IndicatorSettings, indicator_jvp
-    from .dynamics import make_model
-    from .sweep import check_grid
-
-    if boundary not in BOUNDARIES:
-        raise ValueError(f"boundary must be one of {BOUNDARIES}, got {boundary!r}")
-    th = np.sort(check_grid("theta0", theta0, open_bound=0.5 * math.pi))
-    settings = IndicatorSettings(n_save=int(400 * orbits) + 1) if settings is None else settings
-    model = make_model(params.rho, params.kappa, situation)
-    tau1 = jnp.asarray(2.0 * math.pi * orbits)
-    center = int(np.argmin(np.abs(th)))  # continuation runs outward from the theta0 nearest 0
-    if start is None:
-        cv = critical_values(params, situation, theta0=float(th[center]), sign=sign, tol=width, orbits=orbits, prestretch=True)
-        start = cv.pendulum_limit if boundary == "pendulum" else cv.spinning_onset
-    values = np.full(th.size, np.nan)
-    converged = np.zeros(th.size, bool)
-    iterations = np.zeros(th.size, int)
-    inward = -1.0 if boundary == "pendulum" else 1.0  # direction of the regular side
-
-    def solve(t0, guess):
-        def f(x):
-            g, dg = indicator_jvp(model, float(t0), sign * x, jnp.array([1.0, 0.0, 0.0]), boundary, tau1, settings)
-            return float(g), float(dg) * sign
-
-        regular, other, w = guess + inward * width, guess - inward * width, width
-        for _ in range(8):
-            if f(regular)[0] > 0 and not f(other)[0] > 0:
-                return _newton_in_bracket(f, regular, other, xtol, gtol, max_iter)
-            w *= 2.0
-            regular, other = max(guess + inward * w, 0.0), max(guess - inward * w, 0.0)
-        return None  # no sign change near the guess: the boundary has ended
-
-    for branch in (range(center, th.size), range(center - 1, -1, -1)):
-        guess = float(start) if branch.start == center else (values[center] if converged[center] else math.nan)
-        for k in branch:
-            if not math.isfinite(guess):
-                break
-            found = solve(th[k], guess)
-            if found is None:
-                break
-            values[k], _, iterations[k], converged[k], _ = found
-            if not converged[k]:
-                break
-            guess = values[k]
-    return xr.Dataset(
-        {
-            "omega_c": ("theta0", values, {"units": "1", "long_name": f"{boundary} taut boundary |omega0/Omega|"}),
-            "converged": ("theta0", converged),
-            "iterations": ("theta0", iterations),
-        },
-        coords={"theta0": ("theta0", th, {"units": "rad"})},
-        attrs={"situation": int(situation), "boundary": boundary, "sign": int(sign), "orbits": float(orbits)},
-    )

@@ -39,10 +39,8 @@ def tidal_components(x, y, z, rho):
 
     Elementwise, with one square root per point: the form the batched loops use (a
     structure-of-arrays state keeps every lane's coordinate contiguous). The in-plane
-    factor ``f(s) (1+s)^(-3/2)`` is one division and ``s`` a product: XLA's CPU fusion
-    keeps a division's result in its own buffer and computes cheap terms inside its
-    readers, so each acceleration kernel reads one array per point for it (measured
-    1.07x on both batched loops, `benchmarks/README.md`).
+    factor ``f(s) (1+s)^(-3/2)`` is written as one division and ``s`` as a product, so that
+    XLA's CPU fusion keeps one buffer per point for it (`ltsf_jax.solvers.backend`).
     """
     s = _s(x, y, z, rho)
     q = (1.0 + s) * jnp.sqrt(1.0 + s)  # (1+s)^(3/2) = |r - R|^3 / r_O^3

@@ -1,41 +1,31 @@
-"""Scale-out sweeps (issue 8): multi-device chunks, a Ray cluster executor, parameter axes.
+"""Executors of stored sweeps: this process, or a Ray cluster, writing a resumable store.
 
-`sweep_to_store` runs a sweep (SPEC §7) chunk by chunk into a resumable zarr store
-(`ltsf_jax.storage`): chunks already marked done are skipped, so rerunning the same call
-after a crash or ``kill -9`` computes only the missing ones. Executors:
+`sweep_to_store` runs a sweep (docs/model.md §7) chunk by chunk into a resumable zarr
+store (`ltsf_jax.storage.store`): chunks already marked done are skipped, so rerunning
+the same call after a crash or ``kill -9`` computes only the missing ones. Executors:
 
 - ``"serial"``: this process, one chunk after the other; each chunk is split over
-  ``devices`` (default: all of ``jax.local_devices()``) by `ltsf_jax.sweep.dispatch_chunk`
-  (the batch is padded to a multiple of the device count);
+  ``devices`` (default: all of ``jax.local_devices()``) by
+  `ltsf_jax.solvers.batch.dispatch_chunk`;
 - ``"ray"``: a Ray cluster (``address=None``: a fresh local one with ``workers`` CPUs,
   started and stopped here; ``"auto"``, ``"HOST:PORT"`` or ``"ray://..."``: an existing
-  one, left running; if Ray is already initialised in this process, that one). One long-lived actor
-  per worker compiles the chunk once and then runs chunks handed out by a
-  ``ray.util.ActorPool`` (the next chunk goes to whichever worker is free), writing each
-  into the shared store itself. Workers need ``ltsf_jax`` installed and the store on a
-  filesystem they all see.
+  one, left running; if Ray is already initialised in this process, that one). One
+  long-lived actor per worker compiles the chunk once and then runs chunks handed out by
+  a ``ray.util.ActorPool`` (the next chunk goes to whichever worker is free), writing
+  each into the shared store itself. Workers need ``ltsf_jax`` installed and the store
+  on a filesystem they all see.
 
-Why Ray rather than Dask distributed: the unit of work is a jitted, compiled chunk
-function that must stay compiled in its worker (compiles cost ~7-15 s, chunks ~0.3 s);
-Ray actors hold that state explicitly, ``ray.init(address="auto")`` is the documented way
-to join a cluster, Ray schedules GPUs per actor (``num_gpus``; it sets
-``CUDA_VISIBLE_DEVICES``), and nothing is returned to the driver but a chunk id since the
-workers write the store. Dask would serve as well for pure CPU farms but has no actor-held
-compiled state without extra plumbing.
+Ray rather than Dask: the unit of work is a compiled chunk function that must stay
+compiled in its worker (a compile costs seconds, a chunk a fraction of one); Ray actors
+hold that state, join a cluster with ``ray.init(address="auto")``, schedule GPUs per
+actor, and return nothing but a chunk id, since the workers write the store.
 
-Why not the SPMD partitioner: ``jit`` of the chunk on a ``NamedSharding``-sharded batch
-(GSPMD) and ``jax.shard_map`` both compile a *different* XLA program from the one-device
-chunk, and measured on 2 forced host devices it changes results (accepted steps by ~1 %,
-``min d01/L0`` by 0.05 on a collapsing lane). So the batch is run slice by slice:
-the same one-device executable is dispatched asynchronously on every device's slice,
-which keeps serial, multi-device and Ray stores bit-identical and needs no collectives
-(lanes are independent).
-
-Parameter axes (``param_axes={"EA": [...], "L0": [...]}``) become leading dataset dims;
-each chunk lies at one parameter point and passes its ``rho = r_O/L0`` and
-``kappa = EA/(m Omega^2 L0)`` as per-lane values to the same compiled chunk function, so
-a parameter study costs no extra compile. The situation and the other settings are
-static (one compile per run).
+The batch is run slice by slice on the devices, each slice by the same one-device
+executable, rather than by the SPMD partitioner (``jit`` on a sharded batch, or
+``jax.shard_map``): those compile a different program, whose results differ from the
+one-device chunk's in the last bits, which slack bounces amplify. So serial,
+multi-device and Ray stores are bit-identical, and no collectives are needed (lanes are
+independent).
 """
 
 from __future__ import annotations
@@ -50,10 +40,12 @@ import numpy as np
 import xarray as xr
 from tqdm.auto import tqdm
 
-from .classify import Diagnostics, classify
-from .dynamics import make_model
-from .storage import ChunkStore, SweepSpec, open_store
-from .sweep import dispatch_chunk, host_threads
+from ..analyses.classify import classify
+from ..solvers.batch import dispatch_chunk, host_threads
+from ..solvers.diagnostics import Diagnostics
+from ..solvers.options import RunOptions
+from .spec import SweepSpec
+from .store import ChunkStore, open_store
 
 EXECUTORS = ("serial", "ray")
 
@@ -80,9 +72,9 @@ class ChunkKernel:
     Calling it with 1-D lanes (``theta0`` rad, ``omega_ratio``, ``rho``, ``kappa``, at most
     ``spec.batch`` of them) pads them to ``lanes`` (``spec.batch`` rounded up to a multiple
     of the slice count, repeating the last lane), runs the one-device chunk executable on
-    each slice (`ltsf_jax.sweep.dispatch_chunk`: ``threads`` per device, default
-    `ltsf_jax.sweep.host_threads`), and returns the diagnostics and ``motion`` of the
-    given lanes as NumPy.
+    each slice (`ltsf_jax.solvers.batch.dispatch_chunk`: ``threads`` per device, default
+    `ltsf_jax.solvers.batch.host_threads`), and returns the diagnostics and ``motion`` of
+    the given lanes as NumPy.
     """
 
     def __init__(self, spec: SweepSpec, devices=None, threads=None):
@@ -91,13 +83,12 @@ class ChunkKernel:
         self.threads = host_threads(self.devices, spec.batch) if threads is None else int(threads)
         n = len(self.devices) * self.threads
         self.lanes = math.ceil(spec.batch / n) * n
-        model = make_model(spec.params.rho, spec.params.kappa, spec.situation, mother=spec.mother, control=spec.control)
-        self._model = model
+        self._model = spec.options.model_for(spec.params.rho, spec.params.kappa, spec.situation)
         self._settings = spec.loop_settings()
-        self._tau1 = 2.0 * math.pi * spec.orbits
+        self._tau1 = spec.options.tau1
 
     def _launch(self, lanes: list[np.ndarray], tau1: float):
-        return dispatch_chunk(self._model, lanes, tau1, self.spec.prestretch, self._settings, self.devices, self.threads)
+        return dispatch_chunk(self._model, lanes, tau1, self.spec.options.prestretch, self._settings, self.devices, self.threads)
 
     def __call__(self, theta0, omega_ratio, rho, kappa) -> dict[str, np.ndarray]:
         lanes = [np.asarray(a, dtype=float) for a in (theta0, omega_ratio, rho, kappa)]
@@ -166,19 +157,11 @@ def sweep_to_store(
     theta0,
     omega_ratio,
     store,
+    options: RunOptions | None = None,
     *,
     param_axes: dict | None = None,
     paired: bool = False,
-    orbits: float = 10.0,
     collapse_threshold: float = 0.95,
-    mother: str | None = None,
-    control: str = "ideal",
-    prestretch: bool = False,
-    rtol: float = 1e-8,
-    atol: float = 1e-9,
-    max_steps: int | None = None,
-    solver: str = "tsit5",
-    steps_per_orbit: int = 1024,
     chunk_size: int = 2048,
     executor: str = "serial",
     address: str | None = None,
@@ -187,11 +170,13 @@ def sweep_to_store(
     worker_options: dict | None = None,
     progress: bool = True,
     on_chunk=None,
+    **settings,
 ) -> tuple[xr.Dataset, RunReport]:
     """Run a sweep into the resumable zarr ``store`` (a local/shared path); return the
     stored `xarray.Dataset` (lazy) and a `RunReport`.
 
-    **Arguments** as in `ltsf_jax.sweep.sweep`, plus:
+    **Arguments** as in `ltsf_jax.sweep` (``options``, ``**settings``, ``paired``,
+    ``collapse_threshold``), plus:
 
     - ``store``: path of the zarr store; created if absent, resumed if present (only the
       chunks not marked done are computed); a store with other settings, grids or
@@ -214,11 +199,8 @@ def sweep_to_store(
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     if executor == "serial" and (address is not None or workers not in (None, 1)):
         raise ValueError("address and workers apply to executor='ray' only")
-    spec = SweepSpec.make(
-        params, situation, theta0, omega_ratio, param_axes=param_axes, paired=paired, orbits=orbits,
-        collapse_threshold=collapse_threshold, mother=mother, control=control, prestretch=prestretch, rtol=rtol,
-        atol=atol, max_steps=max_steps, solver=solver, steps_per_orbit=steps_per_orbit, chunk_size=chunk_size,
-    )
+    spec = SweepSpec.make(params, situation, theta0, omega_ratio, options, param_axes=param_axes, paired=paired,
+                          collapse_threshold=collapse_threshold, chunk_size=chunk_size, **settings)
     cstore = ChunkStore.open(store, spec)
     pending = cstore.pending()
     todo = set(pending)
@@ -319,6 +301,3 @@ def _run_ray(spec, cstore, pending, skipped, *, devices, address, workers, worke
     order = {k: pid for k, pid in pids}
     return RunReport(str(cstore.path), "ray", n, n_dev, spec.n_chunks, spec.batch, tuple(sorted(order)), skipped, startup,
                      compute, tuple(order[k] for k in sorted(order)))
-
-
-__all__ = ["EXECUTORS", "ChunkKernel", "RunReport", "resolve_devices", "sweep_to_store", "open_store"]

@@ -1,6 +1,6 @@
 """Chaos indicators from the tangent flow: finite-time Lyapunov exponent and MEGNO.
 
-Beyond the paper (issue 4, item 5): "irregular" motion (SPEC §7) can be judged by the
+Beyond the paper: "irregular" motion (docs/model.md §7) can be judged by the
 dynamics rather than by a distance threshold. Along the trajectory ``y(tau)`` a tangent
 vector ``delta`` obeys ``delta' = Df(y) delta`` (one ``jax.jvp`` per step). We integrate
 its direction ``e = delta/|delta|`` and ``l = log|delta|`` instead of ``delta`` itself,
@@ -29,12 +29,17 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
-from .dynamics import full_vector_field, make_model, reduced_vector_field
-from .initial import initial_full, initial_reduced
-from .integrate import check_orbits
-from .params import FormationParams
-from .poincare import MODELS, _check_array_finite, _default_steps, _check_choice, _check_positive_int, _check_smoothing, _check_tolerance
-from .situations import get_situation
+from ..core.validation import check_array_finite
+from ..physics.dynamics import full_vector_field, reduced_vector_field
+from ..physics.initial import initial_full, initial_reduced
+from ..physics.params import FormationParams
+from ..physics.situations import get_situation
+from ..solvers.options import RunOptions, run_options
+from .poincare import map_max_steps
+
+DEFAULTS = dict(model="reduced", solver="dopri8", rtol=1e-9, atol=1e-9)
+"""`chaos_indicators`' defaults for the `RunOptions` fields left ``None`` (the tangent is
+under error control, so a high-order pair)."""
 
 
 class ChaosIndicators(eqx.Module):
@@ -55,10 +60,9 @@ class ChaosIndicators(eqx.Module):
 
 
 @eqx.filter_jit
-def _chaos_impl(rho, kappa, theta0, omega_ratio, tau_end, *, situation, reduced, mother, control, gains, prestretch, smoothing,
-                solver, rtol, atol, max_steps):
-    model = make_model(rho, kappa, situation, mother="held" if reduced else mother, control=control, gains=gains,
-                       smoothing=smoothing)
+def _chaos_impl(rho, kappa, theta0, omega_ratio, tau_end, *, situation, options, max_steps):
+    model = options.model_for(rho, kappa, situation)
+    reduced = options.model == "reduced"
     F = (lambda y: reduced_vector_field(0.0, y, model)) if reduced else (lambda y: full_vector_field(0.0, y, model))
 
     def field(t, s, args):
@@ -68,12 +72,12 @@ def _chaos_impl(rho, kappa, theta0, omega_ratio, tau_end, *, situation, reduced,
         return f, Ae - q * e, q, t * q, jnp.where(t > 0, 2.0 * u / jnp.where(t > 0, t, 1.0), 0.0)
 
     def one(th, w):
-        y0 = (initial_reduced if reduced else initial_full)(model, th, w, prestretch)
+        y0 = (initial_reduced if reduced else initial_full)(model, th, w, options.prestretch)
         e0 = jnp.ones_like(y0) / math.sqrt(y0.size)
         z = jnp.zeros(())
         sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(field), solver, t0=0.0, t1=tau_end, dt0=None, y0=(y0, e0, z, z, z),
-            saveat=diffrax.SaveAt(t1=True), stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+            diffrax.ODETerm(field), options.diffrax_solver(), t0=0.0, t1=tau_end, dt0=None, y0=(y0, e0, z, z, z),
+            saveat=diffrax.SaveAt(t1=True), stepsize_controller=diffrax.PIDController(rtol=options.rtol, atol=options.atol),
             max_steps=max_steps, throw=False,
         )
         _, _, l, u, v = jax.tree_util.tree_map(lambda a: a[-1], sol.ys)
@@ -88,47 +92,30 @@ def chaos_indicators(
     situation,
     theta0: Float[ArrayLike, "*batch"],
     omega_ratio: Float[ArrayLike, "*batch"],
-    *,
-    orbits: float = 10.0,
-    model: str = "reduced",
-    mother: str | None = None,
-    control: str = "ideal",
-    gains: tuple[float, float] = (100.0, 20.0),
-    prestretch: bool = False,
-    smoothing: float = 0.0,
-    solver: diffrax.AbstractSolver | None = None,
-    rtol: float = 1e-9,
-    atol: float = 1e-9,
-    max_steps: int | None = None,
+    options: RunOptions | None = None,
+    **settings,
 ) -> ChaosIndicators:
-    """FTLE and MEGNO of the run from ``(theta0, omega0/Omega)`` (SPEC §4) over ``orbits``.
+    """FTLE and MEGNO of the run from ``(theta0, omega0/Omega)`` (docs/model.md §4) over the horizon.
 
-    ``theta0`` and ``omega_ratio`` broadcast, so a domain map of SPEC §7 is
-    ``chaos_indicators(p, s, theta0s[:, None], omega_ratios[None, :])``. ``model``,
-    ``mother``, ``control``, ``gains``, ``prestretch``, ``smoothing`` as in
-    `ltsf_jax.simulate`; Dopri8 by default (the tangent is under error control). Failures come back as ``success = False``.
+    ``theta0`` and ``omega_ratio`` broadcast, so a domain map of docs/model.md §7 is
+    ``chaos_indicators(p, s, theta0s[:, None], omega_ratios[None, :])``. ``options``
+    (`RunOptions`) and ``**settings`` as in `ltsf_jax.simulate`, with the reduced model
+    and Dopri8 at rtol and atol 1e-9 by default (the tangent is under error control).
+    Failures come back as ``success = False``.
     """
+    options = run_options(options, settings, **DEFAULTS)
     sit = get_situation(situation)
-    orbits = check_orbits(orbits)
-    _check_choice("model", model, MODELS)
-    smoothing = _check_smoothing(smoothing)
-    rtol, atol = _check_tolerance("rtol", rtol), _check_tolerance("atol", atol)
-    reduced = model == "reduced"
-    if reduced and mother == "free":
-        raise ValueError("model='reduced' assumes the mother held at the origin (SPEC §5); use mother='held' or None")
-    mother = sit.default_mother if mother is None else mother
-    theta0, omega_ratio = jnp.broadcast_arrays(_check_array_finite("theta0", theta0), _check_array_finite("omega_ratio", omega_ratio))
+    theta0, omega_ratio = jnp.broadcast_arrays(check_array_finite("theta0", theta0), check_array_finite("omega_ratio", omega_ratio))
     shape = theta0.shape
-    max_steps = 2 * _default_steps(orbits, rtol) if max_steps is None else _check_positive_int("max_steps", max_steps)
-    tau_end = 2.0 * math.pi * orbits
+    max_steps = 2 * map_max_steps(options.orbits, options.rtol) if options.max_steps is None else options.max_steps
+    tau_end = options.tau1
     ftle, megno, y_final, ok = _chaos_impl(
         params.rho, params.kappa, theta0.reshape(-1), omega_ratio.reshape(-1), jnp.asarray(tau_end), situation=sit,
-        reduced=reduced, mother=mother, control=control, gains=tuple(gains), prestretch=bool(prestretch), smoothing=smoothing,
-        solver=solver or diffrax.Dopri8(), rtol=rtol, atol=atol, max_steps=max_steps,
+        options=options, max_steps=max_steps,
     )
     return ChaosIndicators(
         ftle=ftle.reshape(shape), ftle_per_s=(ftle * params.orbit_rate_rad_s).reshape(shape), megno=megno.reshape(shape),
-        megno_final=y_final.reshape(shape), success=ok.reshape(shape), orbits=orbits,
+        megno_final=y_final.reshape(shape), success=ok.reshape(shape), orbits=options.orbits,
     )
 
 
@@ -137,11 +124,12 @@ def chaos_map(
     situation,
     theta0s: Float[ArrayLike, " n"],
     omega_ratios: Float[ArrayLike, " m"],
-    **kwargs,
+    options: RunOptions | None = None,
+    **settings,
 ) -> ChaosIndicators:
     """`chaos_indicators` over the ``(theta0, omega0/Omega)`` grid of SPEC §7: fields (n, m)."""
-    th = _check_array_finite("theta0s", theta0s)
-    w = _check_array_finite("omega_ratios", omega_ratios)
+    th = check_array_finite("theta0s", theta0s)
+    w = check_array_finite("omega_ratios", omega_ratios)
     if th.ndim != 1 or w.ndim != 1:
         raise ValueError(f"theta0s and omega_ratios must be 1-d arrays, got shapes {th.shape} and {w.shape}")
-    return chaos_indicators(params, situation, th[:, None], w[None, :], **kwargs)
+    return chaos_indicators(params, situation, th[:, None], w[None, :], options, **settings)

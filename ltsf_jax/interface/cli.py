@@ -1,6 +1,8 @@
 """The ``ltsf`` command line: ``domain``, ``simulate`` and ``table`` (``ltsf CMD --help``).
 
-Switches float64 on (SPEC §2) and prints input errors as one line, without a traceback.
+Switches float64 on (docs/model.md §2) and prints input errors as one line, without a
+traceback. The run flags (``--orbits``, ``--mother``, ``--rtol``, ...) build one
+`ltsf_jax.RunOptions` that every computation of a command uses.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import math
 import sys
 import time
 
-_SOLVERS = ("tsit5", "dopri5", "dopri8", "blanes_moan4")  # `ltsf_jax.diagnose.SOLVERS`, without importing jax for --help
+SOLVER_CHOICES = ("tsit5", "dopri5", "dopri8", "blanes_moan4")  # `ltsf_jax.solvers.options.SOLVERS`, without importing jax for --help
 
 
 def _range(text: str):
@@ -31,7 +33,7 @@ def _range(text: str):
 
 
 def _params(args):
-    from .params import FormationParams
+    from ..physics.params import FormationParams
 
     return FormationParams(
         mass_kg=args.mass_kg, rest_length_m=args.rest_length_m, axial_stiffness_N=args.axial_stiffness_N,
@@ -39,15 +41,22 @@ def _params(args):
     )
 
 
+def _options(args, **extra):
+    """The `RunOptions` of the command's run flags."""
+    from ..solvers.options import RunOptions
+
+    return RunOptions(orbits=args.orbits, mother=args.mother, rtol=args.rtol, atol=args.atol, **extra)
+
+
 def _common(p: argparse.ArgumentParser):
-    from .params import FormationParams
+    from ..physics.params import FormationParams
 
     d = FormationParams()
-    p.add_argument("--situation", type=int, default=1, help="situation 1, 2 or 3 (SPEC §3); default 1")
+    p.add_argument("--situation", type=int, default=1, help="situation 1, 2 or 3 (docs/model.md §3); default 1")
     p.add_argument("--orbits", type=float, default=10.0, help="horizon in orbital periods (default 10)")
     p.add_argument("--mother", choices=("free", "held"), default=None, help="mother satellite mode (default: per situation)")
-    p.add_argument("--rtol", type=float, default=1e-8, help="relative tolerance (default 1e-8)")
-    p.add_argument("--atol", type=float, default=1e-9, help="absolute tolerance in units of L0 (default 1e-9)")
+    p.add_argument("--rtol", type=float, default=None, help="relative tolerance (default 1e-8)")
+    p.add_argument("--atol", type=float, default=None, help="absolute tolerance in units of L0 (default 1e-9)")
     g = p.add_argument_group("formation parameters (SI, paper defaults)")
     g.add_argument("--mass-kg", type=float, default=d.mass_kg)
     g.add_argument("--rest-length-m", type=float, default=d.rest_length_m)
@@ -59,25 +68,25 @@ def _domain(args):
     import matplotlib
 
     matplotlib.use("Agg")
+    from ..analyses.sweep import sweep
     from .plotting import domain_map
-    from .sweep import sweep
 
     t = time.perf_counter()
-    kw = dict(orbits=args.orbits, mother=args.mother, collapse_threshold=args.threshold, rtol=args.rtol, atol=args.atol,
-              solver=args.solver, steps_per_orbit=args.steps_per_orbit, progress=not args.quiet)
+    options = _options(args, solver=args.solver, steps_per_orbit=args.steps_per_orbit)
+    kw = dict(collapse_threshold=args.threshold, progress=not args.quiet)
     if args.chunk_size is not None:
         kw["chunk_size"] = args.chunk_size
     if args.store is None and (args.executor != "serial" or args.address is not None):
         raise ValueError("--executor ray and --address need --store (the workers write into it)")
     if args.store is not None:  # resumable: computes only the chunks not yet in the store
-        from .distributed import sweep_to_store
+        from ..storage.executors import sweep_to_store
 
-        ds, report = sweep_to_store(_params(args), args.situation, args.theta0, args.omega, args.store,
+        ds, report = sweep_to_store(_params(args), args.situation, args.theta0, args.omega, args.store, options,
                                     executor=args.executor, address=args.address, **kw)
         print(f"store {args.store}: {report.summary()}")
         ds = ds.drop_vars("done").load()
     else:
-        ds = sweep(_params(args), args.situation, args.theta0, args.omega, **kw)
+        ds = sweep(_params(args), args.situation, args.theta0, args.omega, options, **kw)
     elapsed = time.perf_counter() - t
     counts = {label: int((ds["motion"] == code).sum()) for code, label in zip(ds["motion"].attrs["flag_values"], ds["motion"].attrs["flag_meanings"].split())}
     print(f"situation {args.situation}: {ds['motion'].size} runs of {args.orbits:g} orbits in {elapsed:.1f} s; " + ", ".join(f"{k}: {v}" for k, v in counts.items()))
@@ -99,14 +108,14 @@ def _simulate(args):
     import numpy as np
 
     matplotlib.use("Agg")
-    from .classify import Motion, classify
-    from .diagnose import diagnose
-    from .integrate import simulate
+    from ..analyses.classify import Motion, classify
+    from ..solvers.integrate import simulate
+    from ..solvers.loop import diagnose
     from .plotting import trajectory_summary
 
     params = _params(args)
-    kw = dict(orbits=args.orbits, mother=args.mother, rtol=args.rtol, atol=args.atol)
-    traj = simulate(params, args.situation, args.theta0, args.omega, model=args.model, prestretch=args.prestretch, **kw)
+    options = _options(args, prestretch=args.prestretch)
+    traj = simulate(params, args.situation, args.theta0, args.omega, options, model=args.model)
     d = np.asarray(traj.tether_distances_m)
     J = np.asarray(traj.jacobi_m2_s2(params))
     print(f"situation {args.situation}, theta0 = {args.theta0:g} rad, omega0/Omega = {args.omega:g}, {args.orbits:g} orbits ({args.model} model)")
@@ -114,8 +123,8 @@ def _simulate(args):
     print(f"  min d01 = {d[:, 0].min():.1f} m, min d02 = {d[:, 1].min():.1f} m, max = {d.max():.1f} m (L0 = {params.rest_length_m:g} m)")
     print(f"  Jacobi integral drift (max over samples, relative): {np.abs(J - J[0]).max() / abs(J[0]):.2e}")
     if args.model == "full":
-        diag = diagnose(params, args.situation, args.theta0, args.omega, prestretch=args.prestretch, **kw)
-        print(f"  motion class (SPEC §7): {Motion(int(classify(diag))).label}")
+        diag = diagnose(params, args.situation, args.theta0, args.omega, options)
+        print(f"  motion class (docs/model.md §7): {Motion(int(classify(diag))).label}")
     if args.plot:
         fig = trajectory_summary(traj, title=f"situation {args.situation}: theta0 = {args.theta0:g}, omega0/Omega = {args.omega:g}")
         fig.savefig(args.plot, dpi=130)
@@ -123,9 +132,10 @@ def _simulate(args):
 
 
 def _table(args):
-    from .critical import critical_omega, critical_values
+    from ..analyses.critical import critical_omega, critical_values
 
     params = _params(args)
+    options = _options(args)
     print(f"Critical |omega0/Omega| at theta0 = {args.theta0:g}, situation {args.situation}, {args.orbits:g} orbits")
     print("  paper start (unstretched): class bisection to width {0:g}; pre-stretched start: gradient (Newton on the".format(args.tol))
     print("  taut-boundary indicator, exact jvp) and class bisection side by side ('*' = gradient fell back to bisection)")
@@ -134,11 +144,10 @@ def _table(args):
     print("-" * len(head))
     for sign in (-1, 1):
         t = time.perf_counter()
-        cv = critical_values(params, args.situation, theta0=args.theta0, sign=sign, tol=args.tol, orbits=args.orbits,
-                             mother=args.mother, rtol=args.rtol, atol=args.atol)
-        kw = dict(theta0=args.theta0, sign=sign, orbits=args.orbits, tol=args.tol)
-        grad = critical_omega(params, args.situation, method="gradient", **kw) if args.method != "bisection" else None
-        bis = critical_omega(params, args.situation, method="bisection", **kw)
+        cv = critical_values(params, args.situation, options, theta0=args.theta0, sign=sign, tol=args.tol)
+        kw = dict(theta0=args.theta0, sign=sign, tol=args.tol)
+        grad = critical_omega(params, args.situation, options, method="gradient", **kw) if args.method != "bisection" else None
+        bis = critical_omega(params, args.situation, options, method="bisection", **kw)
         mark = lambda s: f"{s.value:7.4f}{'*' if s.method != 'gradient' else ' '}"
         g_p, g_s = (mark(grad.pendulum), mark(grad.spinning)) if grad else ("-", "-")
         print(f"{'-' if sign < 0 else '+':>4} | {cv.pendulum_limit:15.4f} {cv.spinning_onset:9.4f} | {g_p:>15} {g_s:>8} | "
@@ -147,19 +156,19 @@ def _table(args):
             if s.note:
                 print(f"     {s.boundary}: {s.note}")
     if args.situation == 1:
-        print("published (SPEC §7, omega0 < 0): pendulum-like below 1.33, spinning above 1.83")
+        print("published (docs/model.md §7, omega0 < 0): pendulum-like below 1.33, spinning above 1.83")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ltsf", description="Linear tethered satellite formations: simulate, map motion domains, find critical spin rates.")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("domain", help="map motion classes over a (theta0, omega0/Omega) grid", description="Map motion classes (SPEC §7) over a grid of initial conditions.")
+    p = sub.add_parser("domain", help="map motion classes over a (theta0, omega0/Omega) grid", description="Map motion classes (docs/model.md §7) over a grid of initial conditions.")
     _common(p)
     p.add_argument("--theta0", type=_range, default=_range("-1.5:1.5:25"), help="theta0 grid START:STOP:N in rad, inside (-pi/2, pi/2) (default -1.5:1.5:25)")
     p.add_argument("--omega", type=_range, default=_range("-6:6:49"), help="omega0/Omega grid START:STOP:N (default -6:6:49)")
     p.add_argument("--threshold", type=float, default=0.95, help="tether collapse threshold as a fraction of L0 (default 0.95)")
-    p.add_argument("--solver", choices=_SOLVERS, default="tsit5",
+    p.add_argument("--solver", choices=SOLVER_CHOICES, default="tsit5",
                    help="tsit5 (default, adaptive: --rtol/--atol), dopri5, dopri8, or blanes_moan4: fixed-step symplectic "
                         "splitting with exact Coriolis rotation, --steps-per-orbit steps per orbit (faster maps, looser runs)")
     p.add_argument("--steps-per-orbit", type=int, default=1024, help="steps per orbit of --solver blanes_moan4 (default 1024)")

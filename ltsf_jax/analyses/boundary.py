@@ -1,4 +1,4 @@
-"""Smooth indicators whose zero level is a regime boundary (SPEC §7), differentiable through the solve.
+"""Smooth indicators whose zero level is a regime boundary (docs/model.md §7.1), differentiable through the solve.
 
 Both are soft minima over the samples ``y(t_k)`` of a diffrax solve of the full model,
 ``softmin_T(x) = -T log(sum_k exp(-x_k/T))``, a lower bound of ``min(x)`` within
@@ -15,23 +15,18 @@ the regular side of the true one, where the tethers are still taut and the flow 
 ``"pendulum"`` is the soft minimum of the tension and angle margins, ``"spinning"`` that of
 the tension and spin margins. Each is positive on its regular side (pendulum-like,
 spinning) and its zero is where the smooth, taut motion ends: the **taut boundary**. The
-class boundary of SPEC §7 (collapse below 0.95 L0) lies at or just beyond it, because
-brief slack that does not collapse still counts as regular, and that slack dynamics is
-not smooth (grazing). `ltsf_jax.critical.critical_omega` accepts the taut boundary as
-the critical value only where the classes change within a stated width of it.
-Mechanisms seen here: in situation 2 a tether goes slack at the 60° turning point of a
-swing beyond ``omega0 = sqrt(3) Omega`` and at the top of a spin below ``sqrt(5) Omega``
-(rigid values); in situation 1 the free mother lets an asymmetry (S1 + S2, the mother's
-offset) grow over the orbits until the spin reverses, so the spinning onset depends on
-the horizon.
+class boundary of docs/model.md §7 (collapse below 0.95 L0) lies at or just beyond it,
+because brief slack that does not collapse still counts as regular, and that slack
+dynamics is not smooth (grazing). `ltsf_jax.analyses.critical.critical_omega` accepts the
+taut boundary as the critical value only where the classes change within a stated width
+of it.
 
 **Smoothness.** From an unstretched start the tether grazes slack on every radial
-oscillation; the flow is not differentiable at grazing, and forward-mode derivatives
-through 10 orbits are meaningless (measured: ``1e15`` against finite differences of
-``2e2``). From the pre-stretched start (``prestretch=True``, the default here) the
-tethers stay taut on the regular side, and ``jax.jvp`` equals central differences to
-``1e-8`` relative over 10 orbits. Inside the irregular zone neither indicator is smooth;
-`ltsf_jax.critical` works from the regular side with a bracketed Newton iteration.
+oscillation and the flow is not differentiable there; the indicators start from the
+pre-stretched start, where the tethers stay taut on the regular side and ``jax.jvp``
+equals central differences (tested). Inside the irregular zone neither indicator is
+smooth; the critical-value searches work from the regular side with a bracketed Newton
+iteration.
 """
 
 from __future__ import annotations
@@ -44,10 +39,13 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .dynamics import Model, angle_and_rate, coriolis, in_plane
-from .gravity import tidal_acceleration
-from .initial import initial_full
-from .integrate import solve
+from ..core.validation import check_choice, check_int, check_positive
+from ..physics.dynamics import Model, angle_and_rate, coriolis, in_plane
+from ..physics.gravity import tidal_acceleration
+from ..physics.initial import initial_full
+from ..solvers.integrate import solve
+from ..solvers.loop import DEFAULTS
+from ..solvers.options import RunOptions
 
 BOUNDARIES = ("pendulum", "spinning")
 
@@ -82,20 +80,18 @@ def indicator(
     rtol: float,
     atol: float,
     max_steps: int,
-    prestretch: bool = True,
 ) -> Float[Array, ""]:
     """The smooth indicator ``g`` of ``boundary`` (see module docstring), not yet linearised.
 
     Differentiable in ``omega_ratio``, ``theta0`` and ``model.rho``, ``model.kappa``
-    (forward mode: ``jax.jvp``).
+    (forward mode: ``jax.jvp``); from the pre-stretched start.
     """
-    y0 = initial_full(model, theta0, omega_ratio, prestretch)
+    y0 = initial_full(model, theta0, omega_ratio, True)
     sol = solve(
         model, y0, tau1, n_save, reduced=False, solver=diffrax.Tsit5(), rtol=rtol, atol=atol,
         max_steps=max_steps, adjoint=diffrax.ForwardMode(),
     )
-    if boundary not in BOUNDARIES:
-        raise ValueError(f"boundary must be one of {BOUNDARIES}, got {boundary!r}")
+    check_choice("boundary", boundary, BOUNDARIES)
     ys = sol.ys
     alpha, rate = angle_and_rate(in_plane(ys, model.situation))
     if boundary == "pendulum":
@@ -117,9 +113,12 @@ def indicator_jvp(
 ) -> tuple[Float[Array, ""], Float[Array, ""]]:
     """``(g, dg)`` with ``dg`` the derivative along ``tangent = (d omega_ratio, d rho, d kappa)``.
 
-    Numbers become arrays before the jitted call, so a new ``omega_ratio`` does not compile again.
+    ``settings``: `IndicatorSettings` (tolerances left ``None`` take a tenth of the batched
+    loop's defaults). Numbers become arrays before the jitted call, so a new
+    ``omega_ratio`` does not compile again.
     """
     as_array = lambda v: jnp.asarray(v, dtype=float)
+    settings = settings.for_run(None)
     return _indicator_jvp(model, as_array(theta0), as_array(omega_ratio), as_array(tangent), boundary, as_array(tau1), settings)
 
 
@@ -129,28 +128,45 @@ def _indicator_jvp(model, theta0, omega_ratio, tangent, boundary, tau1, settings
         lane = eqx.tree_at(lambda m: (m.rho, m.kappa), model, (rho, kappa))
         return indicator(
             lane, theta0, w, boundary, tau1, n_save=settings.n_save, temperature=settings.temperature,
-            rtol=settings.rtol, atol=settings.atol, max_steps=settings.max_steps, prestretch=settings.prestretch,
+            rtol=settings.rtol, atol=settings.atol, max_steps=settings.max_steps,
         )
 
     return jax.jvp(g, (omega_ratio, model.rho, model.kappa), tuple(tangent))
 
 
 class IndicatorSettings(eqx.Module):
-    """Static settings of the indicator solve (tolerances on the L0-unit state).
+    """Static settings of the indicator solve (diffrax Tsit5, tolerances on the L0-unit state).
 
-    ``n_save`` samples over the horizon (about 400 per orbit resolve the slow margins);
-    ``temperature`` of the soft minimum, in the margins' units (``Omega^2 L0``, rad, ``Omega``).
+    ``n_save`` samples over the horizon (about 400 per orbit resolve the slow margins;
+    ``None``: that many for the run's horizon); ``temperature`` of the soft minimum, in
+    the margins' units (``Omega^2 L0``, rad, ``Omega``); ``rtol``, ``atol``: ``None``
+    takes a tenth of the run's (`for_run`), so the indicator is resolved more finely
+    than the classes it is checked against.
     """
 
-    n_save: int = eqx.field(static=True, default=4001)
+    n_save: int | None = eqx.field(static=True, default=None)
     temperature: float = eqx.field(static=True, default=2e-3)
-    rtol: float = eqx.field(static=True, default=1e-9)
-    atol: float = eqx.field(static=True, default=1e-10)
+    rtol: float | None = eqx.field(static=True, default=None)
+    atol: float | None = eqx.field(static=True, default=None)
     max_steps: int = eqx.field(static=True, default=400000)
-    prestretch: bool = eqx.field(static=True, default=True)
 
     def __check_init__(self):
-        if not (self.temperature > 0 and math.isfinite(self.temperature)):
-            raise ValueError(f"temperature must be finite and > 0, got {self.temperature!r}")
-        if self.n_save < 2:
-            raise ValueError(f"n_save must be >= 2, got {self.n_save!r}")
+        check_positive("temperature", self.temperature)
+        if self.n_save is not None:
+            check_int("n_save", self.n_save, 2)
+        for name in ("rtol", "atol"):
+            if getattr(self, name) is not None:
+                check_positive(name, getattr(self, name))
+        check_int("max_steps", self.max_steps)
+
+    def for_run(self, options: RunOptions | None) -> "IndicatorSettings":
+        """These settings with every ``None`` resolved for a run of ``options`` (default:
+        the batched loop's defaults and 10 orbits)."""
+        options = (options or RunOptions()).with_defaults(**DEFAULTS)
+        return IndicatorSettings(
+            n_save=int(400 * options.orbits) + 1 if self.n_save is None else self.n_save,
+            temperature=self.temperature,
+            rtol=options.rtol / 10 if self.rtol is None else self.rtol,
+            atol=options.atol / 10 if self.atol is None else self.atol,
+            max_steps=self.max_steps,
+        )

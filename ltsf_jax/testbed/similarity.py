@@ -56,8 +56,9 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from .integrate import Trajectory
-from .params import FormationParams, _check_positive_finite
+from ..core.validation import check_positive
+from ..physics.params import FormationParams
+from ..solvers.integrate import Trajectory
 
 PAPER_TESTBED = dict(mass_kg=9.5, orbit_rate_rad_s=0.05, rest_length_m=0.45)
 """The paper's testbed choices (SPEC §8)."""
@@ -80,14 +81,14 @@ def p16_residual(orbit: FormationParams, *, mass_kg: float, orbit_rate_rad_s: fl
     For a geometrically scaled tether (``EA_g/EA = L_g0/L0``) the ``K_bar`` mismatch is
     ``1/(1 + p16_residual) - 1``.
     """
-    _check_positive_finite("mass_kg", mass_kg)
-    _check_positive_finite("orbit_rate_rad_s", orbit_rate_rad_s)
+    check_positive("mass_kg", mass_kg)
+    check_positive("orbit_rate_rad_s", orbit_rate_rad_s)
     return mass_kg * orbit_rate_rad_s**2 / (orbit.mass_kg * orbit.orbit_rate_rad_s**2) - 1.0
 
 
 def geometric_axial_stiffness_N(orbit: FormationParams, *, rest_length_m: float) -> float:
     """Geometrically scaled tether ``EA_g = EA L_g0/L0`` (the assumption behind P16), N."""
-    _check_positive_finite("rest_length_m", rest_length_m)
+    check_positive("rest_length_m", rest_length_m)
     return orbit.axial_stiffness_N * rest_length_m / orbit.rest_length_m
 
 
@@ -97,14 +98,14 @@ def p10_axial_stiffness_N(orbit: FormationParams, *, mass_kg: float, rest_length
     Inconsistent with similarity unless ``Omega_g = Omega`` (see the module docstring and
     `p10_stiffness_factor`); provided to document and demonstrate the issue, not for use.
     """
-    _check_positive_finite("mass_kg", mass_kg)
-    _check_positive_finite("rest_length_m", rest_length_m)
+    check_positive("mass_kg", mass_kg)
+    check_positive("rest_length_m", rest_length_m)
     return orbit.axial_stiffness_N * (mass_kg / orbit.mass_kg) * (rest_length_m / orbit.rest_length_m)
 
 
 def p10_stiffness_factor(orbit: FormationParams, *, orbit_rate_rad_s: float) -> float:
     """``K_bar(P10 testbed)/K_bar(orbit) = (Omega/Omega_g)^2``; 1 only when ``Omega_g = Omega``."""
-    _check_positive_finite("orbit_rate_rad_s", orbit_rate_rad_s)
+    check_positive("orbit_rate_rad_s", orbit_rate_rad_s)
     return (orbit.orbit_rate_rad_s / orbit_rate_rad_s) ** 2
 
 
@@ -135,7 +136,7 @@ class TestbedParams(eqx.Module):
 
     def __check_init__(self):
         for name in ("mass_kg", "rest_length_m", "axial_stiffness_N", "orbit_rate_rad_s", "mu_m3_s2"):
-            _check_positive_finite(name, getattr(self, name))
+            check_positive(name, getattr(self, name))
         if not isinstance(self.orbit, FormationParams):
             raise ValueError(f"orbit must be a FormationParams, got {type(self.orbit).__name__}")
 
@@ -297,7 +298,7 @@ def testbed_for(
     89.95 N; ``geometric_axial_stiffness_N`` would give 90 N, i.e. (P16) off by 5.05e-4.
     """
     for name, value in (("mass_kg", mass_kg), ("orbit_rate_rad_s", orbit_rate_rad_s), ("rest_length_m", rest_length_m)):
-        _check_positive_finite(name, value)
+        check_positive(name, value)
     l_rg = rest_length_m / params.L0_bar
     mu_g = orbit_rate_rad_s**2 * l_rg**3
     if axial_stiffness_N is None:

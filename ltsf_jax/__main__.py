@@ -1,0 +1,7 @@
+"""``python -m ltsf_jax``: the ``ltsf`` command line."""
+
+import sys
+
+from .interface.cli import main
+
+sys.exit(main())

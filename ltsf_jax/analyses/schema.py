@@ -1,0 +1,149 @@
+"""The sweep dataset's schema: one description of its variables, coordinates, flags and
+attributes, from which both the in-memory `ltsf_jax.sweep` result and the zarr store of
+`ltsf_jax.storage` are built (so the two open as equal datasets).
+
+Variables (`VARIABLES`): ``motion`` (`Motion` codes with CF flags) and every field of
+`ltsf_jax.solvers.diagnostics.Diagnostics`, over the grid dims ``(theta0, omega_ratio)`` or ``(point,)``, after any
+parameter axes; the final state has trailing dims ``body`` (S0, S1, S2) and ``axis``
+(x, y, z). Attributes record the parameters and the resolved run settings.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, NamedTuple
+
+import numpy as np
+import xarray as xr
+
+from ..core.version import __version__
+from ..physics.params import FormationParams
+from ..physics.situations import get_situation
+from ..solvers.diagnostics import SolveStatus
+from ..solvers.loop import LoopSettings
+from ..solvers.options import RunOptions
+from .classify import Motion
+
+
+class Variable(NamedTuple):
+    """One data variable: dtype, CF units and long name, extra attributes, and whether it
+    has the trailing ``(body, axis)`` dims of a state."""
+
+    dtype: type
+    units: str
+    long_name: str
+    attrs: dict = {}
+    state: bool = False
+
+
+def _flags(codes) -> dict:
+    return {"flag_values": [int(c) for c in codes], "flag_meanings": " ".join(c.label.replace("-", "_") for c in codes)}
+
+
+VARIABLES: dict[str, Variable] = {
+    "motion": Variable(np.int8, "1", "motion class (docs/model.md §7)", _flags(Motion)),
+    "min_distance_01": Variable(np.float64, "1", "minimum distance S0-S1 over L0"),
+    "min_distance_02": Variable(np.float64, "1", "minimum distance S0-S2 over L0"),
+    "max_abs_angle": Variable(np.float64, "rad", "maximum of |alpha(t)| (unwrapped)"),
+    "angle_min": Variable(np.float64, "rad", "minimum of the unwrapped angle alpha"),
+    "angle_max": Variable(np.float64, "rad", "maximum of the unwrapped angle alpha"),
+    "total_rotation": Variable(np.float64, "rad", "alpha(T) - alpha(0)"),
+    "spin_sign_changes": Variable(np.int64, "1", "number of sign changes of alpha'"),
+    "slack_fraction": Variable(np.float64, "1", "fraction of the horizon with a slack tether"),
+    "jacobi_drift": Variable(np.float64, "Omega^2 L0^2", "max |J(t) - J(0)| per unit mass"),
+    "num_steps": Variable(np.int64, "1", "accepted steps"),
+    "num_rejected_steps": Variable(np.int64, "1", "rejected step tries"),
+    "status": Variable(np.int64, "1", "solver status code", _flags(SolveStatus)),
+    "final_position": Variable(np.float64, "1", "position at final_time over L0", state=True),
+    "final_velocity": Variable(np.float64, "1", "velocity at final_time over Omega L0", state=True),
+    "final_time": Variable(np.float64, "rad", "Omega t at the end of the run: the horizon, or the last accepted step of a failed solve"),
+}
+
+STATE_COORDS = {  # variable-length strings: zarr v3 specifies them (fixed-length ones warn)
+    "body": np.array(["S0", "S1", "S2"], dtype=object),
+    "axis": np.array(["x", "y", "z"], dtype=object),
+}
+STATE_SHAPE = tuple(len(v) for v in STATE_COORDS.values())  # (3, 3): the per-run shape of a state variable
+
+PARAM_UNITS = {"mass_kg": "kg", "rest_length_m": "m", "axial_stiffness_N": "N", "orbit_rate_rad_s": "rad/s", "mu_m3_s2": "m^3/s^2"}
+NOTE = "classes near a boundary depend on the horizon and the collapse threshold (docs/model.md §7)"
+
+
+def per_run_shape(name: str) -> tuple[int, ...]:
+    """The shape variable ``name`` has per run: `STATE_SHAPE` for a state, else ``()``."""
+    return STATE_SHAPE if VARIABLES[name].state else ()
+
+
+def fill_value(name: str):
+    """What an unfinished cell of a store holds: NaN for floats, -1 for integers."""
+    return np.nan if VARIABLES[name].dtype is np.float64 else -1
+
+
+def grid_dims(paired: bool, param_axes: tuple = ()) -> tuple[str, ...]:
+    """Dims of every variable: the parameter axes' names, then ``point`` or ``(theta0, omega_ratio)``."""
+    return tuple(name for name, _ in param_axes) + (("point",) if paired else ("theta0", "omega_ratio"))
+
+
+def grid_coords(theta0, omega_ratio, paired: bool, param_axes: tuple = ()) -> dict[str, xr.Variable]:
+    """Coordinates of a sweep over ``theta0`` (rad) × ``omega_ratio`` (or paired points) and
+    ``param_axes`` (``((FormationParams field, SI values), ...)``), plus ``body`` and ``axis``."""
+    th, om = np.asarray(theta0, dtype=float), np.asarray(omega_ratio, dtype=float)
+    coords = {name: xr.Variable(name, np.asarray(vals, dtype=float), {"units": PARAM_UNITS[name], "long_name": f"parameter axis {name}"})
+              for name, vals in param_axes}
+    t_attrs = {"units": "rad", "long_name": "initial angle theta0"}
+    w_attrs = {"units": "1", "long_name": "initial spin rate omega0/Omega"}
+    dim_t, dim_w = ("point", "point") if paired else ("theta0", "omega_ratio")
+    coords["theta0"] = xr.Variable(dim_t, th, t_attrs)
+    coords["omega_ratio"] = xr.Variable(dim_w, om, w_attrs)
+    coords |= {name: xr.Variable(name, values) for name, values in STATE_COORDS.items()}
+    return coords
+
+
+def attributes(params: FormationParams, situation, options: RunOptions, loop: LoopSettings, *, collapse_threshold: float,
+               paired: bool, param_axes: tuple = ()) -> dict:
+    """The dataset attributes: parameters not swept, the resolved run settings, the grid's
+    layout, the version. Plain JSON types, so that they read back from zarr unchanged."""
+    swept = {name for name, _ in param_axes}
+    out = {f"param_{f.name}": float(getattr(params, f.name)) for f in dataclasses.fields(params) if f.name not in swept}
+    return out | {
+        "situation": get_situation(situation).number,
+        "mother": options.mother_for(situation),
+        "control": options.control,
+        "gains": [float(g) for g in options.gains],
+        "orbits": float(options.orbits),
+        "collapse_threshold": float(collapse_threshold),
+        "prestretch": int(options.prestretch),
+        "smoothing": float(options.smoothing),
+        "solver": loop.solver,
+        "rtol": float(loop.rtol),
+        "atol": float(loop.atol),
+        "max_steps": int(loop.max_steps),
+        "steps_per_orbit": int(loop.steps_per_orbit),
+        "paired": int(paired),
+        "param_axes": [name for name, _ in param_axes],
+        "ltsf_jax_version": __version__,
+        "note": NOTE,
+    }
+
+
+def build_dataset(coords: dict, dims: tuple[str, ...], shape: tuple[int, ...], attrs: dict,
+                  values: Callable[[str], np.ndarray]) -> xr.Dataset:
+    """The dataset of the schema: ``values(name)`` gives each variable's array of shape
+    ``shape + per_run_shape(name)`` (flat arrays are reshaped)."""
+    ds = xr.Dataset(coords=coords)
+    for name, var in VARIABLES.items():
+        trailing = per_run_shape(name)
+        data = np.asarray(values(name), dtype=var.dtype).reshape(shape + trailing)
+        ds[name] = (dims + (tuple(STATE_COORDS) if var.state else ()), data, {"units": var.units, "long_name": var.long_name} | var.attrs)
+    ds.attrs.update(attrs)
+    return ds
+
+
+def results_dataset(results: dict[str, np.ndarray], coords: dict, dims: tuple[str, ...], shape: tuple[int, ...], attrs: dict) -> xr.Dataset:
+    """The dataset of computed ``results`` (flat arrays per variable, C order over ``shape``)."""
+    return build_dataset(coords, dims, shape, attrs, lambda name: results[name])
+
+
+def empty_dataset(coords: dict, dims: tuple[str, ...], shape: tuple[int, ...], attrs: dict) -> xr.Dataset:
+    """The dataset with every cell unfinished (`fill_value`): a store's template."""
+    return build_dataset(coords, dims, shape, attrs, lambda name: np.full(shape + per_run_shape(name), fill_value(name)))

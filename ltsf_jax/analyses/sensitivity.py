@@ -1,0 +1,145 @@
+"""How the taut boundary moves: parameter sensitivities of a critical value, and the
+boundary as a curve over ``theta0`` (docs/model.md §7.1).
+
+Both work on the smooth indicator of `ltsf_jax.analyses.boundary`, whose root (the taut
+boundary) is smooth in the parameters where the motion is taut: the implicit-function
+theorem gives ``d omega_c / dp`` from two forward derivatives, and continuation in
+``theta0`` follows the root from one Newton solve to the next.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import xarray as xr
+
+from ..core.validation import check_choice, check_grid
+from ..physics.params import FormationParams
+from ..solvers.options import RunOptions, run_options
+from .boundary import BOUNDARIES, IndicatorSettings, indicator_jvp
+from .critical import BoundarySearch, critical_values, newton_in_bracket
+
+
+SENSITIVITY_PARAMETERS = ("axial_stiffness_N", "rest_length_m", "mass_kg", "orbit_rate_rad_s")
+
+
+def _internal_derivatives(params: FormationParams) -> dict[str, tuple[float, float]]:
+    """``(d rho/dp, d kappa/dp)`` for ``rho = (mu/Omega^2)^(1/3)/L0``, ``kappa = EA/(m Omega^2 L0)``."""
+    rho, kappa = params.rho, params.kappa
+    return {
+        "axial_stiffness_N": (0.0, kappa / params.axial_stiffness_N),
+        "rest_length_m": (-rho / params.rest_length_m, -kappa / params.rest_length_m),
+        "mass_kg": (0.0, -kappa / params.mass_kg),
+        "orbit_rate_rad_s": (-2.0 / 3.0 * rho / params.orbit_rate_rad_s, -2.0 * kappa / params.orbit_rate_rad_s),
+    }
+
+
+def critical_sensitivities(
+    params: FormationParams,
+    situation,
+    search: BoundarySearch,
+    options: RunOptions | None = None,
+    *,
+    theta0: float = 0.0,
+    sign: int = -1,
+    indicator: IndicatorSettings | None = None,
+    **settings,
+) -> dict[str, float]:
+    """``d|omega_c/Omega| / dp`` for ``p`` in EA, L0, m, Omega by the implicit-function theorem.
+
+    ``g(omega_c(p), p) = 0`` gives ``d omega_c/dp = -(dg/dp)/(dg/d omega)``; the
+    derivatives of the indicator come from ``jax.jvp`` through the solve, ``p`` enters only
+    through ``rho`` and ``kappa``. Units: per N, per m, per kg, per rad/s. ``search``
+    must be a converged gradient result of `ltsf_jax.analyses.critical.critical_omega`
+    with the same ``options``/``settings`` and ``indicator``.
+    """
+    if search.method != "gradient" or not search.converged:
+        raise ValueError("critical_sensitivities needs a converged gradient search (the implicit-function theorem needs a smooth root)")
+    options = run_options(options, settings).replace(prestretch=True)
+    indicator = (indicator or IndicatorSettings()).for_run(options)
+    model = options.model_for(params.rho, params.kappa, situation)
+    tau1 = jnp.asarray(options.tau1)
+    w = sign * search.value
+    grads = [float(indicator_jvp(model, theta0, w, jnp.asarray(t, float), search.boundary, tau1, indicator)[1]) for t in ((1, 0, 0), (0, 1, 0), (0, 0, 1))]
+    g_w, g_rho, g_kappa = grads
+    return {name: -sign * (g_rho * dr + g_kappa * dk) / g_w for name, (dr, dk) in _internal_derivatives(params).items()}
+
+
+def boundary_curve(
+    params: FormationParams,
+    situation,
+    boundary: str,
+    theta0,
+    options: RunOptions | None = None,
+    *,
+    sign: int = -1,
+    start: float | None = None,
+    width: float = 0.05,
+    xtol: float = 1e-7,
+    gtol: float = 1e-9,
+    max_iter: int = 30,
+    indicator: IndicatorSettings | None = None,
+    **settings,
+) -> xr.Dataset:
+    """The taut boundary ``|omega_c/Omega|(theta0)`` by continuation (`ltsf_jax.analyses.boundary`).
+
+    Walks the sorted ``theta0`` values (rad, inside ``(-pi/2, pi/2)``) outward from the one
+    nearest 0, each Newton iteration started from its neighbour's root inside a bracket
+    ``± width`` that is widened until the indicator changes sign. ``start`` seeds that first
+    point (default: the coarse class bracket of `critical_values` there). Returns an
+    `xarray.Dataset` over ``theta0`` with ``omega_c`` (``|omega0/Omega|``, NaN where not
+    found), ``converged`` and ``iterations``; each direction stops once a point fails (the
+    boundary has ended). ``options``, ``**settings``, ``indicator``: as in
+    `critical_sensitivities`.
+    """
+    check_choice("boundary", boundary, BOUNDARIES)
+    th = np.sort(check_grid("theta0", theta0, open_bound=0.5 * math.pi))
+    options = run_options(options, settings).replace(prestretch=True)
+    indicator = (indicator or IndicatorSettings()).for_run(options)
+    model = options.model_for(params.rho, params.kappa, situation)
+    tau1 = jnp.asarray(options.tau1)
+    center = int(np.argmin(np.abs(th)))  # continuation runs outward from the theta0 nearest 0
+    if start is None:
+        cv = critical_values(params, situation, options, theta0=float(th[center]), sign=sign, tol=width)
+        start = cv.pendulum_limit if boundary == "pendulum" else cv.spinning_onset
+    values = np.full(th.size, np.nan)
+    converged = np.zeros(th.size, bool)
+    iterations = np.zeros(th.size, int)
+    inward = -1.0 if boundary == "pendulum" else 1.0  # direction of the regular side
+
+    def solve(t0, guess):
+        def f(x):
+            g, dg = indicator_jvp(model, float(t0), sign * x, jnp.array([1.0, 0.0, 0.0]), boundary, tau1, indicator)
+            return float(g), float(dg) * sign
+
+        regular, other, w = guess + inward * width, guess - inward * width, width
+        for _ in range(8):
+            if f(regular)[0] > 0 and not f(other)[0] > 0:
+                return newton_in_bracket(f, regular, other, xtol, gtol, max_iter)
+            w *= 2.0
+            regular, other = max(guess + inward * w, 0.0), max(guess - inward * w, 0.0)
+        return None  # no sign change near the guess: the boundary has ended
+
+    for branch in (range(center, th.size), range(center - 1, -1, -1)):
+        guess = float(start) if branch.start == center else (values[center] if converged[center] else math.nan)
+        for k in branch:
+            if not math.isfinite(guess):
+                break
+            found = solve(th[k], guess)
+            if found is None:
+                break
+            values[k], _, iterations[k], converged[k], _ = found
+            if not converged[k]:
+                break
+            guess = values[k]
+    return xr.Dataset(
+        {
+            "omega_c": ("theta0", values, {"units": "1", "long_name": f"{boundary} taut boundary |omega0/Omega|"}),
+            "converged": ("theta0", converged),
+            "iterations": ("theta0", iterations),
+        },
+        coords={"theta0": ("theta0", th, {"units": "rad"})},
+        attrs={"situation": int(situation), "boundary": boundary, "sign": int(sign), "orbits": float(options.orbits)},
+    )

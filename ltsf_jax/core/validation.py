@@ -1,0 +1,118 @@
+"""Checks of user input, in one place: each raises a ``ValueError`` that names the input
+and the allowed range, before anything is integrated.
+
+Every entry point of the package validates with these; messages speak the user's terms
+(``"orbits must be > 0 (allowed range (0, inf)), got 0.0"``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def _number(name: str, value) -> float:
+    """``float(value)`` for a real number (not a string or a bool), else a ``ValueError``."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+
+
+def check_finite(name: str, value) -> float:
+    """``float(value)``, or a ``ValueError`` naming ``name`` if it is not a finite number."""
+    v = _number(name, value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def check_positive(name: str, value) -> float:
+    """A finite number ``> 0``."""
+    v = _number(name, value)
+    if not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{name} must be finite and > 0 (allowed range (0, inf)), got {value!r}")
+    return v
+
+
+def check_non_negative(name: str, value) -> float:
+    """A finite number ``>= 0``."""
+    v = _number(name, value)
+    if not math.isfinite(v) or v < 0.0:
+        raise ValueError(f"{name} must be finite and >= 0 (allowed range [0, inf)), got {value!r}")
+    return v
+
+
+def check_fraction(name: str, value) -> float:
+    """A number in ``(0, 1]`` (a fraction of a length, such as a collapse threshold)."""
+    v = _number(name, value)
+    if not 0.0 < v <= 1.0:
+        raise ValueError(f"{name} must be in (0, 1] (a fraction of L0), got {value!r}")
+    return v
+
+
+def check_int(name: str, value, minimum: int = 1) -> int:
+    """An integer ``>= minimum`` (a float with an integer value is accepted)."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    try:
+        ok = int(value) == value and int(value) >= minimum
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def check_choice(name: str, value, allowed: Sequence):
+    """``value`` if it is one of ``allowed``."""
+    if isinstance(value, bool) or value not in allowed:
+        raise ValueError(f"{name} must be one of {tuple(allowed)}, got {value!r}")
+    return value
+
+
+def check_orbits(orbits) -> float:
+    """The horizon ``orbits`` in orbital periods, ``> 0``."""
+    return check_positive("orbits", orbits)
+
+
+def check_angle(name: str, value) -> float:
+    """An initial angle in ``(-pi/2, pi/2)`` rad (the domain of docs/model.md §7)."""
+    v = check_finite(name, value)
+    if not abs(v) < 0.5 * math.pi:
+        raise ValueError(f"{name} must lie in the open interval (-pi/2, pi/2) = (-1.5708, 1.5708) rad, got {value!r}")
+    return v
+
+
+def check_grid(name: str, values, *, open_bound: float | None = None) -> np.ndarray:
+    """A finite, non-empty 1-D float array; optionally inside ``(-open_bound, open_bound)``."""
+    try:
+        arr = np.atleast_1d(np.asarray(values, dtype=float))
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a 1-D array of numbers, got {values!r}") from None
+    if arr.ndim != 1 or arr.size == 0:
+        raise ValueError(f"{name} must be a non-empty 1-D array, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must contain only finite values, got {arr[~np.isfinite(arr)][:3]} ...")
+    if open_bound is not None and np.any(np.abs(arr) >= open_bound):
+        raise ValueError(f"{name} must lie in the open interval (-{open_bound:.6g}, {open_bound:.6g}), got values up to {np.abs(arr).max():.6g}")
+    return arr
+
+
+def check_array_finite(name: str, value):
+    """A JAX array of finite values; tracers (under a user's ``vmap``/``jit``) pass unchecked."""
+    if isinstance(value, jax.core.Tracer):
+        return jnp.asarray(value, dtype=float)
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return jnp.asarray(arr)

@@ -1,0 +1,240 @@
+"""State layouts of the batched loop: the same model on fewer or differently arranged components.
+
+A layout (`StateLayout`) is a vector field on a tuple of component arrays (structure of
+arrays: under ``vmap`` each component is one contiguous array over the lanes) with its
+observables, Jacobi integral and the maps to and from the full ``(2, 3, 3)`` state:
+
+- `full_layout`: the 18 components of the full model (docs/model.md §1, §3);
+- `in_plane_layout`: the 12 in-plane components, exact wherever the motion stays in the
+  situation's plane (situation 1, or the ideal constraint);
+- `held_pair_layout`: with the mother held and the ideal constraint, S1 and S2 as two
+  independent reduced problems (docs/model.md §5), exact.
+
+`layout_for` picks the smallest exact one. `splitting_parts` builds the kicks and exact
+Coriolis flights of `ltsf_jax.solvers.stepper.splitting_step` for a layout.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax.numpy as jnp
+
+from ..physics.dynamics import (
+    Model,
+    angle_rate_components,
+    component_along,
+    full_components,
+    full_field_components,
+    jacobi_components,
+    plane_to_3d,
+    reduced_field_components,
+    reduced_jacobi_components,
+    stack_full,
+)
+from .backend import OwnBuffer
+from .elementary import arctan2
+
+
+class StateLayout(NamedTuple):
+    """A state layout for the loop: vector field, observables and Jacobi integral.
+
+    States are tuples of component arrays (structure of arrays): under ``vmap`` every
+    component is contiguous over the lanes, and each step is a few elementwise kernels.
+    ``accelerations``: the positions in the field's output that are accelerations;
+    ``copies``: ``{output position: state position}`` for the others, which are the
+    state's velocities as they are. ``count``: the element count of the error
+    norm (that of the full 18-state model for the in-plane layout, whose dropped
+    components are exactly zero, so both take the same steps). ``coriolis``: pairs
+    ``(i, k)`` of state positions of the velocities that the Coriolis term turns,
+    ``(v_i, v_k)' = (2 v_k, -2 v_i)`` (P7: ``v_i`` along x, ``v_k`` along z); the rest of
+    the acceleration depends on the positions only (for `splitting_step`). ``full``: the
+    inverse of ``state``, the loop's state as a full ``(2, 3, 3)`` state.
+    """
+
+    field: Callable
+    observe: Callable  # y -> (alpha, alpha', (d01, d02)) in rad, Omega, L0
+    jacobi: Callable
+    state: Callable  # full (2, 3, 3) state -> the loop's component tuple
+    accelerations: tuple
+    copies: dict
+    count: int | None = None
+    coriolis: tuple = ()
+    full: Callable | None = None
+
+    def pack(self, f):
+        """The part of a field value ``f`` that the loop carries: of a component tuple,
+        its accelerations (a stacked array is carried whole)."""
+        return tuple(f[i] for i in self.accelerations) if isinstance(f, tuple) else f
+
+    def unpack(self, carried, y):
+        """The field value at ``y`` from what `pack` kept (the velocities are ``y``'s own)."""
+        if not isinstance(y, tuple):
+            return carried
+        acc = dict(zip(self.accelerations, carried))
+        return tuple(acc[i] if i in acc else y[self.copies[i]] for i in range(len(y)))
+
+
+def full_layout(model: Model) -> StateLayout:
+    """The 18 components of the full model, in the order of `full_components`."""
+    sit = model.situation
+
+    def observe(c):
+        rel = [[c[9 * p + 3 + k] - c[9 * p + k] for k in range(3)] for p in range(2)]  # S1 - S0, pos/vel
+        alpha, omega = angle_rate_components(*(component_along(rel[p], e) for e in (sit.e_a, sit.e_b) for p in range(2)), arctan2=arctan2)
+        dist = [jnp.sqrt(sum((c[3 * b + k] - c[k]) ** 2 for k in range(3))) for b in (1, 2)]
+        return alpha, omega, dist
+
+    jacobi = lambda c: jacobi_components(c, model)
+    # with the ideal constraint on x or z, the constrained velocity stays 0 and so does its turn
+    turns = model.control == "none" or sit.suppressed_axis is None
+    coriolis = tuple((9 + 3 * b, 11 + 3 * b) for b in range(3)) if turns else ()
+    return StateLayout(full_field_components, observe, jacobi, full_components, tuple(range(9, 18)), {i: i + 9 for i in range(9)},
+                       coriolis=coriolis, full=stack_full)
+
+
+def in_plane_layout(model: Model) -> StateLayout:
+    """The full model on the 12 in-plane components (positions and velocities of S0, S1, S2).
+
+    Exact for in-plane starts (every start of `ltsf_jax.initial.initial_full`) when the
+    out-of-plane acceleration of an in-plane state is zero: in situation 1 (tidal,
+    Coriolis and tether forces all lie in the orbital plane) and under the ideal
+    constraint. The dropped components enter the full-model functions as the Python
+    constant 0.0, so XLA removes the arithmetic on them.
+    """
+    full = full_layout(model)
+    normal = next(k for k in range(3) if not (model.situation.e_a[k] or model.situation.e_b[k]))
+    kept = tuple(i for i in range(18) if i % 3 != normal)
+    where = {i: j for j, i in enumerate(kept)}
+    expand = lambda c: tuple(c[where[i]] if i in where else 0.0 for i in range(18))
+    compress = lambda c: tuple(c[i] for i in kept)
+    return StateLayout(
+        lambda tau, c, model: compress(full.field(tau, expand(c), model)),
+        lambda c: full.observe(expand(c)),
+        lambda c: full.jacobi(expand(c)),
+        lambda y0: compress(full.state(y0)),
+        tuple(where[i] for i in full.accelerations if i in where),
+        {where[i]: where[j] for i, j in full.copies.items() if i in where},
+        18,
+        tuple((where[i], where[k]) for i, k in full.coriolis if i in where and k in where),
+        lambda c: stack_full(tuple(jnp.zeros_like(c[0]) if isinstance(u, float) else u for u in expand(c))),
+    )
+
+
+def held_pair_layout(model: Model) -> StateLayout:
+    """Mother held with the ideal constraint: S1 and S2 are two independent reduced problems.
+
+    Exact (SPEC §5): with S0 fixed, each sub-satellite feels only its own tether, the
+    tidal field and Coriolis; the state is S1's ``(a, a', b, b')`` then S2's, each started
+    from its own (mirrored) initial condition.
+    """
+    sit = model.situation
+
+    def state(y):
+        rel = y[:, 1:, :] - y[:, :1, :]  # (pos/vel, S1/S2, xyz)
+        return tuple(component_along(rel[p, i], e) for i in range(2) for e in (sit.e_a, sit.e_b) for p in range(2))
+
+    def field(tau, xi, model):
+        return reduced_field_components(tau, xi[:4], model) + reduced_field_components(tau, xi[4:], model)
+
+    def observe(xi):
+        alpha, omega = angle_rate_components(*xi[:4], arctan2=arctan2)
+        return alpha, omega, [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
+
+    def full(xi):  # S0 at rest at the origin (`ltsf_jax.initial`), as in `reduced_to_full`
+        r = [plane_to_3d(xi[4 * i], xi[4 * i + 2], sit) for i in range(2)]
+        v = [plane_to_3d(xi[4 * i + 1], xi[4 * i + 3], sit) for i in range(2)]
+        at_rest = jnp.zeros_like(r[0])
+        return jnp.stack([jnp.stack([at_rest, *r]), jnp.stack([at_rest, *v])])
+
+    jacobi = lambda xi: reduced_jacobi_components(xi[:4], model) + reduced_jacobi_components(xi[4:], model)
+    coriolis = ((1, 3), (5, 7)) if (sit.e_a, sit.e_b) == ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)) else ()  # the x-z plane
+    return StateLayout(field, observe, jacobi, state, (1, 3, 5, 7), {0: 1, 2: 3, 4: 5, 6: 7}, coriolis=coriolis, full=full)
+
+
+def layout_for(model: Model, *, reduce_held: bool, reduce_plane: bool, stacked: bool) -> StateLayout:
+    """The layout for ``model``; ``stacked``: one ``(n_state,)`` array instead of a tuple.
+
+    Batched (`run_queue`), the tuple gives each component its own contiguous lane array;
+    for one unbatched run the stacked array keeps the kernels few (`benchmarks/README.md`).
+    """
+    ideal = model.control == "ideal" or model.situation.suppressed_axis is None
+    if reduce_held and model.mother_held and ideal:
+        layout = held_pair_layout(model)
+    elif reduce_plane and ideal:
+        layout = in_plane_layout(model)
+    else:
+        layout = full_layout(model)
+    if not stacked:
+        return layout
+    return layout._replace(
+        field=lambda tau, y, model: jnp.stack(layout.field(tau, tuple(y), model)),
+        observe=lambda y: layout.observe(tuple(y)),
+        jacobi=lambda y: layout.jacobi(tuple(y)),
+        state=lambda y0: jnp.stack(layout.state(y0)),
+        full=lambda y: layout.full(tuple(y)),
+    )
+
+
+def buffered_field(layout: StateLayout, own: OwnBuffer) -> Callable:
+    """The layout's field with each acceleration in its own buffer (`OwnBuffer`), so
+    that a Runge–Kutta stage reads the earlier stages' accelerations instead of
+    recomputing them."""
+    def field(tau, y, model):
+        k = layout.field(tau, y, model)
+        if not isinstance(k, tuple):
+            return k
+        return tuple(own(u) if i in layout.accelerations else u for i, u in enumerate(k))
+
+    return field
+
+
+class SplittingParts(NamedTuple):
+    """The three parts `ltsf_jax.stepper.splitting_step` takes, for a tuple layout."""
+
+    kick_field: Callable
+    kick: Callable
+    flight: Callable
+
+
+def splitting_parts(layout: StateLayout, model: Model, dt, scheme, own: OwnBuffer) -> SplittingParts:
+    """Kicks by the velocity-free acceleration (the field at zero velocity: tidal, tether and
+    ideal-constraint terms, SPEC §1, §3) and exact Coriolis flights of ``a_k dt``: turned
+    velocities rotate by ``2 a_k dt``, their positions advance by the integral of that.
+
+    For XLA's CPU kernels (one per lane array, `OwnBuffer`): a flight's new velocities get
+    their own buffers, and its positions are written with them as
+    ``x + (sin 2u / 2) v' - sin^2 u J v'`` (``u = a_k dt``, ``J (v_x, v_z) = (v_z, -v_x)``),
+    the same integral as ``x + (sin 2u / 2) v + sin^2 u J v`` with the kicked velocities
+    ``v = (cos 2u - sin 2u J) v'``. So a position's kernel reads three arrays instead of
+    five, and only the next velocities' kernels read the kick field, which XLA then
+    computes inside them (`benchmarks/README.md`)."""
+    velocities = set(layout.accelerations)
+    position_of = {j: i for i, j in layout.copies.items()}
+    turned = {j: (p, q) for p, q in layout.coriolis for j in (p, q)}
+    h = [a * dt for a in scheme[1]]
+    cos2, sin2 = [jnp.cos(2.0 * u) for u in h], [jnp.sin(2.0 * u) for u in h]
+    half_sin2, sin_sq = [0.5 * u for u in sin2], [jnp.sin(u) ** 2 for u in h]  # int_0^u of cos 2s, sin 2s
+
+    def kick_field(tau, y):
+        g = layout.field(tau, tuple(0.0 if i in velocities else u for i, u in enumerate(y)), model)
+        return tuple(g[i] for i in layout.accelerations)  # unbuffered: only the next kick's velocities read them
+
+    def kick(y, g, w):
+        acc = dict(zip(layout.accelerations, g))
+        return tuple(u + w * acc[i] if i in acc else u for i, u in enumerate(y))
+
+    def flight(y, k):
+        out = list(y)
+        for j in position_of:  # the new velocities, each in its own buffer
+            p, q = turned.get(j, (j, None))
+            out[j] = own(y[j] if q is None else y[p] * cos2[k] + y[q] * sin2[k] if j == p else -y[p] * sin2[k] + y[q] * cos2[k])
+        for j, i in position_of.items():  # the positions, from the new velocities
+            p, q = turned.get(j, (j, None))
+            if q is None:
+                out[i] = y[i] + h[k] * out[j]
+            else:
+                out[i] = y[i] + (out[p] * half_sin2[k] - out[q] * sin_sq[k] if j == p else out[q] * half_sin2[k] + out[p] * sin_sq[k])
+        return tuple(out)
+
+    return SplittingParts(kick_field, kick, flight)

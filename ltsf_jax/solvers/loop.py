@@ -1,0 +1,344 @@
+"""A run that keeps only its diagnostics: the batched loop behind `ltsf_jax.sweep`.
+
+Instead of saving a trajectory, the loop steps an embedded Runge–Kutta pair (Tsit5 by
+default, unrolled by `ltsf_jax.solvers.stepper.erk_step`) with an integral step-size
+controller (the rule of ``diffrax.PIDController`` with its default coefficients: RMS
+error norm, safety 0.9, factor in [0.2, 10]), or a fixed-step symplectic splitting
+(``solver="blanes_moan4"``: `ltsf_jax.solvers.stepper.splitting_step`, the Coriolis
+rotation exact), on the smallest exact state layout (`ltsf_jax.solvers.layouts`), and
+folds every accepted state into `Diagnostics`: a few scalars per run.
+`run_diagnostics` is the one-sample loop; `run_queue` runs a batch of them on a fixed
+number of ``vmap``-ed lanes, each lane taking the next run of the queue when its run
+ends; `diagnose` is the one-run entry point.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from ..core.validation import check_finite
+from ..physics.dynamics import Model
+from ..physics.initial import initial_full
+from ..physics.params import FormationParams
+from .backend import OwnBuffer
+from .diagnostics import Diagnostics, SolveStatus
+from .integrate import default_max_steps
+from .layouts import buffered_field, layout_for, splitting_parts
+from .options import ADAPTIVE_SOLVERS, RunOptions, run_options
+from .stepper import BLANES_MOAN_6B, erk_step, rms_error_ratio, splitting_step
+
+_SAFETY, _FACTOR_MIN, _FACTOR_MAX = 0.9, 0.2, 10.0
+CPU_LANES = 256  # at most this many concurrent lanes of `run_queue` on a CPU by default
+CPU_LANES_FIXED_STEP = 1024  # the same for a splitting solver, whose runs all take the same steps
+# name -> (tableau, order used by the controller: that of the error estimate + 1)
+TABLEAUS = {name: (ADAPTIVE_SOLVERS[name].tableau, order) for name, order in (("tsit5", 5), ("dopri5", 5), ("dopri8", 8))}
+# name -> (kick weights, flight weights) of a fixed-step splitting (`ltsf_jax.solvers.stepper`)
+SPLITTINGS = {"blanes_moan4": BLANES_MOAN_6B}
+DEFAULTS = dict(solver="tsit5", rtol=1e-8, atol=1e-9)
+"""The batched loop's defaults for the `RunOptions` fields left ``None``."""
+
+
+class LoopSettings(eqx.Module):
+    """Static settings of the diagnostic loop (tolerances on the L0-unit state).
+
+    ``reduce_held``: with the mother held and the ideal constraint, integrate S1 and S2 as
+    two independent 4-state problems (exact, about 2x cheaper) instead of 18 states.
+    ``reduce_plane``: otherwise, where the motion stays in the situation's plane exactly
+    (situation 1, or the ideal constraint), integrate the 12 in-plane components.
+    ``solver``: an adaptive pair of `TABLEAUS` (``rtol``, ``atol`` set its steps) or a
+    fixed-step splitting of `SPLITTINGS`, which takes ``steps_per_orbit`` steps per
+    ``2 pi`` of ``tau`` (the horizon's count rounded up; it needs ``control`` "ideal" or
+    "none": its kicks must not depend on the velocities).
+    ``lanes``: concurrent lanes of a batched run (`run_queue`); it sets the speed, not the
+    arithmetic of a run. Default ``None``: `default_lanes`.
+    """
+
+    rtol: float = eqx.field(static=True, default=1e-8)
+    atol: float = eqx.field(static=True, default=1e-9)
+    max_steps: int = eqx.field(static=True, default=167936)
+    solver: str = eqx.field(static=True, default="tsit5")
+    steps_per_orbit: int = eqx.field(static=True, default=1024)
+    reduce_held: bool = eqx.field(static=True, default=True)
+    reduce_plane: bool = eqx.field(static=True, default=True)
+    lanes: int | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        if self.solver not in TABLEAUS and self.solver not in SPLITTINGS:
+            raise ValueError(f"solver must be one of {tuple(TABLEAUS) + tuple(SPLITTINGS)}, got {self.solver!r}")
+        if self.lanes is not None and self.lanes < 1:
+            raise ValueError(f"lanes must be None or an integer >= 1, got {self.lanes!r}")
+
+    @classmethod
+    def from_options(cls, options: RunOptions) -> "LoopSettings":
+        """The loop's settings of resolved `RunOptions` (``max_steps=None``:
+        `ltsf_jax.solvers.integrate.default_max_steps` for an adaptive solver, the
+        horizon's step count and a margin of 2 for a splitting)."""
+        if not isinstance(options.solver, str):
+            raise ValueError(f"the batched loop takes its solver by name, one of {tuple(TABLEAUS) + tuple(SPLITTINGS)}; "
+                             f"got {options.solver!r}")
+        max_steps = options.max_steps
+        if max_steps is None:
+            fixed = options.solver in SPLITTINGS
+            max_steps = math.ceil(options.orbits * options.steps_per_orbit) + 2 if fixed else default_max_steps(options.orbits, options.rtol)
+        return cls(rtol=float(options.rtol), atol=float(options.atol), max_steps=int(max_steps), solver=options.solver,
+                   steps_per_orbit=int(options.steps_per_orbit))
+
+    def layout(self, model: Model, stacked: bool):
+        """The state layout of `ltsf_jax.solvers.layouts.layout_for` for ``model``."""
+        return layout_for(model, reduce_held=self.reduce_held, reduce_plane=self.reduce_plane, stacked=stacked)
+
+
+def check_solver(model: Model, settings: LoopSettings) -> None:
+    """Refuse a splitting solver where the acceleration depends on velocities beyond Coriolis."""
+    if settings.solver in SPLITTINGS and model.control == "pd" and model.situation.suppressed_axis is not None:
+        raise ValueError(f"solver {settings.solver!r} needs control 'ideal' or 'none' in situation "
+                         f"{model.situation.number} (its kicks must not depend on velocities), got control 'pd'")
+
+
+def default_lanes(n: int, fixed_step: bool = False) -> int:
+    """Concurrent lanes of `run_queue` for ``n`` runs when `LoopSettings.lanes` is None.
+
+    On a CPU, a quarter of the batch's runs within [64, `CPU_LANES`]: fewer lanes idle
+    less at the end of the queue, more lanes spread the loop's fixed cost per step; up to
+    `CPU_LANES_FIXED_STEP` for a splitting solver, whose lanes never wait for a longer
+    run (`benchmarks/README.md`). Every run of the batch at once on an accelerator.
+    """
+    if jax.default_backend() != "cpu":
+        return n
+    return min(CPU_LANES_FIXED_STEP if fixed_step else CPU_LANES, max(64, n // 4))
+
+
+def _wrap(angle):
+    """Angle difference brought into [-pi, pi] (steps turn far less than pi)."""
+    return angle - 2.0 * math.pi * jnp.round(angle / (2.0 * math.pi))
+
+
+class _Lane(NamedTuple):
+    """The loop's carry for one run: where it is, and what it has folded so far."""
+
+    tau: Float[Array, ""]
+    dt: Float[Array, ""]
+    y: Array | tuple
+    f0: Array | tuple  # the field at (tau, y), as `StateLayout.pack` keeps it
+    diag: Diagnostics
+    alpha0: Float[Array, ""]
+    jacobi0: Float[Array, ""]
+    alpha_prev: Float[Array, ""]
+    sign_prev: Float[Array, ""]
+    tries: Array
+    alive: Array
+
+
+def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
+    layout = settings.layout(model, stacked)
+    y = layout.state(y0)
+    alpha0, omega0, d0 = layout.observe(y)
+    zero = jnp.zeros_like(alpha0)
+    diag = Diagnostics(
+        min_distance_01=d0[0],
+        min_distance_02=d0[1],
+        max_abs_angle=jnp.abs(alpha0),
+        angle_min=alpha0,
+        angle_max=alpha0,
+        total_rotation=zero,
+        spin_sign_changes=jnp.array(0),
+        slack_fraction=zero,
+        jacobi_drift=zero,
+        num_steps=jnp.array(0),
+        num_rejected_steps=jnp.array(0),  # set by `_finish`
+        status=jnp.array(int(SolveStatus.SUCCESSFUL)),
+    )
+    dt0 = 0.02 * 2.0 * math.pi / jnp.sqrt(model.kappa)  # 1/50 of the tether period 2 pi/sqrt(kappa)
+    if settings.solver in SPLITTINGS:  # carries the kicks' acceleration instead of the field
+        g = splitting_parts(settings.layout(model, False), model, dt0, SPLITTINGS[settings.solver], OwnBuffer(1.0)).kick_field(zero, tuple(y))
+        f0 = jnp.stack(g) if stacked else g
+    else:
+        f0 = layout.pack(layout.field(zero, y, model))
+    return _Lane(zero, dt0, y, f0, diag, alpha0, layout.jacobi(y), alpha0, jnp.sign(omega0), jnp.array(0), jnp.array(True))
+
+
+def _running(lane: _Lane, tau1, settings: LoopSettings):
+    return lane.alive & (lane.tau < tau1) & (lane.tries < settings.max_steps)
+
+
+def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: bool, active=True) -> _Lane:
+    """One try of the loop: a step, accepted or not, and the next dt.
+
+    ``active=False`` leaves the lane as it is (a batched lane whose run has ended). A
+    splitting solver's steps are all accepted unless the new state is not finite, which
+    ends the run.
+    """
+    layout = settings.layout(model, stacked)
+    tau, y, diag = lane.tau, lane.y, lane.diag
+    own = OwnBuffer.from_traced(tau1)
+    if settings.solver in SPLITTINGS:
+        scheme = SPLITTINGS[settings.solver]
+        n = jnp.maximum(jnp.ceil(settings.steps_per_orbit * tau1 / (2.0 * math.pi) * (1.0 - 1e-12)), 1.0)  # round-off: no extra step
+        dt = tau1 / n
+        parts = splitting_parts(settings.layout(model, False), model, dt, scheme, own)
+        y1, f1 = splitting_step(*parts, tau, tuple(y), tuple(lane.f0), dt, scheme)
+        y1, f1 = (jnp.stack(y1), jnp.stack(f1)) if stacked else (y1, f1)
+        jacobi1 = own(layout.jacobi(y1))  # read by three kernels
+        finite = jnp.isfinite(jacobi1)
+        accept = own.mask(finite & active)
+        tau_next = jnp.where(diag.num_steps + 1 >= n, tau1, tau + dt)  # n steps land on tau1
+        dt_next, alive_next = dt, finite
+    else:
+        tableau, order = TABLEAUS[settings.solver]
+        dt = jnp.minimum(lane.dt, tau1 - tau)
+        y1, y_err, f1 = erk_step(buffered_field(layout, own), tau, y, layout.unpack(lane.f0, y), dt, model, tableau)
+        err = rms_error_ratio(y, y1, y_err, settings.rtol, settings.atol, layout.count)  # NaN if y1 is not finite
+        finite = jnp.isfinite(err)
+        accept = own.mask(finite & (err <= 1.0) & active)
+        factor = jnp.where(err > 0, _SAFETY * err ** (-1.0 / order), _FACTOR_MAX)
+        factor = jnp.where(finite, jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX), _FACTOR_MIN)
+        tau_next, f1, dt_next = tau + dt, layout.pack(f1), dt * factor
+        alive_next = dt_next > 1e-12 * tau1
+        jacobi1 = layout.jacobi(y1)
+    alpha1, omega1, d1 = layout.observe(y1)
+    alpha1 = own(alpha1)  # or each kernel that reads it recomputes it
+    rotation = own(diag.total_rotation + _wrap(alpha1 - lane.alpha_prev))
+    angle = lane.alpha0 + rotation  # unwrapped alpha
+    sign1 = jnp.sign(omega1)
+    flip = (sign1 != 0) & (lane.sign_prev != 0) & (sign1 != lane.sign_prev)
+    new = Diagnostics(
+        min_distance_01=jnp.minimum(diag.min_distance_01, d1[0]),
+        min_distance_02=jnp.minimum(diag.min_distance_02, d1[1]),
+        max_abs_angle=jnp.maximum(diag.max_abs_angle, jnp.abs(angle)),
+        angle_min=jnp.minimum(diag.angle_min, angle),
+        angle_max=jnp.maximum(diag.angle_max, angle),
+        total_rotation=rotation,
+        spin_sign_changes=diag.spin_sign_changes + flip.astype(int),
+        slack_fraction=diag.slack_fraction + jnp.where((d1[0] < 1.0) | (d1[1] < 1.0), dt, 0.0) / tau1,
+        jacobi_drift=jnp.maximum(diag.jacobi_drift, jnp.abs(jacobi1 - lane.jacobi0)),
+        num_steps=diag.num_steps + 1,
+        num_rejected_steps=diag.num_rejected_steps,
+        status=diag.status,
+    )
+    keep = lambda a, b: jax.tree.map(lambda u, v: jnp.where(accept, u, v), a, b)
+    tau, diag, alpha_prev = keep((tau_next, new, alpha1), (tau, diag, lane.alpha_prev))
+    if settings.solver in SPLITTINGS:  # no rejected steps; a lane whose run ends is not read again
+        y, f0 = y1, f1
+    else:
+        y, f0 = keep((y1, f1), (y, lane.f0))
+    sign_prev = jnp.where(accept & (sign1 != 0), sign1, lane.sign_prev)
+    alive = jnp.where(active, alive_next, lane.alive)
+    return lane._replace(tau=tau, dt=jnp.where(active, dt_next, lane.dt), y=y, f0=f0, diag=diag, alpha_prev=alpha_prev,
+                         sign_prev=sign_prev, tries=lane.tries + jnp.asarray(active, int), alive=alive)
+
+
+def _finish(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: bool) -> Diagnostics:
+    """The lane's diagnostics with what is set once, when its run ends: status, rejected
+    steps and where it ended (for a splitting whose state turned non-finite, that state)."""
+    status = jnp.where(lane.tau >= tau1, int(SolveStatus.SUCCESSFUL),
+                       jnp.where(lane.alive, int(SolveStatus.MAX_STEPS_REACHED), int(SolveStatus.STEP_SIZE_UNDERFLOW_OR_NONFINITE)))
+    y = settings.layout(model, stacked).full(lane.y)
+    return dataclasses.replace(lane.diag, num_rejected_steps=lane.tries - lane.diag.num_steps, status=status,
+                               final_position=y[0], final_velocity=y[1], final_time=lane.tau)
+
+
+def run_diagnostics(model: Model, y0: Float[Array, "2 3 3"], tau1: Float[Array, ""], settings: LoopSettings) -> Diagnostics:
+    """Integrate from the full state ``y0`` over ``[0, tau1]`` and return its diagnostics.
+
+    One sample, pure; ``jax.vmap`` it over ``y0`` (and ``model``/``tau1`` if batched), or
+    run many through `run_queue`, which keeps its lanes busy.
+    """
+    lane = jax.lax.while_loop(
+        lambda lane: _running(lane, tau1, settings),
+        lambda lane: _advance(model, lane, tau1, settings, stacked=True),
+        _start(model, y0, settings, stacked=True),
+    )
+    return _finish(model, lane, tau1, settings, stacked=True)
+
+
+def run_queue(
+    model: Model,
+    y0: Float[Array, "n 2 3 3"],
+    rho: Float[Array, " n"],
+    kappa: Float[Array, " n"],
+    tau1: Float[Array, ""],
+    settings: LoopSettings,
+) -> Diagnostics:
+    """`run_diagnostics` for ``n`` runs on ``settings.lanes`` concurrent lanes fed from a queue.
+
+    A plain ``vmap`` of the one-sample loop steps every lane until the slowest run of the
+    batch ends (about a third of the lane-steps idle on a domain map). Here a lane that
+    ends writes its diagnostics out and takes the next run of the queue, so lanes idle
+    only at the end. Every run takes the steps of `run_diagnostics`; the compiled kernels
+    differ, so results agree to round-off (which slack bounces then amplify, as between
+    any two builds). Runs are taken in input order; ``rho``, ``kappa``: per run.
+    """
+    n = y0.shape[0]
+    lanes = min(settings.lanes or default_lanes(n, settings.solver in SPLITTINGS), n)
+    lane_model = lambda r, k: eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k))
+    start = jax.vmap(lambda i: _start(lane_model(rho[i], kappa[i]), y0[i], settings, stacked=False))
+    advance = jax.vmap(lambda r, k, lane, active: _advance(lane_model(r, k), lane, tau1, settings, stacked=False, active=active))
+    finish = jax.vmap(lambda lane: _finish(model, lane, tau1, settings, stacked=False))
+    running = jax.vmap(lambda lane: _running(lane, tau1, settings))
+
+    ids0 = jnp.arange(lanes)
+    out0 = jax.tree.map(lambda u: jnp.zeros((n,) + u.shape[1:], u.dtype), finish(start(ids0)))
+
+    per_refill = max(1, lanes // 16)  # ended lanes written out and restarted per refill (in lane order)
+    ended = lambda ids, lane: (ids < n) & ~running(lane)
+
+    def refill(state):
+        ids, lane, out, next_id = state
+        slots = jnp.nonzero(ended(ids, lane), size=per_refill, fill_value=lanes)[0]
+        valid = slots < lanes
+        at = jnp.minimum(slots, lanes - 1)
+        out = jax.tree.map(lambda o, v: o.at[jnp.where(valid, ids[at], n)].set(v, mode="drop"), out,
+                           finish(jax.tree.map(lambda u: u[at], lane)))
+        new_ids = next_id + jnp.arange(per_refill)
+        take = valid & (new_ids < n)
+        ids = ids.at[jnp.where(valid, slots, lanes)].set(jnp.where(take, new_ids, n), mode="drop")
+        lane = jax.tree.map(lambda u, v: u.at[jnp.where(take, slots, lanes)].set(v, mode="drop"), lane,
+                            start(jnp.minimum(new_ids, n - 1)))
+        return ids, lane, out, next_id + jnp.sum(valid)
+
+    def body(state):
+        ids, lane, out, next_id = state
+        k = jnp.minimum(ids, n - 1)
+        lane = advance(rho[k], kappa[k], lane, (ids < n) & running(lane))
+        # Refills as a loop of up to `per_refill` lanes each, not a `cond` over all lanes:
+        # XLA copied 15-27 lane arrays through the `cond`'s idle branch on every trip (a
+        # loop of no trips copies 5), and a refill's scatters cost per lane it covers
+        # (`benchmarks/README.md`: the final state's cost, 3-5 % with the `cond`, is gone).
+        return jax.lax.while_loop(lambda s: jnp.any(ended(s[0], s[1])), refill, (ids, lane, out, next_id))
+
+    state = ids0, start(ids0), out0, jnp.asarray(lanes)
+    _, _, out, _ = jax.lax.while_loop(lambda s: jnp.any(s[0] < n), body, state)
+    return out
+
+
+@eqx.filter_jit
+def _diagnose_one(model, theta0, omega_ratio, tau1, prestretch, settings):
+    return run_diagnostics(model, initial_full(model, theta0, omega_ratio, prestretch), tau1, settings)
+
+
+def diagnose(
+    params: FormationParams,
+    situation,
+    theta0: float,
+    omega_ratio: float,
+    options: RunOptions | None = None,
+    **settings,
+) -> Diagnostics:
+    """Diagnostics of one run: the one-sample function that `ltsf_jax.sweep` batches.
+
+    ``options`` (`RunOptions`) and ``**settings`` as in `ltsf_jax.sweep`; defaults: Tsit5
+    at rtol 1e-8, atol 1e-9.
+    """
+    options = run_options(options, settings, **DEFAULTS)
+    model = options.model_for(params.rho, params.kappa, situation)
+    theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
+    loop = LoopSettings.from_options(options)
+    check_solver(model, loop)
+    return _diagnose_one(model, jnp.asarray(theta0), jnp.asarray(omega_ratio), jnp.asarray(options.tau1), options.prestretch, loop)

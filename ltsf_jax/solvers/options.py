@@ -1,0 +1,165 @@
+"""`RunOptions`: how a run is set up and integrated, one validated record for every entry
+point that runs the model (`simulate`, `diagnose`, `sweep`, the critical values, the
+Poincaré and chaos analyses, the stores).
+
+Each entry point takes ``options`` (a `RunOptions`, default ``RunOptions()``) and, for
+convenience, the same fields as keywords, which override it::
+
+    opts = RunOptions(mother="held", rtol=1e-9)
+    lj.sweep(p, 2, theta0, omega, opts)             # the same settings ...
+    lj.critical_omega(p, 2, opts, sign=-1)          # ... everywhere
+    lj.simulate(p, 2, 0.0, -1.0, opts, orbits=3)    # keywords override single fields
+
+Fields left ``None`` take the entry point's own default (a Poincaré map integrates at
+rtol 1e-11 with Dopri8, a sweep at 1e-8 with Tsit5), so one options object serves them
+all; results record the values actually used.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import diffrax
+import equinox as eqx
+
+from ..core.display import fields_repr
+from ..core.validation import check_choice, check_int, check_non_negative, check_orbits, check_positive
+from ..physics.dynamics import CONTROLS, MOTHER_MODES, Model, make_model
+from ..physics.situations import Situation, get_situation
+
+ADAPTIVE_SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
+"""Embedded Runge–Kutta pairs, by name: on the diffrax path and in the batched loop."""
+SPLITTING_SOLVERS = ("blanes_moan4",)
+"""Fixed-step symplectic splittings of the batched loop (`ltsf_jax.solvers.stepper`)."""
+SOLVERS = tuple(ADAPTIVE_SOLVERS) + SPLITTING_SOLVERS
+MODELS = ("full", "reduced")
+
+
+def solver_name(solver):
+    """A solver name of `SOLVERS` as it is; a diffrax Tsit5/Dopri5/Dopri8 instance as its
+    name; any other ``diffrax.AbstractSolver`` as it is (usable on the diffrax path only)."""
+    if solver is None or isinstance(solver, str):
+        return solver
+    for name, cls in ADAPTIVE_SOLVERS.items():
+        if type(solver) is cls:
+            return name
+    if isinstance(solver, diffrax.AbstractSolver):
+        return solver
+    raise ValueError(f"solver must be one of {SOLVERS} or a diffrax solver, got {solver!r}")
+
+
+class RunOptions(eqx.Module):
+    """Settings of a run; ``None`` means "the entry point's default" (module docstring).
+
+    **Fields:**
+    - ``orbits``: horizon in orbital periods (> 0).
+    - ``mother``: ``"free"``, ``"held"`` (S0 kept at the origin) or ``None``, the
+      situation's default (docs/model.md §3).
+    - ``control``: out-of-plane suppression ``"ideal"``, ``"pd"`` or ``"none"``.
+    - ``gains``: ``(kp, kd)`` of the ``"pd"`` control, units of ``Omega^2`` and ``Omega``.
+    - ``prestretch``: start at the static equilibrium length instead of ``L0`` (§4).
+    - ``smoothing``: softplus width of the tension switch, a strain (0: exact law, §1).
+    - ``model``: ``"full"`` (18 states) or ``"reduced"`` (4 states, mother held, §5).
+    - ``solver``: one of `SOLVERS` (a diffrax Tsit5/Dopri5/Dopri8 instance is taken by
+      its name; another diffrax solver serves the diffrax path only). ``"blanes_moan4"``
+      is the batched loop's fixed-step splitting.
+    - ``rtol``, ``atol``: step-size control on the state in units of ``L0`` and
+      ``Omega L0`` (adaptive solvers).
+    - ``max_steps``: step budget per run (``None``: scaled with the horizon).
+    - ``steps_per_orbit``: steps per orbit of a splitting solver.
+    """
+
+    orbits: float = 10.0
+    mother: str | None = None
+    control: str = "ideal"
+    gains: tuple[float, float] = eqx.field(default=(100.0, 20.0), converter=tuple)
+    prestretch: bool = False
+    smoothing: float = 0.0
+    model: str | None = None
+    solver: str | diffrax.AbstractSolver | None = eqx.field(default=None, converter=solver_name)
+    rtol: float | None = None
+    atol: float | None = None
+    max_steps: int | None = None
+    steps_per_orbit: int = 1024
+
+    def __check_init__(self):
+        check_orbits(self.orbits)
+        if self.mother is not None:
+            check_choice("mother", self.mother, MOTHER_MODES)
+        check_choice("control", self.control, CONTROLS)
+        if len(self.gains) != 2:
+            raise ValueError(f"gains must be a pair (kp, kd), got {self.gains!r}")
+        for name, g in zip(("gains kp", "gains kd"), self.gains):
+            check_non_negative(name, g)
+        if not isinstance(self.prestretch, (bool, int)) or self.prestretch not in (0, 1):
+            raise ValueError(f"prestretch must be True or False, got {self.prestretch!r}")
+        check_non_negative("smoothing", self.smoothing)
+        if self.model is not None:
+            check_choice("model", self.model, MODELS)
+        if self.model == "reduced" and self.mother == "free":
+            raise ValueError("model='reduced' assumes the mother held at the origin (docs/model.md §5); use mother='held' or None")
+        if isinstance(self.solver, str):
+            check_choice("solver", self.solver, SOLVERS)
+        for name in ("rtol", "atol"):
+            if getattr(self, name) is not None:
+                check_positive(name, getattr(self, name))
+        if self.max_steps is not None:
+            check_int("max_steps", self.max_steps)
+        check_int("steps_per_orbit", self.steps_per_orbit)
+
+    __repr__ = fields_repr
+
+    def replace(self, **changes) -> "RunOptions":
+        """A copy with ``changes`` (field names of `RunOptions`) applied and validated."""
+        unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
+        if unknown:
+            known = ", ".join(f.name for f in dataclasses.fields(self))
+            raise ValueError(f"unknown run setting(s) {', '.join(map(repr, unknown))}; the settings of RunOptions are: {known}")
+        return dataclasses.replace(self, **changes) if changes else self
+
+    def with_defaults(self, **defaults) -> "RunOptions":
+        """A copy whose ``None`` fields among ``defaults`` take those values."""
+        return self.replace(**{k: v for k, v in defaults.items() if getattr(self, k) is None})
+
+    @property
+    def tau1(self) -> float:
+        """The horizon in the internal time ``tau = Omega t``, ``2 pi orbits``."""
+        return 2.0 * math.pi * float(self.orbits)
+
+    @property
+    def is_splitting(self) -> bool:
+        """The solver is a fixed-step splitting of the batched loop."""
+        return isinstance(self.solver, str) and self.solver in SPLITTING_SOLVERS
+
+    def mother_for(self, situation) -> str:
+        """``"free"`` or ``"held"``: ``"held"`` for the reduced model, else ``mother`` or the
+        situation's default."""
+        if self.model == "reduced":
+            return "held"
+        return get_situation(situation).default_mother if self.mother is None else self.mother
+
+    def model_for(self, rho, kappa, situation: Situation | int) -> Model:
+        """The `ltsf_jax.physics.dynamics.Model` of these options (``rho``, ``kappa``: the
+        internal-unit numbers of `ltsf_jax.physics.params.FormationParams`)."""
+        return make_model(rho, kappa, situation, mother=self.mother_for(situation), control=self.control,
+                          gains=self.gains, smoothing=self.smoothing)
+
+    def diffrax_solver(self) -> diffrax.AbstractSolver:
+        """The diffrax solver of ``solver`` (the diffrax path: `simulate`, Poincaré, chaos)."""
+        if isinstance(self.solver, diffrax.AbstractSolver):
+            return self.solver
+        if self.solver in SPLITTING_SOLVERS:
+            raise ValueError(f"solver {self.solver!r} is a fixed-step splitting of the batched loop (sweep, diagnose); "
+                             f"this entry point integrates with diffrax: use one of {tuple(ADAPTIVE_SOLVERS)}")
+        return ADAPTIVE_SOLVERS[self.solver]()
+
+
+def run_options(options: RunOptions | None, settings: dict, **defaults) -> RunOptions:
+    """An entry point's options: ``options`` (default ``RunOptions()``), the keyword
+    ``settings`` on top, then the entry point's ``defaults`` for fields still ``None``."""
+    if options is None:
+        options = RunOptions()
+    elif not isinstance(options, RunOptions):
+        raise ValueError(f"options must be a RunOptions, got {type(options).__name__}")
+    return options.replace(**settings).with_defaults(**defaults)

@@ -1,0 +1,208 @@
+"""Resumable sweep stores: one zarr store laid out on the full grid of a `SweepSpec`.
+
+The store holds every variable of `ltsf_jax.sweep` (`ltsf_jax.analyses.schema`) on the
+full grid, zarr-chunked exactly on the spec's tiles, so every chunk is written by one
+writer into its own zarr chunks (safe for concurrent workers without locks), and
+``done``: one ``int8`` flag per chunk (one zarr chunk each), set to 1 only after all
+variables of the chunk are written. A crash or ``kill -9`` mid-chunk leaves the flag 0
+and the chunk is recomputed on the next run (idempotent: same values). Reopening a
+store with other settings, grids or parameter values raises a ``ValueError`` that names
+the first difference.
+
+The dataset's attributes are the sweep's, so a finished store opens equal to the
+in-memory `ltsf_jax.sweep` of the same grid (`open_store`, then ``drop_vars("done")``);
+the store's own bookkeeping (format, chunk tile) sits in the attributes of ``done``.
+Unfinished cells read as NaN (floats) and -1 (integer variables, ``motion``). The store
+is a plain zarr v3 group readable by ``xarray.open_zarr(path, consolidated=False)``. Only
+local (or shared-filesystem) paths are supported: the template is created in a
+temporary directory and renamed into place, so a store is either complete metadata or
+absent.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import shutil
+import uuid
+import warnings
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+import zarr
+
+from ..analyses import schema
+from .spec import SweepSpec
+
+STORE_FORMAT = 5  # 2: num_rejected_steps; 3: solver, steps_per_orbit; 4: the final state; 5: the sweep's attributes, bookkeeping on `done`
+DATA_VARS = tuple(schema.VARIABLES)
+_NOT_COMPARED = {"ltsf_jax_version", "note"}  # recorded, not part of the settings
+
+
+def _jsonable(value):
+    """The value as it reads back from zarr attributes (lists, floats, ints, strings)."""
+    return json.loads(json.dumps(value))
+
+
+def template(spec: SweepSpec) -> xr.Dataset:
+    """The empty store of ``spec`` as a Dataset (unfinished cells: NaN / -1; ``done`` all 0)."""
+    ds = schema.empty_dataset(spec.coords(), spec.dims, spec.shape, spec.attrs())
+    ds["done"] = (spec.chunk_dims, np.zeros(spec.chunk_grid, dtype=np.int8), {
+        "long_name": "chunk finished (1) or missing (0)",
+        "chunk_tile": list(spec.chunk_shape),
+        "ltsf_store_format": STORE_FORMAT,
+        "missing_value_note": "cells of chunks not done read NaN (floats) or -1 (integers, motion)",
+    })
+    return ds
+
+
+def encoding(spec: SweepSpec) -> dict:
+    """zarr encoding of the store: chunks on the tiles, fill values of unfinished cells."""
+    enc = {}
+    for name in DATA_VARS:
+        enc[name] = {"chunks": spec.chunk_shape + schema.per_run_shape(name)}
+        if schema.VARIABLES[name].dtype is not np.float64:
+            enc[name]["fill_value"] = -1  # zarr fill only: xarray keeps integer dtypes
+    enc["done"] = {"chunks": (1,) * len(spec.chunk_grid), "fill_value": 0}
+    return enc
+
+
+class ChunkStore:
+    """A zarr sweep store on disk for one `SweepSpec` (create with `ChunkStore.open`).
+
+    ``write_chunk(k, results)`` writes chunk ``k`` and then its ``done`` flag;
+    ``done_mask()`` / ``pending()`` tell what is left. Many processes may write distinct
+    chunks of one store at once (each chunk is its own zarr chunk in every array).
+    """
+
+    def __init__(self, path: Path, spec: SweepSpec):
+        self.path = Path(path)
+        self.spec = spec
+        self._group = zarr.open_group(str(self.path), mode="r+")
+        self._arrays = {name: self._group[name] for name in DATA_VARS + ("done",)}
+
+    @classmethod
+    def open(cls, path, spec: SweepSpec, *, create: bool = True) -> "ChunkStore":
+        """Open the store at ``path`` for ``spec``, creating it when absent (``create``).
+
+        Raises ``ValueError`` when the store was written with other settings, or is not a
+        sweep store.
+        """
+        path = Path(os.fspath(path))
+        if not path.exists():
+            if not create:
+                raise ValueError(f"no sweep store at {path}")
+            _create(path, spec)
+        check_compatible(path, spec)
+        return cls(path, spec)
+
+    def done_mask(self) -> np.ndarray:
+        """``bool`` array of shape `SweepSpec.chunk_grid`: chunk finished."""
+        arr = self._arrays["done"]
+        try:
+            return np.asarray(arr[...]) == 1
+        except Exception:  # a flag torn by a kill mid-write: read flag by flag, torn = missing
+            out = np.zeros(self.spec.chunk_grid, dtype=bool)
+            for idx in itertools.product(*(range(n) for n in self.spec.chunk_grid)):
+                try:
+                    out[idx] = int(arr[idx]) == 1
+                except Exception:
+                    pass
+            return out
+
+    def pending(self) -> list[int]:
+        """Ids of the chunks not finished yet, in order."""
+        return [int(k) for k in np.flatnonzero(~self.done_mask().ravel())]
+
+    def write_chunk(self, k: int, results: dict[str, np.ndarray]) -> None:
+        """Write chunk ``k`` (``results``: flat lanes of each variable, C order over the
+        chunk's region; ``motion`` included), then set its ``done`` flag."""
+        region = self.spec.chunk_region(k)
+        shape = tuple(s.stop - s.start for s in region)
+        for name in DATA_VARS:
+            self._arrays[name][region] = np.asarray(results[name], dtype=schema.VARIABLES[name].dtype).reshape(shape + schema.per_run_shape(name))
+        self._arrays["done"][self.spec.chunk_index(k)] = 1
+
+    def dataset(self) -> xr.Dataset:
+        """The store as a lazily loaded `xarray.Dataset` (see `open_store`)."""
+        return open_store(self.path)
+
+
+def _create(path: Path, spec: SweepSpec) -> None:
+    """Write the template into a temporary sibling directory, then rename it into place."""
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            template(spec).to_zarr(str(tmp), mode="w-", encoding=encoding(spec), consolidated=False, zarr_format=3)
+        try:
+            os.rename(tmp, path)
+        except OSError:
+            if not path.exists():
+                raise  # someone else created it in between: fine, it is checked next
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _describe(values) -> str:
+    v = np.asarray(values, dtype=float)
+    return f"{v.size} values in [{v.min():.6g}, {v.max():.6g}]" if v.size else "no values"
+
+
+def check_compatible(path, spec: SweepSpec) -> None:
+    """Raise ``ValueError`` naming the first setting in which the store at ``path`` differs
+    from ``spec`` (settings, parameters, grid and parameter-axis values, chunk tiles)."""
+    try:
+        group = zarr.open_group(str(path), mode="r")
+        attrs = dict(group.attrs)
+        done_attrs = dict(group["done"].attrs) if "done" in group else {}
+    except Exception as err:
+        raise ValueError(f"{path} exists but is not a readable zarr store ({err}); remove it or choose another --store path") from None
+    found = done_attrs.get("ltsf_store_format", attrs.get("ltsf_store_format"))
+    if found != STORE_FORMAT:
+        what = "is not an ltsf sweep store" if found is None else f"is an ltsf sweep store of format {found}"
+        raise ValueError(f"{path} exists but {what}; this version writes format {STORE_FORMAT}: remove it or choose another path")
+    if done_attrs.get("chunk_tile") != list(spec.chunk_shape):
+        raise ValueError(f"store {path} was written with chunk_tile = {done_attrs.get('chunk_tile')!r}, this run has "
+                         f"{list(spec.chunk_shape)!r}: rerun with the store's chunk size or use another store path")
+    want = _jsonable(spec.attrs())
+    diffs = [
+        f"{key} = {attrs.get(key, '<absent>')!r} in the store, {want.get(key, '<absent>')!r} in this run"
+        for key in sorted(set(want) | set(attrs))
+        if key not in _NOT_COMPARED and (key not in attrs or key not in want or attrs[key] != want[key])
+    ]
+    if diffs:
+        raise ValueError(
+            f"store {path} was written with different settings: {'; '.join(diffs)}; "
+            "rerun with the store's settings or use another store path"
+        )
+    for name, (_, values, _) in spec.coords().items():
+        stored = np.asarray(group[name][...]) if name in group else None
+        if stored is None or stored.shape != values.shape or not np.array_equal(stored, values):
+            have = "absent" if stored is None else _describe(stored)
+            raise ValueError(
+                f"store {path} was written with a different {name} grid: {have} in the store, {_describe(values)} in this run; "
+                "rerun with the store's grid or use another store path"
+            )
+
+
+def open_store(path) -> xr.Dataset:
+    """Open a sweep store as a lazily loaded `xarray.Dataset` (``.load()`` to read it all).
+
+    Same variables and attributes as `ltsf_jax.sweep.sweep` (plus ``done`` and the store
+    attributes); cells of unfinished chunks are NaN / -1.
+    """
+    path = Path(os.fspath(path))
+    if not path.exists():
+        raise ValueError(f"no sweep store at {path}")
+    ds = xr.open_dataset(str(path), engine="zarr", chunks=None, consolidated=False)
+    return ds[[v for v in DATA_VARS + ("done",) if v in ds.data_vars]]
+
+
+def store_progress(path) -> tuple[int, int]:
+    """``(finished chunks, total chunks)`` of the store at ``path``."""
+    ds = open_store(path)
+    done = np.asarray(ds["done"].values)
+    return int((done == 1).sum()), int(done.size)
