@@ -1,9 +1,9 @@
 """Shared code of the benchmarks: baselines, reference solutions, error measures.
 
-Baselines (issue 7), all on the paper's situation-1 model (free mother, tension-only
-tethers, Coriolis, stable gravity form of SPEC §1) in the internal L0 unit
+Baselines, all on the paper's situation-1 model (free mother, tension-only
+tethers, Coriolis, stable gravity form of docs/model.md §1) in the internal L0 unit
 (lengths / L0, time tau = Omega t), same tolerances and the same integral step-size rule
-as the project's loop (`ltsf_jax.diagnose`: RMS norm, safety 0.9, factor in [0.2, 10],
+as the project's loop (`ltsf_jax.solvers.loop`: RMS norm, safety 0.9, factor in [0.2, 10],
 initial step 1/50 of a tether period):
 
 (a) `diffrax_vmap`: plain ``jax.vmap`` over ``diffrax.diffeqsolve`` (Tsit5 or another
@@ -41,7 +41,7 @@ import numpy as np  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
-from ltsf_jax.integrate import default_max_steps  # noqa: E402
+from ltsf_jax.solvers.integrate import default_max_steps  # noqa: E402
 
 PARAMS = lj.FormationParams()
 RHO, KAPPA = float(PARAMS.rho), float(PARAMS.kappa)
@@ -68,7 +68,7 @@ def _initializer(prestretch: bool):
 
 
 def initial_states(theta0, omega_ratio, prestretch: bool = False) -> np.ndarray:
-    """Full states ``(n, 2, 3, 3)`` from the project's `initial_full` (SPEC §4)."""
+    """Full states ``(n, 2, 3, 3)`` from the project's `initial_full` (docs/model.md §4)."""
     f = _initializer(bool(prestretch))
     return np.asarray(f(jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)))
 
@@ -424,7 +424,7 @@ _PLANE_INDEX = np.array([0, 2, 3, 5, 6, 8, 9, 11, 12, 14, 15, 17])  # flat (18,)
 @numba.njit(error_model="numpy")
 def _lane_block(y0s, runs, tau1, rtol, atol, max_steps, rho, kappa, dt0, yout, diag):
     """Runs ``runs`` (rows of ``y0s`` (n, 18)) on `LANES` lanes: a lane whose run ends
-    writes it out and takes the next one (the queue of `ltsf_jax.diagnose.run_queue`)."""
+    writes it out and takes the next one (the queue of `ltsf_jax.solvers.loop.run_queue`)."""
     Y, Y1 = np.zeros((_PLANE, LANES)), np.zeros((_PLANE, LANES))
     K0, K6 = np.zeros((_PLANE, LANES)), np.zeros((_PLANE, LANES))
     ERR, DT = np.zeros(LANES), np.full(LANES, dt0)

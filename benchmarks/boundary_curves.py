@@ -30,9 +30,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
-from ltsf_jax.boundary import BOUNDARIES, IndicatorSettings  # noqa: E402
-from ltsf_jax.critical import boundary_curve  # noqa: E402
-from ltsf_jax.plotting import boundary_overlay, domain_map  # noqa: E402
+from ltsf_jax.analyses.boundary import BOUNDARIES, IndicatorSettings  # noqa: E402
+from ltsf_jax.analyses.sensitivity import boundary_curve  # noqa: E402
+from ltsf_jax.interface.plotting import boundary_overlay, domain_map  # noqa: E402
 
 OFFSETS = np.array([0.005, 0.01, 0.02, 0.03])  # beyond the boundary, towards the other class
 INSIDE = 0.01
@@ -85,7 +85,7 @@ def main(argv=None):
             for b in BOUNDARIES:
                 t = time.perf_counter()
                 try:
-                    curve = boundary_curve(params, sit, b, thetas, sign=sign, orbits=args.orbits, settings=settings)
+                    curve = boundary_curve(params, sit, b, thetas, sign=sign, orbits=args.orbits, indicator=settings)
                 except ValueError as err:  # no class change on the line theta0 = 0
                     print(f"| {sit} | {sign:+d} | {b} | 0 / {thetas.size} | – | – | – | – ({err}) | {time.perf_counter() - t:.0f} |")
                     continue

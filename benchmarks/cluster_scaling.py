@@ -2,7 +2,7 @@
 
 Runs one domain-map sweep (situation 1, paper parameters, ``--theta`` x ``--omega`` grid,
 ``--orbits`` orbits, ``--chunk-size`` lanes per chunk) into a fresh store per
-configuration, with `ltsf_jax.distributed.sweep_to_store`:
+configuration, with `ltsf_jax.sweep_to_store`:
 
 - ``serial``: this process, 1 device;
 - ``devices=2``: a child process with ``XLA_FLAGS=--xla_force_host_platform_device_count=2``
@@ -40,8 +40,8 @@ import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
-from ltsf_jax.distributed import sweep_to_store  # noqa: E402
-from ltsf_jax.storage import open_store  # noqa: E402
+from ltsf_jax.storage.executors import sweep_to_store  # noqa: E402
+from ltsf_jax.storage.store import open_store  # noqa: E402
 
 
 def _grid(args):

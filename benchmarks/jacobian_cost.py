@@ -20,7 +20,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
-from ltsf_jax import poincare as pc  # noqa: E402
+from ltsf_jax.analyses import poincare as pc  # noqa: E402
 
 
 def timed(fn, repeat=1):

@@ -1,6 +1,6 @@
 """Kink-aware sub-steps for the fixed-step splitting: do they buy accuracy on a domain map?
 
-Each switch of the tension law (slack <-> taut, SPEC §1 P3-P4) is a kink in the force
+Each switch of the tension law (slack <-> taut, docs/model.md §1 P3-P4) is a kink in the force
 that caps a fixed-step method's order. This measures one remedy on the sweep's
 unstretched situation-1 starts: every step of ``solver="blanes_moan4"`` taken as two
 sub-steps, split at the first predicted switch inside it (the root of the tether strain's
@@ -33,8 +33,11 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
-from ltsf_jax.diagnose import _splitting, _system, loop_settings  # noqa: E402
-from ltsf_jax.stepper import BLANES_MOAN_6B, splitting_step  # noqa: E402
+from ltsf_jax.solvers.backend import OwnBuffer  # noqa: E402
+from ltsf_jax.solvers.layouts import splitting_parts  # noqa: E402
+from ltsf_jax.solvers.loop import LoopSettings  # noqa: E402
+from ltsf_jax.solvers.options import RunOptions  # noqa: E402
+from ltsf_jax.solvers.stepper import BLANES_MOAN_6B, splitting_step  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
@@ -64,13 +67,13 @@ def first_switch(y, g, h, eps: float = 1e-3):
 
 def make_runner(model, system, tau1: float):
     def step(y, g, dt):
-        parts = _splitting(system, model, dt, BLANES_MOAN_6B, 1.0)
+        parts = splitting_parts(system, model, dt, BLANES_MOAN_6B, OwnBuffer(1.0))
         return splitting_step(*parts, 0.0, y, g, dt)
 
     def run(y0, n: int, kink_aware: bool):
         h = tau1 / n
         y = tuple(y0)
-        g = _splitting(system, model, h, BLANES_MOAN_6B, 1.0).kick_field(0.0, y)
+        g = splitting_parts(system, model, h, BLANES_MOAN_6B, OwnBuffer(1.0)).kick_field(0.0, y)
 
         def body(carry, _):
             y, g, switches = carry
@@ -100,7 +103,7 @@ def main(argv=None):
         args.n, args.orbits, args.steps = 4, "0.02", 256
     p = lj.FormationParams()
     model = lj.make_model(p.rho, p.kappa, 1)
-    system = _system(model, loop_settings(1.0, solver="blanes_moan4"), stacked=False)  # the 12 in-plane components
+    system = LoopSettings.from_options(RunOptions(orbits=1.0, solver="blanes_moan4", rtol=1e-8, atol=1e-9)).layout(model, stacked=False)  # the 12 in-plane components
     if system.coriolis != ((6, 7), (8, 9), (10, 11)):  # `first_switch` reads this layout
         raise SystemExit(f"unexpected state layout of the in-plane loop: Coriolis pairs {system.coriolis}")
     th, om = B.sample_points(args.n)

@@ -51,13 +51,23 @@ def export(rev: str | None, dest: str) -> str:
             t.extractall(extracted, filter="data")
         os.rename(os.path.join(extracted, "ltsf_jax"), dest)
         os.rmdir(extracted)
-    for name in sorted(os.listdir(dest)):
-        if not name.endswith(".py"):
-            continue
-        with open(os.path.join(dest, name)) as f:
-            if _ABSOLUTE.search(f.read()):
-                raise SystemExit(f"{rev or 'working tree'}: ltsf_jax/{name} imports ltsf_jax absolutely; the copies would share it")
+    for folder, _, files in os.walk(dest):
+        for name in sorted(f for f in files if f.endswith(".py")):
+            with open(os.path.join(folder, name)) as f:
+                if _ABSOLUTE.search(f.read()):
+                    where = os.path.relpath(os.path.join(folder, name), dest)
+                    raise SystemExit(f"{rev or 'working tree'}: ltsf_jax/{where} imports ltsf_jax absolutely; the copies would share it")
     return os.path.basename(dest)
+
+
+def import_first(package: str, *modules: str):
+    """The first of ``package.module`` that exists (the layouts of different revisions)."""
+    for module in modules:
+        try:
+            return importlib.import_module(f"{package}.{module}")
+        except ModuleNotFoundError:
+            continue
+    raise SystemExit(f"{package}: none of {modules} found")
 
 
 def main(argv=None):
@@ -84,8 +94,8 @@ def main(argv=None):
         import _baselines as B  # noqa: E402  (enables float64)
         import numpy as np  # noqa: E402
 
-        sweeps = [importlib.import_module(f"{m}.sweep") for m in names]
-        params = [importlib.import_module(f"{m}.params").FormationParams() for m in names]
+        sweeps = [import_first(m, "solvers.batch", "sweep") for m in names]  # where run_points lives
+        params = [import_first(m, "physics.params", "params").FormationParams() for m in names]
         th, om = B.sample_points(args.n)
         solver = dict(solver=args.solver, steps_per_orbit=args.steps_per_orbit) if args.solver else {}
         run = lambda k, orbits: sweeps[k].run_points(params[k], 1, th, om, orbits=orbits, progress=False, **solver)

@@ -1,8 +1,8 @@
 """Work-precision on a domain map: per-run error against time, adaptive Tsit5 vs the splitting.
 
 `work_precision.py` times one taut start; a domain map's starts are unstretched, so their
-tethers go slack and taut again and again (kinks of the tension law, SPEC §1), which caps
-every method's order and amplifies errors (SPEC pitfalls). This runs the situation-1 map
+tethers go slack and taut again and again (kinks of the tension law, docs/model.md §1), which caps
+every method's order and amplifies errors. This runs the situation-1 map
 (``--n`` x ``--n`` grid, theta0 in [-1.5, 1.5], omega0/Omega in [-6, 6], ``--orbits``)
 through `ltsf_jax.sweep` with Tsit5 at several tolerances (atol = rtol/10) and with
 ``solver="blanes_moan4"`` at several steps per orbit, against Tsit5 at rtol 1e-11, and

@@ -2,9 +2,9 @@
 
 Methods (situation 1, paper parameters, unstretched domain-map starts, rtol/atol as given):
 
-- ``project``: ``ltsf_jax.sweep.run_points`` (the batched core of ``sweep``);
+- ``project``: ``ltsf_jax.solvers.batch.run_points`` (the batched core of ``sweep``);
   ``project-xla-default``: the same compiled with XLA's default CPU options instead of
-  ``ltsf_jax.backend.CPU_COMPILER_OPTIONS`` (the lever's ratio, measured in this run);
+  ``ltsf_jax.solvers.backend.CPU_COMPILER_OPTIONS`` (the lever's ratio, measured in this run);
   ``project-splitting``: ``run_points`` with ``solver="blanes_moan4"``, the fixed-step
   symplectic splitting (``--split-steps`` per orbit; tolerances unused; its 6 kick
   fields per step are counted as 6 RHS);
@@ -117,15 +117,15 @@ def worker(args) -> dict:
         return out, time.perf_counter() - w, time.process_time() - c
 
     if args.worker in PROJECT_WORKERS:
-        import ltsf_jax.backend
+        import ltsf_jax.solvers.backend
 
         if args.worker == "project-xla-default":  # the lever check (`spawn` restores it --inprocess)
-            ltsf_jax.backend.CPU_COMPILER_OPTIONS = {}
+            ltsf_jax.solvers.backend.CPU_COMPILER_OPTIONS = {}
         import jax
 
         import ltsf_jax as lj
-        from ltsf_jax.diagnose import default_lanes
-        from ltsf_jax.sweep import default_chunk_size, host_threads, run_points
+        from ltsf_jax.solvers.loop import default_lanes
+        from ltsf_jax.solvers.batch import default_chunk_size, host_threads, run_points
 
         chunk = default_chunk_size()
 
@@ -139,7 +139,7 @@ def worker(args) -> dict:
         _, t_second, _ = timed(lambda: run(th, om))
         res["compile_s"] = max(t_first - t_second, 0.0)
     elif args.worker == "diffrax":
-        from ltsf_jax.integrate import default_max_steps
+        from ltsf_jax.solvers.integrate import default_max_steps
 
         solve = B.make_diffrax_solve(max_steps=default_max_steps(args.orbits))
 
@@ -209,14 +209,14 @@ def spawn(method, sizes, args) -> dict:
            "--orbits", str(args.orbits), "--rtol", str(args.rtol), "--atol", str(args.atol),
            "--chunk-size", str(args.chunk_size), "--repeats", str(args.repeats), "--split-steps", str(args.split_steps)]
     if args.inprocess:
-        import ltsf_jax.backend
+        import ltsf_jax.solvers.backend
 
         sub = argparse.Namespace(**{**vars(args), "worker": method, "sizes": ",".join(map(str, sizes))})
-        tuned = ltsf_jax.backend.CPU_COMPILER_OPTIONS
+        tuned = ltsf_jax.solvers.backend.CPU_COMPILER_OPTIONS
         try:
             return worker(sub)
         finally:  # a worker may change the options of this shared process
-            ltsf_jax.backend.CPU_COMPILER_OPTIONS = tuned
+            ltsf_jax.solvers.backend.CPU_COMPILER_OPTIONS = tuned
     p = subprocess.run(cmd, capture_output=True, text=True)
     if p.returncode != 0:
         raise RuntimeError(f"worker {method} failed:\n{p.stderr[-4000:]}")
@@ -255,7 +255,7 @@ def main(argv=None):
     import _baselines as B
     import jax.numpy as jnp
     import ltsf_jax as lj
-    from ltsf_jax.stepper import erk_step, rms_error_ratio
+    from ltsf_jax.solvers.stepper import erk_step, rms_error_ratio
 
     sizes = [int(s) for s in args.sizes.split(",")]
     print(f"# sweep throughput — {time.strftime('%Y-%m-%d %H:%M')}\n")
@@ -274,14 +274,16 @@ def main(argv=None):
         return y1, f1, rms_error_ratio(y, y1, e, 1e-8, 1e-9)
 
     f_step = B.cost_flops(step, y, y, 0.01)
-    from ltsf_jax.diagnose import SPLITTINGS, LoopSettings, _splitting, _system
-    from ltsf_jax.dynamics import full_components
-    from ltsf_jax.stepper import splitting_step
+    from ltsf_jax.physics.dynamics import full_components
+    from ltsf_jax.solvers.backend import OwnBuffer
+    from ltsf_jax.solvers.layouts import splitting_parts
+    from ltsf_jax.solvers.loop import SPLITTINGS, LoopSettings
+    from ltsf_jax.solvers.stepper import splitting_step
 
-    full = _system(model, LoopSettings(solver="blanes_moan4", reduce_plane=False), stacked=False)
+    full = LoopSettings(solver="blanes_moan4", reduce_plane=False).layout(model, stacked=False)
 
     def split_step(y, g0, dt):  # the 18-state splitting step with its own kick fields (g0 carried in)
-        parts = _splitting(full, model, dt, SPLITTINGS["blanes_moan4"], dt / dt)  # buffered as in the loop (traced 1.0)
+        parts = splitting_parts(full, model, dt, SPLITTINGS["blanes_moan4"], OwnBuffer.from_traced(dt))  # buffered as in the loop
         return splitting_step(*parts, 0.0, full_components(y), tuple(g0), dt)
 
     f_split = B.cost_flops(split_step, y, jnp.zeros(9), 0.01)
@@ -366,7 +368,7 @@ def main(argv=None):
     print("\n".join(rows))
     print("\nSpeed-up of the project over each baseline (time ratio baseline / project, wall (CPU)):\n")
     print("| N | vs (a) vmap diffeqsolve | vs (b) numba Tsit5 | vs (b') numba, SIMD across lanes | vs (c) scipy RK45 | "
-          "vs (c') Python RHS | vs the project with XLA's default CPU options (`ltsf_jax.backend.CPU_COMPILER_OPTIONS`) | "
+          "vs (c') Python RHS | vs the project with XLA's default CPU options (`ltsf_jax.solvers.backend.CPU_COMPILER_OPTIONS`) | "
           "splitting over the project (and over (b)) |")
     print("|---|---|---|---|---|---|---|---|")
     print("\n".join(ratios))

@@ -1,4 +1,4 @@
-"""Deviation budget of the virtual ground experiment (SPEC §8, issue 6).
+"""Deviation budget of the virtual ground experiment (docs/model.md §8).
 
 Prints, for the paper's rig (m_g = 9.5 kg, Omega_g = 0.05 rad/s, L_g0 = 0.45 m, 150 s
 runs) and situation 1 at omega0 = -1.2, -1.6, -2.0 Omega:
@@ -18,8 +18,8 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import ltsf_jax as lj  # noqa: E402
-from ltsf_jax.pwpf import PWPF, static_characteristics, measure_characteristics  # noqa: E402
-from ltsf_jax.similarity import PAPER_TESTBED, geometric_axial_stiffness_N, p10_stiffness_factor, testbed_for  # noqa: E402
+from ltsf_jax.testbed.pwpf import PWPF, static_characteristics, measure_characteristics  # noqa: E402
+from ltsf_jax.testbed.similarity import PAPER_TESTBED, geometric_axial_stiffness_N, p10_stiffness_factor, testbed_for  # noqa: E402
 from ltsf_jax.testbed import Testbed, classify_trajectory, deviation_budget, pwpf_tracking_error, run_experiment, tune_pwpf  # noqa: E402
 
 

@@ -7,7 +7,7 @@ orbit for a sweep of tolerances (atol = rtol / 10), single trajectory per solve:
 - ``diffrax Tsit5 / Dopri5 / Dopri8``: ``diffrax.diffeqsolve`` + ``PIDController``,
   ``SaveAt(t1=True)``, the project's RHS (one compile per solver; tolerances traced);
 - ``project tsit5 / dopri5 / dopri8``: the project's diagnostics loop
-  (``ltsf_jax.diagnose.run_diagnostics`` with ``LoopSettings(solver=...)``; one compile per
+  (``ltsf_jax.solvers.loop.run_diagnostics`` with ``LoopSettings(solver=...)``; one compile per
   tolerance, since the settings are static);
 - ``project blanes_moan4``: the same loop with the fixed-step symplectic splitting
   (``--steps`` steps per orbit; tolerances unused);
@@ -46,7 +46,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
-from ltsf_jax.diagnose import LoopSettings, run_diagnostics  # noqa: E402
+from ltsf_jax.solvers.loop import LoopSettings, run_diagnostics  # noqa: E402
 
 THETA0, OMEGA = 0.3, -0.5
 
@@ -106,7 +106,7 @@ def main(argv=None):
         rows.append((method, setting, wall, cpu, int(steps), float(B.angle_error(alpha, alpha_ref)),
                      float(np.abs(y1 - ref).max()) if y1 is not None else float("nan")))
 
-    from ltsf_jax.integrate import default_max_steps
+    from ltsf_jax.solvers.integrate import default_max_steps
 
     ms = default_max_steps(orbits) * 4
     for name, solver in (("Tsit5", diffrax.Tsit5()), ("Dopri5", diffrax.Dopri5()), ("Dopri8", diffrax.Dopri8())):

@@ -38,7 +38,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ltsf_jax.backend import CPU_COMPILER_OPTIONS  # noqa: E402
+from ltsf_jax.solvers.backend import CPU_COMPILER_OPTIONS  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
@@ -124,20 +124,21 @@ def sweep_loops(solvers=("tsit5", "blanes_moan4"), n: int = 8192, orbits: float 
     import equinox as eqx
 
     import ltsf_jax as lj
-    from ltsf_jax.diagnose import loop_settings
-    from ltsf_jax.sweep import _run_chunk, run_points
+    from ltsf_jax.solvers.batch import run_chunk, run_points
+    from ltsf_jax.solvers.loop import DEFAULTS, LoopSettings
+    from ltsf_jax.solvers.options import RunOptions
 
     p = lj.FormationParams()
     model = lj.make_model(p.rho, p.kappa, 1)
     th, om = B.sample_points(n)
     rows = []
     for solver in solvers:
-        settings = loop_settings(orbits, solver=solver)
+        settings = LoopSettings.from_options(RunOptions(orbits=orbits, solver=solver).with_defaults(**DEFAULTS))
         runs = n // 2  # one slice
         args = (model, jnp.asarray(th[:runs]), jnp.asarray(om[:runs]), jnp.full(runs, p.rho), jnp.full(runs, p.kappa),
                 jnp.asarray(2 * np.pi * orbits), False, settings)
         dyn, static = eqx.partition(args, eqx.is_array)
-        kernels = loop_body_kernels(compiled_text(lambda d: _run_chunk.__wrapped__(*eqx.combine(d, static)), dyn))
+        kernels = loop_body_kernels(compiled_text(lambda d: run_chunk.__wrapped__(*eqx.combine(d, static)), dyn))
         accesses = sum(r for r, _ in kernels) + len(kernels)
         ops = sum(o for _, o in kernels)
         gbs = None

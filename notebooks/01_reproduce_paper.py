@@ -17,12 +17,12 @@
 #
 # Every numerical figure and table of the study of a linear tethered satellite formation
 # (LTSF: mother S0, sub-satellites S1 and S2 on elastic, tension-only tethers, circular
-# orbit), made with `ltsf_jax`. Physics and conventions: `shared/SPEC.md`.
+# orbit), made with `ltsf_jax`. The model and its conventions: `docs/model.md` (in the repository root).
 #
 # 1. Domain maps (pendulum-like / spinning / irregular) over `(theta0, omega0/Omega)` for
-#    the three situations (SPEC §7).
+#    the three situations (docs/model.md §7).
 # 2. `|lambda|_max` of the Poincaré map against `omega0/Omega` at `theta0 = 0`,
-#    situations 1 and 2 (SPEC §6).
+#    situations 1 and 2 (docs/model.md §6).
 # 3. A pendulum-like, an irregular and a spinning example: trajectory in the plane,
 #    Poincaré points, `d01`/`d02` and `omega/Omega` against the true anomaly `nu`.
 # 4. Tables 2–4: critical `|omega0/Omega|` at `theta0 = 0` for both signs of `omega0`,
@@ -34,8 +34,8 @@
 # far fewer runs have time to become irregular, and the critical values move.
 #
 # **Full size** (`LTSF_SMOKE=0 python notebooks/run.py 01_reproduce_paper`), the paper's
-# settings as stated in SPEC §7: horizon **10 orbital periods**, collapse threshold
-# **0.95 L0**, unstretched start (SPEC §4), domain maps on **25 x 49** points,
+# settings as stated in docs/model.md §7: horizon **10 orbital periods**, collapse threshold
+# **0.95 L0**, unstretched start (docs/model.md §4), domain maps on **25 x 49** points,
 # `theta0` in `[-1.5, 1.5]` rad and `omega0/Omega` in `[-6, 6]` (step 0.25),
 # `|lambda|_max` on **48** points of `omega0/Omega` in `[-6, -0.125]`, examples over
 # 10 orbits, critical values bisected to a bracket of **1e-3**. The full run takes
@@ -56,7 +56,6 @@ import pandas as pd
 
 import ltsf_jax as lj
 from ltsf_jax import plotting
-from ltsf_jax.periodic import plot_lambda_max_curve
 
 SMOKE = os.environ.get("LTSF_SMOKE", "1") == "1"
 
@@ -77,7 +76,7 @@ else:
     CO = dict(tol=1e-3, points=9)
     TABLE_SITUATIONS = (1, 2, 3)
 
-params = lj.FormationParams()      # paper defaults (SPEC §1): m = 20 t, L0 = 10 km, EA = 2 MN, Omega = 1.09e-3 rad/s
+params = lj.FormationParams()      # paper defaults (docs/model.md §1): m = 20 t, L0 = 10 km, EA = 2 MN, Omega = 1.09e-3 rad/s
 print(f"SMOKE = {SMOKE}: horizon {ORBITS:g} orbits, map {THETA0.size} x {OMEGA.size}, "
       f"{LAMBDA_OMEGA.size} points of |lambda|_max")
 print(params)
@@ -88,10 +87,10 @@ T0 = time.perf_counter()
 # ## 1. Domain maps (situations 1–3)
 #
 # One batched, vmapped solve per situation (`lj.sweep`); each grid point is classified
-# by the rules of SPEC §7 from diagnostics accumulated on every accepted step. Dashed
+# by the rules of docs/model.md §7 from diagnostics accumulated on every accepted step. Dashed
 # lines are the rigid-dumbbell separatrices: `|omega0| = sqrt(3) Omega` in the orbital
 # plane (situation 1) and `2 Omega` out of the plane (situation 2). Situations 2 and 3
-# hold the mother on the orbit (SPEC §3); situation 1 leaves all three bodies free.
+# hold the mother on the orbit (docs/model.md §3); situation 1 leaves all three bodies free.
 
 # %%
 maps = {}
@@ -128,7 +127,7 @@ curves = [lj.lambda_max_curve(params, situation, LAMBDA_OMEGA) for situation in 
 print(f"{2 * LAMBDA_OMEGA.size} periodic orbits in {time.perf_counter() - t:.1f} s")
 fig, axes = plt.subplots(1, 2, figsize=(13, 4), constrained_layout=True)
 for ax in axes:
-    plot_lambda_max_curve(curves, ax=ax, labels=["situation 1", "situation 2"])
+    plotting.lambda_max_curve(curves, ax=ax, labels=["situation 1", "situation 2"])
 axes[0].set_ylim(0.99, 1.01)
 axes[0].set_title(r"$|\lambda|_{\max}$, $\theta_0 = 0$: the paper's linear axis (points off scale are not shown)")
 axes[1].set_yscale("log")
@@ -193,7 +192,7 @@ for k, (name, w) in enumerate(EXAMPLES.items()):
 # *Pendulum limit*: the first `|omega0/Omega|` at which the motion stops being
 # pendulum-like; *spinning onset*: from which on it is spinning. Two starts:
 #
-# - **paper start** (unstretched tethers, SPEC §4): `lj.critical_values`, batched grid
+# - **paper start** (unstretched tethers, docs/model.md §4): `lj.critical_values`, batched grid
 #   bisection of the class change;
 # - **pre-stretched start**: `lj.critical_omega`, both by class bisection and by the
 #   gradient method (safeguarded Newton on a smooth taut-boundary indicator, exact
@@ -253,7 +252,7 @@ table.style.format(precision=4, na_rep="-").format(precision=1, subset=[("time (
 # - **Situation 1, `omega0 < 0` against the paper.** With the paper's start we find the
 #   pendulum limit at 1.346 and the spinning onset at 1.826, against the published 1.33
 #   and 1.83: the spinning onset agrees to 0.004, the pendulum limit is 0.016 higher. The
-#   classes of SPEC §7 are finite-time, threshold-based labels (10 orbits, collapse below
+#   classes of docs/model.md §7 are finite-time, threshold-based labels (10 orbits, collapse below
 #   0.95 `L0`), and the paper does not give its integrator, tolerance or exact threshold,
 #   so differences of this size at the edge of an irregular zone are expected; both values
 #   lie on the same sides of the rigid-dumbbell separatrix `sqrt(3) = 1.732`, with the
@@ -266,7 +265,7 @@ table.style.format(precision=4, na_rep="-").format(precision=1, subset=[("time (
 # - **Situation 2** reproduces the rigid out-of-plane values from the pre-stretched start:
 #   a tether goes slack at the 60° turning point of a swing beyond `sqrt(3) = 1.732` (we
 #   find 1.730) and at the top of a spin below `sqrt(5) = 2.236` (2.235). The unstretched
-#   start excites the tether's radial mode (amplitude = static stretch, SPEC §4), which
+#   start excites the tether's radial mode (amplitude = static stretch, docs/model.md §4), which
 #   widens the irregular band on both sides (1.677 and 2.309).
 # - **Situation 3** has no pendulum-like motion at `theta0 = 0` (in-plane gravity
 #   compresses the tether), and a spin keeps it taut from the balance of (P27),

@@ -18,7 +18,7 @@
 # The paper's air-bearing testbed flies three 9.5 kg simulators on a flat table, joined by
 # 0.45 m tethers, and fires cold-gas nozzles to apply the *equivalent* orbital forces
 # (gravity gradient, centrifugal, Coriolis; P8–P11) at an emulated orbit rate
-# `Omega_g = 0.05 rad/s` (SPEC §8). This notebook
+# `Omega_g = 0.05 rad/s` (docs/model.md §8). This notebook
 #
 # 1. derives the testbed from the orbit by dynamic similarity (`similarity.testbed_for`)
 #    and tabulates both, with the group mismatch of the real rig;
@@ -256,7 +256,7 @@ plt.show()
 # %% [markdown]
 # ### Does the table see the orbit's motion class?
 #
-# Class of the orbital run over the same true-anomaly horizon (SPEC §7 rules on the
+# Class of the orbital run over the same true-anomaly horizon (docs/model.md §7 rules on the
 # `simulate` record, `testbed.classify_trajectory`) against the class the virtual
 # experiment reads from its camera record. (Full run: the classes agree on all 13 spin
 # rates of `[-4.5, 4.5]`, with the formation in view of the camera throughout.)

@@ -68,7 +68,7 @@ T0 = time.perf_counter()
 # ## 1. Interactive explorer
 #
 # Press **simulate** after moving the sliders (each run integrates the full 18-state model;
-# a new situation compiles once, a few seconds). The class is that of SPEC §7 from the
+# a new situation compiles once, a few seconds). The class is that of docs/model.md §7 from the
 # in-solve diagnostics (`lj.diagnose` + `lj.classify`). Without a live kernel (a static
 # view of this notebook, or CI) the widget does nothing; the call below it draws one
 # example directly.

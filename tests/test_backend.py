@@ -1,4 +1,4 @@
-"""`ltsf_jax.backend`: per-compile CPU options reach XLA and leave the sweep's results as they are."""
+"""`ltsf_jax.solvers.backend`: per-compile CPU options reach XLA and leave the sweep's results as they are."""
 
 import os
 import subprocess
@@ -9,16 +9,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import ltsf_jax.backend as backend
+import ltsf_jax.solvers.backend as backend
 from ltsf_jax import FormationParams
-from ltsf_jax.sweep import run_points
+from ltsf_jax.solvers.batch import run_points
 
 
 def test_options_reach_the_compiler_of_that_program_only(tmp_path):
     script = textwrap.dedent("""
         import jax, jax.numpy as jnp
         jax.config.update("jax_enable_x64", True)
-        from ltsf_jax.backend import cpu_tuned_jit
+        from ltsf_jax.solvers.backend import cpu_tuned_jit
         tuned = cpu_tuned_jit(lambda x, *, y: jnp.sin(x) * y)
         plain = jax.jit(lambda x: jnp.cos(x))
         print(float(tuned(jnp.ones(64), y=2.0)[0]), float(plain(jnp.ones(64))[0]))
@@ -33,8 +33,8 @@ def test_options_reach_the_compiler_of_that_program_only(tmp_path):
 
 
 def test_platform_of_the_arguments():
-    assert backend._platform(((jnp.ones(2),), {})) == jax.devices()[0].platform
-    assert backend._platform(((1.0, "a"), {})) == jax.default_backend()  # no array: the default backend
+    assert backend.platform_of(((jnp.ones(2),), {})) == jax.devices()[0].platform
+    assert backend.platform_of(((1.0, "a"), {})) == jax.default_backend()  # no array: the default backend
 
 
 def test_sweep_results_bit_for_bit_with_xla_defaults(monkeypatch):

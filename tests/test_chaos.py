@@ -1,14 +1,14 @@
-"""FTLE and MEGNO from the tangent flow (issue 4, item 5)."""
+"""FTLE and MEGNO from the tangent flow (docs/model.md §6.1)."""
 
 import numpy as np
 import pytest
 
-from ltsf_jax import chaos
+from ltsf_jax.analyses import chaos
 
 
 @pytest.mark.slow
 def test_megno_separates_regular_from_irregular(params):
-    """SPEC §7 situation 1, theta0 = 0: pendulum < 1.33, spinning > 1.83, irregular between.
+    """docs/model.md §7 situation 1, theta0 = 0: pendulum < 1.33, spinning > 1.83, irregular between.
 
     Measured over 10 orbits from the unstretched start: <Y> ~ 2.0-2.1 (quasi-periodic) at
     omega0/Omega = -0.5, -1.0, -2.5, -4.0 and 7.5, 17, 21 at -1.5, -1.6, -1.7.

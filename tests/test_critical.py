@@ -1,4 +1,4 @@
-"""Critical spin rates: gradient vs bisection, exact derivatives, sensitivities (issue 5)."""
+"""Critical spin rates: gradient vs bisection, exact derivatives, sensitivities."""
 
 import math
 
@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 import ltsf_jax as lj
-from ltsf_jax.boundary import IndicatorSettings, indicator_jvp
-from ltsf_jax.critical import _newton_in_bracket, boundary_curve, critical_omega, critical_sensitivities
-from ltsf_jax.dynamics import make_model
+from ltsf_jax.analyses.boundary import IndicatorSettings, indicator_jvp
+from ltsf_jax.analyses.critical import BoundarySearch, critical_omega, newton_in_bracket
+from ltsf_jax.analyses.sensitivity import boundary_curve, critical_sensitivities
+from ltsf_jax.physics.dynamics import make_model
 
 ORBITS = 1.0
 SETTINGS = IndicatorSettings(n_save=401)
@@ -51,12 +52,12 @@ def test_gradient_agrees_with_bisection_and_theory(params):
     """Situation 2: Newton on the taut boundary vs the class bisection vs the rigid limits.
 
     The rigid dumbbell goes slack at the 60° turning point for omega0 > sqrt(3) Omega
-    (SPEC §7 sanity limits); the taut boundary is that event for the elastic tether.
+    (docs/model.md §7 sanity limits); the taut boundary is that event for the elastic tether.
     The classes change a little later and, between, are fragmented: round-off moves the
     bisection's pendulum limit between 1.7336 and 1.7404 (root 1.7287, measured), so a
     gradient value is accepted only within 0.01 of the bisection.
     """
-    r = critical_omega(params, 2, sign=-1, orbits=SEARCH_ORBITS, settings=SEARCH_SETTINGS, tol=2e-3)
+    r = critical_omega(params, 2, sign=-1, orbits=SEARCH_ORBITS, indicator=SEARCH_SETTINGS, tol=2e-3)
     b = critical_omega(params, 2, sign=-1, orbits=SEARCH_ORBITS, method="bisection", tol=2e-3)
     for search, rigid in ((r.pendulum, math.sqrt(3)), (r.spinning, math.sqrt(5))):
         # Spinning onset: the taut boundary is where the spin at the top can no longer keep
@@ -74,12 +75,10 @@ def test_sensitivities_equal_finite_differences_of_the_root(params):
     """Implicit-function theorem vs re-solving g(omega_c, p) = 0 at p (1 ± h)."""
     model = make_model(params.rho, params.kappa, 2)
     f0 = lambda x: (lambda g: (g[0], -g[1]))(_g(params, 2, -x, "pendulum"))
-    x0, _, _, ok, hist = _newton_in_bracket(f0, 1.70, 1.76, 1e-10, 1e-11, 30)
+    x0, _, _, ok, hist = newton_in_bracket(f0, 1.70, 1.76, 1e-10, 1e-11, 30)
     assert ok
-    from ltsf_jax.critical import BoundarySearch
-
     search = BoundarySearch("pendulum", x0, hist[-1][1], True, "gradient", len(hist), (1.70, 1.76))
-    sens = critical_sensitivities(params, 2, search, orbits=ORBITS, settings=SETTINGS)
+    sens = critical_sensitivities(params, 2, search, orbits=ORBITS, indicator=SETTINGS)
     for name in ("axial_stiffness_N", "rest_length_m", "mass_kg", "orbit_rate_rad_s"):
         value = getattr(params, name)
         roots = []
@@ -87,13 +86,13 @@ def test_sensitivities_equal_finite_differences_of_the_root(params):
             p = lj.FormationParams(**{**{f: getattr(params, f) for f in ("mass_kg", "rest_length_m", "axial_stiffness_N", "orbit_rate_rad_s", "mu_m3_s2")}, name: value * (1 + s * 1e-2)})
             f = lambda x, p=p: (lambda g: (g[0], -g[1]))(_g(p, 2, -x, "pendulum"))
             guess = x0 + s * 1e-2 * value * sens[name]  # first-order prediction: a narrow bracket, few steps
-            roots.append(_newton_in_bracket(f, guess - 2e-3, guess + 2e-3, 1e-10, 1e-11, 30)[0])
+            roots.append(newton_in_bracket(f, guess - 2e-3, guess + 2e-3, 1e-10, 1e-11, 30)[0])
         fd = (roots[0] - roots[1]) / (2e-2 * value)
         assert sens[name] == pytest.approx(fd, rel=1e-3, abs=1e-9 / value), name
 
 
 def test_boundary_curve_is_continuous_and_on_the_class_change(params):
-    curve = boundary_curve(params, 2, "pendulum", [0.0, 0.1, 0.2], orbits=SEARCH_ORBITS, settings=SEARCH_SETTINGS, start=1.73)
+    curve = boundary_curve(params, 2, "pendulum", [0.0, 0.1, 0.2], orbits=SEARCH_ORBITS, indicator=SEARCH_SETTINGS, start=1.73)
     w = np.asarray(curve["omega_c"])
     assert bool(curve["converged"].all())
     assert np.all(np.abs(np.diff(w)) < 0.1)
@@ -109,7 +108,7 @@ def test_boundary_curve_is_continuous_and_on_the_class_change(params):
 
 def test_bad_requests(params):
     with pytest.raises(ValueError, match="no class change"):
-        critical_omega(params, 2, lo=0.1, hi=0.5, orbits=ORBITS, settings=SETTINGS)
+        critical_omega(params, 2, lo=0.1, hi=0.5, orbits=ORBITS, indicator=SETTINGS)
     with pytest.raises(ValueError, match="theta0"):
         critical_omega(params, 2, theta0=math.pi / 2, orbits=ORBITS)
     with pytest.raises(ValueError, match="method"):
@@ -136,10 +135,10 @@ def test_sensitivities_equal_finite_differences_of_the_whole_search(params):
     """IFT sensitivities vs central differences of `critical_omega` itself, re-run from its
     coarse class grid at p (1 ± 1e-3) for each of EA, L0, m, Omega (situation 2, 2 orbits;
     class checks at ±0.03, where the classes have changed on every run, see above)."""
-    kw = dict(sign=-1, orbits=SEARCH_ORBITS, settings=SEARCH_SETTINGS, tol=2e-3, check_width=0.03)
+    kw = dict(sign=-1, orbits=SEARCH_ORBITS, indicator=SEARCH_SETTINGS, tol=2e-3, check_width=0.03)
     base = critical_omega(params, 2, **kw).pendulum
     assert base.method == "gradient", base.note
-    sens = critical_sensitivities(params, 2, base, orbits=SEARCH_ORBITS, settings=SEARCH_SETTINGS)
+    sens = critical_sensitivities(params, 2, base, orbits=SEARCH_ORBITS, indicator=SEARCH_SETTINGS)
     fields = ("mass_kg", "rest_length_m", "axial_stiffness_N", "orbit_rate_rad_s", "mu_m3_s2")
     for name in ("axial_stiffness_N", "rest_length_m", "mass_kg", "orbit_rate_rad_s"):
         value, values = getattr(params, name), []

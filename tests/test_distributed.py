@@ -1,4 +1,4 @@
-"""Scale-out sweeps (issue 8): kill -9 and resume, multi-device sharding, a Ray cluster.
+"""Scale-out sweeps: kill -9 and resume, multi-device sharding, a Ray cluster.
 
 Each claim is checked against one uninterrupted serial store, cell for cell (bitwise):
 situation 1, a 4 x 8 grid, 4 lanes per chunk (8 chunks), half an orbit.
@@ -17,8 +17,9 @@ import pytest
 import xarray as xr
 
 import ltsf_jax as lj
-from ltsf_jax.distributed import ChunkKernel, RunReport, resolve_devices, sweep_to_store
-from ltsf_jax.storage import SweepSpec, open_store
+from ltsf_jax.storage.executors import ChunkKernel, RunReport, resolve_devices, sweep_to_store
+from ltsf_jax.storage.spec import SweepSpec
+from ltsf_jax.storage.store import open_store
 
 ORBITS = 0.5
 TH = np.linspace(-1.2, 1.2, 4)
@@ -32,7 +33,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import numpy as np
 import ltsf_jax as lj
-from ltsf_jax.distributed import sweep_to_store
+from ltsf_jax.storage.executors import sweep_to_store
 TH = np.linspace(-1.2, 1.2, 4)
 OM = np.linspace(-4.0, 4.0, 8)
 KW = dict(orbits=0.5, chunk_size=4, progress=False)
@@ -94,19 +95,19 @@ def test_multi_device_equals_serial(reference, tmp_path):
     """2 forced host devices: each chunk is split over both and the store is identical."""
     path = tmp_path / "two.zarr"
     script = _script(f"""
-        from ltsf_jax.distributed import ChunkKernel
-        from ltsf_jax.storage import SweepSpec
+        from ltsf_jax.storage.executors import ChunkKernel
+        from ltsf_jax.storage.spec import SweepSpec
         spec = SweepSpec.make(lj.FormationParams(), 1, TH, OM, orbits=0.5, chunk_size=4)
         kernel = ChunkKernel(spec)  # all devices
         lanes = [np.resize(a, kernel.lanes) for a in spec.chunk_lanes(0)[:4]]
-        sw = sys.modules["ltsf_jax.sweep"]  # (the package exports the function sweep)
-        used, run = set(), sw._run_chunk
+        sw = sys.modules["ltsf_jax.solvers.batch"]
+        used, run = set(), sw.run_chunk
         def spy(model, theta0, *rest):  # record where each slice runs
             used.update(theta0.devices())
             return run(model, theta0, *rest)
-        sw._run_chunk = spy
+        sw.run_chunk = spy
         kernel._launch(lanes, 1e-3)  # one slice per device
-        sw._run_chunk = run
+        sw.run_chunk = run
         shards = [len(used)]
         _, rep = sweep_to_store(lj.FormationParams(), 1, TH, OM, {str(path)!r}, **KW)
         print(json.dumps(dict(devices=len(jax.devices()), kernel_devices=len(kernel.devices), shards=shards[0], report_devices=rep.devices)))
@@ -154,7 +155,7 @@ def test_serial_executor_plumbing(reference, tmp_path, params):
         np.testing.assert_array_equal(res[name], reference[name].values[region].ravel())
     # the store from a half-finished serial run completes to the reference
     path = tmp_path / "half.zarr"
-    from ltsf_jax.storage import ChunkStore
+    from ltsf_jax.storage.store import ChunkStore
 
     store = ChunkStore.open(path, spec)
     for k in (0, 5):

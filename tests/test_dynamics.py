@@ -1,9 +1,9 @@
-"""Model physics (SPEC §1, §3, §5, §6): conservation, full vs reduced, theory limits, symmetry.
+"""Model physics (docs/model.md §1, §3, §5, §6): conservation, full vs reduced, theory limits, symmetry.
 
 Everything is checked against quantities computed here, independently of the code under
 test: the Jacobi integral is rebuilt in SI from the saved states with a potential derived
 here (and checked against mpmath), frequencies are fitted from zero crossings of simulated
-runs and compared with the rigid-dumbbell limits of SPEC §7 and with a linearisation of a
+runs and compared with the rigid-dumbbell limits of docs/model.md §7 and with a linearisation of a
 right-hand side written in this file.
 
 All runs share one solver configuration (``KW``) so that each (situation, model, mother)
@@ -23,7 +23,7 @@ import pytest
 from scipy.optimize import brentq
 
 import ltsf_jax as lj
-from ltsf_jax import dynamics
+from ltsf_jax.physics import dynamics
 
 KW = dict(rtol=1e-10, atol=1e-10, n_save=2001, max_steps=2**18)
 
@@ -48,7 +48,7 @@ def potential_si(params, r):
 
 
 def jacobi_si(params, tr):
-    """Jacobi integral per unit mass (m^2/s^2) from a Trajectory's SI states (SPEC §6)."""
+    """Jacobi integral per unit mass (m^2/s^2) from a Trajectory's SI states (docs/model.md §6)."""
     P, V = np.asarray(tr.positions_m), np.asarray(tr.velocities_m_s)
     L0 = params.rest_length_m
     d = np.linalg.norm(P[:, 1:] - P[:, :1], axis=-1)
@@ -132,7 +132,7 @@ def test_own_potential_helper_against_mpmath(params):
 
 
 # --------------------------------------------------------------------------------------
-# Jacobi integral (SPEC §6): conserved without control and with the ideal constraints
+# Jacobi integral (docs/model.md §6): conserved without control and with the ideal constraints
 # --------------------------------------------------------------------------------------
 # Drift max_t |J(t) - J(0)| over 10 orbits, in units of (Omega L0)^2 = 118.8 m^2/s^2,
 # at rtol = atol = 1e-10 (KW). Measured: S1 spinning 1.8e-10, S1 pendulum 6.6e-11,
@@ -185,13 +185,13 @@ def test_jacobi_drift_shrinks_with_tolerance(params):
 
 
 # --------------------------------------------------------------------------------------
-# Mother held: full 18-state model vs reduced 4-state model (SPEC §5)
+# Mother held: full 18-state model vs reduced 4-state model (docs/model.md §5)
 # --------------------------------------------------------------------------------------
 # S1's equation is the same in both models once S0 is held; the runs differ only by the
 # step sequences (the full model's error norm also sees S2). Measured over 2 orbits at
 # rtol = atol = 1e-10, prestretched: |dS1| 1.2e-7 m (spinning), 5e-7..7e-7 m (pendulum),
 # i.e. ~1e-11 L0; velocities 2e-9..7e-8 m/s.
-# Situation 3 only spinning: without a fast spin its tether collapses (SPEC §7).
+# Situation 3 only spinning: without a fast spin its tether collapses (docs/model.md §7).
 @pytest.mark.parametrize(
     "situation,theta0,omega", [(1, 0.0, -3.0), (1, 0.5, -0.5), (2, 0.0, -3.0), (2, 0.5, -0.5), (3, 0.0, -3.0)]
 )
@@ -227,7 +227,7 @@ def test_full_s2_is_reduced_run_from_mirrored_start(params, situation):
 
 
 # --------------------------------------------------------------------------------------
-# Theory limits (SPEC §1, §7)
+# Theory limits (docs/model.md §1, §7)
 # --------------------------------------------------------------------------------------
 def test_inplane_libration_frequency_situation1(params):
     """Small libration about the local vertical at ``sqrt(3) Omega`` (rigid dumbbell).
@@ -298,7 +298,7 @@ def test_tether_radial_frequency_mother_held(params):
     assert abs(w / w_quartic - 1.0) < 2e-6, w / w_quartic - 1
     w_lin = linear_frequencies(params, plane=(0, 2), suppressed=None)[1] * params.orbit_rate_rad_s
     assert abs(w / w_lin - 1.0) < 2e-6
-    # Amplitude: the unstretched start excites the mode by its static stretch (SPEC §4).
+    # Amplitude: the unstretched start excites the mode by its static stretch (docs/model.md §4).
     stretch = 3.0 * params.rest_length_m / (params.kappa - 3.0)  # kappa (d-1) = 3 d
     assert d.max() - params.rest_length_m == pytest.approx(2 * stretch, rel=2e-2)
 

@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ltsf_jax.elementary import arctan2
+from ltsf_jax.solvers.elementary import arctan2
 
 
 def test_arctan2_within_two_ulp_of_libm():

@@ -1,4 +1,4 @@
-"""The GPU path (issue 7): the same sweep on a CUDA device, no code changes.
+"""The GPU path: the same sweep on a CUDA device, no code changes.
 
 Run with ``pytest -m gpu`` on a host whose jax sees a GPU (``benchmarks/gpu.sh`` does);
 skipped elsewhere.
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import ltsf_jax as lj
-from ltsf_jax.sweep import run_points
+from ltsf_jax.solvers.batch import run_points
 
 pytestmark = pytest.mark.gpu
 

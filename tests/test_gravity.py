@@ -1,4 +1,4 @@
-"""Gravity-gradient (tidal) acceleration and potential against 50-digit mpmath (SPEC §1).
+"""Gravity-gradient (tidal) acceleration and potential against 50-digit mpmath (docs/model.md §1).
 
 The reference is the textbook formula ``g(r) + Omega^2 (x, 0, z - r_O)``,
 ``g(r) = -mu (r - R)/|r - R|^3``, evaluated with mpmath at 50 significant digits on the
@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 import ltsf_jax as lj
-from ltsf_jax.gravity import tidal_acceleration, tidal_acceleration_m_s2, tidal_potential
+from ltsf_jax.physics.gravity import tidal_acceleration, tidal_acceleration_m_s2, tidal_potential
 
 DPS = 50
 
@@ -185,9 +185,7 @@ def test_potential_against_mpmath(params, pts):
 
 def test_public_names_are_exported():
     """The gravity used by the model is the one under test."""
-    from ltsf_jax import dynamics
-
-    from ltsf_jax import gravity
+    from ltsf_jax.physics import dynamics, gravity
 
     assert dynamics.tidal_components is gravity.tidal_components
     assert callable(lj.full_vector_field)

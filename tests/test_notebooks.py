@@ -1,4 +1,4 @@
-"""Every notebook executes top to bottom at smoke sizes without error (issue 9).
+"""Every notebook executes top to bottom at smoke sizes without error.
 
 Each jupytext source ``notebooks/NN_*.py`` is converted and run in a fresh kernel with
 ``LTSF_SMOKE=1`` by the same function as ``notebooks/run.py``; nothing is written (the

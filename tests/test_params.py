@@ -1,7 +1,7 @@
 """FormationParams / DimensionlessGroups: paper defaults, derived quantities, validation.
 
-Derived values are recomputed here from SPEC §1-§2 by hand (not through the class) and
-checked against the rounded numbers that SPEC quotes.
+Derived values are recomputed here from docs/model.md §1-§2 by hand (not through the class) and
+checked against the rounded numbers that docs/model.md quotes.
 """
 
 from __future__ import annotations
@@ -27,23 +27,22 @@ def test_derived_quantities_match_spec(params):
     m, L0, EA, W, mu = 20e3, 10e3, 2e6, 1.090e-3, 3.986004418e14
     rO = (mu / W**2) ** (1.0 / 3.0)
     assert params.orbit_radius_m == pytest.approx(rO, rel=1e-14)
-    # SPEC quotes ~6.951e6 m; the exact value from its own mu and Omega is 6.9486e6 m
-    # (SPEC's figure is 3.5e-4 high, a rounding in the text, not in the code).
+    # docs/model.md quotes ~6.949e6 m: the exact value from its own mu and Omega is 6.9486e6 m
     assert params.orbit_radius_m == pytest.approx(6.9486e6, rel=1e-5)
     assert params.orbit_radius_m == pytest.approx(6.951e6, rel=1e-3)
     assert params.reference_length_m == pytest.approx(rO, rel=1e-14)
     assert params.orbital_period_s == pytest.approx(2 * math.pi / W, rel=1e-14)
     wt = math.sqrt(EA / (m * L0))
     assert params.tether_frequency_rad_s == pytest.approx(wt, rel=1e-14)
-    assert wt == pytest.approx(0.1, rel=1e-12)  # SPEC: ~0.1 rad/s
-    assert wt / W == pytest.approx(92, abs=0.5)  # SPEC: ~92 Omega
+    assert wt == pytest.approx(0.1, rel=1e-12)  # docs/model.md: ~0.1 rad/s
+    assert wt / W == pytest.approx(92, abs=0.5)  # docs/model.md: ~92 Omega
     assert params.force_scale_N == pytest.approx(m * W**2 * rO, rel=1e-14)
     # Dimensionless groups (P12-P14).
     assert params.r_bar == pytest.approx(1.0, rel=1e-15)
     assert params.K_bar == pytest.approx(EA / (m * W**2 * rO), rel=1e-14)
-    assert params.K_bar == pytest.approx(12.1, abs=0.05)  # SPEC: ~12.1
+    assert params.K_bar == pytest.approx(12.1, abs=0.05)  # docs/model.md: ~12.1
     assert params.L0_bar == pytest.approx(L0 / rO, rel=1e-14)
-    assert params.L0_bar == pytest.approx(1.44e-3, rel=3e-3)  # SPEC: ~1.44e-3
+    assert params.L0_bar == pytest.approx(1.44e-3, rel=3e-3)  # docs/model.md: ~1.44e-3
     g = params.groups
     assert isinstance(g, lj.DimensionlessGroups)
     assert (g.r_bar, g.K_bar, g.L0_bar) == pytest.approx((params.r_bar, params.K_bar, params.L0_bar), rel=1e-15)
@@ -92,3 +91,19 @@ def test_bad_groups_raise_valueerror_naming_field(field, bad):
 def test_small_positive_values_are_accepted():
     p = lj.FormationParams(mass_kg=9.5, rest_length_m=0.45, axial_stiffness_N=1e-3, orbit_rate_rad_s=0.05, mu_m3_s2=1.0)
     assert p.mass_kg == 9.5
+
+
+def test_repr_shows_every_value():
+    """``repr`` names every field with its value, defaults included, and reads back."""
+    p = lj.FormationParams()
+    text = repr(p)
+    for f in ("mass_kg=20000.0", "rest_length_m=10000.0", "axial_stiffness_N=2000000.0", "orbit_rate_rad_s=0.00109", "mu_m3_s2="):
+        assert f in text, text
+    assert eval(text, {"FormationParams": lj.FormationParams}) == p
+    assert "rtol=None" in repr(lj.RunOptions()) and "orbits=10.0" in repr(lj.RunOptions())
+
+
+@pytest.mark.parametrize("value", ["20", True, None, [1.0]])
+def test_a_non_number_is_refused_at_construction(value):
+    with pytest.raises(ValueError, match="mass_kg must be a number"):
+        lj.FormationParams(mass_kg=value)

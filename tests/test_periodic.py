@@ -1,4 +1,4 @@
-"""Periodic orbits, multipliers and P23 (SPEC §6, issue 4 items 3–4)."""
+"""Periodic orbits, multipliers and P23 (docs/model.md §6)."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 from test_poincare import _reference_crossings
 
 import ltsf_jax as lj
-from ltsf_jax import periodic as po
+from ltsf_jax.analyses import periodic as po
 
 ORBIT = dict(rtol=1e-12, atol=1e-12)
 
@@ -28,14 +28,14 @@ def test_fixed_point_and_multiplier_structure(params, orbit_sit1):
     assert float(o.energy_residual) < 1e-8
     # the pendulum orbit here is elliptic: the pair on the unit circle, P23 undecided
     assert abs(float(o.lambda_max) - 1.0) < 1e-8
-    assert po.Stability[o.stability] == po.Stability[po.Stability.undecided]
+    assert po.Stability(int(o.stability)) == po.Stability.UNDECIDED
     assert bool(o.taut) and float(o.min_strain) > 1e-4
     # det DP = product of the multipliers = 1 at a fixed point
     assert abs(np.linalg.det(np.asarray(o.jacobian)) - 1.0) < 1e-8
 
 
 def test_fixed_point_returns_under_independent_integration(params, orbit_sit1):
-    """P(x_p) = x_p checked with scipy DOP853 and the SI right-hand side of SPEC §1."""
+    """P(x_p) = x_p checked with scipy DOP853 and the SI right-hand side of docs/model.md §1."""
     o = orbit_sit1
     x_dot, z, z_dot = np.asarray(o.point)
     L0, W = params.rest_length_m, params.orbit_rate_rad_s
@@ -64,9 +64,9 @@ def test_bad_inputs(params):
 
 
 def test_verdict_and_structure_helpers():
-    assert po.Stability[po.verdict(1.5)] == po.Stability[po.Stability.unstable]
-    assert po.Stability[po.verdict(1.0 + 1e-9)] == po.Stability[po.Stability.undecided]
-    assert po.Stability[po.verdict(0.5)] == po.Stability[po.Stability.stable]
+    assert po.Stability(int(po.verdict(1.5))) == po.Stability.UNSTABLE
+    assert po.Stability(int(po.verdict(1.0 + 1e-9))) == po.Stability.UNDECIDED
+    assert po.Stability(int(po.verdict(0.5))) == po.Stability.STABLE
     lam = jnp.array([3.0 + 0j, 1.0 + 0j, 1 / 3 + 0j])
     u, r = po.multiplier_structure(lam)
     assert float(u) < 1e-15 and float(r) < 1e-15

@@ -1,7 +1,7 @@
-"""Poincaré sections and the exact map Jacobian (SPEC §6, issue 4 items 1–2).
+"""Poincaré sections and the exact map Jacobian (docs/model.md §6).
 
 References are independent of the code under test: scipy's DOP853 with event location on
-a right-hand side written here in SI from SPEC §1 (naive Newtonian gravity, no Battin
+a right-hand side written here in SI from docs/model.md §1 (naive Newtonian gravity, no Battin
 form, no L0 unit), and central finite differences of the map.
 """
 
@@ -13,7 +13,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import ltsf_jax as lj
-from ltsf_jax import poincare as pc
+from ltsf_jax.analyses import poincare as pc
+from ltsf_jax.physics.initial import equilibrium_length
+from ltsf_jax.solvers import events as ev
 
 # one set of settings for the crossing tests, so that they share compilations
 CROSS = dict(orbits=2.0, max_points=8, rtol=1e-12, atol=1e-12)
@@ -21,13 +23,13 @@ FD_SETTINGS = dict(jacobian=False, rtol=1e-13, atol=1e-13, solver=diffrax.Dopri8
 
 
 def _start_si(params, theta0, omega_ratio, d0=1.0):
-    """SPEC §4 start of S1 in situation 1, SI ``(x, z, x', z')``; ``d0`` in units of L0."""
+    """docs/model.md §4 start of S1 in situation 1, SI ``(x, z, x', z')``; ``d0`` in units of L0."""
     d, w0 = d0 * params.rest_length_m, omega_ratio * params.orbit_rate_rad_s
     return np.array([d * np.sin(theta0), d * np.cos(theta0), w0 * d * np.cos(theta0), -w0 * d * np.sin(theta0)])
 
 
 def _reference_rhs(params):
-    """Situation 1, reduced model (S0 held), from SPEC §1 in SI: ``s = (x, z, x', z')`` of S1."""
+    """Situation 1, reduced model (S0 held), from docs/model.md §1 in SI: ``s = (x, z, x', z')`` of S1."""
     m, L0, EA, W, mu = params.mass_kg, params.rest_length_m, params.axial_stiffness_N, params.orbit_rate_rad_s, params.mu_m3_s2
     rO = (mu / W**2) ** (1 / 3)
 
@@ -73,7 +75,7 @@ def test_crossings_match_independent_reference(params, prestretch, tol):
     d0 = 1.0
     if prestretch:
         model = lj.make_model(params.rho, params.kappa, 1, mother="held")
-        d0 = float(lj.initial.equilibrium_length(model, theta0, w))
+        d0 = float(equilibrium_length(model, theta0, w))
     t_ref, p_ref = _reference_crossings(params, _start_si(params, theta0, w, d0), CROSS["orbits"])
     n = int(got.count)
     assert bool(got.success) and bool(got.complete)
@@ -134,7 +136,7 @@ def test_both_directions_is_the_union(params):
 
 @pytest.mark.slow
 def test_full_model_matches_reduced_with_mother_held(params):
-    """SPEC §5: with the mother held the full and reduced models agree (situation 2)."""
+    """docs/model.md §5: with the mother held the full and reduced models agree (situation 2)."""
     kw = dict(CROSS, prestretch=True)
     red = pc.poincare_points(params, 2, 0.2, -1.0, model="reduced", **kw)
     full = pc.poincare_points(params, 2, 0.2, -1.0, model="full", **kw)
@@ -288,7 +290,7 @@ _SLACK_X = np.array([float.fromhex(h) for h in ("-0x1.b8ce43cbe5674p+0", "0x1.ff
 
 
 def _slack_reference(params, tau_end):
-    """scipy on SPEC §1 in SI from `_SLACK_X`: kink times and direction -1 crossings, in tau."""
+    """scipy on docs/model.md §1 in SI from `_SLACK_X`: kink times and direction -1 crossings, in tau."""
     L0, W = params.rest_length_m, params.orbit_rate_rad_s
     xp, z, zp = pc.section_matrix(params, 1)[:, 1:] @ _SLACK_X  # SI (x', z, z') on x = 0
 
@@ -306,11 +308,11 @@ def _slack_reference(params, tau_end):
 
 def _slack_segment(params, kink_events, args):
     model = lj.make_model(params.rho, params.kappa, 1, mother="held")
-    system = pc._System(model, True, 3, kink_events)
-    state = (pc._embed(jnp.asarray(_SLACK_X)), jnp.asarray(pc._E))
-    s_sec = pc._sign_after(system, pc._section_value, state, jnp.asarray(True))
-    k_sign = pc._sign_after(system, pc._strain, state, jnp.asarray(False)) if kink_events else jnp.asarray(1.0)
-    sol = jax.jit(lambda: pc._segment(system, 0.0, state, 8 * np.pi, args(s_sec, k_sign), solver=diffrax.Dopri8(),
+    system = ev.EventSystem(model, True, 3, kink_events)
+    state = (pc.embed_section_point(jnp.asarray(_SLACK_X)), jnp.asarray(pc.SECTION_EMBEDDING))
+    s_sec = ev.sign_after(system, ev.section_value, state, jnp.asarray(True))
+    k_sign = ev.sign_after(system, ev.tether_strain, state, jnp.asarray(False)) if kink_events else jnp.asarray(1.0)
+    sol = jax.jit(lambda: ev.segment(system, 0.0, state, 8 * np.pi, args(s_sec, k_sign), solver=diffrax.Dopri8(),
                                       rtol=1e-11, atol=1e-11, max_steps=20000))()
     return sol, system
 
@@ -334,7 +336,7 @@ def test_kink_events_from_a_crossing_stop_at_every_kink(params):
     kinks, crossings = _slack_reference(params, 7.0)
     kinks = kinks[kinks < crossings[0]]  # those of the return
     model = lj.make_model(params.rho, params.kappa, 1, mother="held")
-    c = pc._restart_loop(pc._System(model, True, 0, True), 0.0, pc._embed(jnp.asarray(_SLACK_X)), 8 * np.pi,
+    c = ev.restart_loop(ev.EventSystem(model, True, 0, True), 0.0, pc.embed_section_point(jnp.asarray(_SLACK_X)), 8 * np.pi,
                          direction=jnp.asarray(-1.0), both=False, max_points=1, max_segments=1000, solver=diffrax.Dopri8(),
                          rtol=1e-11, atol=1e-11, max_steps=20000, skip_start=True)
     assert kinks.size == 30 and int(c.count) == 1 and not bool(c.failed)
@@ -343,4 +345,4 @@ def test_kink_events_from_a_crossing_stop_at_every_kink(params):
     sol, system = _slack_segment(params, True, lambda s_sec, k: (-1.0, 1.0, k))  # the armed first segment
     assert sol.result == diffrax.RESULTS.event_occurred
     np.testing.assert_allclose(float(sol.ts[-1]), kinks[0], rtol=1e-9)
-    assert abs(float(pc._strain(system, jax.tree_util.tree_map(lambda u: u[-1], sol.ys)))) < 1e-10
+    assert abs(float(ev.tether_strain(system, jax.tree_util.tree_map(lambda u: u[-1], sol.ys)))) < 1e-10

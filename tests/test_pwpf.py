@@ -1,4 +1,4 @@
-"""PWPF modulator (SPEC §8): closed-form static characteristics, surrogate limit, inputs."""
+"""PWPF modulator (docs/model.md §8): closed-form static characteristics, surrogate limit, inputs."""
 
 import math
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ltsf_jax.pwpf import (
+from ltsf_jax.testbed.pwpf import (
     PWPF,
     PWPFState,
     characteristics_from_pulses,

@@ -1,4 +1,4 @@
-"""Similarity layer (SPEC §8, P12–P16): derived testbed, group mismatch, maps, P10."""
+"""Similarity layer (docs/model.md §8, P12–P16): derived testbed, group mismatch, maps, P10."""
 
 import math
 
@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import ltsf_jax as lj
-from ltsf_jax.params import FormationParams
-from ltsf_jax.similarity import (
+from ltsf_jax.physics.params import FormationParams
+from ltsf_jax.testbed.similarity import (
     PAPER_TESTBED,
     TestbedParams,
     geometric_axial_stiffness_N,

@@ -1,7 +1,7 @@
-"""`simulate` / `simulate_dimensionless` against an independent reference (SPEC §1-§5).
+"""`simulate` / `simulate_dimensionless` against an independent reference (docs/model.md §1-§5).
 
 The reference is scipy's DOP853 (rtol 1e-12) on a right-hand side written here, in SI,
-straight from SPEC §1: three bodies, gravity + centrifugal in a cancellation-free form
+straight from docs/model.md §1: three bodies, gravity + centrifugal in a cancellation-free form
 derived here (``Omega^2 [d (1 - (1+s)^-3/2) - y e_y]``, ``d = r - R``, with
 ``1 - (1+s)^-3/2 = -expm1(-1.5 log1p(s))``), Coriolis, tension-only tethers. Nothing of
 ``ltsf_jax``'s right-hand side is imported for it.
@@ -81,7 +81,7 @@ def reference(params, tr, *, mother_held=False, rtol=1e-12, atol=1e-9):
 
 
 def spec_initial_state(params, situation, theta0, omega_ratio, d0=None):
-    """SPEC §4 in SI: S0 at rest at the origin, S1 at d0 (sin a e_a + cos a e_b), S2 = -S1,
+    """docs/model.md §4 in SI: S0 at rest at the origin, S1 at d0 (sin a e_a + cos a e_b), S2 = -S1,
     v1 = omega0 d0 (cos a e_a - sin a e_b), v2 = -v1."""
     sit = lj.get_situation(situation)
     ea, eb = np.array(sit.e_a), np.array(sit.e_b)
@@ -105,7 +105,7 @@ def max_err(a, b):
 
 
 # --------------------------------------------------------------------------------------
-# Initial conditions (SPEC §4)
+# Initial conditions (docs/model.md §4)
 # --------------------------------------------------------------------------------------
 @pytest.mark.parametrize("situation", [1, 2, 3])
 @pytest.mark.parametrize("theta0,omega", [(0.0, 0.0), (0.7, -2.5), (-1.2, 4.0)])
@@ -121,7 +121,7 @@ def test_unstretched_initial_state_is_spec4(params, situation, theta0, omega):
 @pytest.mark.parametrize("situation", [1, 2, 3])
 @pytest.mark.parametrize("theta0,omega", [(0.0, 0.0), (0.4, -3.0), (-0.9, 2.0)])
 def test_prestretch_is_static_radial_balance(params, situation, theta0, omega):
-    """Pre-stretched d0: tension/m = d0 w0^2 + u . (tidal + Coriolis) at S1 (SPEC §4)."""
+    """Pre-stretched d0: tension/m = d0 w0^2 + u . (tidal + Coriolis) at S1 (docs/model.md §4)."""
     model = lj.make_model(params.rho, params.kappa, situation)
     y0 = np.asarray(lj.initial_full(model, theta0, omega, True))
     L0, W = params.rest_length_m, params.orbit_rate_rad_s
@@ -227,7 +227,7 @@ def test_bad_inputs_in_dimensionless_entry(params):
 
 
 # --------------------------------------------------------------------------------------
-# Dimensionless form (SPEC §2)
+# Dimensionless form (docs/model.md §2)
 # --------------------------------------------------------------------------------------
 def _similar_params(params, mass_kg=9.5, orbit_rate_rad_s=0.05, rest_length_m=0.45):
     """A different SI system with the same groups (K_bar, L0_bar; r_bar = 1)."""

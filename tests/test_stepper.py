@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import ltsf_jax as lj
-from ltsf_jax.dynamics import full_components, full_field_components, stack_full
-from ltsf_jax.stepper import erk_step, rms_error_ratio
+from ltsf_jax.physics.dynamics import full_components, full_field_components, stack_full
+from ltsf_jax.solvers.stepper import erk_step, rms_error_ratio
 
 
 @pytest.mark.parametrize("solver", [diffrax.Tsit5(), diffrax.Dopri5(), diffrax.Dopri8()])
@@ -58,14 +58,16 @@ def test_rms_error_ratio_is_diffraxs_norm():
 
 def _splitting_flow(model, settings, y0, orbits, steps_per_orbit):
     """The full state after ``orbits`` of `splitting_step` on the loop's layout for ``settings``."""
-    from ltsf_jax.diagnose import SPLITTINGS, _splitting, _system
-    from ltsf_jax.stepper import splitting_step
+    from ltsf_jax.solvers.backend import OwnBuffer
+    from ltsf_jax.solvers.layouts import splitting_parts
+    from ltsf_jax.solvers.loop import SPLITTINGS
+    from ltsf_jax.solvers.stepper import splitting_step
 
-    system = _system(model, settings, stacked=False)
+    system = settings.layout(model, stacked=False)
     n = round(orbits * steps_per_orbit)
     dt = 2 * math.pi * orbits / n
     scheme = SPLITTINGS["blanes_moan4"]
-    parts = _splitting(system, model, dt, scheme, 1.0)
+    parts = splitting_parts(system, model, dt, scheme, OwnBuffer(1.0))
 
     @jax.jit
     def run(y0):
@@ -84,7 +86,7 @@ def test_splitting_is_fourth_order_against_scipy(params, reduce_plane):
     12 in-plane components and on all 18, whose flights turn the velocities exactly."""
     from scipy.integrate import solve_ivp
 
-    from ltsf_jax.diagnose import LoopSettings
+    from ltsf_jax.solvers.loop import LoopSettings
 
     model = lj.make_model(params.rho, params.kappa, 1)
     y0 = lj.initial_full(model, 0.3, -0.5, True)

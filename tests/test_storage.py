@@ -1,4 +1,4 @@
-"""Resumable chunked sweep stores (issue 8): layout, resume, refusal, parameter axes, CLI.
+"""Resumable chunked sweep stores: layout, resume, refusal, parameter axes, CLI.
 
 Every solve here uses situation 1, 4 lanes per chunk and a horizon <= 1 orbit, so the
 whole file shares one compiled chunk function (and with `sweep`, which has the same
@@ -13,9 +13,10 @@ import xarray as xr
 import zarr
 
 import ltsf_jax as lj
-from ltsf_jax.cli import main
-from ltsf_jax.distributed import sweep_to_store
-from ltsf_jax.storage import ChunkStore, SweepSpec, open_store, store_progress
+from ltsf_jax.interface.cli import main
+from ltsf_jax.storage.executors import sweep_to_store
+from ltsf_jax.storage.spec import SweepSpec
+from ltsf_jax.storage.store import ChunkStore, open_store, store_progress
 
 ORBITS = 0.5
 TH = np.linspace(-1.0, 1.0, 4)
@@ -75,9 +76,8 @@ def test_store_equals_sweep_and_resumes(params, tmp_path):
     ds, rep = sweep_to_store(params, 1, TH, OM, path, **KW)
     assert rep.total_chunks == 8 and rep.computed == tuple(range(8)) and rep.skipped == ()
     ref = lj.sweep(params, 1, TH, OM, **KW)
-    xr.testing.assert_equal(_data(ds), ref)  # bitwise, every variable and coordinate
-    assert ds.attrs["orbits"] == ORBITS and ds.attrs["chunk_tile"] == [1, 4] and ds.attrs["situation"] == 1
-    assert all(ds.attrs[k] == ref.attrs[k] for k in ("param_mass_kg", "mother", "rtol", "atol", "collapse_threshold"))
+    xr.testing.assert_identical(_data(ds), ref)  # bitwise, every variable, coordinate and attribute
+    assert ds.attrs["orbits"] == ORBITS and ds["done"].attrs["chunk_tile"] == [1, 4] and ds.attrs["situation"] == 1
     assert store_progress(path) == (8, 8)
     # rerun: nothing to do
     _, rep = sweep_to_store(params, 1, TH, OM, path, **KW)
@@ -134,8 +134,8 @@ def test_refuses_other_settings(params, tmp_path):
         open_store(tmp_path / "absent.zarr")
     import zarr
 
-    zarr.open_group(str(path), mode="r+").attrs["ltsf_store_format"] = 1  # as written before num_rejected_steps
-    with pytest.raises(ValueError, match="format 1; this version writes format 4"):
+    zarr.open_group(str(path), mode="r+")["done"].attrs["ltsf_store_format"] = 1  # as written before num_rejected_steps
+    with pytest.raises(ValueError, match="format 1; this version writes format 5"):
         sweep_to_store(params, 1, TH, OM, path, **KW)
 
 
@@ -174,7 +174,7 @@ def test_cli_domain_store_resumes(tmp_path, capsys):
 
 
 def test_cli_solver_choices_are_the_loops():
-    from ltsf_jax.cli import _SOLVERS
-    from ltsf_jax.diagnose import SOLVERS
+    from ltsf_jax.interface.cli import SOLVER_CHOICES
+    from ltsf_jax.solvers.options import SOLVERS
 
-    assert _SOLVERS == SOLVERS
+    assert SOLVER_CHOICES == SOLVERS

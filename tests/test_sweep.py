@@ -1,4 +1,4 @@
-"""Sweeps, classes and critical values (issue 3) against independent expectations."""
+"""Sweeps, classes and critical values against independent expectations."""
 
 import math
 import subprocess
@@ -9,7 +9,7 @@ import pytest
 import xarray as xr
 
 import ltsf_jax as lj
-from ltsf_jax.classify import Motion
+from ltsf_jax.analyses.classify import Motion
 
 ORBITS = 3.0
 
@@ -18,8 +18,8 @@ def test_batch_equals_loop_and_chunking(params):
     """Classes of the batched sweep equal per-point runs; chunking changes no bit.
 
     The batched and the unbatched programs are compiled separately, so they differ in the
-    last bits (fused multiply-adds); the free mother's slack bounces amplify that (SPEC
-    §1 pitfalls): measured 3e-5 in ``min d01/L0`` on the pendulum lane, 0.13 on the
+    last bits (fused multiply-adds); the free mother's slack bounces amplify that
+    (docs/model.md §6, the slack/taut kink): measured 3e-5 in ``min d01/L0`` on the pendulum lane, 0.13 on the
     irregular (collapsing) one. So: classes equal, regular lanes to 1e-3, chunk sizes
     bitwise.
     """
@@ -54,7 +54,7 @@ def test_classes_independent_of_observation_density(params):
 
 
 def test_published_situation1_classes(params):
-    """SPEC §7: theta0 = 0, omega0 < 0: pendulum below 1.33, spinning above 1.83, irregular between.
+    """docs/model.md §7: theta0 = 0, omega0 < 0: pendulum below 1.33, spinning above 1.83, irregular between.
 
     Classes are sampled away from the boundaries (±0.1) at the 10-orbit horizon.
     """
@@ -67,7 +67,7 @@ def test_published_situation1_table(params):
     """Refined critical values within 0.03 of the published 1.33 / 1.83.
 
     Measured here: 1.351 and 1.822 (tol 0.01). The paper reads its values off a grid of
-    unstated resolution, and the boundaries depend on the horizon and threshold (SPEC §7):
+    unstated resolution, and the boundaries depend on the horizon and threshold (docs/model.md §7):
     0.03 is a few of the paper's grid steps.
     """
     cv = lj.critical_values(params, 1, sign=-1, points=17, tol=0.01)
@@ -97,7 +97,7 @@ def test_failed_lane_keeps_the_others(params):
 
 @pytest.mark.parametrize("situation", [2, 3])
 def test_mirror_symmetry(params, situation):
-    """Situations 2 and 3: class(theta0, omega0) = class(-theta0, -omega0) exactly (SPEC §7)."""
+    """Situations 2 and 3: class(theta0, omega0) = class(-theta0, -omega0) exactly (docs/model.md §7)."""
     th = np.array([-1.2, -0.5, 0.0, 0.5, 1.2])
     om = np.array([-5.0, -2.5, -1.0, 0.0, 1.0, 2.5, 5.0])
     ds = lj.sweep(params, situation, th, om, orbits=ORBITS, chunk_size=35, progress=False)
@@ -144,17 +144,17 @@ def test_invalid_requests(params):
 
 
 def test_cli_errors_without_traceback():
-    r = subprocess.run([sys.executable, "-m", "ltsf_jax.cli", "domain", "--theta0", "0:2:3"], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "ltsf_jax", "domain", "--theta0", "0:2:3"], capture_output=True, text=True)
     assert r.returncode == 2
     assert "theta0 must lie in the open interval" in r.stderr and "Traceback" not in r.stderr
-    r = subprocess.run([sys.executable, "-m", "ltsf_jax.cli", "domain", "--omega", "1:2"], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "ltsf_jax", "domain", "--omega", "1:2"], capture_output=True, text=True)
     assert r.returncode == 2 and "START:STOP:N" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_cli_domain_writes_store_and_plot(tmp_path):
     out, png = tmp_path / "d.zarr", tmp_path / "d.png"
     r = subprocess.run(
-        [sys.executable, "-m", "ltsf_jax.cli", "domain", "--situation", "3", "--theta0", "-0.5:0.5:2", "--omega", "-3:3:2",
+        [sys.executable, "-m", "ltsf_jax", "domain", "--situation", "3", "--theta0", "-0.5:0.5:2", "--omega", "-3:3:2",
          "--orbits", "0.5", "--out", str(out), "--plot", str(png), "--quiet"],
         capture_output=True, text=True,
     )
@@ -173,16 +173,16 @@ def test_held_mother_pair_reduction_equals_full(params, situation):
     """
     import jax.numpy as jnp
 
-    from ltsf_jax.diagnose import LoopSettings
-    from ltsf_jax.dynamics import make_model
-    from ltsf_jax.sweep import _run_chunk
+    from ltsf_jax.solvers.loop import LoopSettings
+    from ltsf_jax.physics.dynamics import make_model
+    from ltsf_jax.solvers.batch import run_chunk
 
     model = make_model(params.rho, params.kappa, situation)
     th, om = jnp.array([0.3, -0.8, 0.0, 1.0]), jnp.array([-1.0, 0.5, 3.0, -4.0])
     rho, kappa = jnp.full(4, params.rho), jnp.full(4, params.kappa)
     args = (model, th, om, rho, kappa, jnp.asarray(2 * math.pi * 1.0), False)
-    full = _run_chunk(*args, LoopSettings(rtol=1e-10, atol=1e-11, reduce_held=False))
-    pair = _run_chunk(*args, LoopSettings(rtol=1e-10, atol=1e-11, reduce_held=True))
+    full = run_chunk(*args, LoopSettings(rtol=1e-10, atol=1e-11, reduce_held=False))
+    pair = run_chunk(*args, LoopSettings(rtol=1e-10, atol=1e-11, reduce_held=True))
     np.testing.assert_array_equal(lj.classify(full), lj.classify(pair))
     taut = np.asarray(full.min_distance_01) > 0.95
     np.testing.assert_allclose(np.asarray(pair.min_distance_01)[taut], np.asarray(full.min_distance_01)[taut], atol=1e-4)
@@ -202,16 +202,16 @@ def test_in_plane_reduction_equals_full(params, situation, mother):
     """
     import jax.numpy as jnp
 
-    from ltsf_jax.diagnose import LoopSettings, _system
-    from ltsf_jax.dynamics import make_model
-    from ltsf_jax.sweep import _run_chunk
+    from ltsf_jax.solvers.loop import LoopSettings
+    from ltsf_jax.physics.dynamics import make_model
+    from ltsf_jax.solvers.batch import run_chunk
 
     model = make_model(params.rho, params.kappa, situation, mother=mother)
     th = jnp.array([0.3, -0.8, 0.0])
     om = jnp.array([-3.0, 3.5, -4.0]) if situation == 3 else jnp.array([-0.5, 0.7, 0.2])  # 3: no pendulum domain
     args = (model, th, om, jnp.full(3, params.rho), jnp.full(3, params.kappa), jnp.asarray(2 * math.pi), True)
-    full = _run_chunk(*args, LoopSettings(reduce_held=False, reduce_plane=False))
-    plane = _run_chunk(*args, LoopSettings(reduce_held=False, reduce_plane=True))
+    full = run_chunk(*args, LoopSettings(reduce_held=False, reduce_plane=False))
+    plane = run_chunk(*args, LoopSettings(reduce_held=False, reduce_plane=True))
     assert np.all(np.asarray(full.status) == 0) and np.all(np.asarray(full.min_distance_01) > 1.0)
     assert np.max(np.abs(np.asarray(full.num_steps) - np.asarray(plane.num_steps))) <= 2
     for name in ("min_distance_01", "min_distance_02", "total_rotation", "max_abs_angle"):
@@ -220,10 +220,10 @@ def test_in_plane_reduction_equals_full(params, situation, mother):
     # 0.5 % (situation 2, 2026-12-16; 0.1 % before a round-off change of the gravity)
     np.testing.assert_allclose(plane.jacobi_drift, full.jacobi_drift, rtol=2e-2, atol=1e-14)
     y0 = lj.initial_full(model, 0.3, -0.5, True)
-    assert len(_system(model, LoopSettings(reduce_held=False), stacked=False).state(y0)) == 12
+    assert len(LoopSettings(reduce_held=False).layout(model, stacked=False).state(y0)) == 12
     pd = make_model(params.rho, params.kappa, situation, mother=mother, control="pd")
     expected = 12 if situation == 1 else 18  # situation 1 has no suppressed axis
-    assert len(_system(pd, LoopSettings(reduce_held=False), stacked=False).state(y0)) == expected
+    assert len(LoopSettings(reduce_held=False).layout(pd, stacked=False).state(y0)) == expected
 
 
 @pytest.mark.parametrize("situation, mother", [(1, "free"), (1, "held"), (2, "free"), (3, "held")])
@@ -231,19 +231,19 @@ def test_in_plane_reduction_equals_full(params, situation, mother):
 def test_loop_layouts_give_back_the_full_state(params, situation, mother, stacked):
     """Each loop layout (18 components, 12 in-plane, 2 x 4 held pair) maps an in-plane
     full state and back exactly: the final state of `Diagnostics` is the loop's own."""
-    from ltsf_jax.diagnose import LoopSettings, _system
-    from ltsf_jax.dynamics import make_model
+    from ltsf_jax.solvers.loop import LoopSettings
+    from ltsf_jax.physics.dynamics import make_model
 
     model = make_model(params.rho, params.kappa, situation, mother=mother)
     y0 = np.asarray(lj.initial_full(model, 0.4, -1.3, True))
     for reduce in (False, True):
-        system = _system(model, LoopSettings(reduce_held=reduce, reduce_plane=reduce), stacked)
+        system = LoopSettings(reduce_held=reduce, reduce_plane=reduce).layout(model, stacked)
         np.testing.assert_array_equal(system.full(system.state(y0)), y0)
 
 
 def test_diagnostics_from_samples_rules():
-    """The sampled-record path applies the same SPEC §7 rules (used by the testbed's camera record)."""
-    from ltsf_jax.classify import diagnostics_from_samples
+    """The sampled-record path applies the same docs/model.md §7 rules (used by the testbed's camera record)."""
+    from ltsf_jax.analyses.classify import diagnostics_from_samples
 
     t = np.linspace(0.0, 4 * math.pi, 201)
     taut = np.ones((201, 2))
@@ -259,6 +259,16 @@ def test_diagnostics_from_samples_rules():
     assert int(d.spin_sign_changes) == 4  # cos(t) on [0, 4 pi] changes sign at pi/2, 3pi/2, 5pi/2, 7pi/2
 
 
+def test_spin_sign_changes_of_a_record_that_starts_at_rest():
+    """Zero rates neither count as a sign nor separate two signs, and a record that starts
+    at rest has no previous sign (hand-counted cases)."""
+    from ltsf_jax.analyses.classify import spin_sign_changes
+
+    cases = [([0, 1, 1, 1, 1, -1, -1], 1), ([0, 0, -1, 1, 0, 1, -1], 2), ([1, 0, 0, 1], 0), ([0, 0, 0], 0), ([-1, 0, 1], 1)]
+    for rate, expected in cases:
+        assert int(spin_sign_changes(np.asarray(rate, dtype=float))) == expected, rate
+
+
 def test_queue_runs_every_point_as_the_one_sample_loop(params):
     """`run_queue` (lanes refilled from a queue) against ``vmap(run_diagnostics)``.
 
@@ -271,10 +281,10 @@ def test_queue_runs_every_point_as_the_one_sample_loop(params):
     import jax
     import jax.numpy as jnp
 
-    from ltsf_jax.classify import SOLVE_MAX_STEPS, SOLVE_OK
-    from ltsf_jax.diagnose import LoopSettings, run_diagnostics, run_queue
-    from ltsf_jax.dynamics import make_model
-    from ltsf_jax.initial import initial_full
+    from ltsf_jax.solvers.diagnostics import SolveStatus
+    from ltsf_jax.solvers.loop import LoopSettings, run_diagnostics, run_queue
+    from ltsf_jax.physics.dynamics import make_model
+    from ltsf_jax.physics.initial import initial_full
 
     n = 11
     rng = np.random.default_rng(3)
@@ -288,7 +298,7 @@ def test_queue_runs_every_point_as_the_one_sample_loop(params):
     tau1 = jnp.asarray(2 * math.pi * 0.5)
     settings = LoopSettings(max_steps=20000)
     ref = jax.jit(jax.vmap(lambda y, r, k: run_diagnostics(lane(r, k), y, tau1, settings)))(y0, rho, kappa)
-    assert np.all(np.asarray(ref.status) == SOLVE_OK)
+    assert np.all(np.asarray(ref.status) == SolveStatus.SUCCESSFUL)
     for lanes in (1, 4, n, 64):
         out = eqx.filter_jit(run_queue)(model, y0, jnp.asarray(rho), jnp.asarray(kappa), tau1, LoopSettings(max_steps=20000, lanes=lanes))
         np.testing.assert_array_equal(out.num_steps, ref.num_steps)
@@ -301,12 +311,12 @@ def test_queue_runs_every_point_as_the_one_sample_loop(params):
     budget = LoopSettings(max_steps=int(np.median(np.asarray(ref.num_steps))), lanes=3)
     ref = jax.jit(jax.vmap(lambda y, r, k: run_diagnostics(lane(r, k), y, tau1, budget)))(y0, rho, kappa)
     out = eqx.filter_jit(run_queue)(model, y0, jnp.asarray(rho), jnp.asarray(kappa), tau1, budget)
-    assert {int(s) for s in np.asarray(ref.status)} == {SOLVE_OK, SOLVE_MAX_STEPS}
+    assert {int(s) for s in np.asarray(ref.status)} == {SolveStatus.SUCCESSFUL, SolveStatus.MAX_STEPS_REACHED}
     np.testing.assert_array_equal(out.status, ref.status)
     np.testing.assert_array_equal(out.num_steps, ref.num_steps)
     # a run stopped by the budget has tried exactly max_steps steps, accepted or not, and
     # keeps the state and time of its last accepted step
-    stopped = np.asarray(out.status) == SOLVE_MAX_STEPS
+    stopped = np.asarray(out.status) == SolveStatus.MAX_STEPS_REACHED
     np.testing.assert_array_equal((out.num_steps + out.num_rejected_steps)[stopped], budget.max_steps)
     np.testing.assert_array_equal(out.final_time[~stopped], tau1)
     assert np.all(np.asarray(out.final_time)[stopped] < float(tau1)) and np.all(np.isfinite(np.asarray(out.final_position)))
@@ -348,7 +358,7 @@ def test_splitting_keeps_the_jacobi_integral_bounded(params):
 
 
 def test_splitting_published_classes_and_batch(params):
-    """SPEC §7's published situation-1 classes (as in `test_published_situation1_classes`)
+    """docs/model.md §7's published situation-1 classes (as in `test_published_situation1_classes`)
     with the splitting; the batched sweep equals per-point runs on the regular lanes, to
     the 1e-3 of `test_batch_equals_loop_and_chunking` (round-off of two compiled programs
     that the slack bounces amplify: measured 9e-5)."""

@@ -1,4 +1,4 @@
-"""Testbed dynamics and virtual experiment (SPEC §8, P8–P11, P16)."""
+"""Testbed dynamics and virtual experiment (docs/model.md §8, P8–P11, P16)."""
 
 import dataclasses
 import math
@@ -11,11 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import ltsf_jax as lj
-from ltsf_jax.dynamics import coriolis
-from ltsf_jax.gravity import tidal_acceleration_m_s2
-from ltsf_jax.params import FormationParams
-from ltsf_jax.pwpf import PWPF
-from ltsf_jax.similarity import PAPER_TESTBED, testbed_for
+from ltsf_jax.physics.dynamics import coriolis
+from ltsf_jax.physics.gravity import tidal_acceleration_m_s2
+from ltsf_jax.physics.params import FormationParams
+from ltsf_jax.testbed.pwpf import PWPF
+from ltsf_jax.testbed.similarity import PAPER_TESTBED, testbed_for
 from ltsf_jax.testbed import (
     ExperimentRecord,
     Testbed,
@@ -139,7 +139,7 @@ def test_initial_state_is_spec_section_4(paper_rig):
 
 @pytest.mark.parametrize("omega_ratio", [-1.2, -1.6, -2.0])
 def test_virtual_experiment_gives_the_orbital_class(paper_rig, params, omega_ratio):
-    """SPEC §8/issue: the experiment (one 150 s run, ~1.2 orbits) classifies like the orbit."""
+    """docs/model.md §8/issue: the experiment (one 150 s run, ~1.2 orbits) classifies like the orbit."""
     rec = run_experiment(paper_rig, 1, 0.0, omega_ratio)
     orbits = RUN_S / paper_rig.params.orbital_period_s
     assert 1.19 < orbits < 1.2

@@ -127,7 +127,7 @@ def chaos_map(
     options: RunOptions | None = None,
     **settings,
 ) -> ChaosIndicators:
-    """`chaos_indicators` over the ``(theta0, omega0/Omega)`` grid of SPEC §7: fields (n, m)."""
+    """`chaos_indicators` over the ``(theta0, omega0/Omega)`` grid of docs/model.md §7: fields (n, m)."""
     th = check_array_finite("theta0s", theta0s)
     w = check_array_finite("omega_ratios", omega_ratios)
     if th.ndim != 1 or w.ndim != 1:

@@ -63,19 +63,6 @@ def _brackets(x: np.ndarray, cls: np.ndarray) -> tuple[tuple[float, float] | Non
     return pend, spin
 
 
-def _brackets(x: np.ndarray, cls: np.ndarray) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
-    """(first pendulum→other, last non-spinning→spinning) brackets on a sorted line."""
-    not_pend = np.nonzero(cls != Motion.PENDULUM)[0]
-    pend = None
-    if not_pend.size and not_pend[0] > 0:
-        pend = (x[not_pend[0] - 1], x[not_pend[0]])
-    not_spin = np.nonzero(cls != Motion.SPINNING)[0]
-    spin = None
-    if not_spin.size and not_spin[-1] < x.size - 1:
-        spin = (x[not_spin[-1]], x[not_spin[-1] + 1])
-    return pend, spin
-
-
 def critical_values(
     params: FormationParams,
     situation,

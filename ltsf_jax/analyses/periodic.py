@@ -1,6 +1,6 @@
-"""Periodic orbits, characteristic multipliers and the stability verdict (SPEC §6, P21–P23).
+"""Periodic orbits, characteristic multipliers and the stability verdict (docs/model.md §6, P21–P23).
 
-A periodic orbit of the reduced model (SPEC §5) is a fixed point ``P(x_p) = x_p`` of the
+A periodic orbit of the reduced model (docs/model.md §5) is a fixed point ``P(x_p) = x_p`` of the
 Poincaré map of `ltsf_jax.analyses.poincare`. Its multipliers are the eigenvalues of ``DP(x_p)``;
 the paper's verdict (P23) reads the largest modulus ``|lambda|_max``: ``< 1``
 asymptotically stable, ``> 1`` unstable, ``= 1`` undecided at first order.
@@ -17,7 +17,7 @@ Newton on ``P(x) - x`` is singular along the family (one multiplier is 1). We ad
 equation ``J(x) = J0`` and take Gauss–Newton (least-squares) steps on the consistent 4 × 3
 system ``[DP - I; grad J^T] dx = -[P(x) - x; J(x) - J0]``, whose matrix has full rank when
 ``J`` changes along the family. ``J0`` and the seed come from the *pre-stretched* start of
-SPEC §4 (static equilibrium length), not the unstretched one: from ``d0 = L0`` the tether's
+docs/model.md §4 (static equilibrium length), not the unstretched one: from ``d0 = L0`` the tether's
 radial mode is excited with an amplitude equal to its static stretch, the map is rough
 (slack bounces) and an iteration may wander off to a slack free-flight orbit inside the
 tether length. The orbit found is checked to keep the tether taut over a whole period
@@ -75,12 +75,12 @@ class Stability(enum.IntEnum):
 
 
 class PeriodicOrbit(eqx.Module):
-    """A periodic orbit of the reduced model and its multipliers (SPEC §6, P21–P23).
+    """A periodic orbit of the reduced model and its multipliers (docs/model.md §6, P21–P23).
 
     **Fields** (leading batch dimensions ``...`` as the inputs broadcast):
 
     - ``point`` (..., 3): fixed point on the section, SI section coordinates
-      (`ltsf_jax.poincare`).
+      (`ltsf_jax.analyses.poincare`).
     - ``period_s`` (...): return time to the section, s.
     - ``jacobian`` (..., 3, 3): ``DP`` at ``point`` in SI section coordinates.
     - ``multipliers`` (..., 3): eigenvalues of ``DP``, by decreasing modulus.
@@ -126,7 +126,7 @@ def verdict(lambda_max: Float[ArrayLike, "*batch"], unit_tolerance: float = 1e-6
 def multiplier_structure(multipliers: Complex[Array, "... 3"]) -> tuple[Float[Array, "..."], Float[Array, "..."]]:
     """``(|lambda_1 - 1|, |lambda_2 lambda_3 - 1|)`` for the best split into 1 and a pair.
 
-    A conservative section map has one multiplier 1 and a reciprocal pair (SPEC §6); the
+    A conservative section map has one multiplier 1 and a reciprocal pair (docs/model.md §6); the
     split minimising the sum of both errors is taken.
     """
     lam = jnp.asarray(multipliers)
@@ -301,7 +301,7 @@ def periodic_orbit(
 
 
 class LambdaMaxCurve(eqx.Module):
-    """``|lambda|_max`` against ``omega0/Omega`` at fixed ``theta0`` (the paper's plot, SPEC §6).
+    """``|lambda|_max`` against ``omega0/Omega`` at fixed ``theta0`` (the paper's plot, docs/model.md §6).
 
     **Fields:** ``omega_ratios`` (n,); ``lambda_max`` (n,); ``multipliers`` (n, 3);
     ``stability`` (P23); ``converged`` (n,) (always true for ``at="initial"`` where the
@@ -332,7 +332,7 @@ def lambda_max_curve(
     at: str = "periodic",
     **kwargs,
 ) -> LambdaMaxCurve:
-    """``|lambda|_max`` over a range of ``omega0/Omega`` in one batched call (SPEC §6).
+    """``|lambda|_max`` over a range of ``omega0/Omega`` in one batched call (docs/model.md §6).
 
     The paper plots it for ``theta0 = 0``, ``omega0/Omega in [-6, 0]``, situations 1 and 2.
     ``at="periodic"`` solves for the periodic orbit at each ``omega0`` (`periodic_orbit`,

@@ -132,7 +132,7 @@ def section_matrix(params: FormationParams, situation) -> np.ndarray:
 # section crossings
 # ----------------------------------------------------------------------------------------
 class SectionCrossings(eqx.Module):
-    """Crossings of the Poincaré section of SPEC §6 within a horizon, fixed size plus count.
+    """Crossings of the Poincaré section of docs/model.md §6 within a horizon, fixed size plus count.
 
     **Fields** (leading batch dimensions ``...`` as the inputs broadcast):
 
@@ -337,7 +337,7 @@ def return_map(model: Model, x, direction, *, tangent, kink_events, solver, rtol
 
 
 class PoincareMap(eqx.Module):
-    """One application of the Poincaré map ``P`` (SPEC §6, P20–P22), SI.
+    """One application of the Poincaré map ``P`` (docs/model.md §6, P20–P22), SI.
 
     **Fields:** ``image`` (..., 3): ``P(point)`` in SI section coordinates;
     ``jacobian`` (..., 3, 3): ``DP`` in the same coordinates (row: output, column: input;

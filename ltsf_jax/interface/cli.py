@@ -11,14 +11,15 @@ import argparse
 import math
 import sys
 import time
+import warnings
+
+import numpy as np
 
 SOLVER_CHOICES = ("tsit5", "dopri5", "dopri8", "blanes_moan4")  # `ltsf_jax.solvers.options.SOLVERS`, without importing jax for --help
 
 
 def _range(text: str):
     """``START:STOP:N`` -> ``numpy.linspace(START, STOP, N)`` (``pi`` allowed in START/STOP)."""
-    import numpy as np
-
     parts = text.split(":")
     if len(parts) != 3:
         raise argparse.ArgumentTypeError(f"expected START:STOP:N, got {text!r}")
@@ -33,6 +34,7 @@ def _range(text: str):
 
 
 def _params(args):
+    # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
     from ..physics.params import FormationParams
 
     return FormationParams(
@@ -43,12 +45,14 @@ def _params(args):
 
 def _options(args, **extra):
     """The `RunOptions` of the command's run flags."""
+    # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
     from ..solvers.options import RunOptions
 
     return RunOptions(orbits=args.orbits, mother=args.mother, rtol=args.rtol, atol=args.atol, **extra)
 
 
 def _common(p: argparse.ArgumentParser):
+    # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
     from ..physics.params import FormationParams
 
     d = FormationParams()
@@ -65,12 +69,13 @@ def _common(p: argparse.ArgumentParser):
 
 
 def _domain(args):
+    # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
     import matplotlib
 
-    matplotlib.use("Agg")
     from ..analyses.sweep import sweep
     from .plotting import domain_map
 
+    matplotlib.use("Agg")
     t = time.perf_counter()
     options = _options(args, solver=args.solver, steps_per_orbit=args.steps_per_orbit)
     kw = dict(collapse_threshold=args.threshold, progress=not args.quiet)
@@ -79,6 +84,7 @@ def _domain(args):
     if args.store is None and (args.executor != "serial" or args.address is not None):
         raise ValueError("--executor ray and --address need --store (the workers write into it)")
     if args.store is not None:  # resumable: computes only the chunks not yet in the store
+        # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
         from ..storage.executors import sweep_to_store
 
         ds, report = sweep_to_store(_params(args), args.situation, args.theta0, args.omega, args.store, options,
@@ -91,8 +97,6 @@ def _domain(args):
     counts = {label: int((ds["motion"] == code).sum()) for code, label in zip(ds["motion"].attrs["flag_values"], ds["motion"].attrs["flag_meanings"].split())}
     print(f"situation {args.situation}: {ds['motion'].size} runs of {args.orbits:g} orbits in {elapsed:.1f} s; " + ", ".join(f"{k}: {v}" for k, v in counts.items()))
     if args.out:
-        import warnings
-
         with warnings.catch_warnings():  # zarr 3 notes that consolidated metadata is an extension
             warnings.simplefilter("ignore", UserWarning)
             ds.to_zarr(args.out, mode="w")
@@ -104,15 +108,15 @@ def _domain(args):
 
 
 def _simulate(args):
+    # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
     import matplotlib
-    import numpy as np
 
-    matplotlib.use("Agg")
     from ..analyses.classify import Motion, classify
     from ..solvers.integrate import simulate
     from ..solvers.loop import diagnose
     from .plotting import trajectory_summary
 
+    matplotlib.use("Agg")
     params = _params(args)
     options = _options(args, prestretch=args.prestretch)
     traj = simulate(params, args.situation, args.theta0, args.omega, options, model=args.model)
@@ -132,6 +136,7 @@ def _simulate(args):
 
 
 def _table(args):
+    # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
     from ..analyses.critical import critical_omega, critical_values
 
     params = _params(args)
@@ -211,6 +216,7 @@ def _join_negative_ranges(argv: list[str]) -> list[str]:
 
 
 def main(argv=None) -> int:
+    # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
     import jax
 
     jax.config.update("jax_enable_x64", True)

@@ -3,14 +3,14 @@
 Units: lengths over ``L0``, time ``tau = Omega t`` (so ``Omega = 1``), accelerations over
 ``Omega^2 L0``. The state of the full model is ``y`` of shape ``(2, 3, 3)`` indexed
 ``[position/velocity, body S0/S1/S2, x/y/z]``; the reduced model's state is
-``xi = (a, a', b, b')`` of S1 in the situation's plane (SPEC §5). ``rho = r_O/L0`` and
-``kappa = EA/(m Omega^2 L0)`` (see `ltsf_jax.params`).
+``xi = (a, a', b, b')`` of S1 in the situation's plane (docs/model.md §5). ``rho = r_O/L0`` and
+``kappa = EA/(m Omega^2 L0)`` (see `ltsf_jax.physics.params`).
 
-Per body (SPEC §1, P1–P7, P17–P19, P24–P25, P28–P29 with the corrected denominator)::
+Per body (docs/model.md §1, P1–P7, P17–P19, P24–P25, P28–P29 with the corrected denominator)::
 
     r_i'' = tidal(r_i) + (2 z_i', 0, -2 x_i') + tether pulls + control
 
-The control (SPEC §3) acts on the situation's suppressed axis: ``"ideal"`` cancels that
+The control (docs/model.md §3) acts on the situation's suppressed axis: ``"ideal"`` cancels that
 acceleration component exactly (a workless constraint), ``"pd"`` adds a finite-gain
 force ``-(kp q + kd q')`` per unit mass (gains in units of ``Omega^2`` and ``Omega``),
 ``"none"`` leaves the axis free. With the mother ``held``, S0's acceleration is zero
@@ -36,7 +36,7 @@ class Model(eqx.Module):
     """Everything the vector fields need: numbers as arrays, switches as static fields.
 
     ``rho`` and ``kappa`` are JAX arrays so that one compiled solve serves every
-    parameter set and derivatives with respect to them exist (SPEC §2 groups).
+    parameter set and derivatives with respect to them exist (docs/model.md §2 groups).
     """
 
     rho: Float[Array, ""]
@@ -63,7 +63,7 @@ def make_model(
     gains: tuple[float, float] = (100.0, 20.0),
     smoothing: float = 0.0,
 ) -> Model:
-    """Build a `Model`; ``mother=None`` takes the situation's default of SPEC §3.
+    """Build a `Model`; ``mother=None`` takes the situation's default of docs/model.md §3.
 
     ``gains = (kp, kd)`` of the ``"pd"`` control, in units of ``Omega^2`` and ``Omega``
     (default: a 10 Omega, critically damped loop).
@@ -98,7 +98,7 @@ def stack_full(c: tuple) -> Float[Array, "... 2 3 3"]:
 
 
 def full_field_components(tau, c: tuple, model: Model) -> tuple:
-    """`full_vector_field` on the flat component tuple of `full_components` (SPEC §1, §3)."""
+    """`full_vector_field` on the flat component tuple of `full_components` (docs/model.md §1, §3)."""
     r = [c[3 * b: 3 * b + 3] for b in range(3)]
     v = [c[9 + 3 * b: 12 + 3 * b] for b in range(3)]
     acc = [list(tidal_components(*r[b], model.rho)) for b in range(3)]
@@ -123,7 +123,7 @@ def full_field_components(tau, c: tuple, model: Model) -> tuple:
 
 
 def full_vector_field(tau, y: Float[Array, "2 3 3"], model: Model) -> Float[Array, "2 3 3"]:
-    """Time derivative of the 18-state full model (SPEC §1, §3)."""
+    """Time derivative of the 18-state full model (docs/model.md §1, §3)."""
     return stack_full(full_field_components(tau, full_components(y), model))
 
 
@@ -157,7 +157,7 @@ def reduced_field_components(tau, xi: tuple, model: Model) -> tuple:
 
 
 def reduced_vector_field(tau, xi: Float[Array, "4"], model: Model) -> Float[Array, "4"]:
-    """Time derivative of the reduced model ``xi = (a, a', b, b')`` (SPEC §5, P29 corrected).
+    """Time derivative of the reduced model ``xi = (a, a', b, b')`` (docs/model.md §5, P29 corrected).
 
     S0 is fixed at the origin and the motion is held in the plane (ideal constraint), so
     the out-of-plane component of S1's acceleration is dropped; S2 mirrors S1.
@@ -183,7 +183,7 @@ def jacobi_components(c: tuple, model: Model):
 
 
 def jacobi_integral(y: Float[Array, "... 2 3 3"], model: Model) -> Float[Array, "..."]:
-    """Jacobi integral of the full model per unit mass, units ``Omega^2 L0^2`` (SPEC §6).
+    """Jacobi integral of the full model per unit mass, units ``Omega^2 L0^2`` (docs/model.md §6).
 
     ``J = sum_i |v_i|^2/2 + sum_i U(r_i) + sum_tethers kappa max(d-1,0)^2/2``, conserved
     without control and with the ideal constraints (their forces do no work while the
@@ -218,5 +218,5 @@ def angle_and_rate(xi: Float[Array, "... 4"]) -> tuple[Float[Array, "..."], Floa
 
 def angle_rate_components(a, da, b, db, arctan2=jnp.arctan2):
     """`angle_and_rate` on the components ``(a, a', b, b')`` (``arctan2``: which one, e.g.
-    `ltsf_jax.elementary.arctan2`, which vectorizes on a CPU)."""
+    `ltsf_jax.solvers.elementary.arctan2`, which vectorizes on a CPU)."""
     return arctan2(a, b), (b * da - a * db) / (a * a + b * b)

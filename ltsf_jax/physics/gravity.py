@@ -1,6 +1,6 @@
 """Orbital gravity plus centrifugal acceleration in the rotating frame, without cancellation.
 
-SPEC §1: the frame o-xyz sits on a circular orbit of radius ``r_O``; the Earth's centre is
+docs/model.md §1: the frame o-xyz sits on a circular orbit of radius ``r_O``; the Earth's centre is
 at ``R = (0, 0, r_O)``. The non-inertial, non-Coriolis part of the acceleration of a
 point at ``r = (x, y, z)`` is (P1, P2, P5–P7)::
 
@@ -16,7 +16,7 @@ about three digits and float32 everything. With ``g(0) = Omega^2 R`` and Battin'
 in which no large terms cancel. In the internal L0 unit (lengths over ``L0``, time
 ``tau = Omega t``), ``Omega = 1`` and ``r_O = rho``.
 
-The matching potential (Jacobi integral, SPEC §6) per unit mass, relative to the origin::
+The matching potential (Jacobi integral, docs/model.md §6) per unit mass, relative to the origin::
 
     U(r) - U(0) = Omega^2 [ y^2/2 - (r_O s)^2 (2 + w)/(2 w (1 + w)^2) ],   w = sqrt(1+s),
 
@@ -49,7 +49,7 @@ def tidal_components(x, y, z, rho):
 
 
 def tidal_acceleration(r: Float[Array, "... 3"], rho) -> Float[Array, "... 3"]:
-    """Gravity plus centrifugal acceleration (SPEC §1, stable form), internal L0 unit.
+    """Gravity plus centrifugal acceleration (docs/model.md §1, stable form), internal L0 unit.
 
     **Arguments:** ``r``: position(s) in units of ``L0``; ``rho = r_O/L0``.
     **Returns:** acceleration in units of ``Omega^2 L0``.

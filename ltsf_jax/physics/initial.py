@@ -1,4 +1,4 @@
-"""Initial conditions from ``(theta0, omega_ratio)`` (SPEC §4).
+"""Initial conditions from ``(theta0, omega_ratio)`` (docs/model.md §4).
 
 S0 at rest at the origin; S1 at distance ``d0`` at angle ``alpha0`` in the situation's
 plane, S2 = -S1; ``v1 = omega0 d0 (cos(alpha0) e_a - sin(alpha0) e_b)``, ``v2 = -v1``.
@@ -34,7 +34,7 @@ def equilibrium_length(model: Model, theta0, omega_ratio, iterations: int = 6) -
 
 
 def initial_reduced(model: Model, theta0: Float[ArrayLike, ""], omega_ratio: Float[ArrayLike, ""], prestretch: bool = False) -> Float[Array, "4"]:
-    """Reduced state ``xi0 = (a, a', b, b')`` in the L0 unit (SPEC §4)."""
+    """Reduced state ``xi0 = (a, a', b, b')`` in the L0 unit (docs/model.md §4)."""
     theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)
     d = equilibrium_length(model, theta0, w) if prestretch else jnp.ones_like(theta0)
     s, c = jnp.sin(theta0), jnp.cos(theta0)
@@ -42,5 +42,5 @@ def initial_reduced(model: Model, theta0: Float[ArrayLike, ""], omega_ratio: Flo
 
 
 def initial_full(model: Model, theta0: Float[ArrayLike, ""], omega_ratio: Float[ArrayLike, ""], prestretch: bool = False) -> Float[Array, "2 3 3"]:
-    """Full state ``(2, 3, 3)`` in the L0 unit (SPEC §4)."""
+    """Full state ``(2, 3, 3)`` in the L0 unit (docs/model.md §4)."""
     return reduced_to_full(initial_reduced(model, theta0, omega_ratio, prestretch), model.situation)

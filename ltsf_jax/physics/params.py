@@ -125,7 +125,7 @@ class DimensionlessGroups(eqx.Module):
 
     ``r_bar = r_O/l_r``, ``K_bar = EA/(m Omega^2 l_r)``, ``L0_bar = L0/l_r``;
     ``Omega_bar = 1`` by the choice of time unit. Two systems with equal groups have
-    equal dimensionless trajectories (dynamic similarity, SPEC §8).
+    equal dimensionless trajectories (dynamic similarity, docs/model.md §8).
     """
 
     r_bar: float = 1.0

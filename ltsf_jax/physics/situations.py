@@ -1,8 +1,8 @@
-"""The three in-plane situations of SPEC §3: axes, suppressed axis, mother mode, section.
+"""The three in-plane situations of docs/model.md §3: axes, suppressed axis, mother mode, section.
 
 S1 relative to S0 sits at ``d (sin(alpha) e_a + cos(alpha) e_b)``; ``omega = alpha'`` is
 the spin rate relative to the rotating frame. In every situation the Poincaré section of
-SPEC §6 is ``a = 0`` with ``b > 0`` (situation 1: ``x = 0, z > 0``; 2: ``y = 0, z > 0``;
+docs/model.md §6 is ``a = 0`` with ``b > 0`` (situation 1: ``x = 0, z > 0``; 2: ``y = 0, z > 0``;
 3: ``x = 0, y < 0`` since ``e_b = -y``).
 """
 
@@ -15,7 +15,7 @@ import numpy as np
 
 @dataclasses.dataclass(frozen=True)
 class Situation:
-    """One row of the SPEC §3 table (a static, hashable description)."""
+    """One row of the docs/model.md §3 table (a static, hashable description)."""
 
     number: int
     spin_axis: str
@@ -25,7 +25,7 @@ class Situation:
     angle_name: str
     suppressed_axis: int | None  # 0, 1, 2 for x, y, z; None when no control is needed
     default_mother: str  # "free" or "held"
-    section_coordinates: str  # names of the 3 section coordinates of SPEC §6 / issue 4
+    section_coordinates: str  # names of the 3 section coordinates of docs/model.md §6
 
     @property
     def basis(self) -> np.ndarray:
@@ -51,5 +51,5 @@ def get_situation(situation) -> Situation:
     except (TypeError, ValueError):
         key = None
     if key not in SITUATIONS:
-        raise ValueError(f"situation must be one of 1, 2, 3 (SPEC §3), got {situation!r}")
+        raise ValueError(f"situation must be one of 1, 2, 3 (docs/model.md §3), got {situation!r}")
     return SITUATIONS[key]

@@ -27,7 +27,7 @@ defaults; the next call compiles with whatever this holds then (one compiled pro
 set of options)."""
 
 
-def _platform(tree) -> str:
+def platform_of(tree) -> str:
     """The platform of the first JAX array in ``tree``; the default backend's if none."""
     for leaf in jax.tree.leaves(tree):
         if isinstance(leaf, jax.Array):
@@ -43,7 +43,7 @@ def cpu_tuned_jit(fun: Callable) -> Callable:
 
     @functools.wraps(fun)
     def call(*args, **kwargs):
-        options = CPU_COMPILER_OPTIONS if _platform((args, kwargs)) == "cpu" else {}
+        options = CPU_COMPILER_OPTIONS if platform_of((args, kwargs)) == "cpu" else {}
         key = tuple(sorted(options.items()))
         with lock:
             if key not in compiled:

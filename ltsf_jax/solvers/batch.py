@@ -31,17 +31,16 @@ from .options import RunOptions, run_options
 
 
 def default_chunk_size() -> int:
-    """Runs per compiled batch: 8192 on a CPU (a progress tick every ~6 s per orbit on 2
-    cores; measured 17 % faster than 2048, whose queues idle longer at their ends), 65536
-    on an accelerator (enough lanes to fill it)."""
+    """Runs per compiled batch: 8192 on a CPU (smaller chunks' queues idle longer at their
+    ends, `benchmarks/README.md`), 65536 on an accelerator (enough lanes to fill it)."""
     return 8192 if jax.default_backend() == "cpu" else 65536
 
 
 def host_threads(devices, runs: int) -> int:
     """Concurrent slices per device for a chunk of ``runs``: on a CPU host, the cores this
-    process may use divided among the ``devices``, but no slice under 2 runs (measured:
-    a one-run slice compiles to a program whose results differ from a batch's in the
-    last bits); 1 on an accelerator (one slice fills it)."""
+    process may use divided among the ``devices``, but no slice under 2 runs (a one-run
+    slice compiles to a program whose results differ from a batch's in the last bits);
+    1 on an accelerator (one slice fills it)."""
     if jax.default_backend() != "cpu":
         return 1
     usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)  # (macOS: no affinity)
@@ -56,8 +55,8 @@ def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSe
     by expected length, so each slice gets its share of long and short runs). Every slice
     runs the same one-device executable, so the results do not depend on the placement.
     On a CPU the slices run in concurrent threads, one core each: XLA spreads the small
-    kernels of *one* loop over the cores at a high synchronisation cost (measured: 1.7x
-    the time of two concurrent loops). ``lanes``: ``(theta0, omega_ratio, rho, kappa)``
+    kernels of *one* loop over the cores at a high synchronisation cost
+    (`benchmarks/README.md`). ``lanes``: ``(theta0, omega_ratio, rho, kappa)``
     of equal length, a multiple of ``len(devices) * threads``; ``devices=None``: the
     default device. Returns the `Diagnostics` fields as NumPy arrays, in lane order.
     """
@@ -84,7 +83,7 @@ def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSe
 
 @cpu_tuned_jit
 def run_chunk(model, theta0, omega_ratio, rho, kappa, tau1, prestretch, settings):
-    """The compiled chunk: initial states of SPEC §4 (per-lane ``rho``, ``kappa``) and
+    """The compiled chunk: initial states of docs/model.md §4 (per-lane ``rho``, ``kappa``) and
     `ltsf_jax.solvers.loop.run_queue` over them (one device, one slice)."""
     def initial(t, w, r, k):
         return initial_full(eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k)), t, w, prestretch)

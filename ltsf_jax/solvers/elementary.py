@@ -1,8 +1,8 @@
 """Elementary functions written in arithmetic, for the batched loops on a CPU.
 
 XLA's CPU backend has no vector form of ``atan2`` in float64: each lane calls the C
-library, one element at a time, inside otherwise vectorized kernels (measured: 5 % of
-a batched sweep's time). `arctan2` is Cephes' ``atan`` (a degree 4/5 rational function on
+library, one element at a time, inside otherwise vectorized kernels
+(`benchmarks/README.md`). `arctan2` is Cephes' ``atan`` (a degree 4/5 rational function on
 ``|x| <= 0.66``, Moshier 1984) after reducing ``atan2`` to ``atan(t)``, ``0 <= t <= 1``:
 multiplies, two divisions and selects, which vectorize.
 """

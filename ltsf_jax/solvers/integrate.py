@@ -205,7 +205,7 @@ def simulate(
 
 
 class DimensionlessTrajectory(eqx.Module):
-    """A trajectory in the units of SPEC §2: time ``tau = Omega t``, lengths over ``l_r``.
+    """A trajectory in the units of docs/model.md §2: time ``tau = Omega t``, lengths over ``l_r``.
 
     ``positions`` and ``velocities`` (n, 3, 3) as in `Trajectory` (velocities in units of
     ``Omega l_r``).

@@ -96,7 +96,7 @@ def full_layout(model: Model) -> StateLayout:
 def in_plane_layout(model: Model) -> StateLayout:
     """The full model on the 12 in-plane components (positions and velocities of S0, S1, S2).
 
-    Exact for in-plane starts (every start of `ltsf_jax.initial.initial_full`) when the
+    Exact for in-plane starts (every start of `ltsf_jax.physics.initial.initial_full`) when the
     out-of-plane acceleration of an in-plane state is zero: in situation 1 (tidal,
     Coriolis and tether forces all lie in the orbital plane) and under the ideal
     constraint. The dropped components enter the full-model functions as the Python
@@ -124,7 +124,7 @@ def in_plane_layout(model: Model) -> StateLayout:
 def held_pair_layout(model: Model) -> StateLayout:
     """Mother held with the ideal constraint: S1 and S2 are two independent reduced problems.
 
-    Exact (SPEC §5): with S0 fixed, each sub-satellite feels only its own tether, the
+    Exact (docs/model.md §5): with S0 fixed, each sub-satellite feels only its own tether, the
     tidal field and Coriolis; the state is S1's ``(a, a', b, b')`` then S2's, each started
     from its own (mirrored) initial condition.
     """
@@ -141,7 +141,7 @@ def held_pair_layout(model: Model) -> StateLayout:
         alpha, omega = angle_rate_components(*xi[:4], arctan2=arctan2)
         return alpha, omega, [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
 
-    def full(xi):  # S0 at rest at the origin (`ltsf_jax.initial`), as in `reduced_to_full`
+    def full(xi):  # S0 at rest at the origin (`ltsf_jax.physics.initial`), as in `reduced_to_full`
         r = [plane_to_3d(xi[4 * i], xi[4 * i + 2], sit) for i in range(2)]
         v = [plane_to_3d(xi[4 * i + 1], xi[4 * i + 3], sit) for i in range(2)]
         at_rest = jnp.zeros_like(r[0])
@@ -190,7 +190,7 @@ def buffered_field(layout: StateLayout, own: OwnBuffer) -> Callable:
 
 
 class SplittingParts(NamedTuple):
-    """The three parts `ltsf_jax.stepper.splitting_step` takes, for a tuple layout."""
+    """The three parts `ltsf_jax.solvers.stepper.splitting_step` takes, for a tuple layout."""
 
     kick_field: Callable
     kick: Callable
@@ -199,7 +199,7 @@ class SplittingParts(NamedTuple):
 
 def splitting_parts(layout: StateLayout, model: Model, dt, scheme, own: OwnBuffer) -> SplittingParts:
     """Kicks by the velocity-free acceleration (the field at zero velocity: tidal, tether and
-    ideal-constraint terms, SPEC §1, §3) and exact Coriolis flights of ``a_k dt``: turned
+    ideal-constraint terms, docs/model.md §1, §3) and exact Coriolis flights of ``a_k dt``: turned
     velocities rotate by ``2 a_k dt``, their positions advance by the integral of that.
 
     For XLA's CPU kernels (one per lane array, `OwnBuffer`): a flight's new velocities get

@@ -7,7 +7,7 @@ several times the vector field itself. `erk_step` takes the same Butcher tableau
 It is checked against ``diffrax.Tsit5().step`` in the tests.
 
 `splitting_step` is a symmetric kick–flight splitting for ``x'' = g(x) + C x'`` with a
-constant skew ``C`` (the Coriolis term, SPEC §1 P7): kicks ``x' += h g(x)`` alternate
+constant skew ``C`` (the Coriolis term, docs/model.md §1 P7): kicks ``x' += h g(x)`` alternate
 with the exact flow of ``x'' = C x'`` (free flight in the rotating frame), so the
 Coriolis rotation is treated exactly. Both parts are exact flows of a Hamiltonian with
 the rotating frame's magnetic-like symplectic form, so the step is symplectic and

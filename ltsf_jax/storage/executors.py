@@ -238,7 +238,7 @@ class _Worker:
     """Body of the Ray actor: one compiled `ChunkKernel` writing into the shared store."""
 
     def __init__(self, spec: SweepSpec, store_path: str, x64: bool, devices):
-        import ray
+        import ray  # optional dependency (the "cluster" extra)
 
         jax.config.update("jax_enable_x64", bool(x64))
         cpus = int(ray.get_runtime_context().get_assigned_resources().get("CPU", 1))
@@ -260,6 +260,7 @@ class _Worker:
 
 def _run_ray(spec, cstore, pending, skipped, *, devices, address, workers, worker_options, progress, on_chunk):
     try:
+        # Ray is an optional dependency (the "cluster" extra)
         import ray
         from ray.util import ActorPool
     except ImportError:

@@ -51,7 +51,7 @@ def template(spec: SweepSpec) -> xr.Dataset:
     ds = schema.empty_dataset(spec.coords(), spec.dims, spec.shape, spec.attrs())
     ds["done"] = (spec.chunk_dims, np.zeros(spec.chunk_grid, dtype=np.int8), {
         "long_name": "chunk finished (1) or missing (0)",
-        "chunk_tile": list(spec.chunk_shape),
+        "chunk_tile": list(spec.tile),
         "ltsf_store_format": STORE_FORMAT,
         "missing_value_note": "cells of chunks not done read NaN (floats) or -1 (integers, motion)",
     })
@@ -164,9 +164,6 @@ def check_compatible(path, spec: SweepSpec) -> None:
     if found != STORE_FORMAT:
         what = "is not an ltsf sweep store" if found is None else f"is an ltsf sweep store of format {found}"
         raise ValueError(f"{path} exists but {what}; this version writes format {STORE_FORMAT}: remove it or choose another path")
-    if done_attrs.get("chunk_tile") != list(spec.chunk_shape):
-        raise ValueError(f"store {path} was written with chunk_tile = {done_attrs.get('chunk_tile')!r}, this run has "
-                         f"{list(spec.chunk_shape)!r}: rerun with the store's chunk size or use another store path")
     want = _jsonable(spec.attrs())
     diffs = [
         f"{key} = {attrs.get(key, '<absent>')!r} in the store, {want.get(key, '<absent>')!r} in this run"
@@ -178,7 +175,13 @@ def check_compatible(path, spec: SweepSpec) -> None:
             f"store {path} was written with different settings: {'; '.join(diffs)}; "
             "rerun with the store's settings or use another store path"
         )
-    for name, (_, values, _) in spec.coords().items():
+    if done_attrs.get("chunk_tile") != list(spec.tile):
+        raise ValueError(f"store {path} was written with chunk_tile = {done_attrs.get('chunk_tile')!r}, this run has "
+                         f"{list(spec.tile)!r}: rerun with the store's chunk size or use another store path")
+    for name, var in spec.coords().items():
+        if name in schema.STATE_COORDS:
+            continue
+        values = var.values
         stored = np.asarray(group[name][...]) if name in group else None
         if stored is None or stored.shape != values.shape or not np.array_equal(stored, values):
             have = "absent" if stored is None else _describe(stored)
@@ -191,7 +194,7 @@ def check_compatible(path, spec: SweepSpec) -> None:
 def open_store(path) -> xr.Dataset:
     """Open a sweep store as a lazily loaded `xarray.Dataset` (``.load()`` to read it all).
 
-    Same variables and attributes as `ltsf_jax.sweep.sweep` (plus ``done`` and the store
+    Same variables and attributes as `ltsf_jax.sweep` (plus ``done`` and the store
     attributes); cells of unfinished chunks are NaN / -1.
     """
     path = Path(os.fspath(path))

@@ -32,7 +32,7 @@ def central_rate(x, dt, w):
 
 
 def classify_record(angle_rad, spin_ratio, distance_ratio, *, collapse_threshold: float = 0.95) -> tuple[str, dict]:
-    """SPEC §7 motion class of a sampled record, and its diagnostics.
+    """docs/model.md §7 motion class of a sampled record, and its diagnostics.
 
     ``angle_rad`` (n,) unwrapped angle of S1 about S0, ``spin_ratio`` (n,) its rate over
     ``Omega``, ``distance_ratio`` (n, 2) tether distances over ``L0``.
@@ -71,12 +71,12 @@ def run_experiment(
     collapse_threshold: float = 0.95,
     check_thrust: bool = True,
 ) -> ExperimentRecord:
-    """Run the virtual ground experiment (SPEC §8) from ``(theta0, omega_ratio)``.
+    """Run the virtual ground experiment (docs/model.md §8) from ``(theta0, omega_ratio)``.
 
     **Arguments:**
     - ``testbed``: the `Testbed` rig.
     - ``situation``, ``theta0`` (rad), ``omega_ratio`` (``omega_g0/Omega_g``): as in
-      `ltsf_jax.simulate`; the start is unstretched (SPEC §4).
+      `ltsf_jax.simulate`; the start is unstretched (docs/model.md §4).
     - ``duration_s``: run length, between one emulated orbit and ``gas_duration_s``
       (default: ``gas_duration_s``, ~1.2 orbits for the paper's rig).
     - ``key``: noise seed (`jax.random` key or int; default 0).
@@ -87,7 +87,7 @@ def run_experiment(
       constant at the nominal ``params.mass_kg``.
     - ``mother``: ``"free"``, ``"held"`` (anchored) or ``None`` (situation default).
     - ``spin_window``: half-width (frames) of the central difference for ``spin_ratio``.
-    - ``collapse_threshold``: tether-collapse threshold of SPEC §7 (fraction of ``L_g0``).
+    - ``collapse_threshold``: tether-collapse threshold of docs/model.md §7 (fraction of ``L_g0``).
     - ``check_thrust``: first run the ideal continuous loop and raise ``ValueError`` if
       its peak equivalent force on any axis exceeds ``thrust_N`` (the valves could not
       deliver it on average).

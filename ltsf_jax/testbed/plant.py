@@ -113,7 +113,7 @@ def _continuous_field(t, y, args):
 def initial_table_state(
     testbed: TestbedParams, situation, theta0: float, omega_ratio: float, prestretch: bool = False
 ) -> Float[Array, "2 3 2"]:
-    """Table state ``[pos/vel, S0/S1/S2, a/b]`` of SPEC §4 in testbed SI units.
+    """Table state ``[pos/vel, S0/S1/S2, a/b]`` of docs/model.md §4 in testbed SI units.
 
     S0 at rest at the origin, S1 at ``d0 (sin theta0, cos theta0)``, moving at
     ``omega_g0 d0 (cos theta0, -sin theta0)`` with ``omega_g0 = omega_ratio Omega_g``;
@@ -180,7 +180,7 @@ def simulate_testbed(
     situation (table axes embedded, out-of-plane coordinate 0), ``orbit_rate_rad_s =
     Omega_g`` and ``rest_length_m = L_g0``; map it with `TestbedParams.trajectory_to_orbit`.
     ``atol`` defaults to ``rtol * L_g0 * min(1, Omega_g)`` (metres and m/s mixed).
-    ``prestretch`` starts at the static equilibrium length (SPEC §4), which avoids the
+    ``prestretch`` starts at the static equilibrium length (docs/model.md §4), which avoids the
     slack bounces whose switching makes adaptive solves converge slowly.
     """
     sit = get_situation(situation)

@@ -1,4 +1,4 @@
-"""Pulse-width pulse-frequency (PWPF) modulator: hard, and a differentiable surrogate (SPEC §8).
+"""Pulse-width pulse-frequency (PWPF) modulator: hard, and a differentiable surrogate (docs/model.md §8).
 
 An on/off valve cannot follow a continuous force command ``F(t)``. The PWPF modulator
 turns the normalised command ``r = F/F_on`` into pulses ``u in {-1, 0, 1}`` (thrust
@@ -118,7 +118,7 @@ def _concrete_float(value):
 
 
 class PWPF(eqx.Module):
-    """PWPF modulator (SPEC §8); ``temperature = 0`` is the hard one, ``> 0`` its surrogate.
+    """PWPF modulator (docs/model.md §8); ``temperature = 0`` is the hard one, ``> 0`` its surrogate.
 
     **Fields:**
     - ``gain``: filter gain ``K_m`` (> 0).

@@ -17,7 +17,6 @@ sampled-data loop that runs it (docs/model.md §8).
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import diffrax
 import equinox as eqx
@@ -37,18 +36,18 @@ SAMPLING = ("camera", "exact")
 
 
 class Testbed(eqx.Module):
-    """A ground testbed rig: the similar system plus its sensors, valves and gas (SPEC §8).
+    """A ground testbed rig: the similar system plus its sensors, valves and gas (docs/model.md §8).
 
     **Fields:**
-    - ``params``: `~ltsf_jax.similarity.TestbedParams` (from `testbed_for`).
+    - ``params``: `~ltsf_jax.testbed.similarity.TestbedParams` (from `testbed_for`).
     - ``thrust_N``: thrust ``F_on`` of a nozzle axis when open (> 0), N.
-    - ``pwpf``: the per-axis `~ltsf_jax.pwpf.PWPF` (its ``min_pulse_s`` is the valve's).
+    - ``pwpf``: the per-axis `~ltsf_jax.testbed.pwpf.PWPF` (its ``min_pulse_s`` is the valve's).
       Default ``K_m = 20, tau_m = 0.5 s, U_on = 0.3, U_off = 0.1``, 10 ms valve: a dead
       zone of 1.5 % and a static error near 1 % of ``thrust_N`` (our design for this rig;
       the paper does not give its values). The textbook ``K_m = 4.5, tau_m = 0.15 s,
       U_on = 0.45, U_off = 0.15`` has a 10 % dead zone, too coarse for the 0.01–0.1 N
       equivalent forces here: the mother's forces vanish in it and the formation's centre
-      drifts off the table (Coriolis coupling lost, SPEC §3).
+      drifts off the table (Coriolis coupling lost, docs/model.md §3).
     - ``control_rate_hz``: PWPF/valve sample rate; a multiple of ``camera_rate_hz``.
     - ``camera_rate_hz`` (25 Hz), ``camera_noise_m`` (std per axis, >= 0),
       ``camera_latency_s`` (>= 0, rounded to the control period).
@@ -117,7 +116,7 @@ class Testbed(eqx.Module):
 class ExperimentRecord(eqx.Module):
     """What a virtual experiment records, frame by frame (camera rate), in testbed SI.
 
-    Table coordinates ``(a, b)`` are the situation's in-plane axes (SPEC §3).
+    Table coordinates ``(a, b)`` are the situation's in-plane axes (docs/model.md §3).
 
     - ``t_s`` (n,), ``nu_g`` (n,) = ``Omega_g t``;
     - ``positions_m`` (n, 3, 2): camera measurements of S0, S1, S2 (noise included);
@@ -130,7 +129,7 @@ class ExperimentRecord(eqx.Module):
     - ``angle_rad`` (n,): measured, unwrapped angle of S1 about S0;
     - ``spin_ratio`` (n,): ``omega_g/Omega_g`` by central finite differences of
       ``angle_rad`` over ``±spin_window`` frames;
-    - ``motion_class``: ``"pendulum-like"``, ``"spinning"`` or ``"irregular"`` (SPEC §7,
+    - ``motion_class``: ``"pendulum-like"``, ``"spinning"`` or ``"irregular"`` (docs/model.md §7,
       from the measured record); ``diagnostics``: the numbers it was decided from;
     - ``in_view``: every measured body stayed inside the camera's field of view;
     - ``peak_command_ratio``: ``max |command_N| / thrust_N`` over the run.

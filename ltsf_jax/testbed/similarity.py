@@ -1,11 +1,11 @@
-"""Dynamic similarity between the orbital formation and its air-bearing ground testbed (SPEC §8).
+"""Dynamic similarity between the orbital formation and its air-bearing ground testbed (docs/model.md §8).
 
-The dimensionless equations of SPEC §2 (P12–P14) depend only on the groups
+The dimensionless equations of docs/model.md §2 (P12–P14) depend only on the groups
 
     r_bar = r_O/l_r,   K_bar = EA/(m Omega^2 l_r),   L0_bar = L0/l_r,   F_bar = F/(m Omega^2 l_r),
 
 with ``l_r = (mu/Omega^2)^(1/3)`` and ``tau = Omega t``. A testbed reproduces them when
-every group matches and ``tau = Omega t = Omega_g t_g`` (SPEC §8). The testbed's free
+every group matches and ``tau = Omega t = Omega_g t_g`` (docs/model.md §8). The testbed's free
 choices are its simulator mass ``m_g``, its "orbit rate" ``Omega_g`` (the rate the
 thrusters emulate) and its tether length ``L_g0``; everything else follows:
 
@@ -45,7 +45,7 @@ This module never uses (P10); `testbed_for` derives ``EA_g`` from ``K_bar``.
 
 Initial conditions ``(theta0, omega0/Omega)`` are dimensionless and map unchanged
 (``omega_g0 = (omega0/Omega) Omega_g``); SI states, times, forces and whole
-`~ltsf_jax.integrate.Trajectory` records map with the scales above.
+`~ltsf_jax.solvers.integrate.Trajectory` records map with the scales above.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ from ..physics.params import FormationParams
 from ..solvers.integrate import Trajectory
 
 PAPER_TESTBED = dict(mass_kg=9.5, orbit_rate_rad_s=0.05, rest_length_m=0.45)
-"""The paper's testbed choices (SPEC §8)."""
+"""The paper's testbed choices (docs/model.md §8)."""
 
 GROUP_NAMES = ("r_bar", "K_bar", "L0_bar")
 
@@ -70,7 +70,7 @@ def group_mismatch(orbit: FormationParams, testbed: FormationParams) -> dict[str
     """Relative mismatch ``group_testbed/group_orbit - 1`` of ``r_bar``, ``K_bar``, ``L0_bar``.
 
     ``F_bar`` is matched by construction of the force map (`TestbedParams.force_ratio`)
-    and ``Omega_bar = 1`` on both sides, so these three decide similarity (SPEC §8).
+    and ``Omega_bar = 1`` on both sides, so these three decide similarity (docs/model.md §8).
     """
     return {name: getattr(testbed, name) / getattr(orbit, name) - 1.0 for name in GROUP_NAMES}
 
@@ -110,7 +110,7 @@ def p10_stiffness_factor(orbit: FormationParams, *, orbit_rate_rad_s: float) -> 
 
 
 class TestbedParams(eqx.Module):
-    """SI parameters of a ground testbed and the orbital formation it emulates (SPEC §8).
+    """SI parameters of a ground testbed and the orbital formation it emulates (docs/model.md §8).
 
     Build it with `testbed_for`. Fields (Python floats, all finite and > 0):
 
@@ -179,7 +179,7 @@ class TestbedParams(eqx.Module):
 
     @property
     def groups(self):
-        """Dimensionless groups of the testbed (`~ltsf_jax.params.DimensionlessGroups`)."""
+        """Dimensionless groups of the testbed (`~ltsf_jax.physics.params.DimensionlessGroups`)."""
         return self.formation.groups
 
     def mismatch(self) -> dict[str, float]:
@@ -280,7 +280,7 @@ def testbed_for(
     rest_length_m: float,
     axial_stiffness_N: float | None = None,
 ) -> TestbedParams:
-    """Derive the testbed that is dynamically similar to ``params`` (SPEC §8, P12–P16).
+    """Derive the testbed that is dynamically similar to ``params`` (docs/model.md §8, P12–P16).
 
     **Arguments:**
     - ``params``: the orbital `FormationParams`.

@@ -37,7 +37,7 @@ def deviation_budget(
     key: PRNGKeyArray | int | None = None,
     mother: str | None = None,
 ) -> dict[str, dict[str, float]]:
-    """How far each imperfection alone takes the experiment from the ideal (SPEC §8).
+    """How far each imperfection alone takes the experiment from the ideal (docs/model.md §8).
 
     The reference is the loop with ideal continuous thrust from the exact state and
     constant mass (it reproduces the orbit to the RK4 error, reported as
@@ -124,14 +124,11 @@ def tune_pwpf(
     By default the surrogate is used as a straight-through estimator (hard pulses forward,
     smooth-hysteresis gradients backward), so the loss *is* the hard modulator's. The plain
     surrogate (``straight_through=False``) slides into continuous modulation wherever the
-    filter creeps across a threshold (weak commands, `ltsf_jax.pwpf`), with a different
-    static error from the hard one; tuned on it, the hard modulator did not improve in our
-    runs. Measured (paper rig, situation 1, ``omega0 = -1.2 Omega``, 30 s window): from
-    the textbook ``K_m = 4.5, tau_m = 0.15 s, U_on = 0.45, U_off = 0.15`` the hard metric
-    falls from 1.5e-3 to 2.5e-6 in 25 Adam steps (``K_m = 9.2, tau_m = 0.42 s,
-    U_on = 0.11, U_off = 0.073``); over the full 150 s, 0.39 -> 3.2e-4. The run must be
-    at least as long as `pwpf_tracking_error` needs to be meaningful; it is not checked
-    against one orbit (tuning on a shorter window is cheaper and allowed).
+    filter creeps across a threshold (weak commands, `ltsf_jax.testbed.pwpf`), with a different
+    static error from the hard one; tuned on it, the hard modulator did not improve
+    (`benchmarks/testbed_budget.py` measures the tuning). The run must be at least as long
+    as `pwpf_tracking_error` needs to be meaningful; it is not checked against one orbit
+    (tuning on a shorter window is cheaper and allowed).
     """
     duration_s = check_positive("duration_s", duration_s)
     template = testbed.pwpf.smooth(temperature, straight_through)
