@@ -1,5 +1,9 @@
 """The benchmark scripts run (smallest configuration), and the numba baseline is the same algorithm.
 
+The default set keeps the comparison of the numba baseline with the project's loop and
+the paired A/B script; the other scripts' smoke runs (a minute or so of compiles each on
+2 cores) are ``slow``.
+
 ``benchmarks/`` is not a package; its scripts are run as subprocesses and ``_baselines``
 is imported from its directory. numba is an optional dependency (``pip install .[bench]``).
 """
@@ -27,6 +31,7 @@ def _run_smoke(script, *extra):
     return p.stdout
 
 
+@pytest.mark.slow  # a minute or more of compiles on 2 cores
 def test_sweep_throughput_smoke():
     out = _run_smoke("sweep_throughput.py")
     assert "| N | method | ms / traj-orbit (wall)" in out
@@ -37,6 +42,7 @@ def test_sweep_throughput_smoke():
     assert "failed lanes: project 0, project-xla-default 0, project-splitting 0, numba 0, numba-lanes 0, diffrax 0" in out
 
 
+@pytest.mark.slow  # a minute or more of compiles on 2 cores
 def test_boundary_curves_smoke(tmp_path):
     """Situation 2 at 2 orbits: every curve continued from theta0 = 0 and on the class change of a sweep."""
     out = _run_smoke("boundary_curves.py", "--out", str(tmp_path / "curves.png"))
@@ -50,6 +56,7 @@ def test_boundary_curves_smoke(tmp_path):
     assert (tmp_path / "curves.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow  # a minute or more of compiles on 2 cores
 def test_work_precision_smoke():
     out = _run_smoke("work_precision.py")
     assert "| method | setting | wall ms / orbit" in out
@@ -58,6 +65,7 @@ def test_work_precision_smoke():
     assert "| project blanes_moan4 | 512 steps / orbit |" in out, out
 
 
+@pytest.mark.slow  # a minute or more of compiles on 2 cores
 def test_map_work_precision_smoke():
     p = subprocess.run([sys.executable, os.path.join(BENCH, "map_work_precision.py"), "--n", "4", "--orbits", "0.05",
                         "--rtols", "1e-6", "--steps", "512"], capture_output=True, text=True, timeout=600)
@@ -109,6 +117,7 @@ def test_numba_baseline_matches_project_loop(params):
         assert math.isfinite(alpha_T)
 
 
+@pytest.mark.slow  # a minute or more of compiles on 2 cores
 def test_numba_lanes_is_numba_tsit5():
     """Baseline (b') takes (b)'s steps: the same arithmetic, 16 runs per SIMD block.
 
@@ -137,6 +146,7 @@ def test_numba_lanes_is_numba_tsit5():
         B.numba_lanes(y0 + 1e-3, 0.1, 1e-8, 1e-9)
 
 
+@pytest.mark.slow  # a minute or more of compiles on 2 cores
 def test_xla_cpu_ceiling_smoke():
     """The synthetic kernel chain's table and the loops' kernel census come out, and XLA
     counts the chain's flops as written (the kernel counts themselves are XLA's business,
@@ -153,6 +163,7 @@ def test_xla_cpu_ceiling_smoke():
     assert loops["blanes_moan4"][5].endswith("GB/s"), out
 
 
+@pytest.mark.slow  # a minute or more of compiles on 2 cores
 def test_kink_substeps_smoke():
     """The kink-aware splitting predicts switches on unstretched starts and beats the plain one at its own step count."""
     out = _run_smoke("kink_substeps.py")

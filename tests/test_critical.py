@@ -131,6 +131,7 @@ def test_situation1_gradient_and_bisection_table(params):
     assert abs(b.pendulum_limit - 1.33) < 0.03 and abs(b.spinning_onset - 1.83) < 0.03
 
 
+@pytest.mark.slow  # five gradient searches; the implicit-function theorem is also checked above, against re-solved roots
 def test_sensitivities_equal_finite_differences_of_the_whole_search(params):
     """IFT sensitivities vs central differences of `critical_omega` itself, re-run from its
     coarse class grid at p (1 ± 1e-3) for each of EA, L0, m, Omega (situation 2, 2 orbits;

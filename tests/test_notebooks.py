@@ -2,8 +2,9 @@
 
 Each jupytext source ``notebooks/NN_*.py`` is converted and run in a fresh kernel with
 ``LTSF_SMOKE=1`` by the same function as ``notebooks/run.py``; nothing is written (the
-committed ``.ipynb`` are regenerated with ``python notebooks/run.py``). About 3 minutes
-for all three on 2 cores, so they stay in the default set.
+committed ``.ipynb`` are regenerated with ``python notebooks/run.py``). The testbed
+notebook runs in the default set, the paper and explorer notebooks (whose APIs the other
+tests cover) with ``-m slow``.
 """
 
 import importlib.util
@@ -35,7 +36,11 @@ def test_all_notebooks_found():
     assert [p.stem for p in SOURCES] == ["01_reproduce_paper", "02_testbed", "03_explore"]
 
 
-@pytest.mark.parametrize("source", SOURCES, ids=[p.stem for p in SOURCES])
+FAST = {"02_testbed"}  # the other two take 1.5-2.5 minutes each at smoke size on 2 cores: `-m slow`
+
+
+@pytest.mark.parametrize("source", [pytest.param(p, marks=() if p.stem in FAST else pytest.mark.slow) for p in SOURCES],
+                         ids=[p.stem for p in SOURCES])
 def test_notebook_executes_in_smoke_mode(source):
     nb, _ = RUN.execute(source, smoke=True, timeout=TIMEOUT_S, write=False)  # raises CellExecutionError on failure
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]

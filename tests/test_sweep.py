@@ -163,7 +163,7 @@ def test_cli_domain_writes_store_and_plot(tmp_path):
     assert xr.open_zarr(out)["motion"].shape == (2, 2)
 
 
-@pytest.mark.parametrize("situation", [2, 3])
+@pytest.mark.parametrize("situation", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_held_mother_pair_reduction_equals_full(params, situation):
     """Mother held, ideal constraint: two 4-state problems give the 18-state classes and diagnostics.
 
@@ -189,7 +189,8 @@ def test_held_mother_pair_reduction_equals_full(params, situation):
     np.testing.assert_allclose(pair.total_rotation, full.total_rotation, rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("situation, mother", [(1, "free"), (2, "free"), (3, "held")])
+@pytest.mark.parametrize("situation, mother", [(1, "free"), pytest.param(2, "free", marks=pytest.mark.slow),
+                                               pytest.param(3, "held", marks=pytest.mark.slow)])
 def test_in_plane_reduction_equals_full(params, situation, mother):
     """The 12 in-plane components give the 18-state loop's steps and diagnostics.
 
@@ -299,7 +300,7 @@ def test_queue_runs_every_point_as_the_one_sample_loop(params):
     settings = LoopSettings(max_steps=20000)
     ref = jax.jit(jax.vmap(lambda y, r, k: run_diagnostics(lane(r, k), y, tau1, settings)))(y0, rho, kappa)
     assert np.all(np.asarray(ref.status) == SolveStatus.SUCCESSFUL)
-    for lanes in (1, 4, n, 64):
+    for lanes in (1, 4, n):  # (more lanes than runs run as n lanes)
         out = eqx.filter_jit(run_queue)(model, y0, jnp.asarray(rho), jnp.asarray(kappa), tau1, LoopSettings(max_steps=20000, lanes=lanes))
         np.testing.assert_array_equal(out.num_steps, ref.num_steps)
         np.testing.assert_array_equal(out.num_rejected_steps, ref.num_rejected_steps)

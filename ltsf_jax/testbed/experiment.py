@@ -28,7 +28,7 @@ def central_rate(x, dt, w):
     n = x.shape[0]
     idx = jnp.arange(n)
     lo, hi = jnp.clip(idx - w, 0, n - 1), jnp.clip(idx + w, 0, n - 1)
-    return (x[hi] - x[lo]) / ((hi - lo) * dt)
+    return (x[hi] - x[lo]) / ((hi - lo).astype(x.dtype) * dt)
 
 
 def classify_record(angle_rad, spin_ratio, distance_ratio, *, collapse_threshold: float = 0.95) -> tuple[str, dict]:

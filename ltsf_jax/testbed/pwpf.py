@@ -1,45 +1,23 @@
 """Pulse-width pulse-frequency (PWPF) modulator: hard, and a differentiable surrogate (docs/model.md §8).
 
-An on/off valve cannot follow a continuous force command ``F(t)``. The PWPF modulator
-turns the normalised command ``r = F/F_on`` into pulses ``u in {-1, 0, 1}`` (thrust
-``F_on u``) with a first-order filter in a feedback loop around a Schmitt trigger::
+An on/off valve cannot follow a continuous force command; the PWPF modulator turns the
+normalised command ``r = F/F_on`` into pulses ``u in {-1, 0, 1}`` (thrust ``F_on u``)
+with a first-order filter in a feedback loop around a Schmitt trigger::
 
     tau_m f' = K_m (r - u) - f                               (filter)
     u -> sign(f)  when |f| >= U_on;   u -> 0  when |f| <= U_off   (trigger, U_on > U_off >= 0)
 
 Symbols: ``gain`` = ``K_m``; ``time_constant_s`` = ``tau_m`` (s); ``u_on``, ``u_off`` =
-``U_on``, ``U_off`` (units of the filter signal, i.e. of ``K_m r``); ``h = U_on - U_off``.
+``U_on``, ``U_off`` (units of the filter signal, i.e. of ``K_m r``); ``min_pulse_s`` the
+valve's minimum on-time (s).
 
 **Discrete step** (``dt_s`` a sample time). `PWPF.step` first updates the trigger from the
-filter value ``f_k`` and the latch ``u_{k-1}``, emits ``u_k`` (to be held over
+filter value ``f_k`` and the latch ``u_{k-1}``, emits ``u_k`` (held over
 ``[t_k, t_k + dt]``), then advances the filter *exactly* over that interval with ``r_k``
-and ``u_k`` held (zero-order hold)::
-
-    f_{k+1} = c + (f_k - c) exp(-dt/tau_m),     c = K_m (r_k - u_k).
-
-Switching instants are therefore quantised to the sample grid (error ``<= dt`` per
-switch); the filter itself has no discretisation error.
-
-**Static characteristics** (constant ``r > 0``, continuous time; `static_characteristics`):
-
-- dead zone: no pulse while ``K_m r <= U_on`` (``r_d = U_on/K_m``);
-- saturation: always on once ``K_m (r - 1) >= U_off`` (``r_s = 1 + U_off/K_m``);
-- in between, the filter swings between ``U_off`` and ``U_on``:
-
-      T_on  = -tau_m ln(1 - h / (U_on - K_m (r - 1)))
-      T_off = -tau_m ln(1 - h / (K_m r - U_off))
-      frequency = 1/(T_on + T_off),   duty cycle = T_on/(T_on + T_off);
-
-  the shortest pulse (``r -> r_d``) is ``-tau_m ln(1 - h/K_m)``. Negative ``r`` mirrors.
-  The time average of the filter equation gives ``mean(u) = r - mean(f)/K_m``: the
-  modulator's static error is of order ``(U_on + U_off)/(2 K_m)``.
-
-**Minimum pulse** (valve): with ``min_pulse_s > 0`` a pulse, once on, lasts at least that
-long. Then ``T_on = max(T_on, min_pulse_s)`` and the off phase starts from the filter
-value at the end of the pulse, ``f_e = K_m(r-1) + (U_on - K_m(r-1)) exp(-T_on/tau_m)``,
-so ``T_off = tau_m ln((K_m r - f_e)/(K_m r - U_on))``. This holds while ``f_e > -U_on``;
-longer minimum pulses drive the filter past ``-U_on`` and fire the opposite valve
-(chatter), where `static_characteristics` returns NaN.
+and ``u_k`` held: ``f_{k+1} = c + (f_k - c) exp(-dt/tau_m)``, ``c = K_m (r_k - u_k)``.
+Switching instants are quantised to the sample grid; the filter has no discretisation
+error. `static_characteristics` gives the closed-form on-time, off-time, frequency and
+duty cycle of docs/model.md §8, against which the discrete modulator is tested.
 
 **Trigger logic.** The hard latch, per side (``p`` positive, ``n`` negative valve)::
 
@@ -47,27 +25,16 @@ longer minimum pulses drive the filter past ``-U_on`` and fire the opposite valv
     p      = p_keep or (f >= U_on and not n_keep)     (set)
 
 (``n`` mirrors with ``-f``; ``g`` is the minimum-pulse gate ``t_pulse >= min_pulse_s``,
-always true without a minimum pulse; a held pulse blocks the opposite valve.)
-
-**Surrogate** (``temperature T > 0``, `PWPF.smooth`): the same logic with the Heaviside
-steps replaced by sigmoids of width ``T`` and Boolean algebra by its product form
-(``a or b -> a + (1-a) b``, ``not a -> 1 - a``)::
-
-    p_keep = p_prev (1 - (1 - sigmoid((f - U_off)/T)) g)
-    p      = p_keep + (1 - p_keep) sigmoid((f - U_on)/T) (1 - n_keep),
-
-``g = sigmoid((t_pulse - min_pulse_s)/(T tau_m))`` (or 1), ``u = p - n``. As ``T -> 0``
-it is the hard modulator at a fixed sample time (tested). The surrogate pulses only
-while ``T`` is small against the filter's change per step (``~ K_m dt/tau_m``); a larger
-``T`` (or a smaller ``dt``) lets the latch hover between 0 and 1, a continuous
-("sliding") modulation that is smooth for gradients but no longer pulse-like. The state
-and step have the same shapes, so the surrogate drops into any loop that uses the hard
-one, and gradients flow to ``gain``, ``time_constant_s``, ``u_on``, ``u_off`` (which may
-be JAX arrays). ``straight_through=True`` keeps the hard values and takes the
+always true without a minimum pulse; a held pulse blocks the opposite valve.) The
+surrogate (``temperature T > 0``, `PWPF.smooth`) replaces the steps by sigmoids of width
+``T`` and the Boolean algebra by its product form (``a or b -> a + (1-a) b``,
+``not a -> 1 - a``); as ``T -> 0`` it is the hard modulator (tested). It pulses only while
+``T`` is small against the filter's change per step; a larger ``T`` slides into
+continuous modulation. ``straight_through=True`` keeps the hard values and takes the
 surrogate's gradients along them (used by `ltsf_jax.testbed.tune_pwpf`).
 
-Reference: B. Wie, *Space Vehicle Dynamics and Control*, 2nd ed., AIAA 2008, §7.3
-(PWPF modulator); T. D. Krøvel, MSc thesis, NTNU 2005 (static characteristics).
+Reference: B. Wie, *Space Vehicle Dynamics and Control*, 2nd ed., AIAA 2008, §7.3;
+T. D. Krøvel, MSc thesis, NTNU 2005 (static characteristics).
 """
 
 from __future__ import annotations

@@ -206,7 +206,7 @@ def sampled_loop(plant, pwpf, nums, y0, key, *, n_frames, ticks_per_frame, laten
 
     def tick(carry, _):
         y, ps, queue, cmd, i = carry
-        t = i * dt
+        t = i.astype(dt.dtype) * dt  # (the tick count as a float: no implicit promotion)
         if sampling == "exact":
             cmd = command(y[0], y[1])
         if latency_ticks > 0:
@@ -238,7 +238,7 @@ def sampled_loop(plant, pwpf, nums, y0, key, *, n_frames, ticks_per_frame, laten
         else:
             cmd = command(y[0], y[1])
         hist = jnp.concatenate([hist[1:], meas[None]], axis=0)
-        y_frame, t_frame = y, i * dt
+        y_frame, t_frame = y, i.astype(dt.dtype) * dt
         (y, ps, queue, cmd_last, i), (thrust, open_) = jax.lax.scan(tick, (y, ps, queue, cmd, i), None, length=ticks_per_frame)
         mass = nums["mass0_kg"] + nums["mass_rate_kg_s"] * t_frame
         out = (t_frame, meas, y_frame[0], y_frame[1], cmd, thrust.mean(0), open_.mean(0), mass)
