@@ -2,6 +2,6 @@
 
 import sys
 
-from .interface.cli import main
+from .interface.cli import console
 
-sys.exit(main())
+sys.exit(console())

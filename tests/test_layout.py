@@ -39,6 +39,7 @@ def _imports(path: Path, package: Path):
     is_package = path.name == "__init__.py"
     tree = ast.parse(path.read_text(), str(path))
     top_level = {id(node) for node in tree.body}
+    top_level |= {id(n) for node in tree.body if isinstance(node, ast.If) for n in node.body + node.orelse}  # `if TYPE_CHECKING:`
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
             if node.level:
@@ -70,13 +71,15 @@ def _is_module(name: str, package: Path) -> bool:
 
 
 def _explained(lines: list[str], lineno: int) -> bool:
-    """A comment on the import's line or above its block of imports (blank lines between
-    groups included)."""
+    """A comment in the import's block of imports (blank lines between groups included)
+    or on the line above it."""
     k = lineno - 1
     if "#" in lines[k]:
         return True
     while k > 0 and (lines[k - 1].strip().startswith(("import ", "from ")) or not lines[k - 1].strip()):
         k -= 1
+        if "#" in lines[k]:
+            return True
     return k > 0 and lines[k - 1].strip().startswith("#")
 
 

@@ -114,7 +114,7 @@ def test_refuses_other_settings(params, tmp_path):
     cases = [
         (dict(orbits=1.0), "orbits = 0.5 in the store, 1.0 in this run"),
         (dict(rtol=1e-9), "rtol"),
-        (dict(chunk_size=6), "chunk_tile"),
+        (dict(chunk_size=6), "chunk_size = 4 in the store, 6 in this run"),
         (dict(collapse_threshold=0.9), "collapse_threshold"),
         (dict(mother="held"), "mother"),
         (dict(solver="blanes_moan4"), "solver = 'tsit5' in the store, 'blanes_moan4' in this run"),
@@ -165,7 +165,7 @@ def test_cli_domain_store_resumes(tmp_path, capsys):
     assert main(argv[:-2] + ["--executor", "ray"]) == 2
     assert "need --store" in capsys.readouterr().err
     assert main(argv[:3] + ["--orbits", "1"] + argv[5:]) == 2
-    assert "orbits = 0.5 in the store, 1.0 in this run" in capsys.readouterr().err
+    assert "--orbits 0.5 (this run: 1.0)" in capsys.readouterr().err
     split = str(tmp_path / "split.zarr")  # the splitting solver through the CLI into a store
     assert main(argv[:-1] + [split, "--solver", "blanes_moan4", "--steps-per-orbit", "512"]) == 0
     ds = open_store(split)

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
-from ..core.validation import check_array_finite
+from ..core.validation import check_angles, check_array_finite
 from ..physics.dynamics import full_vector_field, reduced_vector_field
 from ..physics.initial import initial_full, initial_reduced
 from ..physics.params import FormationParams
@@ -105,7 +105,7 @@ def chaos_indicators(
     """
     options = run_options(options, settings, **DEFAULTS)
     sit = get_situation(situation)
-    theta0, omega_ratio = jnp.broadcast_arrays(check_array_finite("theta0", theta0), check_array_finite("omega_ratio", omega_ratio))
+    theta0, omega_ratio = jnp.broadcast_arrays(check_angles("theta0", theta0), check_array_finite("omega_ratio", omega_ratio))
     shape = theta0.shape
     max_steps = 2 * map_max_steps(options.orbits, options.rtol) if options.max_steps is None else options.max_steps
     tau_end = options.tau1
@@ -128,7 +128,7 @@ def chaos_map(
     **settings,
 ) -> ChaosIndicators:
     """`chaos_indicators` over the ``(theta0, omega0/Omega)`` grid of docs/model.md §7: fields (n, m)."""
-    th = check_array_finite("theta0s", theta0s)
+    th = check_angles("theta0s", theta0s)
     w = check_array_finite("omega_ratios", omega_ratios)
     if th.ndim != 1 or w.ndim != 1:
         raise ValueError(f"theta0s and omega_ratios must be 1-d arrays, got shapes {th.shape} and {w.shape}")

@@ -74,6 +74,11 @@ def per_run_shape(name: str) -> tuple[int, ...]:
     return STATE_SHAPE if VARIABLES[name].state else ()
 
 
+def bytes_per_run() -> int:
+    """Bytes of one run's results, every variable (the final state is most of them)."""
+    return sum(np.dtype(v.dtype).itemsize * int(np.prod(per_run_shape(name))) for name, v in VARIABLES.items())
+
+
 def fill_value(name: str):
     """What an unfinished cell of a store holds: NaN for floats, -1 for integers."""
     return np.nan if VARIABLES[name].dtype is np.float64 else -1

@@ -17,6 +17,7 @@ import math
 import numpy as np
 import xarray as xr
 
+from ..core.resources import available_memory_bytes, format_bytes
 from ..core.validation import check_fraction, check_grid
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
@@ -26,6 +27,20 @@ from ..solvers.loop import DEFAULTS, LoopSettings
 from ..solvers.options import RunOptions, run_options
 from . import schema
 from .classify import classify
+
+
+MEMORY_PER_RUN = 5 * schema.bytes_per_run() + 64
+"""Bytes a sweep holds per run at its peak, about: the results and their copies on the way
+out (chunks, their concatenation, the input order, the dataset) and the inputs."""
+
+
+def check_fits_in_memory(runs: int, what: str) -> None:
+    """Refuse a sweep whose results would not fit in the memory available now."""
+    need, available = runs * MEMORY_PER_RUN, available_memory_bytes()
+    if available is not None and need > 0.8 * available:
+        raise ValueError(f"{what} is {runs:.3g} runs: their results need ~{format_bytes(need)} of memory, more than the "
+                         f"{format_bytes(available)} available; write them chunk by chunk to disk with ltsf_jax.sweep_to_store "
+                         "(ltsf domain --store FILE.zarr), or take a smaller grid")
 
 
 def sweep(
@@ -67,6 +82,8 @@ def sweep(
     th = check_grid("theta0", theta0, open_bound=0.5 * math.pi)
     om = check_grid("omega_ratio", omega_ratio)
     check_fraction("collapse_threshold", collapse_threshold)
+    check_fits_in_memory(th.size if paired else th.size * om.size,
+                         f"{th.size} paired points" if paired else f"a grid of {th.size} x {om.size}")
     if paired:
         if th.size != om.size:
             raise ValueError(f"paired=True needs theta0 and omega_ratio of equal length, got {th.size} and {om.size}")

@@ -1,8 +1,10 @@
 """Checks of user input, in one place: each raises a ``ValueError`` that names the input
 and the allowed range, before anything is integrated.
 
-Every entry point of the package validates with these; messages speak the user's terms
-(``"orbits must be > 0 (allowed range (0, inf)), got 0.0"``).
+Every entry point of the package validates with these, and the command line with the
+same functions while it parses its arguments (so they load JAX only where an array
+check needs it); messages speak the user's terms
+(``"orbits must be finite and > 0 (allowed range (0, inf)), got 0.0"``).
 """
 
 from __future__ import annotations
@@ -10,9 +12,19 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import jax
-import jax.numpy as jnp
 import numpy as np
+
+
+def require_float64(entry: str) -> None:
+    """Refuse to compute when JAX's float64 is off: the model needs it (docs/model.md §2),
+    and in float32 the solves fail or lose the tether strain's digits without a word."""
+    import jax  # imported here: the scalar checks serve the command line before JAX loads
+
+    if not jax.config.jax_enable_x64:
+        raise ValueError(
+            f"{entry} computes in float64, and JAX's float64 is off: call "
+            "jax.config.update('jax_enable_x64', True) before using ltsf_jax (or start Python with JAX_ENABLE_X64=1)"
+        )
 
 
 def _number(name: str, value) -> float:
@@ -82,12 +94,28 @@ def check_orbits(orbits) -> float:
     return check_positive("orbits", orbits)
 
 
+ANGLE_RANGE = "the open interval (-pi/2, pi/2) = (-1.5708, 1.5708) rad"
+"""Where an initial angle ``theta0`` may lie (docs/model.md §7: S2 = -S1, so a start at
+``theta0 + pi`` is the same formation with S1 and S2 swapped)."""
+
+
 def check_angle(name: str, value) -> float:
-    """An initial angle in ``(-pi/2, pi/2)`` rad (the domain of docs/model.md §7)."""
+    """An initial angle in `ANGLE_RANGE`."""
     v = check_finite(name, value)
     if not abs(v) < 0.5 * math.pi:
-        raise ValueError(f"{name} must lie in the open interval (-pi/2, pi/2) = (-1.5708, 1.5708) rad, got {value!r}")
+        raise ValueError(f"{name} must lie in {ANGLE_RANGE}, got {value!r}")
     return v
+
+
+def check_angles(name: str, value):
+    """`check_array_finite`, every value in `ANGLE_RANGE` (tracers pass unchecked)."""
+    import jax  # imported here: the scalar checks serve the command line before JAX loads
+    import jax.numpy as jnp
+
+    arr = check_array_finite(name, value)
+    if not isinstance(arr, jax.core.Tracer) and not bool(jnp.all(jnp.abs(arr) < 0.5 * math.pi)):
+        raise ValueError(f"{name} must lie in {ANGLE_RANGE}, got values up to {float(jnp.max(jnp.abs(arr))):.6g}")
+    return arr
 
 
 def check_grid(name: str, values, *, open_bound: float | None = None) -> np.ndarray:
@@ -101,12 +129,16 @@ def check_grid(name: str, values, *, open_bound: float | None = None) -> np.ndar
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must contain only finite values, got {arr[~np.isfinite(arr)][:3]} ...")
     if open_bound is not None and np.any(np.abs(arr) >= open_bound):
-        raise ValueError(f"{name} must lie in the open interval (-{open_bound:.6g}, {open_bound:.6g}), got values up to {np.abs(arr).max():.6g}")
+        where = ANGLE_RANGE if open_bound == 0.5 * math.pi else f"the open interval (-{open_bound:.6g}, {open_bound:.6g})"
+        raise ValueError(f"{name} must lie in {where}, got values up to {np.abs(arr).max():.6g}")
     return arr
 
 
 def check_array_finite(name: str, value):
     """A JAX array of finite values; tracers (under a user's ``vmap``/``jit``) pass unchecked."""
+    import jax  # imported here: the scalar checks serve the command line before JAX loads
+    import jax.numpy as jnp
+
     if isinstance(value, jax.core.Tracer):
         return jnp.asarray(value, dtype=float)
     try:

@@ -28,6 +28,7 @@ import equinox as eqx
 
 from ..core.display import fields_repr
 from ..core.validation import check_positive
+from . import paper
 
 
 class FormationParams(eqx.Module):
@@ -39,11 +40,11 @@ class FormationParams(eqx.Module):
     dimensionless groups as arrays instead (see `ltsf_jax.analyses.sensitivity`).
     """
 
-    mass_kg: float = 20e3
-    rest_length_m: float = 10e3
-    axial_stiffness_N: float = 2e6
-    orbit_rate_rad_s: float = 1.090e-3
-    mu_m3_s2: float = 3.986004418e14
+    mass_kg: float = paper.MASS_KG
+    rest_length_m: float = paper.REST_LENGTH_M
+    axial_stiffness_N: float = paper.AXIAL_STIFFNESS_N
+    orbit_rate_rad_s: float = paper.ORBIT_RATE_RAD_S
+    mu_m3_s2: float = paper.MU_M3_S2
 
     def __check_init__(self):
         for f in dataclasses.fields(self):

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import equinox as eqx
@@ -81,6 +82,42 @@ def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSe
     return {f: np.stack([p[f] for p in parts], axis=1).reshape((-1,) + parts[0][f].shape[1:]) for f in parts[0]}
 
 
+_BARS: list = []  # the progress bars open (`ProgressBar`), the innermost last
+_BARS_LOCK = threading.Lock()
+
+
+def _count_finished(k) -> None:
+    """Host side of `run_queue`'s ``report``: ``k`` more runs finished, on the current bar."""
+    with _BARS_LOCK:
+        if _BARS:
+            bar = _BARS[-1]
+            bar.update(min(int(k), max(bar.total - bar.n, 0)))
+
+
+class ProgressBar:
+    """A tqdm bar over ``total`` runs that the compiled chunks feed as their runs finish
+    (a few reports per chunk, from inside the loop); `done` sets it to ``runs`` when a
+    chunk is back. ``with ProgressBar(total, desc, enabled) as bar:``."""
+
+    def __init__(self, total: int, desc: str, enabled: bool = True):
+        self.bar = tqdm(total=total, desc=desc, unit="run", unit_scale=True, disable=not enabled)
+
+    def __enter__(self) -> "ProgressBar":
+        with _BARS_LOCK:
+            _BARS.append(self.bar)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        with _BARS_LOCK:
+            _BARS.remove(self.bar)
+        self.bar.close()
+
+    def done(self, runs: int) -> None:
+        """``runs`` runs are finished in all (the loop leaves a chunk's last few unreported)."""
+        with _BARS_LOCK:
+            self.bar.update(max(min(runs, self.bar.total) - self.bar.n, 0))
+
+
 @cpu_tuned_jit
 def run_chunk(model, theta0, omega_ratio, rho, kappa, tau1, prestretch, settings):
     """The compiled chunk: initial states of docs/model.md §4 (per-lane ``rho``, ``kappa``) and
@@ -89,7 +126,7 @@ def run_chunk(model, theta0, omega_ratio, rho, kappa, tau1, prestretch, settings
         return initial_full(eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k)), t, w, prestretch)
 
     y0 = jax.vmap(initial)(theta0, omega_ratio, rho, kappa)
-    return run_queue(model, y0, rho, kappa, tau1, settings)
+    return run_queue(model, y0, rho, kappa, tau1, settings, report=_count_finished)
 
 
 def run_points(
@@ -139,9 +176,11 @@ def run_points(
     lanes = [np.concatenate([a[order], np.full(pad, a[order][-1])]) for a in lanes]
     tau1 = options.tau1
     parts = []
-    for k in tqdm(range(n_chunks), desc=f"situation {model.situation.number}", unit="chunk", disable=not progress):
-        sl = slice(k * chunk_size, (k + 1) * chunk_size)
-        parts.append(dispatch_chunk(model, [a[sl] for a in lanes], tau1, options.prestretch, loop, devices, threads))
+    with ProgressBar(n, f"situation {model.situation.number}", progress) as bar:
+        for k in range(n_chunks):
+            sl = slice(k * chunk_size, (k + 1) * chunk_size)
+            parts.append(dispatch_chunk(model, [a[sl] for a in lanes], tau1, options.prestretch, loop, devices, threads))
+            bar.done(min(sl.stop, n))
     result = {}
     for f in parts[0]:
         flat = np.concatenate([p[f] for p in parts])[:n]

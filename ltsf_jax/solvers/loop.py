@@ -16,14 +16,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..core.validation import check_finite
+from ..core.validation import check_angle, check_finite
 from ..physics.dynamics import Model
 from ..physics.initial import initial_full
 from ..physics.params import FormationParams
@@ -265,6 +265,7 @@ def run_queue(
     kappa: Float[Array, " n"],
     tau1: Float[Array, ""],
     settings: LoopSettings,
+    report: Callable[[Array], None] | None = None,
 ) -> Diagnostics:
     """`run_diagnostics` for ``n`` runs on ``settings.lanes`` concurrent lanes fed from a queue.
 
@@ -274,6 +275,9 @@ def run_queue(
     only at the end. Every run takes the steps of `run_diagnostics`; the compiled kernels
     differ, so results agree to round-off (which slack bounces then amplify, as between
     any two builds). Runs are taken in input order; ``rho``, ``kappa``: per run.
+    ``report``: called on the host (``jax.debug.callback``) with the number of runs that
+    finished since its last call, in steps of about ``n/32`` (a progress bar's feed; the
+    last few runs are not reported); ``None``: no call.
     """
     n = y0.shape[0]
     lanes = min(settings.lanes or default_lanes(n, settings.solver in SPLITTINGS), n)
@@ -287,6 +291,7 @@ def run_queue(
     out0 = jax.tree.map(lambda u: jnp.zeros((n,) + u.shape[1:], u.dtype), finish(start(ids0)))
 
     per_refill = max(1, lanes // 16)  # ended lanes written out and restarted per refill (in lane order)
+    step = max(1, n // 32)  # runs per progress report
     ended = lambda ids, lane: (ids < n) & ~running(lane)
 
     def refill(state):
@@ -301,7 +306,11 @@ def run_queue(
         ids = ids.at[jnp.where(valid, slots, lanes)].set(jnp.where(take, new_ids, n), mode="drop")
         lane = jax.tree.map(lambda u, v: u.at[jnp.where(take, slots, lanes)].set(v, mode="drop"), lane,
                             start(jnp.minimum(new_ids, n - 1)))
-        return ids, lane, out, next_id + jnp.sum(valid)
+        finished = next_id + jnp.sum(valid)  # (next_id - lanes runs have finished)
+        if report is not None:
+            crossed = finished // step - next_id // step
+            jax.lax.cond(crossed > 0, lambda c: jax.debug.callback(report, c * step), lambda c: None, crossed)
+        return ids, lane, out, finished
 
     def body(state):
         ids, lane, out, next_id = state
@@ -338,7 +347,7 @@ def diagnose(
     """
     options = run_options(options, settings, **DEFAULTS)
     model = options.model_for(params.rho, params.kappa, situation)
-    theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
+    theta0, omega_ratio = check_angle("theta0", theta0), check_finite("omega_ratio", omega_ratio)
     loop = LoopSettings.from_options(options)
     check_solver(model, loop)
     return _diagnose_one(model, jnp.asarray(theta0), jnp.asarray(omega_ratio), jnp.asarray(options.tau1), options.prestretch, loop)

@@ -24,7 +24,7 @@ import diffrax
 import equinox as eqx
 
 from ..core.display import fields_repr
-from ..core.validation import check_choice, check_int, check_non_negative, check_orbits, check_positive
+from ..core.validation import check_choice, check_int, check_non_negative, check_orbits, check_positive, require_float64
 from ..physics.dynamics import CONTROLS, MOTHER_MODES, Model, make_model
 from ..physics.situations import Situation, get_situation
 
@@ -157,7 +157,12 @@ class RunOptions(eqx.Module):
 
 def run_options(options: RunOptions | None, settings: dict, **defaults) -> RunOptions:
     """An entry point's options: ``options`` (default ``RunOptions()``), the keyword
-    ``settings`` on top, then the entry point's ``defaults`` for fields still ``None``."""
+    ``settings`` on top, then the entry point's ``defaults`` for fields still ``None``.
+
+    Every entry point that runs the model comes through here, so this is also where a
+    run without JAX's float64 is refused (`ltsf_jax.core.validation.require_float64`).
+    """
+    require_float64("ltsf_jax")
     if options is None:
         options = RunOptions()
     elif not isinstance(options, RunOptions):

@@ -38,14 +38,13 @@ import time
 import jax
 import numpy as np
 import xarray as xr
-from tqdm.auto import tqdm
 
 from ..analyses.classify import classify
-from ..solvers.batch import dispatch_chunk, host_threads
+from ..solvers.batch import ProgressBar, dispatch_chunk, host_threads
 from ..solvers.diagnostics import Diagnostics
 from ..solvers.options import RunOptions
 from .spec import SweepSpec
-from .store import ChunkStore, open_store
+from .store import ChunkStore, open_store, stored_chunk_size
 
 EXECUTORS = ("serial", "ray")
 
@@ -162,7 +161,7 @@ def sweep_to_store(
     param_axes: dict | None = None,
     paired: bool = False,
     collapse_threshold: float = 0.95,
-    chunk_size: int = 2048,
+    chunk_size: int | None = None,
     executor: str = "serial",
     address: str | None = None,
     workers: int | None = None,
@@ -183,7 +182,8 @@ def sweep_to_store(
       parameters raises ``ValueError`` naming the difference.
     - ``param_axes``: ``{name: SI values}`` extra dims (``"EA"``, ``"L0"``, ``"m"``,
       ``"Omega"`` or `FormationParams` field names), outer to the grid.
-    - ``chunk_size``: runs per chunk (tile of the grid, one compiled batch).
+    - ``chunk_size``: runs per chunk (tile of the grid, one compiled batch); default: the
+      existing store's, or 2048 for a new one.
     - ``executor``: ``"serial"`` or ``"ray"``; ``address``: Ray cluster (``None``: start
       a fresh local one with ``workers`` CPUs and stop it afterwards; ``"auto"``: the
       running one); ``workers``: Ray actors (default: the cluster's CPUs);
@@ -199,6 +199,8 @@ def sweep_to_store(
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     if executor == "serial" and (address is not None or workers not in (None, 1)):
         raise ValueError("address and workers apply to executor='ray' only")
+    if chunk_size is None:
+        chunk_size = stored_chunk_size(store) or 2048
     spec = SweepSpec.make(params, situation, theta0, omega_ratio, options, param_axes=param_axes, paired=paired,
                           collapse_threshold=collapse_threshold, chunk_size=chunk_size, **settings)
     cstore = ChunkStore.open(store, spec)
@@ -214,8 +216,13 @@ def sweep_to_store(
     return open_store(cstore.path), report
 
 
-def _bar(spec: SweepSpec, total: int, progress: bool):
-    return tqdm(total=total, desc=f"situation {spec.situation}", unit="chunk", disable=not progress)
+def _runs(spec: SweepSpec, k: int) -> int:
+    return math.prod(s.stop - s.start for s in spec.chunk_region(k))
+
+
+def _bar(spec: SweepSpec, pending: list[int], progress: bool) -> ProgressBar:
+    """A progress bar over the runs of the ``pending`` chunks (with runs per second)."""
+    return ProgressBar(sum(_runs(spec, k) for k in pending), f"situation {spec.situation}", progress)
 
 
 def _run_serial(spec, cstore, pending, skipped, *, devices, progress, on_chunk, **_):
@@ -224,10 +231,12 @@ def _run_serial(spec, cstore, pending, skipped, *, devices, progress, on_chunk, 
     kernel.warm_up()
     startup = time.perf_counter() - t0
     t0 = time.perf_counter()
-    with _bar(spec, len(pending), progress) as bar:
+    with _bar(spec, pending, progress) as bar:
+        runs = 0
         for k in pending:
             cstore.write_chunk(k, kernel.compute(k))
-            bar.update()
+            runs += _runs(spec, k)
+            bar.done(runs)
             if on_chunk is not None:
                 on_chunk(k)
     return RunReport(str(cstore.path), "serial", 1, len(kernel.devices), spec.n_chunks, spec.batch, tuple(pending), skipped,
@@ -287,10 +296,12 @@ def _run_ray(spec, cstore, pending, skipped, *, devices, address, workers, worke
         startup = time.perf_counter() - t0
         t0 = time.perf_counter()
         pids = []
-        with _bar(spec, len(pending), progress) as bar:
+        with _bar(spec, pending, progress) as bar:
+            runs = 0
             for k, pid in ActorPool(actors).map_unordered(lambda a, k: a.run.remote(k), pending):
                 pids.append((k, pid))
-                bar.update()
+                runs += _runs(spec, k)
+                bar.done(runs)
                 if on_chunk is not None:
                     on_chunk(k)
         compute = time.perf_counter() - t0

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import os
 import shutil
 import uuid
@@ -34,6 +35,7 @@ import xarray as xr
 import zarr
 
 from ..analyses import schema
+from ..core.resources import format_bytes, free_disk_bytes
 from .spec import SweepSpec
 
 STORE_FORMAT = 5  # 2: num_rejected_steps; 3: solver, steps_per_orbit; 4: the final state; 5: the sweep's attributes, bookkeeping on `done`
@@ -46,9 +48,26 @@ def _jsonable(value):
     return json.loads(json.dumps(value))
 
 
-def template(spec: SweepSpec) -> xr.Dataset:
-    """The empty store of ``spec`` as a Dataset (unfinished cells: NaN / -1; ``done`` all 0)."""
-    ds = schema.empty_dataset(spec.coords(), spec.dims, spec.shape, spec.attrs())
+class StoreMismatch(ValueError):
+    """A store written with other settings than this run's.
+
+    ``differences``: ``(setting, in the store, in this run)`` for each setting that
+    differs, named as in the store's attributes (``orbits``, ``rtol``, ...;
+    ``chunk_size``, ``theta0``, ``omega_ratio`` for the tiles and grids).
+    """
+
+    def __init__(self, path, differences: list[tuple[str, object, object]]):
+        self.path, self.differences = path, differences
+        said = "; ".join(f"{k} = {a!r} in the store, {b!r} in this run" for k, a, b in differences)
+        super().__init__(f"store {path} was written with different settings: {said}; "
+                         "rerun with the store's settings or use another store path")
+
+
+def metadata(spec: SweepSpec) -> xr.Dataset:
+    """The store's coordinates, attributes and ``done`` flags (all 0), without its data
+    variables, which `_create` makes empty (unfinished cells read NaN / -1) without
+    allocating them."""
+    ds = xr.Dataset(coords=spec.coords(), attrs=spec.attrs())
     ds["done"] = (spec.chunk_dims, np.zeros(spec.chunk_grid, dtype=np.int8), {
         "long_name": "chunk finished (1) or missing (0)",
         "chunk_tile": list(spec.tile),
@@ -56,17 +75,6 @@ def template(spec: SweepSpec) -> xr.Dataset:
         "missing_value_note": "cells of chunks not done read NaN (floats) or -1 (integers, motion)",
     })
     return ds
-
-
-def encoding(spec: SweepSpec) -> dict:
-    """zarr encoding of the store: chunks on the tiles, fill values of unfinished cells."""
-    enc = {}
-    for name in DATA_VARS:
-        enc[name] = {"chunks": spec.chunk_shape + schema.per_run_shape(name)}
-        if schema.VARIABLES[name].dtype is not np.float64:
-            enc[name]["fill_value"] = -1  # zarr fill only: xarray keeps integer dtypes
-    enc["done"] = {"chunks": (1,) * len(spec.chunk_grid), "fill_value": 0}
-    return enc
 
 
 class ChunkStore:
@@ -131,17 +139,44 @@ class ChunkStore:
 
 
 def _create(path: Path, spec: SweepSpec) -> None:
-    """Write the template into a temporary sibling directory, then rename it into place."""
+    """Write the store's metadata into a temporary sibling folder, then rename it into
+    place; the data variables are empty zarr arrays (no chunk is written until computed)."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+    try:
+        os.mkdir(tmp)
+    except OSError as err:
+        raise ValueError(f"store {path}: cannot be created ({err.strerror or err})") from None
+    runs = math.prod(spec.shape)
+    need, free = runs * schema.bytes_per_run(), free_disk_bytes(tmp)
+    if free is not None and need > free:
+        os.rmdir(tmp)
+        raise ValueError(f"store {path}: {runs:.3g} runs need up to {format_bytes(need)} on disk (uncompressed), "
+                         f"{format_bytes(free)} are free there; take a smaller grid or another disk")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
-            template(spec).to_zarr(str(tmp), mode="w-", encoding=encoding(spec), consolidated=False, zarr_format=3)
+            metadata(spec).to_zarr(str(tmp), mode="w", encoding={"done": {"chunks": (1,) * len(spec.chunk_grid), "fill_value": 0}},
+                                   consolidated=False, zarr_format=3)
+        group = zarr.open_group(str(tmp), mode="r+")
+        # xarray files coordinates that are not a dim's own (paired points' theta0, omega_ratio)
+        # under the group while it has no variable; they belong to each variable, as xarray writes them
+        shared = group.attrs.asdict().get("coordinates")
+        if shared is not None:
+            del group.attrs["coordinates"]
+        for name, var in schema.VARIABLES.items():
+            trailing = schema.per_run_shape(name)
+            group.create_array(
+                name, shape=spec.shape + trailing, chunks=spec.chunk_shape + trailing, dtype=var.dtype,
+                fill_value=schema.fill_value(name), dimension_names=spec.dims + (tuple(schema.STATE_COORDS) if var.state else ()),
+                attributes={"units": var.units, "long_name": var.long_name} | var.attrs | ({"coordinates": shared} if shared else {}),
+            )
         try:
             os.rename(tmp, path)
         except OSError:
             if not path.exists():
                 raise  # someone else created it in between: fine, it is checked next
+    except OSError as err:
+        raise ValueError(f"store {path}: cannot be created ({err.strerror or err})") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -165,30 +200,32 @@ def check_compatible(path, spec: SweepSpec) -> None:
         what = "is not an ltsf sweep store" if found is None else f"is an ltsf sweep store of format {found}"
         raise ValueError(f"{path} exists but {what}; this version writes format {STORE_FORMAT}: remove it or choose another path")
     want = _jsonable(spec.attrs())
-    diffs = [
-        f"{key} = {attrs.get(key, '<absent>')!r} in the store, {want.get(key, '<absent>')!r} in this run"
+    differences = [
+        (key, attrs.get(key, "<absent>"), want.get(key, "<absent>"))
         for key in sorted(set(want) | set(attrs))
         if key not in _NOT_COMPARED and (key not in attrs or key not in want or attrs[key] != want[key])
     ]
-    if diffs:
-        raise ValueError(
-            f"store {path} was written with different settings: {'; '.join(diffs)}; "
-            "rerun with the store's settings or use another store path"
-        )
-    if done_attrs.get("chunk_tile") != list(spec.tile):
-        raise ValueError(f"store {path} was written with chunk_tile = {done_attrs.get('chunk_tile')!r}, this run has "
-                         f"{list(spec.tile)!r}: rerun with the store's chunk size or use another store path")
+    tile = done_attrs.get("chunk_tile")
+    if tile != list(spec.tile):
+        differences.append(("chunk_size", math.prod(tile or [0]), spec.batch))
     for name, var in spec.coords().items():
         if name in schema.STATE_COORDS:
             continue
         values = var.values
         stored = np.asarray(group[name][...]) if name in group else None
         if stored is None or stored.shape != values.shape or not np.array_equal(stored, values):
-            have = "absent" if stored is None else _describe(stored)
-            raise ValueError(
-                f"store {path} was written with a different {name} grid: {have} in the store, {_describe(values)} in this run; "
-                "rerun with the store's grid or use another store path"
-            )
+            differences.append((f"{name} grid", "absent" if stored is None else _describe(stored), _describe(values)))
+    if differences:
+        raise StoreMismatch(path, differences)
+
+
+def stored_chunk_size(path) -> int | None:
+    """The runs per chunk of the sweep store at ``path`` (``None`` if there is none)."""
+    try:
+        tile = zarr.open_group(str(path), mode="r")["done"].attrs.get("chunk_tile")
+    except Exception:  # noqa: BLE001 - no store, or not a sweep store: the caller decides
+        return None
+    return math.prod(tile) if tile else None
 
 
 def open_store(path) -> xr.Dataset:

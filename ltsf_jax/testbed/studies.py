@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import optax
 from jaxtyping import Array, Float, PRNGKeyArray
 
-from ..core.validation import check_positive
+from ..core.validation import check_angle, check_finite, check_positive, require_float64
 from ..physics.situations import get_situation
 from .experiment import angle_series
 from .plant import initial_table_state, mother_held, simulate_testbed, table_plant
@@ -49,6 +49,9 @@ def deviation_budget(
     position about S0 deviation over ``L_g0``; ``final_angle_rad`` = angle deviation at
     the end.
     """
+    require_float64("deviation_budget")
+    check_angle("theta0", theta0)
+    check_finite("omega_ratio", omega_ratio)
     duration_s = check_duration(testbed, duration_s)
     key = as_key(key)
     L = testbed.params.rest_length_m
@@ -130,6 +133,9 @@ def tune_pwpf(
     as `pwpf_tracking_error` needs to be meaningful; it is not checked against one orbit
     (tuning on a shorter window is cheaper and allowed).
     """
+    require_float64("tune_pwpf")
+    check_angle("theta0", theta0)
+    check_finite("omega_ratio", omega_ratio)
     duration_s = check_positive("duration_s", duration_s)
     template = testbed.pwpf.smooth(temperature, straight_through)
     sit = get_situation(situation)
@@ -159,14 +165,15 @@ def tune_pwpf(
         return optax.apply_updates(theta, updates), state, value
 
     theta = _theta_from_pwpf(testbed.pwpf)
-    state = opt.init(theta)
     history = []
     best = (math.inf, theta)
-    for _ in range(int(steps)):
-        new_theta, state, value = update(theta, state)
-        history.append(float(value))
-        if float(value) < best[0]:
-            best = (float(value), theta)
-        theta = new_theta
+    with jax.numpy_dtype_promotion("standard"):  # optax's Adam raises its int32 step count to float powers
+        state = opt.init(theta)
+        for _ in range(int(steps)):
+            new_theta, state, value = update(theta, state)
+            history.append(float(value))
+            if float(value) < best[0]:
+                best = (float(value), theta)
+            theta = new_theta
     tuned = _pwpf_from_theta(best[1], template)
     return PWPF(float(tuned.gain), float(tuned.time_constant_s), float(tuned.u_on), float(tuned.u_off), min_pulse_s=template.min_pulse_s), history

@@ -1,0 +1,89 @@
+"""Where the command line writes: every output path checked before anything is computed,
+and a result that cannot be written where asked saved somewhere safe instead.
+
+Plain Python (no JAX): the checks run right after the arguments are parsed.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Callable
+
+PLOT_FORMATS = ("png", "pdf", "svg", "jpg", "jpeg", "tif", "tiff", "eps", "ps", "webp")
+"""File formats of ``--plot`` (matplotlib's, by the file's extension)."""
+
+
+def _writable_folder(path: Path, flag: str) -> None:
+    """The folder of ``path`` exists and takes a new file (tried: ``os.access`` says yes
+    to root everywhere, /proc included)."""
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise ValueError(f"{flag} {path}: the folder {folder} does not exist")
+    try:
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".ltsf-probe-"):
+            pass
+    except OSError as err:
+        raise ValueError(f"{flag} {path}: the folder {folder} is not writable ({err.strerror or err})") from None
+
+
+def is_zarr_store(path: Path) -> bool:
+    """A folder that holds a zarr group (v3 ``zarr.json`` or v2 ``.zgroup``)."""
+    return path.is_dir() and ((path / "zarr.json").is_file() or (path / ".zgroup").is_file())
+
+
+def check_zarr_output(path: str, flag: str = "--out") -> Path:
+    """A zarr store to write whole: new in a writable folder, or an existing zarr store,
+    which is replaced (the documented behaviour of ``--out``); anything else is refused."""
+    p = Path(path).expanduser()
+    if p.exists() and not is_zarr_store(p):
+        what = "a folder that is not a zarr store" if p.is_dir() else "a file"
+        raise ValueError(f"{flag} {p}: exists and is {what}; give a new path or an existing zarr store (which is replaced)")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise ValueError(f"{flag} {p}: the existing store is not writable")
+    _writable_folder(p, flag)
+    return p
+
+
+def check_store_output(path: str, flag: str = "--store") -> Path:
+    """A resumable store: new in a writable folder, or an existing zarr store to resume
+    (whose settings are compared with this run's before any solve)."""
+    p = Path(path).expanduser()
+    if p.exists() and not is_zarr_store(p):
+        what = "a folder that is not a zarr store" if p.is_dir() else "a file"
+        raise ValueError(f"{flag} {p}: exists and is {what}, not a sweep store; give a new path or the store to resume")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise ValueError(f"{flag} {p}: the existing store is not writable")
+    _writable_folder(p, flag)
+    return p
+
+
+def check_plot_output(path: str, flag: str = "--plot") -> Path:
+    """A figure file: a format of `PLOT_FORMATS` by its extension, in a writable folder
+    (an existing file is replaced)."""
+    p = Path(path).expanduser()
+    fmt = p.suffix.lower().lstrip(".")
+    if fmt not in PLOT_FORMATS:
+        raise ValueError(f"{flag} {p}: unknown figure format {p.suffix or '(no extension)'!r}; use one of "
+                         + ", ".join(f".{f}" for f in PLOT_FORMATS))
+    if p.is_dir():
+        raise ValueError(f"{flag} {p}: is a folder; give a file name")
+    _writable_folder(p, flag)
+    return p
+
+
+def write_or_rescue(write: Callable[[Path], None], path: Path, flag: str) -> tuple[Path, str | None]:
+    """``write(path)``; if that fails, ``write`` into a new temporary folder instead.
+
+    Returns ``(where it was written, why the asked path failed or None)``: a result that
+    took minutes to compute is never lost to a full disk or a permission changed meanwhile.
+    """
+    try:
+        write(path)
+        return path, None
+    except Exception as err:  # noqa: BLE001 - any failure to write: rescue the result first, then report
+        rescue = Path(tempfile.mkdtemp(prefix=f"ltsf-{time.strftime('%Y%m%d-%H%M%S')}-")) / path.name
+        write(rescue)
+        return rescue, f"{flag} {path}: could not be written ({type(err).__name__}: {err})"
