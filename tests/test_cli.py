@@ -55,7 +55,8 @@ def test_help_and_argument_errors_do_not_load_jax():
     (["domain", "--threshold", "1.5"], "collapse_threshold must be in (0, 1]"),
     (["domain", "--chunk-size", "2.5"], "chunk_size must be an integer >= 1"),
     (["domain", "--theta0", "0:2:3"], "theta0 must lie in the open interval (-pi/2, pi/2)"),
-    (["simulate", "--theta0", "3"], "theta0 must lie in the open interval (-pi/2, pi/2)"),
+    (["simulate", "--theta0", "nan"], "theta0 must be finite"),
+    (["table", "--theta0", "3"], "theta0 must lie in the open interval (-pi/2, pi/2)"),
     (["table", "--tol", "0"], "tol must be finite and > 0"),
     (["domain", "--situation", "4"], "invalid choice: 4"),
 ])

@@ -105,7 +105,7 @@ def chaos_indicators(
     """
     options = run_options(options, settings, **DEFAULTS)
     sit = get_situation(situation)
-    theta0, omega_ratio = jnp.broadcast_arrays(check_angles("theta0", theta0), check_array_finite("omega_ratio", omega_ratio))
+    theta0, omega_ratio = jnp.broadcast_arrays(check_array_finite("theta0", theta0), check_array_finite("omega_ratio", omega_ratio))
     shape = theta0.shape
     max_steps = 2 * map_max_steps(options.orbits, options.rtol) if options.max_steps is None else options.max_steps
     tau_end = options.tau1

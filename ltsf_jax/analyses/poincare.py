@@ -59,7 +59,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from ..core.validation import check_angles, check_array_finite, check_choice, check_int, check_positive
+from ..core.validation import check_array_finite, check_choice, check_int, check_positive
 from ..physics.dynamics import Model, reduced_vector_field
 from ..physics.initial import initial_full, initial_reduced
 from ..physics.params import FormationParams
@@ -260,7 +260,7 @@ def poincare_points(
     max_points = check_int("max_points", max_points)
     check_choice("method", method, METHODS)
     samples_per_orbit = check_int("samples_per_orbit", samples_per_orbit, 8)
-    theta0 = check_angles("theta0", theta0)
+    theta0 = check_array_finite("theta0", theta0)
     omega_ratio = check_array_finite("omega_ratio", omega_ratio)
     theta0, omega_ratio = jnp.broadcast_arrays(theta0, omega_ratio)
     shape = theta0.shape

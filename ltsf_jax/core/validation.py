@@ -95,12 +95,14 @@ def check_orbits(orbits) -> float:
 
 
 ANGLE_RANGE = "the open interval (-pi/2, pi/2) = (-1.5708, 1.5708) rad"
-"""Where an initial angle ``theta0`` may lie (docs/model.md §7: S2 = -S1, so a start at
-``theta0 + pi`` is the same formation with S1 and S2 swapped)."""
+"""Where the initial angles ``theta0`` of a map (a sweep, a critical value, a periodic-orbit
+search) lie: docs/model.md §7's domain (S2 = -S1, so a start at ``theta0 + pi`` is the same
+formation with S1 and S2 swapped). A single run (`simulate`, `diagnose`, section points,
+the testbed) takes any finite angle: its formation may start in any orientation."""
 
 
 def check_angle(name: str, value) -> float:
-    """An initial angle in `ANGLE_RANGE`."""
+    """An initial angle of a map, in `ANGLE_RANGE`."""
     v = check_finite(name, value)
     if not abs(v) < 0.5 * math.pi:
         raise ValueError(f"{name} must lie in {ANGLE_RANGE}, got {value!r}")

@@ -266,7 +266,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="simulate one initial condition", description="Simulate one initial condition; print a summary, optionally plot it.")
     _add_run_flags(p)
-    p.add_argument("--theta0", type=_checked(validation.check_angle, "theta0"), default=0.0, help="initial angle in rad, inside (-pi/2, pi/2) (default 0)")
+    p.add_argument("--theta0", type=_checked(validation.check_finite, "theta0"), default=0.0,
+                   help="initial angle in rad, any orientation (maps cover (-pi/2, pi/2)); default 0")
     p.add_argument("--omega", type=_checked(validation.check_finite, "omega_ratio"), default=-1.0, help="initial spin rate omega0/Omega (default -1)")
     p.add_argument("--model", choices=("full", "reduced"), default="full", help="18-state full or 4-state reduced model (mother held)")
     p.add_argument("--prestretch", action="store_true", help="start at the static equilibrium length")

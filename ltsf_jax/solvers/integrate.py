@@ -19,7 +19,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from ..core.validation import check_angle, check_finite, check_int, check_positive
+from ..core.validation import check_finite, check_int, check_positive
 from ..physics.dynamics import (
     Model,
     angle_and_rate,
@@ -144,7 +144,7 @@ def solve(
 def _run(rho, kappa, situation, theta0, omega_ratio, options: RunOptions, n_save):
     """Validate, solve in the L0 unit and return ``(solution, full states, situation)``."""
     sit = get_situation(situation)
-    theta0 = check_angle("theta0", theta0)
+    theta0 = check_finite("theta0", theta0)
     omega_ratio = check_finite("omega_ratio", omega_ratio)
     n_save = int(SAVES_PER_ORBIT * options.orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
     max_steps = default_max_steps(options.orbits, options.rtol) if options.max_steps is None else options.max_steps

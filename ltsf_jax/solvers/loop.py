@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..core.validation import check_angle, check_finite
+from ..core.validation import check_finite
 from ..physics.dynamics import Model
 from ..physics.initial import initial_full
 from ..physics.params import FormationParams
@@ -347,7 +347,7 @@ def diagnose(
     """
     options = run_options(options, settings, **DEFAULTS)
     model = options.model_for(params.rho, params.kappa, situation)
-    theta0, omega_ratio = check_angle("theta0", theta0), check_finite("omega_ratio", omega_ratio)
+    theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
     loop = LoopSettings.from_options(options)
     check_solver(model, loop)
     return _diagnose_one(model, jnp.asarray(theta0), jnp.asarray(omega_ratio), jnp.asarray(options.tau1), options.prestretch, loop)

@@ -30,7 +30,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..core.validation import check_angle, check_choice, check_finite, check_int, check_orbits, check_positive, require_float64
+from ..core.validation import check_choice, check_finite, check_int, check_orbits, check_positive, require_float64
 from ..physics.dynamics import MOTHER_MODES, coriolis, make_model
 from ..physics.gravity import tidal_acceleration
 from ..physics.initial import equilibrium_length
@@ -185,7 +185,7 @@ def simulate_testbed(
     """
     require_float64("simulate_testbed")
     sit = get_situation(situation)
-    theta0, omega_ratio = check_angle("theta0", theta0), check_finite("omega_ratio", omega_ratio)
+    theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
     orbits = check_orbits(orbits)
     held = mother_held(sit, mother)
     m = testbed.mass_kg

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import optax
 from jaxtyping import Array, Float, PRNGKeyArray
 
-from ..core.validation import check_angle, check_finite, check_positive, require_float64
+from ..core.validation import check_finite, check_positive, require_float64
 from ..physics.situations import get_situation
 from .experiment import angle_series
 from .plant import initial_table_state, mother_held, simulate_testbed, table_plant
@@ -50,7 +50,7 @@ def deviation_budget(
     the end.
     """
     require_float64("deviation_budget")
-    check_angle("theta0", theta0)
+    check_finite("theta0", theta0)
     check_finite("omega_ratio", omega_ratio)
     duration_s = check_duration(testbed, duration_s)
     key = as_key(key)
@@ -134,7 +134,7 @@ def tune_pwpf(
     (tuning on a shorter window is cheaper and allowed).
     """
     require_float64("tune_pwpf")
-    check_angle("theta0", theta0)
+    check_finite("theta0", theta0)
     check_finite("omega_ratio", omega_ratio)
     duration_s = check_positive("duration_s", duration_s)
     template = testbed.pwpf.smooth(temperature, straight_through)
