@@ -23,8 +23,8 @@ _PUBLIC = {  # name -> the module (below this package) that defines it
     "IndicatorSettings": "analyses.boundary",
     "ChaosIndicators": "analyses.chaos", "chaos_indicators": "analyses.chaos", "chaos_map": "analyses.chaos",
     "Motion": "analyses.classify", "classify": "analyses.classify",
-    "BoundarySearch": "analyses.critical", "CriticalResult": "analyses.critical", "CriticalValues": "analyses.critical",
-    "critical_omega": "analyses.critical", "critical_values": "analyses.critical",
+    "BoundarySearch": "analyses.critical", "CriticalResult": "analyses.critical", "critical_values": "analyses.critical",
+    "critical_omega": "analyses.taut",
     "LambdaMaxCurve": "analyses.periodic", "PeriodicOrbit": "analyses.periodic", "Stability": "analyses.periodic",
     "lambda_max_curve": "analyses.periodic", "periodic_orbit": "analyses.periodic",
     "PoincareMap": "analyses.poincare", "SectionCrossings": "analyses.poincare", "poincare_jacobian": "analyses.poincare",
@@ -75,10 +75,11 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .analyses.boundary import IndicatorSettings
     from .analyses.chaos import ChaosIndicators, chaos_indicators, chaos_map
     from .analyses.classify import Motion, classify
-    from .analyses.critical import BoundarySearch, CriticalResult, CriticalValues, critical_omega, critical_values
+    from .analyses.critical import BoundarySearch, CriticalResult, critical_values
     from .analyses.periodic import LambdaMaxCurve, PeriodicOrbit, Stability, lambda_max_curve, periodic_orbit
     from .analyses.poincare import PoincareMap, SectionCrossings, poincare_jacobian, poincare_map, poincare_points
     from .analyses.sensitivity import boundary_curve, critical_sensitivities
+    from .analyses.taut import critical_omega
     from .analyses.sweep import sweep
     from .interface import plotting
     from .physics.dynamics import Model, full_vector_field, jacobi_integral, make_model, reduced_vector_field

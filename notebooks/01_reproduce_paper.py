@@ -56,6 +56,7 @@ import pandas as pd
 
 import ltsf_jax as lj
 from ltsf_jax import plotting
+from ltsf_jax.analyses.taut import shown
 
 SMOKE = os.environ.get("LTSF_SMOKE", "1") == "1"
 
@@ -64,16 +65,16 @@ if SMOKE:
     THETA0 = np.linspace(-1.4, 1.4, 5)             # domain-map grid
     OMEGA = np.linspace(-6.0, 6.0, 13)
     LAMBDA_OMEGA = np.linspace(-6.0, -0.5, 6)      # |lambda|_max curve
-    CV = dict(tol=0.02, points=9)                  # critical_values: bracket width, runs per round
-    CO = dict(tol=0.02, points=9)                  # critical_omega
+    CV = dict(tol=0.02, points=9, step=0.1, scan_step=0.02)  # critical_values: bracket width, runs per round, scans
+    CO = dict(tol=0.02, points=9, step=0.1, scan_step=0.02)  # critical_omega
     TABLE_SITUATIONS = (1,)                        # gradient-vs-bisection table
 else:
     ORBITS = 10.0
     THETA0 = np.linspace(-1.5, 1.5, 25)
     OMEGA = np.linspace(-6.0, 6.0, 49)
     LAMBDA_OMEGA = np.linspace(-6.0, -0.125, 48)
-    CV = dict(tol=1e-3, points=33)
-    CO = dict(tol=1e-3, points=9)
+    CV = dict(tol=1e-3)                            # the library defaults: 0.05 scan, 0.005 fringe scan, 31 runs per round
+    CO = dict(tol=1e-3)
     TABLE_SITUATIONS = (1, 2, 3)
 
 params = lj.FormationParams()      # paper defaults (docs/model.md §1): m = 20 t, L0 = 10 km, EA = 2 MN, Omega = 1.09e-3 rad/s
@@ -196,8 +197,14 @@ for k, (name, w) in enumerate(EXAMPLES.items()):
 #   bisection of the class change;
 # - **pre-stretched start**: `lj.critical_omega`, both by class bisection and by the
 #   gradient method (safeguarded Newton on a smooth taut-boundary indicator, exact
-#   derivatives by `jax.jvp` through the solve). A `*` marks a gradient search that fell
-#   back to bisection because the taut boundary is not where the classes change.
+#   derivatives by `jax.jvp` through the solve; its value is the *taut boundary*, accepted
+#   where class runs at the root ± 0.02 straddle the class change). A `*` marks a gradient
+#   search that fell back to the class boundary because the taut boundary is not where the
+#   classes change.
+#
+# Where the classes alternate cell by cell (a chaotic fringe), the boundary is *fragmented*
+# and the table shows the onset interval `[first of the new class, last of the old]`
+# instead of a number.
 #
 # Published (situation 1, `omega0 < 0`): pendulum-like below **1.33**, spinning above **1.83**.
 
@@ -211,19 +218,15 @@ for situation in (1, 2, 3):
         cv = lj.critical_values(params, situation, sign=sign, orbits=ORBITS, **CV)
         published = PUBLISHED.get((situation, sign), (np.nan, np.nan))
         row = {("situation", ""): situation, ("sign", ""): "-" if sign < 0 else "+",
-               ("paper start", "pendulum"): cv.pendulum_limit, ("paper start", "spinning"): cv.spinning_onset,
+               ("paper start", "pendulum"): shown(cv.pendulum)[0] if not cv.pendulum.fragmented else shown(cv.pendulum)[1],
+               ("paper start", "spinning"): shown(cv.spinning)[0] if not cv.spinning.fragmented else shown(cv.spinning)[1],
                ("published", "pendulum"): published[0], ("published", "spinning"): published[1]}
         if situation in TABLE_SITUATIONS:
             for method in ("bisection", "gradient"):
-                try:
-                    r = lj.critical_omega(params, situation, sign=sign, orbits=ORBITS, method=method, **CO)
-                except ValueError as err:  # no class change within [lo, hi]
-                    print(f"situation {situation}, sign {sign:+d}, {method}: {err}")
-                    continue
+                r = lj.critical_omega(params, situation, sign=sign, orbits=ORBITS, method=method, **CO)
                 for s in (r.pendulum, r.spinning):
-                    fallback = method == "gradient" and s.method != "gradient"
-                    value = f"{s.value:.4f}" if np.isfinite(s.value) else "-"
-                    row[(f"pre-stretched, {method}", s.boundary)] = value + ("*" if fallback else "")
+                    value, where = shown(s)
+                    row[(f"pre-stretched, {method}", s.boundary)] = (where if s.fragmented else value) + ("*" if method == "gradient" and s.method != "gradient" else "")
                     if method == "gradient" and s.note:
                         print(f"situation {situation}, sign {sign:+d}, {s.boundary}: {s.note}")
         row[("time (s)", "")] = round(time.perf_counter() - t, 1)

@@ -108,22 +108,23 @@ explore(0.3, -2.0, 1, ORBITS)
 # %% [markdown]
 # ## 2. A critical value by gradient search
 #
-# `critical_omega` first brackets the class change on a coarse grid (`coarse_tol`), then
+# `critical_omega` first brackets the class change on a coarse class scan (`step`), then
 # runs a safeguarded Newton iteration on the smooth *taut-boundary* indicator `g` of
 # `ltsf_jax.boundary` (a soft minimum of tether-tension and angle/spin margins along the
 # pre-stretched run; `g > 0` on the regular side). Derivatives `dg/d|omega0|` are exact
-# (`jax.jvp` through `diffrax.diffeqsolve`). The root is accepted as the critical value only
-# if the motion classes change within `check_width` of it, both at `root ± check_width` and
-# by the class bisection (which the search runs for this check); otherwise the class
-# bisection is returned, with the reason in `note` and Newton's history kept.
+# (`jax.jvp` through `diffrax.diffeqsolve`). The root, the *taut boundary*, is accepted
+# where two class runs at `root ± check_width` straddle the class change (`check="local"`;
+# `check="bisection"` runs the whole class search instead); otherwise the class boundary
+# is returned, with the reason in `note` and Newton's history kept. Each result names its
+# `quantity` and carries the `interval` in which the class changes.
 
 # %%
 t = time.perf_counter()
 result = lj.critical_omega(params, 1, sign=-1, method="gradient", orbits=ORBITS)
 print(f"situation 1, theta0 = 0, omega0 < 0, {ORBITS:g} orbits: {time.perf_counter() - t:.1f} s")
 for s in (result.pendulum, result.spinning):
-    print(f"  {s.boundary:>8}: |omega_c/Omega| = {s.value:.6f} by {s.method}, converged {s.converged}, "
-          f"residual {s.residual:.1e}, {len(s.history)} indicator solves" + (f"\n            note: {s.note}" if s.note else ""))
+    print(f"  {s.describe(6)} by {s.method}, converged by {s.converged_by or '-'}, "
+          f"{s.solves} indicator solves" + (f"\n            note: {s.note}" if s.note else ""))
 
 # %%
 fig, axes = plt.subplots(1, 2, figsize=(12, 4), constrained_layout=True)
@@ -163,7 +164,7 @@ pd.concat({s.boundary: pd.DataFrame(np.array(s.history), columns=["|omega0/Omega
 # `EA` changed by ±1 %.
 
 # %%
-converged = [s for s in (result.pendulum, result.spinning) if s.method == "gradient" and s.converged]
+converged = [s for s in (result.pendulum, result.spinning) if s.method == "gradient" and s.converged_by == "residual"]
 if not converged:
     print("no converged gradient search at this horizon: the implicit-function theorem needs a smooth root")
 else:

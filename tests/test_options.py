@@ -1,12 +1,12 @@
 """`RunOptions`: one validated record of run settings, honoured by every entry point."""
 
-import types
+import dataclasses
 
 import numpy as np
 import pytest
 
 import ltsf_jax as lj
-from ltsf_jax.analyses import critical, sensitivity
+from ltsf_jax.analyses import critical, sensitivity, taut
 from ltsf_jax.interface import cli
 
 ORBITS = 0.2
@@ -60,47 +60,55 @@ def test_one_options_object_serves_the_sweep_and_the_one_run(params):
 
 
 def test_critical_values_run_with_the_given_options(params, monkeypatch):
-    """Every class run of the bisection gets the caller's mother and tolerances."""
-    seen = []
-    real = critical.run_points
-    monkeypatch.setattr(critical, "run_points", lambda *a, **k: seen.append(a[4]) or real(*a, **k))
-    opts = lj.RunOptions(orbits=ORBITS, mother="held", rtol=1e-7, atol=1e-8)
-    critical.critical_values(params, 1, opts, lo=0.5, hi=3.0, points=3, tol=1.0)
-    assert seen and all((o.mother, o.rtol, o.atol, o.orbits) == ("held", 1e-7, 1e-8, ORBITS) for o in seen)
+    """Every class run of the bisection gets the caller's mother, tolerances and solver,
+    and every classification the caller's collapse threshold."""
+    seen, thresholds = [], []
+    real_run, real_classify = critical.run_points, critical.classify
+    monkeypatch.setattr(critical, "run_points", lambda *a, **k: seen.append(a[4]) or real_run(*a, **k))
+    monkeypatch.setattr(critical, "classify", lambda d, t: thresholds.append(t) or real_classify(d, t))
+    opts = lj.RunOptions(orbits=ORBITS, mother="held", rtol=1e-7, atol=1e-8, solver="dopri5")
+    critical.critical_values(params, 1, opts, lo=0.5, hi=3.0, step=1.25, scan_step=0.5, margin=0.5, points=3, tol=1.0,
+                             collapse_threshold=0.9)
+    assert seen and all((o.mother, o.rtol, o.atol, o.orbits, o.solver) == ("held", 1e-7, 1e-8, ORBITS, "dopri5") for o in seen)
+    assert thresholds and set(thresholds) == {0.9}
 
 
 def test_the_gradient_methods_run_with_the_given_options(params, monkeypatch):
-    """The indicator solves of the sensitivities and boundary curves use the caller's
-    mother, and a tenth of the caller's tolerances; the default reproduces the former fixed
-    1e-9 / 1e-10."""
+    """The indicator solves of the sensitivities use the caller's mother and a tenth of the
+    caller's tolerances."""
     seen = []
     real = sensitivity.indicator_jvp
     monkeypatch.setattr(sensitivity, "indicator_jvp", lambda model, *a: seen.append((model.mother_held, a[-1])) or real(model, *a))
-    search = critical.BoundarySearch("pendulum", 1.0, 0.0, True, "gradient", 1, (0.9, 1.1))
+    search = critical.BoundarySearch("pendulum", critical.TAUT_BOUNDARY, 1.0, (0.9, 1.1), False, float("nan"), 1, "gradient",
+                                     True, "residual", 0.0, 0)
     sensitivity.critical_sensitivities(params, 1, search, lj.RunOptions(orbits=ORBITS, mother="held", rtol=1e-7),
                                        indicator=lj.IndicatorSettings(n_save=41))
-    assert len(seen) == 3 and all(held and s.rtol == 1e-8 and s.atol == 1e-10 for held, s in seen)
+    assert len(seen) == 3 and all(held and s.rtol == pytest.approx(1e-8) and s.atol == pytest.approx(1e-10) for held, s in seen)
     default = lj.IndicatorSettings().for_run(None)
     assert (default.rtol, default.atol, default.n_save) == (1e-9, 1e-10, 4001)
 
 
 def test_ltsf_table_passes_its_flags_to_every_column(monkeypatch, capsys):
-    """`ltsf table --mother held --rtol ...`: the paper-start bisection, the gradient and the
-    pre-stretched bisection all receive those settings."""
+    """`ltsf table --mother held --rtol ... --solver ... --threshold ...`: the paper-start
+    bisection, the gradient and the pre-stretched bisection all receive those settings."""
     seen = []
-    search = types.SimpleNamespace(value=1.0, method="gradient", note="", boundary="pendulum")
-    result = types.SimpleNamespace(pendulum=search, spinning=search, pendulum_limit=1.0, spinning_onset=2.0)
+    search = critical.BoundarySearch("pendulum", critical.CLASS_BOUNDARY, 1.0, (0.99, 1.01), False, float("nan"), 1, "bisection",
+                                     True, "width", 0.01, 10)
+    result = critical.CriticalResult(2, 0.0, -1, search, dataclasses.replace(search, boundary="spinning"), 10)
 
     def record(*args, **kwargs):
-        seen.append(args[2])
+        seen.append((args[2], kwargs["collapse_threshold"]))
         return result
 
-    monkeypatch.setattr(critical, "critical_values", record)
-    monkeypatch.setattr(critical, "critical_omega", record)
-    assert cli.main(["table", "--situation", "2", "--mother", "held", "--rtol", "1e-7", "--atol", "1e-8", "--orbits", "3"]) == 0
+    monkeypatch.setattr(taut, "critical_values", record)
+    monkeypatch.setattr(taut, "critical_omega", record)
+    assert cli.main(["table", "--situation", "2", "--mother", "held", "--rtol", "1e-7", "--atol", "1e-8", "--orbits", "3",
+                     "--solver", "dopri5", "--threshold", "0.9"]) == 0
     assert len(seen) == 6  # 3 columns x 2 signs
-    assert all((o.mother, o.rtol, o.atol, o.orbits) == ("held", 1e-7, 1e-8, 3.0) for o in seen), seen
-    assert "published" not in capsys.readouterr().out  # (situation 2 has no published line)
+    assert all((o.mother, o.rtol, o.atol, o.orbits, o.solver, t) == ("held", 1e-7, 1e-8, 3.0, "dopri5", 0.9) for o, t in seen), seen
+    out = capsys.readouterr().out
+    assert "published" not in out  # (situation 2 has no published line)
+    assert "1.0000" in out and "class boundary" in out
 
 
 def test_sweep_dataset_and_store_share_one_schema(params, tmp_path):

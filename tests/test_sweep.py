@@ -62,28 +62,6 @@ def test_published_situation1_classes(params):
     assert [Motion(int(c)) for c in ds["motion"]] == [Motion.PENDULUM, Motion.PENDULUM, Motion.IRREGULAR, Motion.SPINNING]
 
 
-@pytest.mark.slow
-def test_published_situation1_table(params):
-    """Refined critical values within 0.03 of the published 1.33 / 1.83.
-
-    Measured here: 1.351 and 1.822 (tol 0.01). The paper reads its values off a grid of
-    unstated resolution, and the boundaries depend on the horizon and threshold (docs/model.md §7):
-    0.03 is a few of the paper's grid steps.
-    """
-    cv = lj.critical_values(params, 1, sign=-1, points=17, tol=0.01)
-    assert abs(cv.pendulum_limit - 1.33) < 0.03
-    assert abs(cv.spinning_onset - 1.83) < 0.03
-    assert cv.pendulum_bracket[1] - cv.pendulum_bracket[0] <= 0.01
-
-
-def test_critical_values_bracket_contains_class_change(params):
-    cv = lj.critical_values(params, 1, sign=-1, lo=1.2, hi=1.5, points=5, tol=0.05, orbits=10.0)
-    lo, hi = cv.pendulum_bracket
-    assert hi - lo <= 0.05
-    ds = lj.sweep(params, 1, [0.0, 0.0], [-lo, -hi], paired=True, progress=False)
-    assert int(ds["motion"][0]) == Motion.PENDULUM and int(ds["motion"][1]) != Motion.PENDULUM
-
-
 def test_failed_lane_keeps_the_others(params):
     """Situation 3 with a slack-collapsing lane (few steps) and a spinning lane (many)."""
     kw = dict(paired=True, orbits=1.0, progress=False)

@@ -140,8 +140,9 @@ class IndicatorSettings(eqx.Module):
     ``n_save`` samples over the horizon (about 400 per orbit resolve the slow margins;
     ``None``: that many for the run's horizon); ``temperature`` of the soft minimum, in
     the margins' units (``Omega^2 L0``, rad, ``Omega``); ``rtol``, ``atol``: ``None``
-    takes a tenth of the run's (`for_run`), so the indicator is resolved more finely
-    than the classes it is checked against.
+    takes a tenth of the run's (`for_run`): at the run's own, ``g`` carries noise of
+    ~1e-5 from the adaptive step selection (situation 2, ``theta0 = 0.2``, 2 orbits),
+    enough to stall Newton near its root; at a tenth it is below 1e-6.
     """
 
     n_save: int | None = eqx.field(static=True, default=None)

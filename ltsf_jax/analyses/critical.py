@@ -1,17 +1,24 @@
-"""Critical spin rates on a line ``theta0 = const`` (docs/model.md §7): class bisection and
-a gradient search on the smooth indicators.
+"""Critical spin rates on a line ``theta0 = const`` (docs/model.md §7.2): the class boundary
+by batched grid refinement, and the taut boundary by Newton on a smooth indicator.
 
 For one sign of ``omega0`` the classes along ``|omega0/Omega| in [lo, hi]`` give two
-critical values: the **pendulum limit**, the first ``|omega0/Omega|`` at which the
-motion stops being pendulum-like, and the **spinning onset**, from which on it is
-spinning (up to ``hi``).
+boundaries, each a change from an *old* class below to a *new* class above:
 
-- `critical_values` brackets each on a coarse grid, then refills every bracket with
-  ``points`` new runs per round (all brackets in one batched sweep) until its width is
-  below ``tol``. In a chaotic zone the first/last change of class is what is refined.
-- `critical_omega` does that, or (``method="gradient"``) runs Newton with exact ``jvp``
-  derivatives on the smooth indicator of `ltsf_jax.analyses.boundary` (the taut
-  boundary) and checks that the classes change within a stated width of its root.
+- the **pendulum limit**: old = pendulum-like, new = anything else;
+- the **spinning onset**: old = anything but spinning, new = spinning.
+
+Where the change is clean (one change on the fine grid), it is a number, refined to a
+bracket of width ``tol``. In a chaotic fringe the classes alternate cell by cell and
+round-off alone moves the first cell of the new class; there the result is the **onset
+interval** from the first value of the new class to the last value of the old class, with
+the fraction of the new class between them: no single number is claimed.
+
+- `critical_values` finds the **class boundary**: a coarse scan, a fine scan of the
+  fringe (widened until the classes on both sides are settled over ``margin``), and nested
+  grids of ``points`` runs on the first new and last old cells until their brackets are
+  narrower than ``tol``; every grid is one batched sweep.
+- `ltsf_jax.analyses.taut.critical_omega` finds the **taut boundary** (Newton on a smooth
+  indicator) and checks it against the classes.
 """
 
 from __future__ import annotations
@@ -19,8 +26,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import equinox as eqx
-import jax.numpy as jnp
 import numpy as np
 
 from ..core.validation import check_angle, check_choice, check_fraction, check_int, check_positive
@@ -28,144 +33,88 @@ from ..physics.params import FormationParams
 from ..solvers.batch import run_points
 from ..solvers.diagnostics import Diagnostics
 from ..solvers.options import RunOptions, run_options
-from .boundary import IndicatorSettings, indicator_jvp
+from .boundary import BOUNDARIES
 from .classify import Motion, classify
 
-
-class CriticalValues(eqx.Module):
-    """Critical ``|omega0/Omega|`` for one sign of ``omega0`` at one ``theta0``.
-
-    ``pendulum_limit`` and ``spinning_onset`` are bracket midpoints, ``*_bracket`` the
-    final brackets (their half-width is the uncertainty); NaN when the line has no such
-    change within the searched range. ``runs`` counts the trajectories integrated.
-    """
-
-    situation: int
-    theta0: float
-    sign: int
-    pendulum_limit: float
-    pendulum_bracket: tuple[float, float]
-    spinning_onset: float
-    spinning_bracket: tuple[float, float]
-    runs: int
-
-
-def _brackets(x: np.ndarray, cls: np.ndarray) -> tuple[tuple[float, float] | None, tuple[float, float] | None]:
-    """(first pendulum→other, last non-spinning→spinning) brackets on a sorted line."""
-    not_pend = np.nonzero(cls != Motion.PENDULUM)[0]
-    pend = None
-    if not_pend.size and not_pend[0] > 0:
-        pend = (x[not_pend[0] - 1], x[not_pend[0]])
-    not_spin = np.nonzero(cls != Motion.SPINNING)[0]
-    spin = None
-    if not_spin.size and not_spin[-1] < x.size - 1:
-        spin = (x[not_spin[-1]], x[not_spin[-1] + 1])
-    return pend, spin
-
-
-def critical_values(
-    params: FormationParams,
-    situation,
-    options: RunOptions | None = None,
-    *,
-    theta0: float = 0.0,
-    sign: int = -1,
-    lo: float = 0.0,
-    hi: float = 6.0,
-    points: int = 33,
-    tol: float = 1e-3,
-    collapse_threshold: float = 0.95,
-    progress: bool = False,
-    **settings,
-) -> CriticalValues:
-    """Bracket and refine the pendulum limit and spinning onset (see module docstring).
-
-    ``sign`` is the sign of ``omega0`` (±1); ``[lo, hi]`` the searched ``|omega0/Omega|``;
-    ``points`` runs per bracket per round; ``tol`` the final bracket width. ``options``
-    (`RunOptions`) and ``**settings``: the runs' settings, as in `ltsf_jax.sweep`.
-    """
-    options = run_options(options, settings)
-    if sign not in (-1, 1):
-        raise ValueError(f"sign must be -1 or +1, got {sign!r}")
-    check_angle("theta0", theta0)
-    if not (0.0 <= lo < hi and math.isfinite(hi)):
-        raise ValueError(f"need 0 <= lo < hi < inf, got lo={lo!r}, hi={hi!r}")
-    points = check_int("points", points, 3)
-    check_positive("tol", tol)
-    check_fraction("collapse_threshold", collapse_threshold)
-
-    def classes(x):  # every round reuses one compiled chunk shape
-        out = run_points(params, situation, np.full(x.size, float(theta0)), sign * x, options, progress=progress, chunk_size=points)
-        return np.asarray(classify(Diagnostics(**out), collapse_threshold))
-
-    x = np.linspace(lo, hi, int(points))
-    cls = classes(x)
-    runs = x.size
-    pend, spin = _brackets(x, cls)
-    brackets = {"pend": pend, "spin": spin}
-    while any(b is not None and b[1] - b[0] > tol for b in brackets.values()):
-        todo = {k: b for k, b in brackets.items() if b is not None and b[1] - b[0] > tol}
-        grids = {k: np.linspace(b[0], b[1], int(points) + 2)[1:-1] for k, b in todo.items()}
-        new = classes(np.concatenate(list(grids.values())))
-        runs += sum(g.size for g in grids.values())
-        offset = 0
-        for k, g in grids.items():
-            c = new[offset: offset + g.size]
-            offset += g.size
-            b = brackets[k]
-            xs = np.concatenate([[b[0]], g, [b[1]]])
-            # the bracket ends keep their known classes: refine inside them only
-            if k == "pend":
-                ends = np.concatenate([[Motion.PENDULUM], c, [Motion.IRREGULAR]])
-                brackets[k] = _brackets(xs, ends)[0]
-            else:
-                ends = np.concatenate([[Motion.IRREGULAR], c, [Motion.SPINNING]])
-                brackets[k] = _brackets(xs, ends)[1]
-    mid = lambda b: float("nan") if b is None else 0.5 * (b[0] + b[1])
-    nan2 = (float("nan"), float("nan"))
-    return CriticalValues(
-        situation=int(situation), theta0=float(theta0), sign=int(sign),
-        pendulum_limit=mid(brackets["pend"]), pendulum_bracket=tuple(map(float, brackets["pend"])) if brackets["pend"] else nan2,
-        spinning_onset=mid(brackets["spin"]), spinning_bracket=tuple(map(float, brackets["spin"])) if brackets["spin"] else nan2,
-        runs=runs,
-    )
-
-
-# --- gradient-based search on the smooth indicators of `ltsf_jax.analyses.boundary` -----
-
-METHODS = ("gradient", "bisection")
+CLASS_BOUNDARY = "class boundary"
+TAUT_BOUNDARY = "taut boundary"
+NAN2 = (math.nan, math.nan)
 
 
 @dataclasses.dataclass(frozen=True)
 class BoundarySearch:
-    """One boundary found by `critical_omega`: the value, how, and how well.
+    """One critical value of `critical_values` or `critical_omega` (in ``|omega0/Omega|``).
 
-    ``value`` is ``|omega0/Omega|``; ``residual`` the indicator ``g`` there (gradient) or
-    the final bracket half-width (bisection); ``method`` what produced ``value``
-    (``"gradient"``, or ``"bisection"`` with the reason of a fallback in ``note``);
-    ``history`` the ``(|omega0/Omega|, g, dg/d|omega0/Omega|)`` of every indicator solve.
+    - ``quantity``: ``"class boundary"`` (where the classification changes on the line) or
+      ``"taut boundary"`` (the root of the smooth indicator, `ltsf_jax.analyses.boundary`);
+    - ``value``: the root (taut boundary), the midpoint of the final bracket (a clean class
+      boundary), NaN for a fragmented class boundary or none found;
+    - ``interval``: ``(lo, hi)`` in which the class changes at the width searched: the
+      final bracket of a clean change; for a fragmented one, from the first value of the
+      new class to the last value of the old class;
+    - ``fragmented``: more than one class change on the fine grid; ``new_fraction`` the
+      fraction of the new class between the interval's ends on that grid (NaN when clean);
+      ``changes`` the class changes counted on the fine scan, of step ``grid_step``. In a
+      chaotic fringe a finer grid finds more isolated cells, some outside the interval
+      (measured: none on a grid twice as fine, one 0.03 out on a grid four times as fine,
+      situation 1, ``omega0 > 0``, 4 orbits); the interval is a statement at ``grid_step``;
+    - ``method``: what produced ``value`` (``"gradient"``, or ``"bisection"``, with the
+      reason of a fallback in ``note``); ``converged_by``: ``"residual"`` (Newton,
+      ``|g| < gtol``), ``"bracket"`` (Newton's bracket shrank below ``xtol`` without a small
+      ``|g|``: a jump, not a root), ``"width"`` (class brackets narrower than ``tol``) or
+      ``""`` (not converged); ``residual``: ``g`` at the root (gradient) or the half-width
+      of the final bracket;
+    - ``runs``: class trajectories of the search (shared ones counted for both boundaries),
+      ``solves``: indicator solves (primal + tangent each); ``history``: their
+      ``(|omega0/Omega|, g, dg/d|omega0/Omega|)``.
     """
 
     boundary: str
+    quantity: str
     value: float
-    residual: float
-    converged: bool
+    interval: tuple[float, float]
+    fragmented: bool
+    new_fraction: float
+    changes: int
     method: str
-    iterations: int
-    bracket: tuple[float, float]
+    converged: bool
+    converged_by: str
+    residual: float
+    runs: int
+    solves: int = 0
     note: str = ""
     history: tuple = ()
+    grid_step: float = math.nan
+
+    @property
+    def width(self) -> float:
+        """``interval[1] - interval[0]`` (negative never: a fragmented interval runs upward too)."""
+        return self.interval[1] - self.interval[0]
+
+    def describe(self, digits: int = 4) -> str:
+        """One short phrase: the number where there is one, else the interval."""
+        name = "pendulum limit" if self.boundary == "pendulum" else "spinning onset"
+        lo, hi = self.interval
+        if not math.isfinite(lo):
+            return f"{name}: none in the searched range"
+        if self.fragmented:
+            return (f"{name}: fragmented over [{lo:.{digits}f}, {hi:.{digits}f}] ({self.new_fraction:.0%} "
+                    f"{'not pendulum-like' if self.boundary == 'pendulum' else 'spinning'}, {self.changes} changes "
+                    f"on a {self.grid_step:g} grid)")
+        return f"{name}: {self.value:.{digits}f} ({self.quantity}; class change in [{lo:.{digits}f}, {hi:.{digits}f}])"
 
 
 @dataclasses.dataclass(frozen=True)
 class CriticalResult:
-    """Critical spin rates at one ``theta0`` and sign of ``omega0`` (in ``|omega0/Omega|``)."""
+    """Both critical values at one ``theta0`` and sign of ``omega0``; ``runs``: class
+    trajectories integrated by the whole call."""
 
     situation: int
     theta0: float
     sign: int
     pendulum: BoundarySearch
     spinning: BoundarySearch
+    runs: int
 
     @property
     def pendulum_limit(self) -> float:
@@ -179,161 +128,174 @@ class CriticalResult:
     def converged(self) -> bool:
         return self.pendulum.converged and self.spinning.converged
 
+    def __str__(self) -> str:
+        head = f"situation {self.situation}, theta0 = {self.theta0:g} rad, omega0 {'<' if self.sign < 0 else '>'} 0"
+        return "\n".join([head] + [f"  {s.describe()}" for s in (self.pendulum, self.spinning)])
 
-def _regular_class(boundary: str) -> int:
-    return int(Motion.PENDULUM) if boundary == "pendulum" else int(Motion.SPINNING)
+
+def is_new(boundary: str, motion: np.ndarray) -> np.ndarray:
+    """True where ``motion`` is the new class of ``boundary`` (see module docstring)."""
+    return motion != Motion.PENDULUM if boundary == "pendulum" else motion == Motion.SPINNING
 
 
-def newton_in_bracket(f, regular: float, other: float, xtol: float, gtol: float, max_iter: int):
-    """Safeguarded Newton on ``g(x)`` with ``g(regular) > 0 >= g(other)``.
+class ClassLine:
+    """The classes found so far on one line ``theta0 = const``, kept sorted by ``|omega0/Omega|``.
 
-    Derivatives are trusted on the regular side only (``g > 0``: smooth, taut motion), so
-    every Newton step starts from the best regular point; after a step that lands where
-    ``g <= 0`` comes a secant step inside the bracket, and a step that would leave the
-    bracket is replaced by bisection. Returns ``(x, g, iterations, converged, history)``;
-    converged means ``|g(x)| < gtol`` or a bracket narrower than ``xtol``.
+    `add` runs new points as one batched sweep in whole chunks of ``chunk`` runs (one
+    compiled shape for every call); failed runs are kept but count as neither class.
     """
-    history = []
-    lo, hi = regular, other
-    g_lo, dg_lo = f(lo)
-    g_hi = math.nan
-    history.append((lo, g_lo, dg_lo))
-    missed = False
-    for it in range(1, max_iter + 1):
-        if missed and math.isfinite(g_hi) and g_hi != g_lo:
-            cand = lo - g_lo * (hi - lo) / (g_hi - g_lo)  # secant across the bracket
+
+    def __init__(self, params, situation, options, theta0, sign, collapse_threshold, chunk, progress=False):
+        self.x = np.empty(0)
+        self.motion = np.empty(0, int)
+        self.runs = 0
+
+        def classes(x):  # padded to whole chunks: every call reuses one compiled chunk shape
+            padded = np.concatenate([x, np.full(-x.size % chunk, x[-1])])
+            out = run_points(params, situation, np.full(padded.size, float(theta0)), sign * padded, options, progress=progress, chunk_size=chunk)
+            return np.asarray(classify(Diagnostics(**out), collapse_threshold))[: x.size]
+
+        self.classes = classes
+
+    def add(self, x) -> None:
+        x = np.setdiff1d(np.unique(np.asarray(x, float)), self.x)
+        if x.size:
+            c = self.classes(x)
+            self.runs += x.size
+            order = np.argsort(np.concatenate([self.x, x]), kind="stable")
+            self.x = np.concatenate([self.x, x])[order]
+            self.motion = np.concatenate([self.motion, c])[order]
+
+    def labelled(self, boundary):
+        """``(x, new)`` over the runs that did not fail."""
+        ok = self.motion != Motion.FAILED
+        return self.x[ok], is_new(boundary, self.motion[ok])
+
+    def extremes(self, boundary):
+        """``(first_bracket, last_bracket)``: the brackets around the first value of the new
+        class and around the last value of the old class (``None`` where there is none)."""
+        x, new = self.labelled(boundary)
+        if not new.any() or new.all():
+            return None, None
+        first = np.argmax(new)
+        last = x.size - 1 - np.argmax(~new[::-1])
+        first_b = (x[first - 1], x[first]) if first > 0 else None
+        last_b = (x[last], x[last + 1]) if last < x.size - 1 else None
+        return first_b, last_b
+
+
+def class_boundaries(line: ClassLine, boundaries, *, lo, hi, step, scan_step, margin, tol, points) -> dict[str, BoundarySearch]:
+    """The class boundaries on ``line`` (see module docstring; arguments as in `critical_values`)."""
+    line.add(np.linspace(lo, hi, max(3, math.ceil((hi - lo) / step) + 1)))
+    out, scans = {}, {}
+    for b in boundaries:
+        first, last = line.extremes(b)
+        if first is None or last is None:
+            out[b] = BoundarySearch(b, CLASS_BOUNDARY, math.nan, NAN2, False, math.nan, 0, "bisection", False, "", math.nan, line.runs,
+                                    note=f"no change from the old to the new class in [{lo:g}, {hi:g}]")
         else:
-            cand = lo - g_lo / dg_lo if (math.isfinite(dg_lo) and dg_lo != 0.0) else math.nan
-        x = cand if (math.isfinite(cand) and min(lo, hi) < cand < max(lo, hi)) else 0.5 * (lo + hi)
-        g, dg = f(x)
-        history.append((x, g, dg))
-        if math.isfinite(g) and abs(g) < gtol:
-            return x, g, it, True, tuple(history)
-        if math.isfinite(g) and g > 0:
-            lo, g_lo, dg_lo, missed = x, g, dg, False
-        else:
-            hi, g_hi, missed = x, g, True
-        if abs(hi - lo) < xtol:
-            return lo, g_lo, it, True, tuple(history)
-    return lo, g_lo, max_iter, False, tuple(history)
+            scans[b] = [max(lo, min(first[1], last[0]) - margin), min(hi, max(first[1], last[0]) + margin)]
+    scan_grid = lambda a, z: np.arange(math.ceil(a / scan_step - 1e-9), math.floor(z / scan_step + 1e-9) + 1) * scan_step
+    # fine scan of each fringe, widened while a change lies within margin/2 of its edge
+    for _ in range(16):
+        line.add(np.concatenate([scan_grid(a, z) for a, z in scans.values()] or [np.empty(0)]))
+        grown = False
+        for b, span in scans.items():
+            first, last = line.extremes(b)
+            if first[1] - span[0] < 0.5 * margin and span[0] > lo:
+                span[0], grown = max(lo, span[0] - margin), True
+            if span[1] - last[0] < 0.5 * margin and span[1] < hi:
+                span[1], grown = min(hi, span[1] + margin), True
+        if not grown:
+            break
+    # nested grids on the brackets of the first new and the last old value
+    for _ in range(64):
+        todo = {br for b in scans for br in line.extremes(b) if br[1] - br[0] > tol}
+        if not todo:
+            break
+        line.add(np.concatenate([np.linspace(a, z, points + 2)[1:-1] for a, z in todo]))
+    for b, (s0, s1) in scans.items():
+        first, last = line.extremes(b)
+        ok = max(first[1] - first[0], last[1] - last[0]) <= tol * (1 + 1e-9)
+        x, new = line.labelled(b)
+        fine = scan_grid(s0, s1)
+        changes = int(np.count_nonzero(np.diff(new[np.isin(x, fine)].astype(int))))
+        common = dict(method="bisection", converged=ok, converged_by="width" if ok else "", runs=line.runs, grid_step=scan_step,
+                      residual=0.5 * max(first[1] - first[0], last[1] - last[0]))
+        if last[0] - first[1] > tol:  # fragmented: the new class begins more than tol below the old one ends
+            grid = np.isin(x, fine) & (x >= first[1]) & (x <= last[0])
+            if np.count_nonzero(grid) < 3:  # narrower than the scan: a uniform grid of its own
+                g = np.linspace(first[1], last[0], points)
+                line.add(g)
+                x, new = line.labelled(b)
+                grid = np.isin(x, g)
+            out[b] = BoundarySearch(b, CLASS_BOUNDARY, math.nan, (float(first[1]), float(last[0])), True,
+                                    float(np.mean(new[grid])), max(changes, 2), **common)
+        else:  # one change at the width searched: both brackets (the same one if it is clean) hold it
+            hull = (float(min(first[0], last[0])), float(max(first[1], last[1])))
+            out[b] = BoundarySearch(b, CLASS_BOUNDARY, 0.5 * (hull[0] + hull[1]), hull, False, math.nan, changes, **common)
+    return {b: dataclasses.replace(out[b], runs=line.runs) for b in boundaries}
 
 
+def check_line(theta0, sign, lo, hi, boundaries):
+    """Validate the arguments shared by the searches; returns ``boundaries`` as a tuple."""
+    if sign not in (-1, 1):
+        raise ValueError(f"sign must be -1 or +1, got {sign!r}")
+    check_angle("theta0", theta0)
+    if not (0.0 <= lo < hi and math.isfinite(hi)):
+        raise ValueError(f"need 0 <= lo < hi < inf, got lo={lo!r}, hi={hi!r}")
+    boundaries = (boundaries,) if isinstance(boundaries, str) else tuple(boundaries)
+    if not boundaries:
+        raise ValueError(f"boundaries must name at least one of {BOUNDARIES}")
+    for b in boundaries:
+        check_choice("boundaries", b, BOUNDARIES)
+    return boundaries
 
 
-def critical_omega(
+def critical_values(
     params: FormationParams,
     situation,
     options: RunOptions | None = None,
     *,
     theta0: float = 0.0,
     sign: int = -1,
-    method: str = "gradient",
+    boundaries=BOUNDARIES,
     lo: float = 0.0,
     hi: float = 6.0,
+    step: float = 0.05,
+    scan_step: float = 0.005,
+    margin: float = 0.25,
     tol: float = 1e-3,
-    coarse_tol: float = 0.05,
-    points: int = 9,
-    xtol: float = 1e-7,
-    gtol: float = 1e-9,
-    max_iter: int = 30,
-    indicator: IndicatorSettings | None = None,
+    points: int = 31,
     collapse_threshold: float = 0.95,
-    check_width: float = 0.01,
+    chunk: int = 64,
+    progress: bool = False,
     **settings,
 ) -> CriticalResult:
-    """Critical ``|omega0/Omega|`` (pendulum limit, spinning onset) by gradient or bisection.
+    """The class boundaries (pendulum limit, spinning onset) on one line (module docstring).
 
-    ``options`` (`RunOptions`) and ``**settings``: the runs' settings (mother, control,
-    tolerances, solver of the class runs, horizon), as in `ltsf_jax.sweep`; both methods
-    start pre-stretched (the unstretched start is not differentiable,
-    `ltsf_jax.analyses.boundary`), whatever ``prestretch`` says.
-
-    ``method="bisection"`` refines the class change on grids of ``points`` runs to width
-    ``tol`` (`critical_values`). ``method="gradient"`` takes the class bracket of width
-    ``coarse_tol``, widens it until the smooth indicator (the taut boundary) changes sign
-    across it, and runs a safeguarded Newton iteration with exact derivatives
-    (``jax.jvp`` through ``diffrax.diffeqsolve`` in forward mode) to ``|g| < gtol`` (units
-    of the indicator) or a bracket narrower than ``xtol``. It reports ``converged`` when
-    Newton converged and the classes change within ``check_width`` of the root: regular
-    at ``value ∓ check_width`` towards the regular side, not regular at the mirror point,
-    and the class bisection (run for the check) within ``check_width``. Otherwise it
-    returns the bisection value with ``method="bisection"`` and the reason in ``note``: in
-    a fragmented (chaotic) zone the taut boundary and the class change part.
-
-    ``indicator``: `ltsf_jax.analyses.boundary.IndicatorSettings` (samples, temperature;
-    tolerances default to a tenth of the runs').
+    ``sign``: the sign of ``omega0`` (±1); ``[lo, hi]``: the searched ``|omega0/Omega|``;
+    ``step``: the coarse scan; ``scan_step``: the fine scan of each fringe, which extends
+    ``margin`` beyond the outermost change on each side; ``tol``: the final bracket
+    width; ``points``: runs per bracket per refinement round; ``chunk``: runs per compiled
+    batch. ``boundaries``: ``"pendulum"``, ``"spinning"`` or both. ``options``
+    (`RunOptions`) and ``**settings``: the runs' settings, as in `ltsf_jax.sweep` (its
+    start: unstretched unless ``prestretch=True``).
     """
-    options = run_options(options, settings).replace(prestretch=True)
-    check_choice("method", method, METHODS)
-    indicator = (indicator or IndicatorSettings()).for_run(options)
-    kw = dict(theta0=theta0, sign=sign, lo=lo, hi=hi, collapse_threshold=collapse_threshold)
-    fine_cache = []
-
-    def bisection(b: str, note: str = "", history=()) -> BoundarySearch:
-        if not fine_cache:
-            fine_cache.append(critical_values(params, situation, options, tol=tol, points=points, **kw))
-        fine = fine_cache[0]
-        br = fine.pendulum_bracket if b == "pendulum" else fine.spinning_bracket
-        return BoundarySearch(b, float(np.mean(br)), 0.5 * (br[1] - br[0]), bool(np.all(np.isfinite(br))), "bisection", fine.runs, br, note, history)
-
-    if method == "bisection":
-        return CriticalResult(int(situation), float(theta0), int(sign), bisection("pendulum"), bisection("spinning"))
-    coarse = critical_values(params, situation, options, tol=coarse_tol, points=points, **kw)
-    brackets = {"pendulum": coarse.pendulum_bracket, "spinning": coarse.spinning_bracket}
-    if not any(np.all(np.isfinite(b)) for b in brackets.values()):
-        raise ValueError(f"no class change for |omega0/Omega| in [lo, hi] = [{lo}, {hi}] at theta0 = {theta0}, sign {sign:+d}: nothing to bracket")
-    model = options.model_for(params.rho, params.kappa, situation)
-    tau1 = jnp.asarray(options.tau1)
-    out = {}
-    for b in ("pendulum", "spinning"):
-        bracket = brackets[b]
-        if not np.all(np.isfinite(bracket)):
-            out[b] = bisection(b, "no class change in the searched range")
-            continue
-
-        def f(x, b=b):
-            g, dg = indicator_jvp(model, theta0, sign * x, jnp.array([1.0, 0.0, 0.0]), b, tau1, indicator)
-            return float(g), float(dg) * sign
-
-        # regular side: small |omega| for the pendulum limit, large for the spinning onset
-        width = max(bracket[1] - bracket[0], tol)
-        regular, other = (bracket[0], bracket[1]) if b == "pendulum" else (bracket[1], bracket[0])
-        step = -width if b == "pendulum" else width
-        g_reg = f(regular)[0]
-        for _ in range(6):  # the soft minimum may turn negative just before the class changes
-            if g_reg > 0 or not (lo <= regular + step <= hi):
-                break
-            other, regular = regular, regular + step
-            step *= 2.0
-            g_reg = f(regular)[0]
-        if not g_reg > 0:
-            out[b] = bisection(b, "fallback to bisection: the indicator has no positive (regular) side near the class bracket")
-            continue
-        x, g, its, ok, hist = newton_in_bracket(f, regular, other, xtol, gtol, max_iter)
-        # The taut boundary counts as the critical value only if the classes change within
-        # check_width of it: locally (regular at x -/+ check_width, not regular at the mirror
-        # point), and the class bisection's change (the first/last one on its grids) too.
-        inward = -check_width if b == "pendulum" else check_width
-        cls = _classes_at(params, situation, options, theta0, sign, np.array([x + inward, x - inward]), collapse_threshold, points)
-        regular_inside = int(cls[0]) == _regular_class(b)
-        changed_outside = int(cls[1]) != _regular_class(b)
-        fine = bisection(b)
-        if ok and regular_inside and changed_outside and fine.converged and abs(x - fine.value) <= check_width:
-            out[b] = BoundarySearch(b, x, g, True, "gradient", its, (min(regular, other), max(regular, other)), history=hist)
-            continue
-        if not ok:
-            why = "Newton did not converge"
-        elif not (regular_inside and changed_outside):
-            why = (f"the taut boundary {x:.4f} is not within {check_width:g} of the class change "
-                   f"(classes {Motion(int(cls[0])).label} / {Motion(int(cls[1])).label} at {x + inward:.4f} / {x - inward:.4f})")
-        else:
-            why = (f"the taut boundary {x:.4f} is {abs(x - fine.value):.4f} from the class bisection's change "
-                   f"{fine.value:.4f} (more than {check_width:g}: fragmented classes)")
-        out[b] = dataclasses.replace(fine, note=f"fallback to bisection: {why}", history=hist)
-    return CriticalResult(int(situation), float(theta0), int(sign), out["pendulum"], out["spinning"])
+    options = run_options(options, settings)
+    boundaries = check_line(theta0, sign, lo, hi, boundaries)
+    for name, value in (("step", step), ("scan_step", scan_step), ("margin", margin), ("tol", tol)):
+        check_positive(name, value)
+    points = check_int("points", points, 1)
+    check_fraction("collapse_threshold", collapse_threshold)
+    line = ClassLine(params, situation, options, theta0, sign, collapse_threshold, check_int("chunk", chunk), progress)
+    found = class_boundaries(line, boundaries, lo=lo, hi=hi, step=step, scan_step=scan_step, margin=margin, tol=tol, points=points)
+    return assemble(situation, theta0, sign, found, line.runs)
 
 
-def _classes_at(params, situation, options, theta0, sign, x, collapse_threshold, points):
-    xs = np.resize(x, max(int(points), x.size))  # pad to the compiled chunk shape of the bracket search
-    res = run_points(params, situation, np.full(xs.size, float(theta0)), sign * xs, options, progress=False, chunk_size=int(points))
-    return np.asarray(classify(Diagnostics(**res), collapse_threshold))[: x.size]
+def assemble(situation, theta0, sign, found: dict, runs: int) -> CriticalResult:
+    """A `CriticalResult`; a boundary not searched is marked so."""
+    skipped = lambda b: BoundarySearch(b, CLASS_BOUNDARY, math.nan, NAN2, False, math.nan, 0, "bisection", False, "", math.nan, 0, note="not searched")
+    return CriticalResult(int(situation), float(theta0), int(sign), found.get("pendulum") or skipped("pendulum"),
+                          found.get("spinning") or skipped("spinning"), int(runs))
+

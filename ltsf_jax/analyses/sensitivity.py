@@ -15,11 +15,12 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
-from ..core.validation import check_choice, check_grid
+from ..core.validation import check_choice, check_fraction, check_grid
 from ..physics.params import FormationParams
 from ..solvers.options import RunOptions, run_options
 from .boundary import BOUNDARIES, IndicatorSettings, indicator_jvp
-from .critical import BoundarySearch, critical_values, newton_in_bracket
+from .critical import BoundarySearch, ClassLine
+from .taut import newton_in_bracket
 
 
 SENSITIVITY_PARAMETERS = ("axial_stiffness_N", "rest_length_m", "mass_kg", "orbit_rate_rad_s")
@@ -52,11 +53,14 @@ def critical_sensitivities(
     ``g(omega_c(p), p) = 0`` gives ``d omega_c/dp = -(dg/dp)/(dg/d omega)``; the
     derivatives of the indicator come from ``jax.jvp`` through the solve, ``p`` enters only
     through ``rho`` and ``kappa``. Units: per N, per m, per kg, per rad/s. ``search``
-    must be a converged gradient result of `ltsf_jax.analyses.critical.critical_omega`
-    with the same ``options``/``settings`` and ``indicator``.
+    must be a gradient result of `ltsf_jax.analyses.taut.critical_omega` converged by
+    residual (``converged_by == "residual"``: a root of ``g``, not a bracket shrunk across
+    a jump) with the same ``options``/``settings`` and ``indicator``.
     """
-    if search.method != "gradient" or not search.converged:
-        raise ValueError("critical_sensitivities needs a converged gradient search (the implicit-function theorem needs a smooth root)")
+    if search.method != "gradient" or not search.converged or search.converged_by != "residual":
+        raise ValueError(
+            "critical_sensitivities needs a gradient search converged by residual (the implicit-function theorem needs a "
+            f"smooth root); got method={search.method!r}, converged_by={search.converged_by!r}" + (f": {search.note}" if search.note else ""))
     options = run_options(options, settings).replace(prestretch=True)
     indicator = (indicator or IndicatorSettings()).for_run(options)
     model = options.model_for(params.rho, params.kappa, situation)
@@ -81,6 +85,7 @@ def boundary_curve(
     gtol: float = 1e-9,
     max_iter: int = 30,
     indicator: IndicatorSettings | None = None,
+    collapse_threshold: float = 0.95,
     **settings,
 ) -> xr.Dataset:
     """The taut boundary ``|omega_c/Omega|(theta0)`` by continuation (`ltsf_jax.analyses.boundary`).
@@ -88,11 +93,14 @@ def boundary_curve(
     Walks the sorted ``theta0`` values (rad, inside ``(-pi/2, pi/2)``) outward from the one
     nearest 0, each Newton iteration started from its neighbour's root inside a bracket
     ``± width`` that is widened until the indicator changes sign. ``start`` seeds that first
-    point (default: the coarse class bracket of `critical_values` there). Returns an
-    `xarray.Dataset` over ``theta0`` with ``omega_c`` (``|omega0/Omega|``, NaN where not
-    found), ``converged`` and ``iterations``; each direction stops once a point fails (the
-    boundary has ended). ``options``, ``**settings``, ``indicator``: as in
-    `critical_sensitivities`.
+    point (default: the middle of the class bracket on a scan of step ``width`` there).
+    Returns an `xarray.Dataset` over ``theta0`` with ``omega_c`` (``|omega0/Omega|``), ``g``
+    (the indicator there), ``converged_by``, ``converged`` (by residual) and ``iterations``. Only roots converged by
+    residual (``|g| < gtol``) are used: ``omega_c`` is NaN elsewhere, and each direction
+    stops at the first point without one (a bracket shrunk across a jump of ``g``, or no
+    sign change near the guess: the taut boundary has ended or jumped). ``options``,
+    ``**settings``, ``indicator``: as in `critical_sensitivities`; ``collapse_threshold``: of
+    the seed's classes, as in `ltsf_jax.analyses.classify.classify`.
     """
     check_choice("boundary", boundary, BOUNDARIES)
     th = np.sort(check_grid("theta0", theta0, open_bound=0.5 * math.pi))
@@ -102,10 +110,16 @@ def boundary_curve(
     tau1 = jnp.asarray(options.tau1)
     center = int(np.argmin(np.abs(th)))  # continuation runs outward from the theta0 nearest 0
     if start is None:
-        cv = critical_values(params, situation, options, theta0=float(th[center]), sign=sign, tol=width)
-        start = cv.pendulum_limit if boundary == "pendulum" else cv.spinning_onset
+        line = ClassLine(params, situation, options, float(th[center]), sign, check_fraction("collapse_threshold", collapse_threshold), 64)
+        line.add(np.arange(0.0, 6.0 + 0.5 * width, width))
+        first, last = line.extremes(boundary)
+        bracket = first if boundary == "pendulum" else last
+        if bracket is None:
+            raise ValueError(f"no {boundary} class change for |omega0/Omega| in [0, 6] at theta0 = {th[center]:.4f}: give start")
+        start = 0.5 * (bracket[0] + bracket[1])
     values = np.full(th.size, np.nan)
-    converged = np.zeros(th.size, bool)
+    residuals = np.full(th.size, np.nan)
+    converged_by = np.full(th.size, "", dtype=object)
     iterations = np.zeros(th.size, int)
     inward = -1.0 if boundary == "pendulum" else 1.0  # direction of the regular side
 
@@ -123,21 +137,24 @@ def boundary_curve(
         return None  # no sign change near the guess: the boundary has ended
 
     for branch in (range(center, th.size), range(center - 1, -1, -1)):
-        guess = float(start) if branch.start == center else (values[center] if converged[center] else math.nan)
+        guess = float(start) if branch.start == center else values[center]
         for k in branch:
             if not math.isfinite(guess):
                 break
             found = solve(th[k], guess)
             if found is None:
+                converged_by[k] = "no sign change"
                 break
-            values[k], _, iterations[k], converged[k], _ = found
-            if not converged[k]:
+            x, residuals[k], iterations[k], converged_by[k], _ = found
+            if converged_by[k] != "residual":
                 break
-            guess = values[k]
+            values[k] = guess = x
     return xr.Dataset(
         {
             "omega_c": ("theta0", values, {"units": "1", "long_name": f"{boundary} taut boundary |omega0/Omega|"}),
-            "converged": ("theta0", converged),
+            "converged": ("theta0", converged_by == "residual", {"long_name": "a root converged by residual"}),
+            "g": ("theta0", residuals, {"long_name": "indicator at the last Newton iterate"}),
+            "converged_by": ("theta0", converged_by.astype(str), {"long_name": "residual (a root) / bracket (a jump) / no sign change / ''"}),
             "iterations": ("theta0", iterations),
         },
         coords={"theta0": ("theta0", th, {"units": "rad"})},

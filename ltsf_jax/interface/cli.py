@@ -95,6 +95,17 @@ def _add_run_flags(p: argparse.ArgumentParser) -> None:
                    help=f"orbital rate Omega, rad/s (default {paper.ORBIT_RATE_RAD_S:g}; one orbit {2 * math.pi / paper.ORBIT_RATE_RAD_S:.0f} s)")
 
 
+def _add_class_flags(p: argparse.ArgumentParser) -> None:
+    """Flags of the commands that classify batches of runs (``domain``, ``table``)."""
+    p.add_argument("--threshold", type=_checked(validation.check_fraction, "collapse_threshold"), default=0.95,
+                   help="tether collapse threshold as a fraction of L0 (default 0.95)")
+    p.add_argument("--solver", choices=SOLVER_CHOICES, default="tsit5",
+                   help="tsit5 (default, adaptive: --rtol/--atol), dopri5, dopri8, or blanes_moan4: fixed-step symplectic "
+                        "splitting with exact Coriolis rotation, --steps-per-orbit steps per orbit (faster maps, looser runs)")
+    p.add_argument("--steps-per-orbit", type=_checked(validation.check_int, "steps_per_orbit"), default=1024,
+                   help="steps per orbit of --solver blanes_moan4 (default 1024)")
+
+
 def _params(args):
     # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
     from ..physics.params import FormationParams
@@ -205,31 +216,37 @@ def _simulate(args):
 
 def _table(args):
     # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
-    from ..analyses.critical import critical_omega, critical_values
+    from ..analyses.taut import critical_table, shown
+    from ..solvers.loop import DEFAULTS
 
-    params = _params(args)
-    options = _options(args)
-    print(f"Critical |omega0/Omega| at theta0 = {args.theta0:g}, situation {args.situation}, {args.orbits:g} orbits")
-    print("  paper start (unstretched): class bisection to width {0:g}; pre-stretched start: gradient (Newton on the".format(args.tol))
-    print("  taut-boundary indicator, exact jvp) and class bisection side by side ('*' = gradient fell back to bisection)")
-    head = f"{'sign':>4} | {'paper: pendulum':>15} {'spinning':>9} | {'gradient: pend.':>15} {'spin.':>8} | {'bisection: pend.':>16} {'spin.':>8} | {'time s':>6}"
+    options = _options(args, solver=args.solver, steps_per_orbit=args.steps_per_orbit)
+    solver = (f"{args.solver}, {args.steps_per_orbit} steps per orbit" if args.solver == "blanes_moan4"
+              else f"{args.solver}, rtol {options.with_defaults(**DEFAULTS).rtol:g}")
+    print(f"Critical |omega0/Omega| at theta0 = {args.theta0:g}, situation {args.situation}, {args.orbits:g} orbits "
+          f"(mother {args.mother or 'default'}, {solver}, collapse below {args.threshold:g} L0, bracket width {args.tol:g})")
+    print("  class boundary: where the motion class changes on the line; taut boundary: the root of the smooth indicator")
+    print("  (first slack of a taut tether, exact jvp). Where the classes alternate (fragmented), no single number is claimed:")
+    print("  the onset interval runs from the first value of the new class to the last value of the old class.")
+    head = f"{'sign':>4} | {'start':<13} | {'method':<15} | {'boundary':<14} | {'quantity':<14} | {'value':>7} | {'class change in':<40} | {'s':>4}"
     print(head)
     print("-" * len(head))
-    for sign in (-1, 1):
-        t = time.perf_counter()
-        cv = critical_values(params, args.situation, options, theta0=args.theta0, sign=sign, tol=args.tol)
-        kw = dict(theta0=args.theta0, sign=sign, tol=args.tol)
-        grad = critical_omega(params, args.situation, options, method="gradient", **kw) if args.method != "bisection" else None
-        bis = critical_omega(params, args.situation, options, method="bisection", **kw)
-        mark = lambda s: f"{s.value:7.4f}{'*' if s.method != 'gradient' else ' '}"
-        g_p, g_s = (mark(grad.pendulum), mark(grad.spinning)) if grad else ("-", "-")
-        print(f"{'-' if sign < 0 else '+':>4} | {cv.pendulum_limit:15.4f} {cv.spinning_onset:9.4f} | {g_p:>15} {g_s:>8} | "
-              f"{bis.pendulum_limit:16.4f} {bis.spinning_onset:8.4f} | {time.perf_counter() - t:6.0f}")
-        for s in (grad.pendulum, grad.spinning) if grad else ():
-            if s.note:
-                print(f"     {s.boundary}: {s.note}")
+    notes = []
+    rows = critical_table(_params(args), args.situation, options, theta0=args.theta0, tol=args.tol,
+                          collapse_threshold=args.threshold, gradient=args.method != "bisection")
+    for sign, start, method, r, seconds in rows:
+        for s in (r.pendulum, r.spinning):
+            name = "pendulum limit" if s.boundary == "pendulum" else "spinning onset"
+            used = method + ("*" if method == "gradient" and s.method != "gradient" else "")
+            value, where = shown(s)
+            quantity = s.quantity if value != "-" or s.fragmented else "-"
+            print(f"{'-' if sign < 0 else '+':>4} | {start:<13} | {used:<15} | {name:<14} | {quantity:<14} | {value:>7} | {where:<40} | {seconds:4.0f}")
+            if s.note and method == "gradient":
+                notes.append(f"  * {'-' if sign < 0 else '+'} {name}: {s.note}")
+    if notes:
+        print("gradient* fell back to the class boundary:")
+        print("\n".join(notes))
     if args.situation == 1:
-        print("published (docs/model.md §7, omega0 < 0): pendulum-like below 1.33, spinning above 1.83")
+        print("published (docs/model.md §7, omega0 < 0, unstretched start): pendulum-like below 1.33, spinning above 1.83")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -247,13 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_flags(p)
     p.add_argument("--theta0", type=_angle_grid, default=_range("-1.5:1.5:25"), help="theta0 grid START:STOP:N in rad, inside (-pi/2, pi/2) (default -1.5:1.5:25)")
     p.add_argument("--omega", type=_range, default=_range("-6:6:49"), help="omega0/Omega grid START:STOP:N (default -6:6:49)")
-    p.add_argument("--threshold", type=_checked(validation.check_fraction, "collapse_threshold"), default=0.95,
-                   help="tether collapse threshold as a fraction of L0 (default 0.95)")
-    p.add_argument("--solver", choices=SOLVER_CHOICES, default="tsit5",
-                   help="tsit5 (default, adaptive: --rtol/--atol), dopri5, dopri8, or blanes_moan4: fixed-step symplectic "
-                        "splitting with exact Coriolis rotation, --steps-per-orbit steps per orbit (faster maps, looser runs)")
-    p.add_argument("--steps-per-orbit", type=_checked(validation.check_int, "steps_per_orbit"), default=1024,
-                   help="steps per orbit of --solver blanes_moan4 (default 1024)")
+    _add_class_flags(p)
     p.add_argument("--chunk-size", type=_checked(validation.check_int, "chunk_size"), default=None,
                    help="runs per compiled batch (default: sized so that a map shows its progress; with --store 2048, or the store's own)")
     p.add_argument("--out", help="write the dataset to this zarr store (an existing zarr store there is replaced)")
@@ -274,10 +285,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="write trajectory, distances and spin rate to this figure file (.png, .pdf, .svg, ...)")
     p.set_defaults(func=_simulate)
 
-    p = sub.add_parser("table", help="critical spin rates at theta0 = 0 (paper's tables 2-4)", description="Critical |omega0/Omega| for both signs of omega0 by batched grid refinement.")
+    p = sub.add_parser("table", help="critical spin rates at theta0 = 0 (paper's tables 2-4)",
+                       description="Critical |omega0/Omega| for both signs of omega0: the class boundary from the paper's start and "
+                                   "from the pre-stretched one, and the taut boundary by the gradient search; fragmented "
+                                   "boundaries as intervals. Every column runs with the same flags.")
     _add_run_flags(p)
+    _add_class_flags(p)
     p.add_argument("--theta0", type=_checked(validation.check_angle, "theta0"), default=0.0, help="initial angle in rad, inside (-pi/2, pi/2) (default 0)")
-    p.add_argument("--tol", type=_checked(validation.check_positive, "tol"), default=0.005, help="final bracket width of the bisections (default 0.005)")
+    p.add_argument("--tol", type=_checked(validation.check_positive, "tol"), default=0.001, help="final bracket width of the class bisections (default 0.001)")
     p.add_argument("--method", choices=("both", "bisection"), default="both", help="'bisection' skips the gradient search")
     p.set_defaults(func=_table)
     return parser
