@@ -172,3 +172,21 @@ def test_kink_substeps_smoke():
     median = lambda label: float(rows[label][3].split("/")[0])
     assert median("kink-aware, 256 steps / orbit") < median("plain, 256 steps / orbit"), out
     assert int(rows["kink-aware, 256 steps / orbit"][5]) >= 1 and int(rows["plain, 256 steps / orbit"][5]) == 0, out
+
+
+@pytest.mark.slow  # compiles of three searches
+def test_critical_scripts_run(tmp_path):
+    """The gradient-vs-bisection benchmark and the README table script, at 1 orbit of
+    situation 2; the table script rewrites only its marked block."""
+    p = subprocess.run([sys.executable, os.path.join(BENCH, "critical_cost.py"), "--situation", "2", "--orbits", "1",
+                        "--width", "1e-3", "--repeat", "1"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "| class bisection |" in p.stdout and "speed-up of 'gradient, local check'" in p.stdout
+    readme = tmp_path / "README.md"
+    readme.write_text("before\n<!-- critical-table:start -->\nold\n<!-- critical-table:end -->\nafter\n")
+    p = subprocess.run([sys.executable, os.path.join(BENCH, "critical_table.py"), "--situation", "2", "--orbits", "1",
+                        "--tol", "0.01", "--readme", str(readme)], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    text = readme.read_text()
+    assert text.startswith("before\n") and text.endswith("after\n") and "old" not in text
+    assert text.count("| < 0 |") == 3 and text.count("| > 0 |") == 3

@@ -166,6 +166,10 @@ class ClassLine:
             self.x = np.concatenate([self.x, x])[order]
             self.motion = np.concatenate([self.motion, c])[order]
 
+    def coarse(self, lo: float, hi: float, step: float) -> None:
+        """The coarse scan of ``[lo, hi]``, ``step`` apart or closer (at least 3 points)."""
+        self.add(np.linspace(lo, hi, max(3, math.ceil((hi - lo) / step) + 1)))
+
     def labelled(self, boundary):
         """``(x, new)`` over the runs that did not fail."""
         ok = self.motion != Motion.FAILED
@@ -186,7 +190,7 @@ class ClassLine:
 
 def class_boundaries(line: ClassLine, boundaries, *, lo, hi, step, scan_step, margin, tol, points) -> dict[str, BoundarySearch]:
     """The class boundaries on ``line`` (see module docstring; arguments as in `critical_values`)."""
-    line.add(np.linspace(lo, hi, max(3, math.ceil((hi - lo) / step) + 1)))
+    line.coarse(lo, hi, step)
     out, scans = {}, {}
     for b in boundaries:
         first, last = line.extremes(b)

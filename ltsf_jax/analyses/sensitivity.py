@@ -111,7 +111,7 @@ def boundary_curve(
     center = int(np.argmin(np.abs(th)))  # continuation runs outward from the theta0 nearest 0
     if start is None:
         line = ClassLine(params, situation, options, float(th[center]), sign, check_fraction("collapse_threshold", collapse_threshold), 64)
-        line.add(np.arange(0.0, 6.0 + 0.5 * width, width))
+        line.coarse(0.0, 6.0, width)
         first, last = line.extremes(boundary)
         bracket = first if boundary == "pendulum" else last
         if bracket is None:

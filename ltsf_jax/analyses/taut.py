@@ -152,7 +152,7 @@ def critical_omega(
     check_fraction("collapse_threshold", collapse_threshold)
     indicator = (indicator or IndicatorSettings()).for_run(options)
     line = ClassLine(params, situation, options, theta0, sign, collapse_threshold, check_int("chunk", chunk))
-    line.add(np.linspace(lo, hi, max(3, math.ceil((hi - lo) / step) + 1)))
+    line.coarse(lo, hi, step)
     model = options.model_for(params.rho, params.kappa, situation)
     tau1 = jnp.asarray(options.tau1)
     class_result = {}
