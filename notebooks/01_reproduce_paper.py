@@ -28,18 +28,20 @@
 # 4. Tables 2–4: critical `|omega0/Omega|` at `theta0 = 0` for both signs of `omega0`,
 #    with the published situation-1 values beside ours.
 #
-# **Sizes.** `SMOKE` (environment variable `LTSF_SMOKE`, default `1`) shrinks grids and
-# horizons so the notebook runs in about a minute and a half on 2 CPU cores; the committed
-# `.ipynb` is the smoke run. Smoke results are *not* the paper's: with a 2-orbit horizon
-# far fewer runs have time to become irregular, and the critical values move.
+# **Sizes.** The committed `.ipynb` is the full-size run (its first output line says so).
+# `SMOKE` (environment variable `LTSF_SMOKE`, default `1`) shrinks grids and horizons so the
+# notebook runs in about two minutes on 2 CPU cores (the tests do that); smoke results are
+# *not* the paper's: with a 2-orbit horizon far fewer runs have time to become irregular,
+# and the critical values move.
 #
 # **Full size** (`LTSF_SMOKE=0 python notebooks/run.py 01_reproduce_paper`), the paper's
 # settings as stated in docs/model.md §7: horizon **10 orbital periods**, collapse threshold
-# **0.95 L0**, unstretched start (docs/model.md §4), domain maps on **25 x 49** points,
-# `theta0` in `[-1.5, 1.5]` rad and `omega0/Omega` in `[-6, 6]` (step 0.25),
+# **0.95 L0**, unstretched start (docs/model.md §4), domain maps on **37 x 97** points,
+# `theta0` in `[-1.5, 1.5]` rad (step 1/12) and `omega0/Omega` in `[-6, 6]` (step 0.125),
+# adaptive Tsit5 at rtol 1e-8 (the default; the faster splitting is not used for figures),
 # `|lambda|_max` on **48** points of `omega0/Omega` in `[-6, -0.125]`, examples over
-# 10 orbits, critical values bisected to a bracket of **1e-3**. The full run takes
-# about 12–13 minutes on 2 cores (measured: maps 3.7 min, `|lambda|_max` 5.7 min, tables 2.7 min).
+# 10 orbits, critical values bracketed to **1e-3**. FULLTIME
+# It also writes its figures into `docs/figures/` for `docs/figures.md`.
 
 # %%
 import os
@@ -70,19 +72,27 @@ if SMOKE:
     TABLE_SITUATIONS = (1,)                        # gradient-vs-bisection table
 else:
     ORBITS = 10.0
-    THETA0 = np.linspace(-1.5, 1.5, 25)
-    OMEGA = np.linspace(-6.0, 6.0, 49)
+    THETA0 = np.linspace(-1.5, 1.5, 37)            # the paper's resolution or finer: 37 x 97
+    OMEGA = np.linspace(-6.0, 6.0, 97)
     LAMBDA_OMEGA = np.linspace(-6.0, -0.125, 48)
     CV = dict(tol=1e-3)                            # the library defaults: 0.05 scan, 0.005 fringe scan, 31 runs per round
     CO = dict(tol=1e-3)
     TABLE_SITUATIONS = (1, 2, 3)
 
 params = lj.FormationParams()      # paper defaults (docs/model.md §1): m = 20 t, L0 = 10 km, EA = 2 MN, Omega = 1.09e-3 rad/s
-print(f"SMOKE = {SMOKE}: horizon {ORBITS:g} orbits, map {THETA0.size} x {OMEGA.size}, "
+print(f"{'smoke' if SMOKE else 'full'} size (SMOKE = {SMOKE}): horizon {ORBITS:g} orbits, maps {THETA0.size} x {OMEGA.size}, "
       f"{LAMBDA_OMEGA.size} points of |lambda|_max")
 print(params)
 print("groups:", params.groups)
 T0 = time.perf_counter()
+
+
+def show(name):
+    """Draw the current figure; at full size also save it as docs/figures/NAME.png (docs/figures.md)."""
+    if not SMOKE:
+        os.makedirs("../docs/figures", exist_ok=True)
+        plt.gcf().savefig(f"../docs/figures/{name}.png", dpi=100)
+    plt.show()
 
 # %% [markdown]
 # ## 1. Domain maps (situations 1–3)
@@ -104,7 +114,7 @@ for ax, situation in zip(axes, (1, 2, 3)):
 for ax, limit in ((axes[0], math.sqrt(3.0)), (axes[1], 2.0)):
     for s in (-1, 1):
         ax.axvline(s * limit, color="k", ls="--", lw=0.8)
-plt.show()
+show("domain_maps")
 
 # %%
 # Share of each class per situation (the maps in numbers).
@@ -133,7 +143,7 @@ axes[0].set_ylim(0.99, 1.01)
 axes[0].set_title(r"$|\lambda|_{\max}$, $\theta_0 = 0$: the paper's linear axis (points off scale are not shown)")
 axes[1].set_yscale("log")
 axes[1].set_title("the same on a log axis, every point")
-plt.show()
+show("lambda_max")
 pd.DataFrame({
     "omega0/Omega": np.asarray(LAMBDA_OMEGA),
     **{f"|lambda|_max s{c.situation}": np.asarray(c.lambda_max) for c in curves},
@@ -185,7 +195,7 @@ for k, (name, w) in enumerate(EXAMPLES.items()):
     ax1 = fig.add_subplot(gs[0, 2])
     plotting.distances_and_spin(traj, [ax1, fig.add_subplot(gs[1, 2], sharex=ax1)])
     fig.suptitle(f"{name} example: omega0/Omega = {w:g}, {ORBITS:g} orbits -> classified '{classes[k]}'")
-    plt.show()
+    show(f"example_{name.split('-')[0]}")
 
 # %% [markdown]
 # ## 4. Tables 2–4: critical `|omega0/Omega|` at `theta0 = 0`

@@ -57,6 +57,16 @@ else:
     BUDGET_CASES = {"pendulum-like": -1.0, "spinning": -3.0}
     COMPARE_OMEGA = np.linspace(-4.5, 4.5, 13)
 T0 = time.perf_counter()
+print(f"{'smoke' if SMOKE else 'full'} size (SMOKE = {SMOKE}): experiment {'one emulated orbit' if DURATION_S is None else f'{DURATION_S:g} s'}, "
+      f"budget cases {list(BUDGET_CASES)}, {COMPARE_OMEGA.size} spin rates compared")
+
+
+def show(name):
+    """Draw the current figure; at full size also save it as docs/figures/NAME.png (docs/figures.md)."""
+    if not SMOKE:
+        os.makedirs("../docs/figures", exist_ok=True)
+        plt.gcf().savefig(f"../docs/figures/{name}.png", dpi=100)
+    plt.show()
 
 # %% [markdown]
 # ## 1. Similarity: from the orbit to the table
@@ -222,7 +232,7 @@ ax.set_ylabel("valve-open fraction of each frame")
 ax.set_title("PWPF pulses (zoom 20-30 s)")
 ax.legend(fontsize="small")
 fig.suptitle(f"virtual experiment, situation 1, theta0 = 0, omega0/Omega = {w0:g}, {DURATION_S:.0f} s: class '{rec.motion_class}'")
-plt.show()
+show("testbed_experiment")
 
 # %% [markdown]
 # ### The modulator's static characteristics
@@ -251,7 +261,7 @@ axes[1].set_ylabel("pulse frequency (Hz)")
 axes[1].legend(fontsize="small")
 print(f"dead zone r < {float(rig.pwpf.dead_zone):.4f}, saturation r > {float(rig.pwpf.saturation):.4f}, "
       f"shortest pulse {float(rig.pwpf.min_on_time_s) * 1e3:.1f} ms")
-plt.show()
+show("testbed_comparison")
 
 # %% [markdown]
 # ### Does the table see the orbit's motion class?
@@ -292,7 +302,7 @@ fig, ax = plt.subplots(figsize=(8, 3.6), constrained_layout=True)
 budget.xs("max_position", axis=1, level=1).plot.bar(ax=ax, logy=True, rot=0)
 ax.set_ylabel(r"max position deviation / $L_{g0}$")
 ax.set_title(f"deviation budget, situation 1, theta0 = 0, {DURATION_S:.0f} s")
-plt.show()
+show("testbed_budget")
 budget.style.format("{:.2e}")
 
 # %% [markdown]

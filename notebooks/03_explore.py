@@ -63,6 +63,16 @@ else:
     MAP_THETA0, MAP_OMEGA = np.linspace(-1.5, 1.5, 13), np.linspace(-6.0, 0.0, 49)
 params = lj.FormationParams()
 T0 = time.perf_counter()
+print(f"{'smoke' if SMOKE else 'full'} size (SMOKE = {SMOKE}): horizon {ORBITS:g} orbits, {CURVE_THETA0.size} points on the boundary curve, "
+      f"map {MAP_THETA0.size} x {MAP_OMEGA.size}")
+
+
+def show(name):
+    """Draw the current figure; at full size also save it as docs/figures/NAME.png (docs/figures.md)."""
+    if not SMOKE:
+        os.makedirs("../docs/figures", exist_ok=True)
+        plt.gcf().savefig(f"../docs/figures/{name}.png", dpi=100)
+    plt.show()
 
 # %% [markdown]
 # ## 1. Interactive explorer
@@ -83,7 +93,7 @@ def explore(theta0=0.0, omega_ratio=-1.0, situation=1, orbits=ORBITS, prestretch
     fig = plotting.trajectory_summary(
         traj, title=f"situation {situation}, theta0 = {theta0:.2f} rad, omega0/Omega = {omega_ratio:.2f}, "
                     f"{orbits:g} orbits: {label}")
-    plt.show()
+    show("explorer_example")
     print(f"class: {label}; min distance {d_min:.3f} L0, max |alpha| {float(diag.max_abs_angle):.2f} rad, "
           f"spin sign changes {int(diag.spin_sign_changes)}, slack {float(diag.slack_fraction):.1%} of the time, "
           f"Jacobi drift {float(diag.jacobi_drift):.1e}")
@@ -146,7 +156,7 @@ axes[1].set_xlabel("indicator solve (value + jvp)")
 axes[1].set_ylabel(r"$|x_k - x_{\rm last}|$")
 axes[1].set_title(r"iterates $x_k = |\omega_0/\Omega|$: quadratic convergence once bracketed")
 axes[1].legend()
-plt.show()
+show("gradient_convergence")
 
 # %%
 # The iterations as a table
@@ -210,7 +220,7 @@ classes_legend = ax.get_legend()
 plotting.boundary_overlay(ax, curve, marker="o", ms=3)
 ax.legend(loc="upper left", fontsize="small")
 ax.add_artist(classes_legend)
-plt.show()
+show("taut_boundary_on_map")
 
 # %% [markdown]
 # ## 5. A faster map: the fixed-step symplectic splitting
@@ -238,7 +248,7 @@ for ax, (label, (d, _)) in zip(axes, timings.items()):
     plotting.domain_map(d, ax=ax, title=label)
 differ = np.argwhere(np.asarray(fast["motion"] != ds["motion"]))
 axes[1].plot(MAP_OMEGA[differ[:, 1]], MAP_THETA0[differ[:, 0]], "kx", ms=8, label="class differs")
-plt.show()
+show("splitting_map")
 
 # %% [markdown]
 # ## 6. Where each run ended
@@ -259,7 +269,7 @@ for m in lj.Motion:
         ax.plot(rel.sel(axis="x").values[cells], rel.sel(axis="z").values[cells], ".", color=plotting.COLOURS[m], label=m.label)
 ax.set(xlabel="x (S1 - S0) / L0", ylabel="z (S1 - S0) / L0", aspect="equal", title=f"after {ORBITS:g} orbits")
 ax.legend(fontsize="small")
-plt.show()
+show("run_endings")
 
 # %%
 print(f"notebook total: {time.perf_counter() - T0:.0f} s (SMOKE = {SMOKE})")

@@ -2,12 +2,15 @@
 
 Usage::
 
-    python notebooks/run.py                       # all notebooks, smoke sizes (LTSF_SMOKE=1, default)
-    LTSF_SMOKE=0 python notebooks/run.py 01       # full size (the paper's settings), notebook 01 only
+    python notebooks/run.py                       # all notebooks, smoke sizes (LTSF_SMOKE=1, default), into a temporary folder
+    LTSF_SMOKE=0 python notebooks/run.py          # full size (the paper's settings): the committed copies
+    LTSF_SMOKE=0 python notebooks/run.py 01       # notebook 01 only
 
 Positional arguments select notebooks by name prefix. ``LTSF_SMOKE`` is passed to the
 kernel through the environment; each notebook runs with ``notebooks/`` as its working
-directory and the executed notebook (outputs and figures) is written next to its source.
+directory. A full-size run writes the executed notebook (outputs and figures) next to its
+source, the committed copy; a smoke run writes into ``--output-dir`` or, by default, a new
+temporary folder, so that it never replaces a full-size copy.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -70,6 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--output-dir", type=Path, default=None, help="write the executed notebooks here (default: next to the sources)")
     args = parser.parse_args(argv)
     smoke = os.environ.get("LTSF_SMOKE", "1") == "1"
+    if smoke and args.output_dir is None:  # the committed copies are the full-size runs: never overwrite them with a smoke run
+        args.output_dir = Path(tempfile.mkdtemp(prefix="ltsf-notebooks-smoke-"))
     paths = sources(args.notebooks)
     if not paths:
         print(f"no notebook matches {args.notebooks}", file=sys.stderr)
