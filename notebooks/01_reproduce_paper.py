@@ -40,7 +40,8 @@
 # `theta0` in `[-1.5, 1.5]` rad (step 1/12) and `omega0/Omega` in `[-6, 6]` (step 0.125),
 # adaptive Tsit5 at rtol 1e-8 (the default; the faster splitting is not used for figures),
 # `|lambda|_max` on **48** points of `omega0/Omega` in `[-6, -0.125]`, examples over
-# 10 orbits, critical values bracketed to **1e-3**. FULLTIME
+# 10 orbits, critical values bracketed to **1e-3**. The full run takes about 10 minutes on
+# 2 cores (measured 2026-12-17: maps 3.5 min, `|lambda|_max` 45 s, tables 4.6 min).
 # It also writes its figures into `docs/figures/` for `docs/figures.md`.
 
 # %%
@@ -250,47 +251,43 @@ table.style.format(precision=4, na_rep="-").format(precision=1, subset=[("time (
 # %% [markdown]
 # ### Discussion
 #
-# The table above is the smoke run (2 orbits, coarse brackets): it checks that the code
-# runs, not the physics. The full-size run (10 orbits, brackets of 1e-3, the settings at
-# the top; the same numbers as `ltsf table --situation N --tol 0.001`) gives, in
-# `|omega0/Omega|` (`*`: the gradient search fell back to bisection):
+# Read at full size (10 orbits, brackets of 1e-3; the same numbers as
+# `ltsf table --situation N`). A number is a clean class change (or, in the gradient column,
+# the taut boundary); an interval `[a, b]` is a fragmented boundary, from the first value of
+# the new class to the last value of the old one, with the new class's share between them
+# (docs/model.md §7.2). `*`: the gradient search fell back to the class boundary.
 #
-# | situation | sign | paper start: pendulum | spinning | published: pendulum | spinning | pre-stretched bisection: pendulum | spinning | gradient: pendulum | spinning |
-# |---|---|---|---|---|---|---|---|---|---|
-# | 1 | − | 1.3457 | 1.8256 | **1.33** | **1.83** | 1.3429 | 1.8229 | 1.3370 | 1.8226 |
-# | 1 | + | 1.3548 | 3.7403 | – | – | 1.3579 | 3.3416 | 1.3482 | 3.3416* |
-# | 2 | ± | 1.6767 | 2.3094 | – | – | 1.7299 | 2.2354 | 1.7278 | 2.2360 |
-# | 3 | ± | none | 1.0000 | – | – | none | 0.9994 | none* | 1.0051 |
-#
-# - **Situation 1, `omega0 < 0` against the paper.** With the paper's start we find the
-#   pendulum limit at 1.346 and the spinning onset at 1.826, against the published 1.33
-#   and 1.83: the spinning onset agrees to 0.004, the pendulum limit is 0.016 higher. The
-#   classes of docs/model.md §7 are finite-time, threshold-based labels (10 orbits, collapse below
-#   0.95 `L0`), and the paper does not give its integrator, tolerance or exact threshold,
-#   so differences of this size at the edge of an irregular zone are expected; both values
-#   lie on the same sides of the rigid-dumbbell separatrix `sqrt(3) = 1.732`, with the
-#   irregular band between them. In situation 1 the free mother lets an asymmetry grow
-#   over the orbits, so the spinning onset moves with the horizon (compare the smoke table).
+# - **Situation 1, `omega0 < 0` against the paper.** From the paper's start the pendulum
+#   limit is a clean change at 1.3456 and the spinning onset at 1.8256, against the
+#   published 1.33 and 1.83: the onset agrees to 0.004, the limit is 0.016 higher. The
+#   classes are finite-time, threshold-based labels (10 orbits, collapse below 0.95 `L0`)
+#   and the paper gives neither its integrator nor its tolerance, so differences of this
+#   size at the edge of an irregular zone are expected; both values lie on the same sides
+#   of the rigid separatrix `sqrt(3) = 1.732`, with the irregular band between them.
 # - **Sign of `omega0`.** Coriolis coupling makes situation 1 asymmetric: turning against
-#   the orbit (`omega0 > 0`) the pendulum limit barely moves, but steady spinning needs
-#   `|omega0| > 3.34` (pre-stretched) or 3.74 (paper start). Situations 2 and 3 are
-#   symmetric in the sign, as they should be.
+#   the orbit (`omega0 > 0`) the pendulum limit barely moves (an interval of width 0.002),
+#   but the spinning onset is a fragmented fringe from about 2.84 to 3.79, half of it
+#   spinning: there the classes alternate cell by cell and no single onset exists at this
+#   horizon. Situations 2 and 3 are symmetric in the sign, as they should be.
 # - **Situation 2** reproduces the rigid out-of-plane values from the pre-stretched start:
-#   a tether goes slack at the 60° turning point of a swing beyond `sqrt(3) = 1.732` (we
-#   find 1.730) and at the top of a spin below `sqrt(5) = 2.236` (2.235). The unstretched
-#   start excites the tether's radial mode (amplitude = static stretch, docs/model.md §4), which
-#   widens the irregular band on both sides (1.677 and 2.309).
+#   a tether goes slack at the 60° turning point of a swing beyond `sqrt(3) = 1.732` (class
+#   change 1.7298, taut boundary 1.7278) and at the top of a spin below `sqrt(5) = 2.236`
+#   (2.2354 and 2.2360). The unstretched start excites the tether's radial mode (amplitude
+#   = static stretch, docs/model.md §4), which widens the irregular band on both sides and
+#   fragments both boundaries (near 1.668 and 2.28–2.30).
 # - **Situation 3** has no pendulum-like motion at `theta0 = 0` (in-plane gravity
 #   compresses the tether), and a spin keeps it taut from the balance of (P27),
 #   `omega0^2 L0 = G + T`, which is `|omega0| = Omega` for a taut tether at rest length:
-#   we find 1.000.
-# - **Gradient vs bisection.** Where the gradient search is accepted (no `*`) it agrees
-#   with the class bisection to within 0.006, with a handful of solves instead of a few
-#   hundred runs; the gradient value is the *taut* boundary (first slack), which lies a
-#   little on the regular side of the class change, because brief slack that does not
-#   collapse a tether still counts as regular. It falls back (`*`) where the indicator has
-#   no smooth regular side near the class change (situation 1, `omega0 > 0`, spinning) or
-#   where no such class change exists (situation 3, pendulum).
+#   the class change is at 1.0002 (paper start) and 1.0001 (pre-stretched).
+# - **Gradient vs bisection.** The gradient value is the *taut* boundary (first slack),
+#   which lies a little on the regular side of the class change, because brief slack that
+#   does not collapse a tether still counts as regular; it is accepted where class runs
+#   0.02 either side of it straddle the class change. It falls back (`*`) where the taut
+#   boundary is not next to the class change (situation 1, `omega0 > 0`, spinning: the
+#   indicator's root is at 4.45, deep in the spinning domain) or where no class change
+#   exists (situation 3, pendulum). It is not faster than the batched class bisection on a
+#   CPU (`benchmarks/README.md`, "Critical values"); it gives a smooth root with exact
+#   derivatives (notebook 03, sensitivities).
 
 # %%
 print(f"notebook total: {time.perf_counter() - T0:.0f} s (SMOKE = {SMOKE})")

@@ -205,7 +205,7 @@ def critical_omega(
             names = CLASS_NAMES[b]
             why = (f"a class run next to the taut boundary {x:.4f} failed" if on.size < 2 else
                    f"the classes at the taut boundary {x:.4f} -/+ {check_width:g} are {names[on[0]]} / {names[on[1]]}, "
-                   f"not {names[False]} / {names[True]}")
+                   f"where a change through it needs {names[False]} below and {names[True]} above")
         else:
             ref = fallback(b, "")
             lo_c, hi_c = ref.interval
