@@ -37,23 +37,22 @@ def is_zarr_store(path: Path) -> bool:
 def check_zarr_output(path: str, flag: str = "--out") -> Path:
     """A zarr store to write whole: new in a writable folder, or an existing zarr store,
     which is replaced (the documented behaviour of ``--out``); anything else is refused."""
-    p = Path(path).expanduser()
-    if p.exists() and not is_zarr_store(p):
-        what = "a folder that is not a zarr store" if p.is_dir() else "a file"
-        raise ValueError(f"{flag} {p}: exists and is {what}; give a new path or an existing zarr store (which is replaced)")
-    if p.exists() and not os.access(p, os.W_OK):
-        raise ValueError(f"{flag} {p}: the existing store is not writable")
-    _writable_folder(p, flag)
-    return p
+    return _zarr_target(path, flag, "; give a new path or an existing zarr store (which is replaced)")
 
 
 def check_store_output(path: str, flag: str = "--store") -> Path:
     """A resumable store: new in a writable folder, or an existing zarr store to resume
     (whose settings are compared with this run's before any solve)."""
+    return _zarr_target(path, flag, ", not a sweep store; give a new path or the store to resume")
+
+
+def _zarr_target(path: str, flag: str, advice: str) -> Path:
+    """``path`` if it is new in a writable folder or an existing writable zarr store;
+    otherwise a `ValueError` naming ``flag``, ending in ``advice`` for a non-store."""
     p = Path(path).expanduser()
     if p.exists() and not is_zarr_store(p):
         what = "a folder that is not a zarr store" if p.is_dir() else "a file"
-        raise ValueError(f"{flag} {p}: exists and is {what}, not a sweep store; give a new path or the store to resume")
+        raise ValueError(f"{flag} {p}: exists and is {what}{advice}")
     if p.exists() and not os.access(p, os.W_OK):
         raise ValueError(f"{flag} {p}: the existing store is not writable")
     _writable_folder(p, flag)
