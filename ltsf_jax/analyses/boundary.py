@@ -122,6 +122,19 @@ def indicator_jvp(
     return _indicator_jvp(model, as_array(theta0), as_array(omega_ratio), as_array(tangent), boundary, as_array(tau1), settings)
 
 
+def omega_indicator(model: Model, theta0, sign: int, boundary: str, tau1, settings: "IndicatorSettings"):
+    """``x -> (g, dg/dx)`` as floats at ``|omega0/Omega| = x`` for the sign ``sign`` of
+    ``omega0``: the function the Newton searches of `ltsf_jax.analyses.taut` and
+    `ltsf_jax.analyses.sensitivity` iterate on (`indicator_jvp` along ``omega_ratio``)."""
+    along_omega = jnp.array([1.0, 0.0, 0.0])
+
+    def f(x):
+        g, dg = indicator_jvp(model, theta0, sign * x, along_omega, boundary, tau1, settings)
+        return float(g), float(dg) * sign
+
+    return f
+
+
 @eqx.filter_jit
 def _indicator_jvp(model, theta0, omega_ratio, tangent, boundary, tau1, settings):
     def g(w, rho, kappa):

@@ -18,7 +18,7 @@ import xarray as xr
 from ..core.validation import check_choice, check_fraction, check_grid
 from ..physics.params import FormationParams
 from ..solvers.options import RunOptions, run_options
-from .boundary import BOUNDARIES, IndicatorSettings, indicator_jvp
+from .boundary import BOUNDARIES, IndicatorSettings, indicator_jvp, omega_indicator
 from .critical import BoundarySearch, ClassLine
 from .taut import newton_in_bracket
 
@@ -124,10 +124,7 @@ def boundary_curve(
     inward = -1.0 if boundary == "pendulum" else 1.0  # direction of the regular side
 
     def solve(t0, guess):
-        def f(x):
-            g, dg = indicator_jvp(model, float(t0), sign * x, jnp.array([1.0, 0.0, 0.0]), boundary, tau1, indicator)
-            return float(g), float(dg) * sign
-
+        f = omega_indicator(model, float(t0), sign, boundary, tau1, indicator)
         regular, other, w = guess + inward * width, guess - inward * width, width
         for _ in range(8):
             if f(regular)[0] > 0 and not f(other)[0] > 0:

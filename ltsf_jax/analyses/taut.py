@@ -21,7 +21,7 @@ import numpy as np
 from ..core.validation import check_choice, check_fraction, check_int, check_positive
 from ..physics.params import FormationParams
 from ..solvers.options import RunOptions, run_options
-from .boundary import BOUNDARIES, IndicatorSettings, indicator_jvp
+from .boundary import BOUNDARIES, IndicatorSettings, omega_indicator
 from .critical import TAUT_BOUNDARY, BoundarySearch, ClassLine, CriticalResult, assemble, check_line, class_boundaries, critical_values
 
 METHODS = ("gradient", "bisection")
@@ -172,10 +172,7 @@ def critical_omega(
             out[b] = fallback(b, "")
             continue
 
-        def f(x, b=b):
-            g, dg = indicator_jvp(model, theta0, sign * x, jnp.array([1.0, 0.0, 0.0]), b, tau1, indicator)
-            return float(g), float(dg) * sign
-
+        f = omega_indicator(model, theta0, sign, b, tau1, indicator)
         hist, seen = [], {}
 
         def logged(x, f=f):  # each indicator solve once, in the history
