@@ -29,10 +29,13 @@ _PUBLIC = {  # name -> the module (below this package) that defines it
     "lambda_max_curve": "analyses.periodic", "periodic_orbit": "analyses.periodic",
     "PoincareMap": "analyses.poincare", "SectionCrossings": "analyses.poincare", "poincare_jacobian": "analyses.poincare",
     "poincare_map": "analyses.poincare", "poincare_points": "analyses.poincare",
+    "StroboscopicMap": "analyses.stroboscopic", "StroboscopicOrbit": "analyses.stroboscopic",
+    "stroboscopic_map": "analyses.stroboscopic", "stroboscopic_orbit": "analyses.stroboscopic",
     "boundary_curve": "analyses.sensitivity", "critical_sensitivities": "analyses.sensitivity",
     "sweep": "analyses.sweep",
     "Model": "physics.dynamics", "full_vector_field": "physics.dynamics", "jacobi_integral": "physics.dynamics",
     "make_model": "physics.dynamics", "reduced_vector_field": "physics.dynamics",
+    "true_anomaly": "physics.orbit",
     "initial_full": "physics.initial", "initial_reduced": "physics.initial",
     "DimensionlessGroups": "physics.params", "FormationParams": "physics.params",
     "SITUATIONS": "physics.situations", "Situation": "physics.situations", "get_situation": "physics.situations",
@@ -79,11 +82,13 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .analyses.periodic import LambdaMaxCurve, PeriodicOrbit, Stability, lambda_max_curve, periodic_orbit
     from .analyses.poincare import PoincareMap, SectionCrossings, poincare_jacobian, poincare_map, poincare_points
     from .analyses.sensitivity import boundary_curve, critical_sensitivities
+    from .analyses.stroboscopic import StroboscopicMap, StroboscopicOrbit, stroboscopic_map, stroboscopic_orbit
     from .analyses.taut import critical_omega
     from .analyses.sweep import sweep
     from .interface import plotting
     from .physics.dynamics import Model, full_vector_field, jacobi_integral, make_model, reduced_vector_field
     from .physics.initial import initial_full, initial_reduced
+    from .physics.orbit import true_anomaly
     from .physics.params import DimensionlessGroups, FormationParams
     from .physics.situations import SITUATIONS, Situation, get_situation
     from .solvers.diagnostics import Diagnostics, SolveStatus

@@ -40,8 +40,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..core.validation import check_choice, check_int, check_positive
-from ..physics.dynamics import Model, angle_and_rate, coriolis, in_plane
-from ..physics.gravity import tidal_acceleration
+from ..physics.dynamics import Model, angle_and_rate, frame_components, in_plane
 from ..physics.initial import initial_full
 from ..solvers.integrate import solve
 from ..solvers.loop import DEFAULTS
@@ -55,16 +54,18 @@ def softmin(x: Float[Array, " n"], temperature: float) -> Float[Array, ""]:
     return -temperature * jax.nn.logsumexp(-x / temperature)
 
 
-def tension_margin(ys: Float[Array, "n 2 3 3"], model: Model) -> Float[Array, "n 2"]:
-    """Radial acceleration each tether must supply (units ``Omega^2 L0``), per sample."""
+def tension_margin(ts: Float[Array, " n"], ys: Float[Array, "n 2 3 3"], model: Model) -> Float[Array, "n 2"]:
+    """Radial acceleration each tether must supply (units ``Omega^2 L0``), per sample at
+    times ``ts``: the centripetal demand of its spin plus the outward relative pull of
+    gravity and the frame (`ltsf_jax.physics.dynamics.frame_components`)."""
     r, v = ys[:, 0], ys[:, 1]
     rel_r = r[:, 1:, :] - r[:, :1, :]
     rel_v = v[:, 1:, :] - v[:, :1, :]
     d = jnp.linalg.norm(rel_r, axis=-1)
     u = rel_r / d[..., None]
     spin2 = jnp.sum(jnp.cross(rel_r, rel_v) ** 2, axis=-1) / d**4  # squared spin rate of each tether
-    a = tidal_acceleration(r, model.rho)
-    rel_a = a[:, 1:, :] - a[:, :1, :] + coriolis(rel_v)
+    a = jnp.stack(frame_components(ts[:, None], tuple(r[..., k] for k in range(3)), tuple(v[..., k] for k in range(3)), model), -1)
+    rel_a = a[:, 1:, :] - a[:, :1, :]
     return spin2 * d + jnp.sum(u * rel_a, axis=-1)
 
 
@@ -98,7 +99,7 @@ def indicator(
         other = 0.5 * math.pi - jnp.abs(jnp.unwrap(alpha))
     else:
         other = jnp.sign(omega_ratio) * rate
-    g = softmin(jnp.concatenate([tension_margin(ys, model).ravel(), other]), temperature)
+    g = softmin(jnp.concatenate([tension_margin(sol.ts, ys, model).ravel(), other]), temperature)
     return jnp.where(sol.result == diffrax.RESULTS.successful, g, jnp.nan)
 
 

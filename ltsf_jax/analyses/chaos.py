@@ -16,7 +16,8 @@ so that nothing overflows however chaotic the run::
 Both are finite-time, so a weakly chaotic run looks regular over a short horizon; the
 horizon (``orbits``) is part of the result. The slack/taut kink is integrated through
 (its effect on a growth rate is a local error, not a bias). The tangent's initial
-direction is fixed (all components equal), so runs are reproducible.
+direction is fixed (all components equal), so runs are reproducible. On an eccentric
+orbit (docs/model.md §9) the flow is time-periodic; both indicators keep their meaning.
 """
 
 from __future__ import annotations
@@ -60,14 +61,14 @@ class ChaosIndicators(eqx.Module):
 
 
 @eqx.filter_jit
-def _chaos_impl(rho, kappa, theta0, omega_ratio, tau_end, *, situation, options, max_steps):
-    model = options.model_for(rho, kappa, situation)
+def _chaos_impl(rho, kappa, eccentricity, theta0, omega_ratio, tau_end, *, situation, options, max_steps):
+    model = options.model_for(rho, kappa, situation, eccentricity)
     reduced = options.model == "reduced"
-    F = (lambda y: reduced_vector_field(0.0, y, model)) if reduced else (lambda y: full_vector_field(0.0, y, model))
+    vector_field = reduced_vector_field if reduced else full_vector_field
 
     def field(t, s, args):
         y, e, _, u, _ = s
-        f, Ae = jax.jvp(F, (y,), (e,))
+        f, Ae = jax.jvp(lambda y: vector_field(t, y, model), (y,), (e,))
         q = jnp.vdot(e, Ae) / jnp.vdot(e, e)
         return f, Ae - q * e, q, t * q, jnp.where(t > 0, 2.0 * u / jnp.where(t > 0, t, 1.0), 0.0)
 
@@ -110,7 +111,7 @@ def chaos_indicators(
     max_steps = 2 * map_max_steps(options.orbits, options.rtol) if options.max_steps is None else options.max_steps
     tau_end = options.tau1
     ftle, megno, y_final, ok = _chaos_impl(
-        params.rho, params.kappa, theta0.reshape(-1), omega_ratio.reshape(-1), jnp.asarray(tau_end), situation=sit,
+        params.rho, params.kappa, params.eccentricity, theta0.reshape(-1), omega_ratio.reshape(-1), jnp.asarray(tau_end), situation=sit,
         options=options, max_steps=max_steps,
     )
     return ChaosIndicators(

@@ -39,6 +39,7 @@ from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int
 from ..core.validation import check_array_finite, check_choice, check_finite, check_int, check_positive
 from ..physics.dynamics import Model, reduced_jacobi_integral, reduced_vector_field
 from ..physics.initial import initial_reduced
+from ..physics.orbit import require_circular
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
 from ..solvers.events import EventSystem, over_starts, restart_loop, sequential_on_cpu
@@ -245,6 +246,7 @@ def periodic_orbit(
     - ``horizon_orbits``: longest return time searched, orbital periods (longer returns
       count as not converged).
     """
+    require_circular(params, "periodic_orbit")
     options = reduced_map_options(run_options(options, settings, **MAP_DEFAULTS), "periodic_orbit")
     sit = get_situation(situation)
     check_choice("kink", kink, KINKS)

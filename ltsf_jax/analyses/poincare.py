@@ -62,6 +62,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from ..core.validation import check_array_finite, check_choice, check_int, check_positive
 from ..physics.dynamics import Model, reduced_vector_field
 from ..physics.initial import initial_full, initial_reduced
+from ..physics.orbit import require_circular
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
 from ..solvers.events import EventSystem, event_ok, over_starts, restart_loop, segment, sequential_on_cpu
@@ -254,6 +255,7 @@ def poincare_points(
 
     Returns a `SectionCrossings`; failures come back as ``success = False``, never raised.
     """
+    require_circular(params, "poincare_points")
     options = run_options(options, settings, **POINTS_DEFAULTS)
     sit = get_situation(situation)
     direction = check_direction(direction)
@@ -391,6 +393,7 @@ def poincare_map(
     atol 1e-11) and step budget (default `map_max_steps` of the horizon); the model is
     the reduced one (mother held).
     """
+    require_circular(params, "poincare_map")
     options = reduced_map_options(run_options(options, settings, **MAP_DEFAULTS), "poincare_map")
     sit = get_situation(situation)
     direction = check_direction(direction, allow_both=False)

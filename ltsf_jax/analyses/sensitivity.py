@@ -63,7 +63,7 @@ def critical_sensitivities(
             f"smooth root); got method={search.method!r}, converged_by={search.converged_by!r}" + (f": {search.note}" if search.note else ""))
     options = run_options(options, settings).replace(prestretch=True)
     indicator = (indicator or IndicatorSettings()).for_run(options)
-    model = options.model_for(params.rho, params.kappa, situation)
+    model = options.model_of(params, situation)
     tau1 = jnp.asarray(options.tau1)
     w = sign * search.value
     grads = [float(indicator_jvp(model, theta0, w, jnp.asarray(t, float), search.boundary, tau1, indicator)[1]) for t in ((1, 0, 0), (0, 1, 0), (0, 0, 1))]
@@ -106,7 +106,7 @@ def boundary_curve(
     th = np.sort(check_grid("theta0", theta0, open_bound=0.5 * math.pi))
     options = run_options(options, settings).replace(prestretch=True)
     indicator = (indicator or IndicatorSettings()).for_run(options)
-    model = options.model_for(params.rho, params.kappa, situation)
+    model = options.model_of(params, situation)
     tau1 = jnp.asarray(options.tau1)
     center = int(np.argmin(np.abs(th)))  # continuation runs outward from the theta0 nearest 0
     if start is None:

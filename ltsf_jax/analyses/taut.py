@@ -153,7 +153,7 @@ def critical_omega(
     indicator = (indicator or IndicatorSettings()).for_run(options)
     line = ClassLine(params, situation, options, theta0, sign, collapse_threshold, check_int("chunk", chunk))
     line.coarse(lo, hi, step)
-    model = options.model_for(params.rho, params.kappa, situation)
+    model = options.model_of(params, situation)
     tau1 = jnp.asarray(options.tau1)
     class_result = {}
 

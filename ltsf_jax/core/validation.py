@@ -69,6 +69,18 @@ def check_fraction(name: str, value) -> float:
     return v
 
 
+MAX_ECCENTRICITY = 0.9
+"""The largest eccentricity (excluded) of the orbit of O (docs/model.md §9)."""
+
+
+def check_eccentricity(value) -> float:
+    """An orbital eccentricity in ``[0, MAX_ECCENTRICITY)``."""
+    v = _number("eccentricity", value)
+    if not 0.0 <= v < MAX_ECCENTRICITY:
+        raise ValueError(f"eccentricity must be in [0, {MAX_ECCENTRICITY}) (0: circular orbit), got {value!r}")
+    return v
+
+
 def check_int(name: str, value, minimum: int = 1) -> int:
     """An integer ``>= minimum`` (a float with an integer value is accepted)."""
     if isinstance(value, (str, bytes, bool, np.bool_)):

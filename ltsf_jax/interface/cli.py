@@ -34,7 +34,8 @@ SETTING_FLAGS = {  # a stored sweep's settings (`ltsf_jax.analyses.schema.attrib
     "solver": "--solver", "steps_per_orbit": "--steps-per-orbit", "collapse_threshold": "--threshold",
     "chunk_size": "--chunk-size", "theta0": "--theta0", "omega_ratio": "--omega", "param_mass_kg": "--mass-kg",
     "param_rest_length_m": "--rest-length-m", "param_axial_stiffness_N": "--axial-stiffness-N",
-    "param_orbit_rate_rad_s": "--orbit-rate-rad-s", "max_steps": "the step budget (set by --orbits and --rtol)",
+    "param_orbit_rate_rad_s": "--orbit-rate-rad-s", "param_eccentricity": "--eccentricity",
+    "true_anomaly0_rad": "--true-anomaly0", "max_steps": "the step budget (set by --orbits and --rtol)",
     "theta0 grid": "--theta0", "omega_ratio grid": "--omega",
 }
 
@@ -92,7 +93,12 @@ def _add_run_flags(p: argparse.ArgumentParser) -> None:
     g.add_argument("--axial-stiffness-N", type=positive("axial_stiffness_N"), default=paper.AXIAL_STIFFNESS_N, metavar="N",
                    help=f"tether axial stiffness EA, N (default {paper.AXIAL_STIFFNESS_N:g})")
     g.add_argument("--orbit-rate-rad-s", type=positive("orbit_rate_rad_s"), default=paper.ORBIT_RATE_RAD_S, metavar="RAD_S",
-                   help=f"orbital rate Omega, rad/s (default {paper.ORBIT_RATE_RAD_S:g}; one orbit {2 * math.pi / paper.ORBIT_RATE_RAD_S:.0f} s)")
+                   help=f"orbital rate Omega, rad/s (default {paper.ORBIT_RATE_RAD_S:g}; one orbit {2 * math.pi / paper.ORBIT_RATE_RAD_S:.0f} s); "
+                        "on an eccentric orbit, its mean motion")
+    g.add_argument("--eccentricity", type=_checked(lambda name, v: validation.check_eccentricity(v), "eccentricity"), default=0.0,
+                   metavar="E", help=f"eccentricity of the orbit, in [0, {validation.MAX_ECCENTRICITY:g}) (default 0: circular; docs/model.md §9)")
+    g.add_argument("--true-anomaly0", type=_checked(validation.check_finite, "true_anomaly0_rad"), default=0.0, metavar="RAD",
+                   help="true anomaly of the orbit where the run starts, rad (default 0: perigee)")
 
 
 def _add_class_flags(p: argparse.ArgumentParser) -> None:
@@ -111,7 +117,7 @@ def _params(args):
     from ..physics.params import FormationParams
 
     return FormationParams(mass_kg=args.mass_kg, rest_length_m=args.rest_length_m, axial_stiffness_N=args.axial_stiffness_N,
-                           orbit_rate_rad_s=args.orbit_rate_rad_s)
+                           orbit_rate_rad_s=args.orbit_rate_rad_s, eccentricity=args.eccentricity)
 
 
 def _options(args, **extra):
@@ -119,7 +125,8 @@ def _options(args, **extra):
     # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
     from ..solvers.options import RunOptions
 
-    return RunOptions(orbits=args.orbits, mother=args.mother, rtol=args.rtol, atol=args.atol, **extra)
+    return RunOptions(orbits=args.orbits, mother=args.mother, rtol=args.rtol, atol=args.atol,
+                      true_anomaly0_rad=args.true_anomaly0, **extra)
 
 
 class _Saved:
@@ -202,7 +209,10 @@ def _simulate(args):
     print(f"situation {args.situation}, theta0 = {args.theta0:g} rad, omega0/Omega = {args.omega:g}, {args.orbits:g} orbits ({args.model} model)")
     print(f"  success: {bool(traj.success)} ({int(traj.num_steps)} steps)")
     print(f"  min d01 = {d[:, 0].min():.1f} m, min d02 = {d[:, 1].min():.1f} m, max = {d.max():.1f} m (L0 = {params.rest_length_m:g} m)")
-    print(f"  Jacobi integral drift (max over samples, relative): {np.abs(J - J[0]).max() / abs(J[0]):.2e}")
+    if params.eccentricity == 0.0:
+        print(f"  Jacobi integral drift (max over samples, relative): {np.abs(J - J[0]).max() / abs(J[0]):.2e}")
+    else:
+        print("  Jacobi integral: none on an eccentric orbit (docs/model.md §9)")
     if args.model == "full":
         diag = diagnose(params, args.situation, args.theta0, args.omega, options.replace(model=None))
         print(f"  motion class (docs/model.md §7): {Motion(int(classify(diag))).label}")

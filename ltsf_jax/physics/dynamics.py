@@ -10,6 +10,12 @@ Per body (docs/model.md §1, P1–P7, P17–P19, P24–P25, P28–P29 with the c
 
     r_i'' = tidal(r_i) + (2 z_i', 0, -2 x_i') + tether pulls + control
 
+On an eccentric orbit (docs/model.md §9, `ltsf_jax.physics.orbit`) the frame's rate
+``nu'`` and radius ``r_O`` vary with time: ``tidal`` is taken about the current ``r_O``
+and scaled by ``k = mu/r_O^3``, the frame adds ``(nu'^2 - k) (x, 0, z)`` (centrifugal
+beyond the circular part) and the Euler term ``nu'' (z, 0, -x)``, and the Coriolis term
+is ``2 nu' (z', 0, -x')``. At ``e = 0`` every extra term is exactly zero.
+
 The control (docs/model.md §3) acts on the situation's suppressed axis: ``"ideal"`` cancels that
 acceleration component exactly (a workless constraint), ``"pd"`` adds a finite-gain
 force ``-(kp q + kd q')`` per unit mass (gains in units of ``Omega^2`` and ``Omega``),
@@ -23,8 +29,9 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..core.validation import check_choice, check_non_negative
+from ..core.validation import check_choice, check_eccentricity, check_finite, check_non_negative
 from .gravity import tidal_components, tidal_potential_components
+from .orbit import frame_motion, mean_of_true
 from .situations import Situation, get_situation
 from .tether import elastic_energy_components, pull_components
 
@@ -37,6 +44,9 @@ class Model(eqx.Module):
 
     ``rho`` and ``kappa`` are JAX arrays so that one compiled solve serves every
     parameter set and derivatives with respect to them exist (docs/model.md §2 groups).
+    ``eccentricity`` and ``mean_anomaly0`` (O's mean anomaly at ``tau = 0``) place the
+    frame on its orbit (docs/model.md §9); ``eccentric`` (static) switches the terms of a
+    varying frame on, so a circular run computes exactly what it always has.
     """
 
     rho: Float[Array, ""]
@@ -47,6 +57,9 @@ class Model(eqx.Module):
     mother_held: bool = eqx.field(static=True)
     control: str = eqx.field(static=True)
     smoothing: float = eqx.field(static=True)
+    eccentricity: Float[Array, ""] = 0.0
+    mean_anomaly0: Float[Array, ""] = 0.0
+    eccentric: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
         check_choice("control", self.control, CONTROLS)
@@ -62,23 +75,48 @@ def make_model(
     control: str = "ideal",
     gains: tuple[float, float] = (100.0, 20.0),
     smoothing: float = 0.0,
+    eccentricity: float = 0.0,
+    true_anomaly0: float = 0.0,
 ) -> Model:
     """Build a `Model`; ``mother=None`` takes the situation's default of docs/model.md §3.
 
     ``gains = (kp, kd)`` of the ``"pd"`` control, in units of ``Omega^2`` and ``Omega``
-    (default: a 10 Omega, critically damped loop).
+    (default: a 10 Omega, critically damped loop). ``eccentricity`` of O's orbit and its
+    true anomaly at ``tau = 0``, rad (0: perigee; docs/model.md §9).
     """
     sit = get_situation(situation)
     mother = sit.default_mother if mother is None else check_choice("mother", mother, MOTHER_MODES)
     if len(gains) != 2:
         raise ValueError(f"gains must be a pair (kp, kd), got {gains!r}")
     kp, kd = (check_non_negative(name, g) for name, g in zip(("gains kp", "gains kd"), gains))
+    e, nu0 = check_eccentricity(eccentricity), check_finite("true_anomaly0", true_anomaly0)
     f = lambda v: jnp.asarray(v, dtype=float)
-    return Model(f(rho), f(kappa), f(kp), f(kd), sit, mother == "held", control, check_non_negative("smoothing", smoothing))
+    return Model(f(rho), f(kappa), f(kp), f(kd), sit, mother == "held", control, check_non_negative("smoothing", smoothing),
+                 f(e), mean_of_true(f(nu0), f(e)), e > 0.0)
+
+
+def frame_components(tau, r: tuple, v: tuple, model: Model) -> list:
+    """Gravity and the frame's inertial accelerations of a point at ``r`` moving at ``v``
+    (components, any equal shapes): all but the tethers and the control.
+
+    Circular orbit (docs/model.md §1): ``tidal(r) + (2 z', 0, -2 x')``. Eccentric orbit
+    (§9): the terms of the module docstring at O's place on its orbit at ``tau``.
+    """
+    x, _, z = r
+    if not model.eccentric:
+        acc = list(tidal_components(*r, model.rho))
+        acc[0], acc[2] = acc[0] + 2.0 * v[2], acc[2] - 2.0 * v[0]  # Coriolis (2 z', 0, -2 x'), P7
+        return acc
+    o = frame_motion(tau, model.eccentricity, model.mean_anomaly0, model.rho)
+    t = tidal_components(*r, o.r_O)
+    c = o.nu_dot * o.nu_dot - o.k
+    return [o.k * t[0] + c * x + o.nu_ddot * z + 2.0 * o.nu_dot * v[2],
+            o.k * t[1],
+            o.k * t[2] + c * z - o.nu_ddot * x - 2.0 * o.nu_dot * v[0]]
 
 
 def coriolis(v: Float[Array, "... 3"]) -> Float[Array, "... 3"]:
-    """``-2 Omega_vec x v`` with ``Omega_vec = (0, -1, 0)``: ``(2 z', 0, -2 x')`` (P7)."""
+    """``-2 Omega_vec x v`` with ``Omega_vec = (0, -1, 0)``: ``(2 z', 0, -2 x')`` (P7, circular orbit)."""
     return jnp.stack([2.0 * v[..., 2], jnp.zeros_like(v[..., 1]), -2.0 * v[..., 0]], axis=-1)
 
 
@@ -101,10 +139,7 @@ def full_field_components(tau, c: tuple, model: Model) -> tuple:
     """`full_vector_field` on the flat component tuple of `full_components` (docs/model.md §1, §3)."""
     r = [c[3 * b: 3 * b + 3] for b in range(3)]
     v = [c[9 + 3 * b: 12 + 3 * b] for b in range(3)]
-    acc = [list(tidal_components(*r[b], model.rho)) for b in range(3)]
-    for b in range(3):  # Coriolis (2 z', 0, -2 x'), P7
-        acc[b][0] = acc[b][0] + 2.0 * v[b][2]
-        acc[b][2] = acc[b][2] - 2.0 * v[b][0]
+    acc = [frame_components(tau, r[b], v[b], model) for b in range(3)]
     for b in (1, 2):  # tethers S0-S1, S0-S2 (P3, P4)
         p = pull_components(*(r[b][k] - r[0][k] for k in range(3)), model.kappa, model.smoothing)
         for k in range(3):
@@ -150,8 +185,7 @@ def reduced_field_components(tau, xi: tuple, model: Model) -> tuple:
     """`reduced_vector_field` on the components ``(a, a', b, b')`` (any equal shapes)."""
     sit = model.situation
     r, v = embed_in_plane(xi[0], xi[2], sit), embed_in_plane(xi[1], xi[3], sit)
-    acc = list(tidal_components(*r, model.rho))
-    acc[0], acc[2] = acc[0] + 2.0 * v[2], acc[2] - 2.0 * v[0]
+    acc = frame_components(tau, r, v, model)
     acc = [a + p for a, p in zip(acc, pull_components(*r, model.kappa, model.smoothing))]
     return xi[1], component_along(acc, sit.e_a), xi[3], component_along(acc, sit.e_b)
 
@@ -173,13 +207,19 @@ def reduced_to_full(xi: Float[Array, "... 4"], situation) -> Float[Array, "... 2
     return jnp.stack([jnp.stack([zero, r1, -r1], -2), jnp.stack([zero, v1, -v1], -2)], -3)
 
 
+def not_conserved(value, model: Model):
+    """``value``, or NaN (not available) where the frame's orbit is eccentric: the system is
+    then time-periodic and has no Jacobi integral (docs/model.md §9)."""
+    return value * jnp.nan if model.eccentric else value
+
+
 def jacobi_components(c: tuple, model: Model):
     """`jacobi_integral` on the flat component tuple of `full_components`."""
     r = [c[3 * b: 3 * b + 3] for b in range(3)]
     kinetic = 0.5 * sum(u * u for u in c[9:])
     potential = sum(tidal_potential_components(*r[b], model.rho) for b in range(3))
     elastic = sum(elastic_energy_components(*(r[b][k] - r[0][k] for k in range(3)), model.kappa) for b in (1, 2))
-    return kinetic + potential + elastic
+    return not_conserved(kinetic + potential + elastic, model)
 
 
 def jacobi_integral(y: Float[Array, "... 2 3 3"], model: Model) -> Float[Array, "..."]:
@@ -187,7 +227,8 @@ def jacobi_integral(y: Float[Array, "... 2 3 3"], model: Model) -> Float[Array, 
 
     ``J = sum_i |v_i|^2/2 + sum_i U(r_i) + sum_tethers kappa max(d-1,0)^2/2``, conserved
     without control and with the ideal constraints (their forces do no work while the
-    constrained velocity is zero, and a held mother does not move).
+    constrained velocity is zero, and a held mother does not move). NaN on an eccentric
+    orbit, where no such integral exists (docs/model.md §9).
     """
     return jacobi_components(full_components(y), model)
 
@@ -195,11 +236,13 @@ def jacobi_integral(y: Float[Array, "... 2 3 3"], model: Model) -> Float[Array, 
 def reduced_jacobi_components(xi: tuple, model: Model):
     """`reduced_jacobi_integral` on the components ``(a, a', b, b')``."""
     r = embed_in_plane(xi[0], xi[2], model.situation)
-    return 0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, model.rho) + elastic_energy_components(*r, model.kappa)
+    J = 0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, model.rho) + elastic_energy_components(*r, model.kappa)
+    return not_conserved(J, model)
 
 
 def reduced_jacobi_integral(xi: Float[Array, "... 4"], model: Model) -> Float[Array, "..."]:
-    """Jacobi integral of S1 in the reduced model (units ``Omega^2 L0^2``)."""
+    """Jacobi integral of S1 in the reduced model (units ``Omega^2 L0^2``; NaN on an
+    eccentric orbit)."""
     return reduced_jacobi_components(tuple(xi[..., k] for k in range(4)), model)
 
 

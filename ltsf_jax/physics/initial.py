@@ -13,22 +13,24 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from .dynamics import Model, coriolis, plane_to_3d, reduced_to_full
-from .gravity import tidal_acceleration
+from .dynamics import Model, embed_in_plane, frame_components, reduced_to_full
 
 
 def equilibrium_length(model: Model, theta0, omega_ratio, iterations: int = 6) -> Float[Array, ""]:
-    """Static stretch ``d0`` (units of L0) solving ``kappa (d-1) = d w^2 - u.(tidal + Coriolis)``.
+    """Static stretch ``d0`` (units of L0) solving ``kappa (d-1) = d w^2 + u.(gravity and frame)``.
 
-    ``u`` is the tether direction and ``w = omega_ratio``; the fixed-point map contracts
-    by ``O(w^2/kappa)``, so a few iterations reach machine precision.
+    ``u`` is the tether direction, ``w = omega_ratio``, and gravity and the frame's
+    accelerations are those at ``tau = 0`` (`ltsf_jax.physics.dynamics.frame_components`);
+    the fixed-point map contracts by ``O(w^2/kappa)``, so a few iterations reach machine
+    precision.
     """
     theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)
-    u = plane_to_3d(jnp.sin(theta0), jnp.cos(theta0), model.situation)
-    t = plane_to_3d(jnp.cos(theta0), -jnp.sin(theta0), model.situation)
+    u = embed_in_plane(jnp.sin(theta0), jnp.cos(theta0), model.situation)
+    t = embed_in_plane(jnp.cos(theta0), -jnp.sin(theta0), model.situation)
     d = jnp.ones_like(theta0)
     for _ in range(iterations):
-        outward = w * w * d + jnp.dot(u, tidal_acceleration(d * u, model.rho) + coriolis(w * d * t))
+        acc = frame_components(0.0, tuple(d * u[k] for k in range(3)), tuple(w * d * t[k] for k in range(3)), model)
+        outward = w * w * d + sum(u[k] * acc[k] for k in range(3))
         d = 1.0 + outward / model.kappa
     return d
 

@@ -10,8 +10,12 @@ name                meaning                                      unit
 ``axial_stiffness_N``  tether axial stiffness ``EA``              N
 ``orbit_rate_rad_s``   orbital rate ``Omega``                     rad/s
 ``mu_m3_s2``        gravitational parameter ``mu``               m^3/s^2
+``eccentricity``    eccentricity ``e`` of the orbit of O (§9)    --
 ``orbit_radius_m``  ``r_O = (mu/Omega^2)^(1/3)``                 m
 ==================  ===========================================  ============
+
+On an eccentric orbit (``e > 0``, docs/model.md §9) ``Omega`` is the mean motion ``n``
+and ``orbit_radius_m`` the semi-major axis ``a``; the period ``2 pi/Omega`` is the same.
 
 Internally the model works in the *L0 unit*: lengths over ``L0``, time
 ``tau = Omega t``. Its two numbers are ``rho = r_O/L0`` (orbit radius in tether
@@ -27,15 +31,15 @@ import math
 import equinox as eqx
 
 from ..core.display import fields_repr
-from ..core.validation import check_positive
+from ..core.validation import check_eccentricity, check_positive
 from . import paper
 
 
 class FormationParams(eqx.Module):
     """SI parameters of the linear tethered formation; defaults are the paper's values.
 
-    Every field must be finite and strictly positive; a ``ValueError`` naming the field
-    is raised otherwise. Fields are Python floats (static for ``jit``): a new parameter
+    Every field but ``eccentricity`` must be finite and strictly positive, ``eccentricity``
+    in ``[0, 0.9)`` (docs/model.md §9); a ``ValueError`` naming the field is raised otherwise. Fields are Python floats (static for ``jit``): a new parameter
     set compiles a new solve. Differentiable studies (sensitivities) pass the
     dimensionless groups as arrays instead (see `ltsf_jax.analyses.sensitivity`).
     """
@@ -45,17 +49,21 @@ class FormationParams(eqx.Module):
     axial_stiffness_N: float = paper.AXIAL_STIFFNESS_N
     orbit_rate_rad_s: float = paper.ORBIT_RATE_RAD_S
     mu_m3_s2: float = paper.MU_M3_S2
+    eccentricity: float = 0.0
 
     def __check_init__(self):
         for f in dataclasses.fields(self):
-            check_positive(f.name, getattr(self, f.name))
+            if f.name != "eccentricity":
+                check_positive(f.name, getattr(self, f.name))
+        check_eccentricity(self.eccentricity)
 
     __repr__ = fields_repr
 
     # --- derived SI quantities -------------------------------------------------------
     @property
     def orbit_radius_m(self) -> float:
-        """Circular-orbit radius ``r_O = (mu/Omega^2)^(1/3)`` (docs/model.md §1), m."""
+        """Circular-orbit radius ``r_O = (mu/Omega^2)^(1/3)`` (docs/model.md §1), m; the
+        semi-major axis ``a`` on an eccentric orbit (§9)."""
         return (self.mu_m3_s2 / self.orbit_rate_rad_s**2) ** (1.0 / 3.0)
 
     @property
@@ -97,7 +105,7 @@ class FormationParams(eqx.Module):
     @property
     def groups(self) -> "DimensionlessGroups":
         """The dimensionless groups of this parameter set."""
-        return DimensionlessGroups(r_bar=self.r_bar, K_bar=self.K_bar, L0_bar=self.L0_bar)
+        return DimensionlessGroups(r_bar=self.r_bar, K_bar=self.K_bar, L0_bar=self.L0_bar, eccentricity=self.eccentricity)
 
     # --- internal L0 unit ---------------------------------------------------------------
     @property
@@ -125,17 +133,21 @@ class DimensionlessGroups(eqx.Module):
     """The groups of docs/model.md §2 that fix the dimensionless dynamics (P12–P14).
 
     ``r_bar = r_O/l_r``, ``K_bar = EA/(m Omega^2 l_r)``, ``L0_bar = L0/l_r``;
-    ``Omega_bar = 1`` by the choice of time unit. Two systems with equal groups have
-    equal dimensionless trajectories (dynamic similarity, docs/model.md §8).
+    ``Omega_bar = 1`` by the choice of time unit; ``eccentricity`` of the orbit (§9, in
+    ``[0, 0.9)``). Two systems with equal groups have equal dimensionless trajectories
+    (dynamic similarity, docs/model.md §8).
     """
 
     r_bar: float = 1.0
     K_bar: float = FormationParams().K_bar
     L0_bar: float = FormationParams().L0_bar
+    eccentricity: float = 0.0
 
     def __check_init__(self):
         for f in dataclasses.fields(self):
-            check_positive(f.name, getattr(self, f.name))
+            if f.name != "eccentricity":
+                check_positive(f.name, getattr(self, f.name))
+        check_eccentricity(self.eccentricity)
 
     __repr__ = fields_repr
 

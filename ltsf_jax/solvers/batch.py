@@ -158,7 +158,7 @@ def run_points(
     """
     options = run_options(options, settings, **DEFAULTS)
     chunk_size = default_chunk_size() if chunk_size is None else check_int("chunk_size", chunk_size)
-    model = options.model_for(params.rho, params.kappa, situation)
+    model = options.model_of(params, situation)
     loop = LoopSettings.from_options(options)
     check_solver(model, loop)
     n = theta0.size

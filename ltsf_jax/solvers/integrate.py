@@ -31,6 +31,7 @@ from ..physics.dynamics import (
     reduced_vector_field,
 )
 from ..physics.initial import initial_full, initial_reduced
+from ..physics.orbit import mean_of_true, true_anomaly
 from ..physics.params import DimensionlessGroups, FormationParams
 from ..physics.situations import Situation, get_situation
 from .options import RunOptions, run_options
@@ -58,7 +59,8 @@ class Trajectory(eqx.Module):
     frame]; ``result`` the diffrax result code; ``success`` (bool) true when the solve
     finished and every state is finite; ``num_steps`` accepted steps; ``orbit_rate_rad_s``,
     ``rest_length_m`` the units used; ``situation``; ``model`` ("full" or "reduced":
-    a reduced run fills S0 = 0 and S2 = -S1).
+    a reduced run fills S0 = 0 and S2 = -S1); ``eccentricity`` and ``true_anomaly0_rad``:
+    O's orbit and where on it the run started (docs/model.md §9).
     """
 
     t_s: Float[Array, " n"]
@@ -71,11 +73,18 @@ class Trajectory(eqx.Module):
     rest_length_m: float = eqx.field(static=True)
     situation: Situation = eqx.field(static=True)
     model: str = eqx.field(static=True)
+    eccentricity: float = eqx.field(static=True, default=0.0)
+    true_anomaly0_rad: float = eqx.field(static=True, default=0.0)
 
     @property
     def true_anomaly(self) -> Float[Array, " n"]:
-        """``nu = Omega t`` (rad)."""
-        return self.t_s * self.orbit_rate_rad_s
+        """O's true anomaly ``nu`` at each sample, unwrapped (rad): ``nu0 + Omega t`` on a
+        circular orbit, through Kepler's equation on an eccentric one (docs/model.md §9)."""
+        if self.eccentricity == 0.0:
+            return self.true_anomaly0_rad + self.t_s * self.orbit_rate_rad_s
+        M = mean_of_true(self.true_anomaly0_rad, self.eccentricity) + self.t_s * self.orbit_rate_rad_s
+        nu = true_anomaly(M, self.eccentricity)
+        return nu + 2.0 * math.pi * jnp.round((M - nu) / (2.0 * math.pi))
 
     @property
     def tether_distances_m(self) -> Float[Array, "n 2"]:
@@ -98,8 +107,9 @@ class Trajectory(eqx.Module):
         return angle_and_rate(self._xi())[1]
 
     def jacobi_m2_s2(self, params: FormationParams) -> Float[Array, " n"]:
-        """Jacobi integral per unit mass (docs/model.md §6), m^2/s^2."""
-        model = make_model(params.rho, params.kappa, self.situation)
+        """Jacobi integral per unit mass (docs/model.md §6), m^2/s^2; NaN on an eccentric
+        orbit, which has none (§9)."""
+        model = make_model(params.rho, params.kappa, self.situation, eccentricity=params.eccentricity)
         L0, W = params.rest_length_m, params.orbit_rate_rad_s
         y = jnp.stack([self.positions_m / L0, self.velocities_m_s / (L0 * W)], axis=1)
         return jacobi_integral(y, model) * (W * L0) ** 2
@@ -141,7 +151,7 @@ def solve(
     )
 
 
-def _run(rho, kappa, situation, theta0, omega_ratio, options: RunOptions, n_save):
+def _run(params, situation, theta0, omega_ratio, options: RunOptions, n_save):
     """Validate, solve in the L0 unit and return ``(solution, full states, situation)``."""
     sit = get_situation(situation)
     theta0 = check_finite("theta0", theta0)
@@ -149,7 +159,7 @@ def _run(rho, kappa, situation, theta0, omega_ratio, options: RunOptions, n_save
     n_save = int(SAVES_PER_ORBIT * options.orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
     max_steps = default_max_steps(options.orbits, options.rtol) if options.max_steps is None else options.max_steps
     reduced = options.model == "reduced"
-    mdl = options.model_for(rho, kappa, sit)
+    mdl = options.model_of(params, sit)
     init = initial_reduced if reduced else initial_full
     y0 = init(mdl, theta0, omega_ratio, options.prestretch)
     sol = solve(
@@ -188,7 +198,7 @@ def simulate(
     - ``n_save``: evenly spaced samples (default 400 per orbit, endpoints included).
     """
     options = run_options(options, settings, **DEFAULTS)
-    sol, ys, sit = _run(params.rho, params.kappa, situation, theta0, omega_ratio, options, n_save)
+    sol, ys, sit = _run(params, situation, theta0, omega_ratio, options, n_save)
     L0, W = params.rest_length_m, params.orbit_rate_rad_s
     return Trajectory(
         t_s=sol.ts / W,
@@ -201,6 +211,8 @@ def simulate(
         rest_length_m=L0,
         situation=sit,
         model=options.model,
+        eccentricity=params.eccentricity,
+        true_anomaly0_rad=options.true_anomaly0_rad,
     )
 
 
@@ -230,7 +242,7 @@ def simulate_dimensionless(
 ) -> DimensionlessTrajectory:
     """`simulate` in the dimensionless form of docs/model.md §2 (P12–P14); same arguments."""
     options = run_options(options, settings, **DEFAULTS)
-    sol, ys, _ = _run(groups.rho, groups.kappa, situation, theta0, omega_ratio, options, n_save)
+    sol, ys, _ = _run(groups, situation, theta0, omega_ratio, options, n_save)
     return DimensionlessTrajectory(
         tau=sol.ts,
         positions=ys[:, 0] * groups.L0_bar,

@@ -96,7 +96,12 @@ class LoopSettings(eqx.Module):
 
 
 def check_solver(model: Model, settings: LoopSettings) -> None:
-    """Refuse a splitting solver where the acceleration depends on velocities beyond Coriolis."""
+    """Refuse a splitting solver where the acceleration depends on velocities beyond a
+    constant Coriolis term: the PD control, and the varying frame of an eccentric orbit."""
+    if settings.solver in SPLITTINGS and model.eccentric:
+        raise ValueError(f"solver {settings.solver!r} needs a circular orbit: its exact Coriolis flights assume the "
+                         "frame's constant rate, which varies on an eccentric orbit (docs/model.md §9); "
+                         f"use an adaptive solver, one of {tuple(TABLEAUS)}")
     if settings.solver in SPLITTINGS and model.control == "pd" and model.situation.suppressed_axis is not None:
         raise ValueError(f"solver {settings.solver!r} needs control 'ideal' or 'none' in situation "
                          f"{model.situation.number} (its kicks must not depend on velocities), got control 'pd'")
@@ -346,7 +351,7 @@ def diagnose(
     at rtol 1e-8, atol 1e-9.
     """
     options = run_options(options, settings, **DEFAULTS)
-    model = options.model_for(params.rho, params.kappa, situation)
+    model = options.model_of(params, situation)
     theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
     loop = LoopSettings.from_options(options)
     check_solver(model, loop)

@@ -24,7 +24,7 @@ import diffrax
 import equinox as eqx
 
 from ..core.display import fields_repr
-from ..core.validation import check_choice, check_int, check_non_negative, check_orbits, check_positive, require_float64
+from ..core.validation import check_choice, check_finite, check_int, check_non_negative, check_orbits, check_positive, require_float64
 from ..physics.dynamics import CONTROLS, MOTHER_MODES, Model, make_model
 from ..physics.situations import Situation, get_situation
 
@@ -68,6 +68,8 @@ class RunOptions(eqx.Module):
       ``Omega L0`` (adaptive solvers).
     - ``max_steps``: step budget per run (``None``: scaled with the horizon).
     - ``steps_per_orbit``: steps per orbit of a splitting solver.
+    - ``true_anomaly0_rad``: where on its orbit O starts, rad (0: perigee; it matters on
+      an eccentric orbit only, docs/model.md §9).
     """
 
     orbits: float = 10.0
@@ -82,6 +84,7 @@ class RunOptions(eqx.Module):
     atol: float | None = None
     max_steps: int | None = None
     steps_per_orbit: int = 1024
+    true_anomaly0_rad: float = 0.0
 
     def __check_init__(self):
         check_orbits(self.orbits)
@@ -107,6 +110,7 @@ class RunOptions(eqx.Module):
         if self.max_steps is not None:
             check_int("max_steps", self.max_steps)
         check_int("steps_per_orbit", self.steps_per_orbit)
+        check_finite("true_anomaly0_rad", self.true_anomaly0_rad)
 
     __repr__ = fields_repr
 
@@ -139,11 +143,17 @@ class RunOptions(eqx.Module):
             return "held"
         return get_situation(situation).default_mother if self.mother is None else self.mother
 
-    def model_for(self, rho, kappa, situation: Situation | int) -> Model:
-        """The `ltsf_jax.physics.dynamics.Model` of these options (``rho``, ``kappa``: the
-        internal-unit numbers of `ltsf_jax.physics.params.FormationParams`)."""
+    def model_for(self, rho, kappa, situation: Situation | int, eccentricity: float = 0.0) -> Model:
+        """The `ltsf_jax.physics.dynamics.Model` of these options (``rho``, ``kappa``,
+        ``eccentricity``: the internal-unit numbers of
+        `ltsf_jax.physics.params.FormationParams`)."""
         return make_model(rho, kappa, situation, mother=self.mother_for(situation), control=self.control,
-                          gains=self.gains, smoothing=self.smoothing)
+                          gains=self.gains, smoothing=self.smoothing, eccentricity=eccentricity,
+                          true_anomaly0=self.true_anomaly0_rad)
+
+    def model_of(self, params, situation: Situation | int) -> Model:
+        """`model_for` a `ltsf_jax.physics.params.FormationParams` (or `DimensionlessGroups`)."""
+        return self.model_for(params.rho, params.kappa, situation, params.eccentricity)
 
     def diffrax_solver(self) -> diffrax.AbstractSolver:
         """The diffrax solver of ``solver`` (the diffrax path: `simulate`, Poincaré, chaos)."""

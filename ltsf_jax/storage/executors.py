@@ -82,7 +82,7 @@ class ChunkKernel:
         self.threads = host_threads(self.devices, spec.batch) if threads is None else int(threads)
         n = len(self.devices) * self.threads
         self.lanes = math.ceil(spec.batch / n) * n
-        self._model = spec.options.model_for(spec.params.rho, spec.params.kappa, spec.situation)
+        self._model = spec.options.model_of(spec.params, spec.situation)
         self._settings = spec.loop_settings()
         self._tau1 = spec.options.tau1
 

@@ -99,6 +99,9 @@ class SweepSpec:
             field = PARAM_ALIASES.get(name, name)
             if field not in PARAM_FIELDS:
                 raise ValueError(f"unknown parameter axis {name!r}; use one of {sorted(PARAM_ALIASES)} or a FormationParams field {PARAM_FIELDS}")
+            if field == "eccentricity":
+                raise ValueError("eccentricity cannot be a parameter axis (a sweep's runs share one orbit of O); "
+                                 "run one sweep per eccentricity")
             if field in dict(axes):
                 raise ValueError(f"parameter axis {field!r} given twice")
             vals = check_grid(field, values)
@@ -112,7 +115,7 @@ class SweepSpec:
         else:
             cw = min(cs, om.size)
             tile = (min(th.size, max(1, cs // cw)), cw)
-        check_solver(options.model_for(params.rho, params.kappa, sit), LoopSettings.from_options(options))
+        check_solver(options.model_of(params, sit), LoopSettings.from_options(options))
         return cls(
             params=params, situation=sit.number, theta0=tuple(float(v) for v in th), omega_ratio=tuple(float(v) for v in om),
             paired=bool(paired), param_axes=tuple(axes), options=options, collapse_threshold=float(collapse_threshold), tile=tile,

@@ -34,6 +34,7 @@ from ..core.validation import check_choice, check_finite, check_int, check_orbit
 from ..physics.dynamics import MOTHER_MODES, coriolis, make_model
 from ..physics.gravity import tidal_acceleration
 from ..physics.initial import equilibrium_length
+from ..physics.orbit import require_circular
 from ..physics.situations import Situation, get_situation
 from ..solvers.integrate import Trajectory
 from .similarity import TestbedParams
@@ -183,6 +184,7 @@ def simulate_testbed(
     ``prestretch`` starts at the static equilibrium length (docs/model.md §4), which avoids the
     slack bounces whose switching makes adaptive solves converge slowly.
     """
+    require_circular(testbed.formation, "simulate_testbed", "its plant emulates a circular orbit")
     require_float64("simulate_testbed")
     sit = get_situation(situation)
     theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)

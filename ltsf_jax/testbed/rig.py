@@ -25,6 +25,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, PRNGKeyArray
 
 from ..core.validation import check_finite, check_int, check_non_negative, check_positive
+from ..physics.orbit import require_circular
 from ..physics.situations import Situation, get_situation
 from ..solvers.integrate import Trajectory
 from .plant import initial_table_state, equivalent_acceleration, mother_held, table_acceleration, table_plant
@@ -77,6 +78,7 @@ class Testbed(eqx.Module):
     def __check_init__(self):
         if not isinstance(self.params, TestbedParams):
             raise ValueError(f"params must be a TestbedParams (see testbed_for), got {type(self.params).__name__}")
+        require_circular(self.params.formation, "Testbed", "its plant emulates a circular orbit")
         for name in ("thrust_N", "control_rate_hz", "camera_rate_hz", "mass_start_kg", "mass_end_kg", "gas_duration_s", "field_of_view_m"):
             check_positive(name, getattr(self, name))
         for name in ("camera_noise_m", "camera_latency_s"):

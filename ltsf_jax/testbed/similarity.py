@@ -122,7 +122,9 @@ class TestbedParams(eqx.Module):
     - ``orbit``: the orbital `FormationParams`.
 
     The testbed's own equivalent orbit is `formation` (a `FormationParams`), so every
-    orbital tool (``simulate``, ``groups``) applies to it unchanged.
+    orbital tool (``simulate``, ``groups``) applies to it unchanged; it keeps the orbit's
+    eccentricity, a dimensionless group (docs/model.md §9). The testbed's plant and rig
+    (`ltsf_jax.testbed.plant`, `ltsf_jax.testbed.rig`) emulate a circular orbit only.
     """
 
     __test__ = False  # not a pytest test class despite the name
@@ -150,6 +152,7 @@ class TestbedParams(eqx.Module):
             axial_stiffness_N=self.axial_stiffness_N,
             orbit_rate_rad_s=self.orbit_rate_rad_s,
             mu_m3_s2=self.mu_m3_s2,
+            eccentricity=self.orbit.eccentricity,
         )
 
     @property
