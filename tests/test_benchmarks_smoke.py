@@ -43,6 +43,18 @@ def test_sweep_throughput_smoke():
 
 
 @pytest.mark.slow  # a minute or more of compiles on 2 cores
+def test_eccentric_study_smoke(tmp_path):
+    out = _run_smoke("eccentric_study.py", "--plot", str(tmp_path / "maps.png"))
+    rows = [ln for ln in out.splitlines() if ln.startswith("| 0")]
+    assert len(rows) == 3, out  # e = 0, and e = 0.05 from perigee and from apogee
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert sum(float(c.rstrip(" %")) for c in cells[2:6]) == pytest.approx(100.0, abs=0.2), row
+        assert cells[8].startswith("yes, yes"), row  # the forced libration: converged, taut
+    assert (tmp_path / "maps.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow  # a minute or more of compiles on 2 cores
 def test_boundary_curves_smoke(tmp_path):
     """Situation 2 at 2 orbits: every curve continued from theta0 = 0 and on the class change of a sweep."""
     out = _run_smoke("boundary_curves.py", "--out", str(tmp_path / "curves.png"))

@@ -59,12 +59,28 @@ def test_help_and_argument_errors_do_not_load_jax():
     (["table", "--theta0", "3"], "theta0 must lie in the open interval (-pi/2, pi/2)"),
     (["table", "--tol", "0"], "tol must be finite and > 0"),
     (["domain", "--situation", "4"], "invalid choice: 4"),
+    (["domain", "--eccentricity", "0.95"], "eccentricity must be in [0, 0.9)"),
+    (["simulate", "--eccentricity", "-0.1"], "eccentricity must be in [0, 0.9)"),
+    (["table", "--true-anomaly0", "inf"], "true_anomaly0_rad must be finite"),
 ])
 def test_argument_errors_are_one_line(args, match):
     r = _ltsf(*args)
     assert r.returncode == 2, r.stderr
     assert match in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_an_eccentric_orbit_from_the_command_line(tmp_path, capsys):
+    """``--eccentricity`` and ``--true-anomaly0`` reach the runs and the stored attributes;
+    the splitting refuses them in one line."""
+    out = tmp_path / "map.zarr"
+    assert cli.main(["domain", *TINY, "--eccentricity", "0.05", "--true-anomaly0", "3.14", "--out", str(out)]) == 0
+    ds = xr.open_zarr(out)
+    assert ds.attrs["param_eccentricity"] == 0.05 and ds.attrs["true_anomaly0_rad"] == 3.14
+    assert cli.main(["simulate", "--orbits", "0.01", "--eccentricity", "0.05"]) == 0
+    assert "Jacobi integral: none on an eccentric orbit" in capsys.readouterr().out
+    assert cli.main(["domain", *TINY, "--eccentricity", "0.05", "--solver", "blanes_moan4"]) == 2
+    assert "needs a circular orbit" in capsys.readouterr().err
 
 
 def test_an_unwritable_out_fails_before_any_solve(tmp_path):

@@ -222,6 +222,7 @@ def test_varying_frame_terms_vanish_at_zero_eccentricity():
         assert float(jnp.max(jnp.abs(a - b))) < 1e-13 * float(jnp.max(jnp.abs(a)))
 
 
+@pytest.mark.slow  # 11 s; the e = 0 identity is the test above
 def test_tiny_eccentricity_is_continuous_with_the_circular_run():
     kw = dict(orbits=0.25, prestretch=True, rtol=1e-10, atol=1e-10)
     t0 = lj.simulate(P, 1, 0.3, -1.0, **kw)
@@ -257,6 +258,7 @@ def test_stroboscopic_fixed_points_against_theory():
     assert float(orb.determinant_error) < 1e-7 and float(orb.lambda_max) == pytest.approx(1.0, abs=1e-6)
 
 
+@pytest.mark.slow  # 25 s; det DS = 1 and the multipliers check DS in the default set
 def test_stroboscopic_jacobian_against_finite_differences():
     p = lj.FormationParams(eccentricity=0.05)
     x0 = jnp.array([0.0, -0.5, 10003.6, 0.0])  # taut over the period: no kink for the differences to cross
