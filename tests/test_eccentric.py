@@ -25,7 +25,7 @@ from scipy.optimize import brentq
 
 import ltsf_jax as lj
 from ltsf_jax.physics.dynamics import full_vector_field
-from ltsf_jax.physics.orbit import eccentric_anomaly, frame_motion, mean_of_true, true_anomaly
+from ltsf_jax.physics.orbit import eccentric_anomaly, frame_motion, kepler_iterations, mean_of_true, true_anomaly
 from ltsf_jax.solvers.integrate import solve
 
 P = lj.FormationParams()
@@ -115,9 +115,9 @@ def inertial_reference(r0, v0, t_eval, e, *, held, nu0=0.0, params=P):
 # O's orbit
 # ------------------------------------------------------------------------------------
 def test_kepler_equation_against_a_root_finder():
-    for e in (0.0, 0.01, 0.3, 0.7, 0.89):
-        M = np.linspace(-3 * math.pi, 3 * math.pi, 181)
-        E = np.asarray(eccentric_anomaly(M, e))
+    for e in (0.0, 0.01, 0.05, 0.3, 0.5, 0.8, 0.89):  # the edges of KEPLER_ITERATIONS
+        M = np.linspace(-3 * math.pi, 3 * math.pi, 1801)
+        E = np.asarray(eccentric_anomaly(M, e, kepler_iterations(e)))
         Mw = M - 2 * math.pi * np.round(M / (2 * math.pi))
         ref = np.array([brentq(lambda x: x - e * math.sin(x) - mw, -4, 4, xtol=1e-15) for mw in Mw])
         assert np.max(np.abs(E - ref)) < 1e-13, e
@@ -215,7 +215,7 @@ def test_batched_loop_matches_diffrax_path_on_an_eccentric_orbit():
 def test_varying_frame_terms_vanish_at_zero_eccentricity():
     """The eccentric field forced on at e = 0 equals the circular field (round-off)."""
     model = lj.make_model(P.rho, P.kappa, 1)
-    forced = dataclasses.replace(model, eccentric=True)
+    forced = dataclasses.replace(model, eccentric=True, kepler_iterations=2)
     y = jax.random.normal(jax.random.PRNGKey(0), (2, 3, 3)) + jnp.zeros((2, 3, 3)).at[0, 1, 2].set(1.0)
     for tau in (0.0, 1.3, 40.0):
         a, b = full_vector_field(tau, y, model), full_vector_field(tau, y, forced)

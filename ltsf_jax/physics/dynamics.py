@@ -31,7 +31,7 @@ from jaxtyping import Array, Float
 
 from ..core.validation import check_choice, check_eccentricity, check_finite, check_non_negative
 from .gravity import tidal_components, tidal_potential_components
-from .orbit import frame_motion, mean_of_true
+from .orbit import frame_motion, kepler_iterations, mean_of_true
 from .situations import Situation, get_situation
 from .tether import elastic_energy_components, pull_components
 
@@ -46,7 +46,9 @@ class Model(eqx.Module):
     parameter set and derivatives with respect to them exist (docs/model.md §2 groups).
     ``eccentricity`` and ``mean_anomaly0`` (O's mean anomaly at ``tau = 0``) place the
     frame on its orbit (docs/model.md §9); ``eccentric`` (static) switches the terms of a
-    varying frame on, so a circular run computes exactly what it always has.
+    varying frame on, so a circular run computes exactly what it always has;
+    ``kepler_iterations`` (static): Newton steps on Kepler's equation, enough for any
+    eccentricity up to the model's (`ltsf_jax.physics.orbit.kepler_iterations`).
     """
 
     rho: Float[Array, ""]
@@ -60,6 +62,7 @@ class Model(eqx.Module):
     eccentricity: Float[Array, ""] = 0.0
     mean_anomaly0: Float[Array, ""] = 0.0
     eccentric: bool = eqx.field(static=True, default=False)
+    kepler_iterations: int = eqx.field(static=True, default=0)
 
     def __check_init__(self):
         check_choice("control", self.control, CONTROLS)
@@ -92,7 +95,7 @@ def make_model(
     e, nu0 = check_eccentricity(eccentricity), check_finite("true_anomaly0", true_anomaly0)
     f = lambda v: jnp.asarray(v, dtype=float)
     return Model(f(rho), f(kappa), f(kp), f(kd), sit, mother == "held", control, check_non_negative("smoothing", smoothing),
-                 f(e), mean_of_true(f(nu0), f(e)), e > 0.0)
+                 f(e), mean_of_true(f(nu0), f(e)), e > 0.0, kepler_iterations(e) if e > 0.0 else 0)
 
 
 def frame_components(tau, r: tuple, v: tuple, model: Model) -> list:
@@ -107,7 +110,7 @@ def frame_components(tau, r: tuple, v: tuple, model: Model) -> list:
         acc = list(tidal_components(*r, model.rho))
         acc[0], acc[2] = acc[0] + 2.0 * v[2], acc[2] - 2.0 * v[0]  # Coriolis (2 z', 0, -2 x'), P7
         return acc
-    o = frame_motion(tau, model.eccentricity, model.mean_anomaly0, model.rho)
+    o = frame_motion(tau, model.eccentricity, model.mean_anomaly0, model.rho, model.kepler_iterations)
     t = tidal_components(*r, o.r_O)
     c = o.nu_dot * o.nu_dot - o.k
     return [o.k * t[0] + c * x + o.nu_ddot * z + 2.0 * o.nu_dot * v[2],

@@ -23,9 +23,15 @@ from typing import NamedTuple
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-KEPLER_ITERATIONS = 6
-"""Newton iterations on Kepler's equation from Danby's start ``E = M + 0.85 e sign(sin M)``:
-quadratic convergence reaches round-off for every ``e < 0.9`` (checked in the tests)."""
+KEPLER_ITERATIONS = ((0.05, 2), (0.3, 3), (0.5, 4), (0.8, 5), (0.9, 6))
+"""``(largest e, Newton iterations)``: from the start ``E = M + e sin M`` these many
+iterations on Kepler's equation reach round-off for every ``M`` (measured, and checked in
+the tests at each edge)."""
+
+
+def kepler_iterations(e: float) -> int:
+    """Newton iterations that `eccentric_anomaly` needs at eccentricity ``e`` (`KEPLER_ITERATIONS`)."""
+    return next((n for top, n in KEPLER_ITERATIONS if e <= top), KEPLER_ITERATIONS[-1][1])
 
 
 def wrap_angle(angle):
@@ -33,11 +39,14 @@ def wrap_angle(angle):
     return angle - 2.0 * math.pi * jnp.round(angle / (2.0 * math.pi))
 
 
-def eccentric_anomaly(mean_anomaly: Float[ArrayLike, "..."], e: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
-    """``E`` solving Kepler's equation ``E - e sin E = M`` (``M`` wrapped to ``[-pi, pi]``), rad."""
+def eccentric_anomaly(mean_anomaly: Float[ArrayLike, "..."], e: Float[ArrayLike, "..."], iterations: int | None = None) -> Float[Array, "..."]:
+    """``E`` solving Kepler's equation ``E - e sin E = M`` (``M`` wrapped to ``[-pi, pi]``), rad.
+
+    ``iterations``: Newton steps from ``E = M + e sin M``; default: enough for any ``e < 0.9``
+    (`kepler_iterations` gives fewer for a given ``e``)."""
     M = wrap_angle(jnp.asarray(mean_anomaly, float))
-    E = M + 0.85 * e * jnp.sign(jnp.sin(M))
-    for _ in range(KEPLER_ITERATIONS):
+    E = M + e * jnp.sin(M)
+    for _ in range(KEPLER_ITERATIONS[-1][1] if iterations is None else iterations):
         E = E - (E - e * jnp.sin(E) - M) / (1.0 - e * jnp.cos(E))
     return E
 
@@ -71,16 +80,23 @@ class FrameMotion(NamedTuple):
     k: Array
 
 
-def frame_motion(tau, e, mean_anomaly0, rho) -> FrameMotion:
+def frame_motion(tau, e, mean_anomaly0, rho, iterations: int | None = None) -> FrameMotion:
     """`FrameMotion` at ``tau`` on the ellipse of eccentricity ``e`` and semi-major axis ``rho``
-    (docs/model.md §9)."""
-    nu = true_anomaly(tau, e, mean_anomaly0)
-    p = 1.0 - e * e
-    w = 1.0 + e * jnp.cos(nu)
-    r_O = rho * p / w
-    r_O_dot = rho * e * jnp.sin(nu) / jnp.sqrt(p)
-    nu_dot = w * w / (p * jnp.sqrt(p))
-    return FrameMotion(nu, r_O, r_O_dot, nu_dot, -2.0 * r_O_dot * nu_dot / r_O, (w / p) ** 3)
+    (docs/model.md §9); ``iterations`` as in `eccentric_anomaly`.
+
+    From ``E`` directly, without the true anomaly's angle: with ``g = 1 - e cos E``,
+    ``r_O = rho g``, ``1 + e cos nu = p/g``, ``sin nu = sqrt(p) sin E / g``, ``k = 1/g^3``.
+    """
+    E = eccentric_anomaly(mean_anomaly0 + jnp.asarray(tau, float), e, iterations)
+    cE, sE = jnp.cos(E), jnp.sin(E)
+    p, g = 1.0 - e * e, 1.0 - e * cE
+    sqrt_p = jnp.sqrt(p)
+    w = p / g  # 1 + e cos nu
+    r_O = rho * g
+    r_O_dot = rho * e * sE / g  # rho e sin(nu) / sqrt(p)
+    nu_dot = w * w / (p * sqrt_p)
+    nu = jnp.arctan2(sqrt_p * sE, cE - e)
+    return FrameMotion(nu, r_O, r_O_dot, nu_dot, -2.0 * r_O_dot * nu_dot / r_O, 1.0 / (g * g * g))
 
 
 SECTION_NEEDS_CIRCULAR = ("on an eccentric orbit the flow depends on time and a section point does not fix its image; "
