@@ -3,8 +3,9 @@
 - Kepler's equation and O's orbit against scipy: a root finder, and the two-body problem
   integrated in an inertial frame.
 - `simulate` at e = 0.1 against the three bodies and their tethers integrated in an
-  inertial frame (scipy DOP853, tight tolerance) with O on its Kepler orbit, transformed
-  to the local frame: a taut run (free mother), a run with slack (held mother).
+  inertial frame (scipy DOP853 at rtol 1e-12, as positions relative to O on its Kepler
+  orbit, in inertial axes), transformed to the local frame: a taut run (free mother), a
+  run with slack (held mother).
 - e = 0: the varying-frame terms vanish exactly; the circular results are unchanged.
 - The stroboscopic map: the forced libration of a dumbbell (alpha = -e sin nu to first
   order in e), the libration multiplier on a circular orbit, det DS = 1, finite
@@ -78,36 +79,37 @@ def to_local(r_in, v_in, ref, e):
     return r_loc, (v_in - V) @ Ax - np.cross(w, r_loc)
 
 
-def inertial_reference(r0, v0, t_eval, e, *, held, nu0=0.0, params=P):
-    """Three bodies, tension-only tethers S0-S1, S0-S2 and the Earth's point-mass gravity,
-    integrated in the inertial frame; a held mother rides O's Kepler orbit."""
+def inertial_reference(r0, v0, t_eval, e, *, held, nu0=0.0, rtol=1e-12, params=P):
+    """Three bodies, tension-only tethers S0-S1, S0-S2 and the Earth's point-mass gravity in
+    the inertial frame. Integrated as positions relative to O on its Kepler orbit (inertial
+    axes, no rotating frame): ``rho_i'' = g(R_O + rho_i) - g(R_O) + tethers``, which keeps
+    the tether's metre-scale strain well resolved; a held mother stays at O."""
     m, L0, EA = params.mass_kg, params.rest_length_m, params.axial_stiffness_N
+    g = lambda r: -MU * r / np.linalg.norm(r, axis=-1, keepdims=True) ** 3
 
     def rhs(t, s):
-        r, v = s[:9].reshape(3, 3), s[9:].reshape(3, 3)
-        if held:
-            _, _, R, V = kepler_reference(t, e, nu0)[0]
-            r, v = r.copy(), v.copy()
-            r[0], v[0] = R, V
-        a = -MU * r / np.linalg.norm(r, axis=1)[:, None] ** 3
+        q, v = s[:9].reshape(3, 3), s[9:].reshape(3, 3)
+        R = kepler_reference(t, e, nu0)[0][2]
+        a = g(R + q) - g(R)
         for b in (1, 2):
-            sep = r[b] - r[0]
+            sep = q[b] - q[0]
             d = np.linalg.norm(sep)
-            T = EA * max(d / L0 - 1.0, 0.0)
-            a[b] -= T / m * sep / d
-            a[0] += T / m * sep / d
+            pull = EA * max(d / L0 - 1.0, 0.0) / m * sep / d
+            a[b] -= pull
+            a[0] += pull
         if held:
-            a[0], v[0] = 0.0, 0.0  # S0 is placed from the Kepler orbit at every evaluation
+            a[0] = 0.0
         return np.concatenate([v.ravel(), a.ravel()])
 
-    s0 = np.concatenate([r0.ravel(), v0.ravel()])
-    sol = solve_ivp(rhs, (0.0, t_eval[-1]), s0, method="DOP853", rtol=1e-13, atol=1e-7, t_eval=t_eval)
+    _, _, R0, V0 = kepler_reference(0.0, e, nu0)[0]
+    s0 = np.concatenate([(r0 - R0).ravel(), (v0 - V0).ravel()])
+    sol = solve_ivp(rhs, (0.0, t_eval[-1]), s0, method="DOP853", rtol=rtol, atol=rtol * 1e-2, t_eval=t_eval)
     assert sol.success
     out = sol.y.T.reshape(-1, 2, 3, 3)
-    if held:
-        for i, t in enumerate(t_eval):
-            _, _, R, V = kepler_reference(t, e, nu0)[0]
-            out[i, 0, 0], out[i, 1, 0] = R, V
+    for i, t in enumerate(t_eval):
+        _, _, R, V = kepler_reference(t, e, nu0)[0]
+        out[i, 0] += R
+        out[i, 1] += V
     return out
 
 
@@ -151,12 +153,12 @@ def test_frame_motion_against_the_two_body_problem():
 # ------------------------------------------------------------------------------------
 # the local-frame model against the inertial frame
 # ------------------------------------------------------------------------------------
-def _compare_with_inertial(traj, e, held, nu0=0.0):
+def _compare_with_inertial(traj, e, held, nu0=0.0, rtol=1e-12):
     t = np.asarray(traj.t_s)
     r_loc, v_loc = np.asarray(traj.positions_m), np.asarray(traj.velocities_m_s)
     refs = kepler_reference(t, e, nu0)
     r0, v0 = to_inertial(r_loc[0], v_loc[0], refs[0], e)
-    ref = inertial_reference(r0, v0, t, e, held=held, nu0=nu0)
+    ref = inertial_reference(r0, v0, t, e, held=held, nu0=nu0, rtol=rtol)
     err_r = err_v = 0.0
     for i, rf in enumerate(refs):
         rl, vl = to_local(ref[i, 0], ref[i, 1], rf, e)
@@ -172,7 +174,7 @@ def test_taut_free_mother_against_inertial_frame():
     traj = lj.simulate(p, 1, 0.3, -1.0, orbits=0.2, prestretch=True, rtol=1e-11, atol=1e-11, n_save=41)
     err_r, err_v, dmin = _compare_with_inertial(traj, e, held=False)
     assert bool(traj.success) and dmin > 1.0  # taut throughout
-    assert err_r < 1e-4 and err_v < 1e-6, (err_r, err_v)  # m, m/s (L0 = 10 km)
+    assert err_r < 1e-5 and err_v < 1e-7, (err_r, err_v)  # m, m/s (L0 = 10 km); measured 7e-8 m, 6e-9 m/s
 
 
 def test_slack_held_mother_against_inertial_frame():
@@ -180,13 +182,13 @@ def test_slack_held_mother_against_inertial_frame():
     taut again, several times within the horizon."""
     e, nu0 = 0.1, math.pi
     p = lj.FormationParams(eccentricity=e)
-    opts = lj.RunOptions(mother="held", true_anomaly0_rad=nu0, solver="dopri8", rtol=1e-11, atol=1e-11)
+    opts = lj.RunOptions(mother="held", true_anomaly0_rad=nu0, solver="dopri8", rtol=1e-12, atol=1e-12)
     model = opts.model_of(p, 1)
     y0 = lj.initial_full(model, 0.2, -0.5, True)
     u = y0[0, 1] / jnp.linalg.norm(y0[0, 1])
     y0 = y0.at[1, 1].add(-0.3 * u).at[1, 2].add(0.3 * u)
     tau1 = 2 * math.pi * 0.25
-    sol = solve(model, y0, jnp.asarray(tau1), 101, reduced=False, solver=opts.diffrax_solver(), rtol=1e-11, atol=1e-11, max_steps=200000)
+    sol = solve(model, y0, jnp.asarray(tau1), 101, reduced=False, solver=opts.diffrax_solver(), rtol=1e-12, atol=1e-12, max_steps=200000)
     L0, W = p.rest_length_m, p.orbit_rate_rad_s
     traj = lj.Trajectory(t_s=sol.ts / W, positions_m=sol.ys[:, 0] * L0, velocities_m_s=sol.ys[:, 1] * L0 * W, result=sol.result,
                          success=jnp.array(True), num_steps=sol.stats["num_accepted_steps"], orbit_rate_rad_s=W, rest_length_m=L0,
@@ -194,7 +196,7 @@ def test_slack_held_mother_against_inertial_frame():
     err_r, err_v, dmin = _compare_with_inertial(traj, e, held=True, nu0=nu0)
     d = np.asarray(traj.tether_distances_m)[:, 0] / L0
     assert dmin < 0.99 and np.count_nonzero(np.diff(np.sign(d - 1.0))) >= 6  # slack, taut, slack, ...
-    assert err_r < 1e-2 and err_v < 1e-3, (err_r, err_v)  # m, m/s: the kinks cap the order (1e-6 L0)
+    assert err_r < 1e-5 and err_v < 1e-6, (err_r, err_v)  # m, m/s; measured 6e-7 m, 3e-8 m/s
 
 
 def test_batched_loop_matches_diffrax_path_on_an_eccentric_orbit():
