@@ -39,8 +39,9 @@ class FormationParams(eqx.Module):
     """SI parameters of the linear tethered formation; defaults are the paper's values.
 
     Every field but ``eccentricity`` must be finite and strictly positive, ``eccentricity``
-    in ``[0, 0.9)`` (docs/model.md §9); a ``ValueError`` naming the field is raised otherwise. Fields are Python floats (static for ``jit``): a new parameter
-    set compiles a new solve. Differentiable studies (sensitivities) pass the
+    in ``[0, 0.9)`` (docs/model.md §9); a ``ValueError`` naming the field is raised
+    otherwise. Fields are Python floats (static for ``jit``): a new parameter set
+    compiles a new solve. Differentiable studies (sensitivities) pass the
     dimensionless groups as arrays instead (see `ltsf_jax.analyses.sensitivity`).
     """
 

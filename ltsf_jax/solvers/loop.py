@@ -26,6 +26,7 @@ from jaxtyping import Array, Float
 from ..core.validation import check_finite
 from ..physics.dynamics import Model
 from ..physics.initial import initial_full
+from ..physics.orbit import wrap_angle
 from ..physics.params import FormationParams
 from .backend import OwnBuffer
 from .diagnostics import Diagnostics, SolveStatus
@@ -120,11 +121,6 @@ def default_lanes(n: int, fixed_step: bool = False) -> int:
     return min(CPU_LANES_FIXED_STEP if fixed_step else CPU_LANES, max(64, n // 4))
 
 
-def _wrap(angle):
-    """Angle difference brought into [-pi, pi] (steps turn far less than pi)."""
-    return angle - 2.0 * math.pi * jnp.round(angle / (2.0 * math.pi))
-
-
 class _Lane(NamedTuple):
     """The loop's carry for one run: where it is, and what it has folded so far."""
 
@@ -209,7 +205,7 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
         jacobi1 = layout.jacobi(y1)
     alpha1, omega1, d1 = layout.observe(y1)
     alpha1 = own(alpha1)  # or each kernel that reads it recomputes it
-    rotation = own(diag.total_rotation + _wrap(alpha1 - lane.alpha_prev))
+    rotation = own(diag.total_rotation + wrap_angle(alpha1 - lane.alpha_prev))
     angle = lane.alpha0 + rotation  # unwrapped alpha
     sign1 = jnp.sign(omega1)
     flip = (sign1 != 0) & (lane.sign_prev != 0) & (sign1 != lane.sign_prev)
