@@ -1,33 +1,38 @@
 #!/usr/bin/env bash
-# Issue 7, GPU path: the project's sweep on a CUDA device (no code changes) on an offline host.
+# The GPU path, on a GPU host as such hosts come: JAX 0.11 with its CUDA plugin and the
+# scientific stack (diffrax, equinox, optax, optimistix, xarray, scipy, numba, pytest)
+# already installed, no network.
 #
-# 1. On a machine with registry access and the GPU host's Python version and platform,
-#    from the repository root, fetch every wheel the run needs:
-#        pip download -d wheels "jax[cuda12]==$(python -c 'import jax; print(jax.__version__)')" ".[bench,test]" setuptools wheel
-#    (setuptools and wheel: the project's build backend, installed from the same folder).
-# 2. Copy the repository and wheels/ to the GPU host; there, from the repository root:
-#        bash benchmarks/gpu.sh wheels gpu_results
-#    It installs from the wheels only (no network), checks that jax sees the GPU, runs the
-#    GPU-marked tests (GPU vs CPU results) and the throughput benchmark at 4,096 and
-#    65,536 initial conditions, and writes everything under gpu_results/.
-# 3. Copy gpu_results/sweep_throughput.md into benchmarks/README.md ("GPU").
-set -euo pipefail
-WHEELS=$(realpath "${1:?usage: benchmarks/gpu.sh WHEEL_DIR [OUT_DIR]}")
-OUT=${2:-gpu_results}
-mkdir -p "$OUT"
-OUT=$(realpath "$OUT")
-VENV=${VENV:-/tmp/ltsf-gpu-venv}
-
-python -m venv "$VENV"
-. "$VENV/bin/activate"
-pip install -q --no-index --find-links "$WHEELS" "jax[cuda12]" ".[bench,test]"
+#     bash benchmarks/gpu.sh OUT_DIR [SMALL_WHEELS_DIR]
+#
+# from the repository root. It installs nothing large: the project runs from the source
+# tree on PYTHONPATH, and SMALL_WHEELS_DIR (optional: a few tens of MiB, e.g. zarr and its
+# codecs, fetched elsewhere with `pip download --no-deps zarr numcodecs ...`) is installed
+# with --no-index --no-deps. It checks that JAX sees a GPU, runs the GPU-marked tests (GPU
+# against CPU results) and benchmarks/device_throughput.py at N = 4,096 to 1,048,576
+# (Tsit5 and the splitting, float64; ms per trajectory-orbit, device peak memory, ratio
+# to the 2-core CPU's figure), each step under its own time limit (about 9 minutes in
+# all), and writes everything into OUT_DIR. LTSF_ALLOW_CPU=1 runs it without a GPU (a dry
+# run of the script itself, at SIZES=${SIZES:-...}).
+set -uo pipefail
+OUT=$(mkdir -p "${1:?usage: benchmarks/gpu.sh OUT_DIR [SMALL_WHEELS_DIR]}" && realpath "$1")
+WHEELS=${2:-}
+SIZES=${SIZES:-4096,65536,262144,1048576}
+cd "$(dirname "$0")/.."
+export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
+export JAX_ENABLE_X64=1
+if [ -n "$WHEELS" ]; then
+    python -m pip install --quiet --no-index --no-deps --find-links "$WHEELS" "$WHEELS"/*.whl 2>&1 | tee "$OUT/pip.txt"
+fi
 python - <<'PY' 2>&1 | tee "$OUT/devices.txt"
-import jax
-print("jax", jax.__version__, jax.devices())
-assert jax.default_backend() == "gpu", "jax sees no CUDA device"
+import os, jax, ltsf_jax
+print("jax", jax.__version__, "ltsf_jax", ltsf_jax.__version__, "from", os.path.dirname(ltsf_jax.__file__))
+print(jax.devices())
+assert jax.default_backend() == "gpu" or os.environ.get("LTSF_ALLOW_CPU") == "1", "jax sees no CUDA device"
 PY
+[ "${PIPESTATUS[0]}" -eq 0 ] || { echo "no GPU: stopping (results in $OUT)"; exit 1; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv >>"$OUT/devices.txt" 2>&1 || true
-python -m pytest -q -m gpu tests 2>&1 | tee "$OUT/gpu_tests.txt"
-python benchmarks/sweep_throughput.py --sizes 4096,65536 --diffrax-max 4096 --repeats 1 \
-    --json "$OUT/sweep_throughput.json" 2>&1 | tee "$OUT/sweep_throughput.md"
+timeout 150 python -m pytest -q -p no:cacheprovider -m gpu tests/test_gpu.py 2>&1 | tee "$OUT/gpu_tests.txt"
+timeout 390 python benchmarks/device_throughput.py --sizes "$SIZES" --json "$OUT/device_throughput.json" \
+    2>&1 | tee "$OUT/device_throughput.md"
 echo "results in $OUT"

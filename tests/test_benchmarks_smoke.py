@@ -42,6 +42,15 @@ def test_sweep_throughput_smoke():
     assert "failed lanes: project 0, project-xla-default 0, project-splitting 0, numba 0, numba-lanes 0, diffrax 0" in out
 
 
+@pytest.mark.slow  # compiles of both solvers
+def test_device_throughput_smoke(tmp_path):
+    out = _run_smoke("device_throughput.py", "--json", str(tmp_path / "t.json"))
+    rows = [ln for ln in out.splitlines() if ln.startswith("| 64 |")]
+    assert [r.split("|")[2].strip() for r in rows] == ["tsit5", "blanes_moan4"], out
+    assert all(r.split("|")[6].strip() == "0" for r in rows), out  # no failed run
+    assert (tmp_path / "t.json").stat().st_size > 100
+
+
 @pytest.mark.slow  # a minute or more of compiles on 2 cores
 def test_eccentric_study_smoke(tmp_path):
     out = _run_smoke("eccentric_study.py", "--plot", str(tmp_path / "maps.png"))
