@@ -319,3 +319,13 @@ def test_testbed_keeps_the_eccentricity_and_refuses_to_fly_it():
     assert tb.groups.eccentricity == 0.05  # a dimensionless group, kept by similarity
     with pytest.raises(ValueError, match="Testbed needs a circular orbit.*plant"):
         lj.Testbed(tb)
+
+
+@pytest.mark.slow  # 25 s of compile and tangent flow
+def test_chaos_indicators_follow_the_time_on_an_eccentric_orbit():
+    """MEGNO on the time-periodic flow: small near the forced libration (a stable periodic
+    orbit), large from a start in the irregular band of the e = 0.05 map."""
+    p = lj.FormationParams(eccentricity=0.05)
+    c = lj.chaos_indicators(p, 1, np.array([0.0, 0.0]), np.array([0.0, 1.5]), orbits=20, prestretch=True)
+    assert bool(np.all(c.success))
+    assert float(c.megno[0]) < 0.5 and float(c.megno[1]) > 4.0, c.megno
