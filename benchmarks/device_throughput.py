@@ -1,7 +1,8 @@
 """Throughput of the project's sweep on whatever device JAX runs on: the GPU script's table.
 
-Situation 1, paper parameters, unstretched domain-map starts (``theta0`` in [-1.5, 1.5],
-``omega0/Omega`` in [-6, 6], a square grid of N points), ``--orbits`` orbits, Tsit5 at
+Situation 1, paper parameters, unstretched domain-map starts (``_baselines.sample_points``:
+``theta0`` in (-1.5, 1.5), ``omega0/Omega`` in [-6, 6], the starts of
+``sweep_throughput.py``), ``--orbits`` orbits, Tsit5 at
 rtol 1e-8 / atol 1e-9 and the fixed-step splitting (``blanes_moan4``, 1024 steps per
 orbit), through `ltsf_jax.solvers.batch.run_points` (the batched core of `ltsf_jax.sweep`).
 Per N and solver: wall time of one call after a first (compiling) call of the same N, ms per
@@ -19,7 +20,8 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import math
+import os
+import sys
 import time
 
 import jax
@@ -31,19 +33,14 @@ import numpy as np  # noqa: E402
 import ltsf_jax as lj  # noqa: E402
 from ltsf_jax.solvers.batch import run_points  # noqa: E402
 
-CPU_MS_PER_TRAJ_ORBIT = {"tsit5": 0.829, "blanes_moan4": 0.0875}
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _baselines as B  # noqa: E402
+
+CPU_MS_PER_TRAJ_ORBIT = {"tsit5": 0.814, "blanes_moan4": 0.0848}
 """ms per trajectory-orbit of this script on the 2-core AMD EPYC CPU of the project's
-machines, N = 4096, 1 orbit, float64: medians of 3 runs (Tsit5 0.768-0.839, splitting
-0.084-0.101), 2026-12-17."""
+machines, N = 4096, 1 orbit, float64: medians of 3 runs (Tsit5 0.799-0.834, splitting
+0.0846-0.0875), 2026-12-17."""
 SOLVERS = {"tsit5": {}, "blanes_moan4": {"solver": "blanes_moan4", "steps_per_orbit": 1024}}
-
-
-def grid(n: int):
-    side = int(math.isqrt(n))
-    if side * side != n:
-        raise SystemExit(f"--sizes must be squares (a side x side map), got {n}")
-    th, om = np.meshgrid(np.linspace(-1.5, 1.5, side), np.linspace(-6.0, 6.0, side), indexing="ij")
-    return th.ravel(), om.ravel()
 
 
 def peak_bytes(device) -> float | None:
@@ -68,7 +65,7 @@ def main(argv=None):
     for name in args.solvers.split(","):
         kw = dict(SOLVERS[name], orbits=args.orbits, progress=False)
         for n in sizes:
-            th, om = grid(n)
+            th, om = B.sample_points(n)
             run_points(p, 1, th, om, **kw)  # compile (the program depends on the chunk's shape), warm up
             t = time.perf_counter()
             out = run_points(p, 1, th, om, **kw)

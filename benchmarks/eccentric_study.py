@@ -93,8 +93,8 @@ def main(argv=None):
                 ax = axes[i, j]
                 r = rows.get((e, start)) or rows[(e, "perigee")]
                 lj.plotting.domain_map(r["ds"], ax=ax, title=f"e = {e:g}, {start if e else 'circular'}")
-                if i == 0 or j > 0:
-                    ax.get_legend().remove() if ax.get_legend() else None
+                if i == 0 or j > 0:  # one legend, under the bottom-left map
+                    ax.get_legend().remove()
         fig.savefig(args.plot, dpi=110)
         print(f"\nwrote {args.plot}", file=sys.stderr)
 

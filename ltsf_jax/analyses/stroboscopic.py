@@ -13,8 +13,8 @@ to ``nu0``::
 same step-size control (differentiating the solve with ``jax.jacfwd`` instead leaves the
 tangent out of the error norm: near an equilibrium the steps grow and ``DS`` comes out
 wrong). It is exact to solver precision while the tether stays taut; a slack interval
-puts the tension's kink inside steps (`StroboscopicOrbit.taut` says whether it happened). A fixed point of ``S`` is a motion
-whose period is ``periods`` orbits: the forced libration that replaces the circular
+puts the tension's kink inside steps (`StroboscopicOrbit.taut` says whether it
+happened). A fixed point of ``S`` is a motion whose period is ``periods`` orbits: the forced libration that replaces the circular
 orbit's equilibrium, or a spin locked to the orbit. The flow is Hamiltonian, so
 ``det DS = 1`` and its multipliers come in pairs ``lambda, 1/lambda``; stability follows
 P23 from ``|lambda|_max``. On a circular orbit the map exists as well (the flow is
@@ -37,6 +37,7 @@ from ..physics.initial import initial_reduced
 from ..physics.orbit import mean_of_true
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
+from ..solvers.events import EventSystem
 from ..solvers.options import RunOptions, run_options
 from .periodic import verdict
 from .poincare import MAP_DEFAULTS, map_max_steps, reduced_map_options
@@ -51,20 +52,13 @@ def _scales(params) -> Float[Array, "4"]:
     return jnp.array([L0, L0 * W, L0, L0 * W])
 
 
-def _variational_field(t, y, model: Model):
-    """The reduced field and its variational equation ``Phi' = Df(t, xi) Phi``."""
-    xi, Phi = y
-    f = lambda x: reduced_vector_field(t, x, model)
-    dPhi = jax.vmap(lambda v: jax.jvp(f, (xi,), (v,))[1], in_axes=1, out_axes=1)(Phi)
-    return f(xi), dPhi
-
-
 def _map_and_jacobian(model: Model, xi, tau1, n_save, solve):
     """``(S(xi), DS, states, ok)`` in the L0 unit: the flow from ``tau = 0`` with its
     variational equation (so that the step-size control watches the tangent too), states
     at ``n_save`` even times up to ``tau1``."""
+    system = EventSystem(model, reduced=True, n_tangent=4, kink_events=False)  # its field carries the tangents
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(_variational_field), solve["solver"], t0=0.0, t1=tau1, dt0=None, y0=(xi, jnp.eye(4)), args=model,
+        diffrax.ODETerm(system.field), solve["solver"], t0=0.0, t1=tau1, dt0=None, y0=(xi, jnp.eye(4)),
         saveat=diffrax.SaveAt(ts=jnp.linspace(0.0, tau1, n_save)),
         stepsize_controller=diffrax.PIDController(rtol=solve["rtol"], atol=solve["atol"]), max_steps=solve["max_steps"], throw=False,
     )

@@ -95,8 +95,7 @@ def frame_motion(tau, e, mean_anomaly0, rho, iterations: int | None = None) -> F
     r_O = rho * g
     r_O_dot = rho * e * sE / g  # rho e sin(nu) / sqrt(p)
     nu_dot = w * w / (p * sqrt_p)
-    nu = jnp.arctan2(sqrt_p * sE, cE - e)
-    return FrameMotion(nu, r_O, r_O_dot, nu_dot, -2.0 * r_O_dot * nu_dot / r_O, 1.0 / (g * g * g))
+    return FrameMotion(true_of_eccentric(E, e), r_O, r_O_dot, nu_dot, -2.0 * r_O_dot * nu_dot / r_O, 1.0 / (g * g * g))
 
 
 SECTION_NEEDS_CIRCULAR = ("on an eccentric orbit the flow depends on time and a section point does not fix its image; "
