@@ -6,12 +6,17 @@ atol 1e-12 by default) — and prints the share of cells whose class agrees, whe
 disagreeing cells lie (their ``theta0``, ``omega0/Omega`` and both classes), and the wall
 time of each run. ``python benchmarks/class_agreement.py [--n 64] [--orbits 10]``;
 ``--solver blanes_moan4 [--steps-per-orbit 1024]`` runs the compared map with the
-fixed-step splitting instead of the default Tsit5 (the reference stays adaptive).
+fixed-step splitting instead of the default Tsit5 (the reference stays adaptive);
+``--dtype float32`` runs it in single precision (tolerances: the loop's float32
+defaults unless ``--rtol``/``--atol`` are given). ``--reference-cache FILE.zarr`` keeps the
+reference map in a zarr store and reuses it when its settings match (it is the slow
+half: about 4 minutes at 64 x 64 on 2 cores).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import jax
@@ -19,6 +24,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
+import xarray as xr  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
 
@@ -32,17 +38,34 @@ def main(argv=None):
     ap.add_argument("--ref-atol", type=float, default=1e-12)
     ap.add_argument("--solver", default="tsit5", help="solver of the compared map (the reference is always tsit5)")
     ap.add_argument("--steps-per-orbit", type=int, default=1024, help="steps per orbit of --solver blanes_moan4")
+    ap.add_argument("--dtype", default="float64", choices=("float64", "float32"), help="arithmetic of the compared map")
+    ap.add_argument("--rtol", type=float, default=None, help="rtol of the compared map (default: the loop's for its dtype)")
+    ap.add_argument("--atol", type=float, default=None, help="atol of the compared map (default: the loop's for its dtype)")
+    ap.add_argument("--reference-cache", default=None, help="zarr store that keeps the reference map between runs")
     args = ap.parse_args(argv)
     p = lj.FormationParams()
     th = np.linspace(-1.5, 1.5, args.n)
     om = np.linspace(-6.0, 6.0, args.n)
     runs = {}
-    compared = dict(solver=args.solver, steps_per_orbit=args.steps_per_orbit) if args.solver != "tsit5" else {}
+    compared = dict(solver=args.solver, dtype=args.dtype) | (dict(steps_per_orbit=args.steps_per_orbit) if args.solver == "blanes_moan4" else {})
+    compared |= {k: v for k, v in (("rtol", args.rtol), ("atol", args.atol)) if v is not None}
     for name, tol in (("default", compared), ("reference", dict(rtol=args.ref_rtol, atol=args.ref_atol))):
         t = time.perf_counter()
-        runs[name] = lj.sweep(p, args.situation, th, om, orbits=args.orbits, progress=False, **tol)
-        print(f"{name:>9}: {tol or 'rtol 1e-8, atol 1e-9'}: {time.perf_counter() - t:.0f} s wall, "
-              f"{int(runs[name]['num_steps'].sum())} steps")
+        cached = name == "reference" and args.reference_cache and os.path.exists(args.reference_cache)
+        if cached:
+            runs[name] = xr.open_zarr(args.reference_cache, consolidated=False).load()
+            a = runs[name].attrs
+            if (a["situation"], a["orbits"], a["rtol"], a["atol"], runs[name].sizes["theta0"], runs[name].sizes["omega_ratio"]) != (
+                    args.situation, args.orbits, args.ref_rtol, args.ref_atol, args.n, args.n):
+                raise SystemExit(f"{args.reference_cache} holds a reference of other settings; remove it or name another file")
+        else:
+            runs[name] = lj.sweep(p, args.situation, th, om, orbits=args.orbits, progress=False, **tol)
+            if name == "reference" and args.reference_cache:
+                runs[name].to_zarr(args.reference_cache, mode="w", consolidated=False)
+        a = runs[name].attrs
+        print(f"{name:>9}: {a['solver']}, {a['dtype']}, " + (f"{a['steps_per_orbit']} steps per orbit" if a["solver"] == "blanes_moan4"
+              else f"rtol {a['rtol']:g}, atol {a['atol']:g}") + f": {time.perf_counter() - t:.0f} s wall, "
+              f"{int(runs[name]['num_steps'].sum())} steps" + (f" (read from {args.reference_cache})" if cached else ""))
     a, b = (np.asarray(runs[k]["motion"]) for k in ("default", "reference"))
     agree = a == b
     print(f"situation {args.situation}, {args.n} x {args.n}, {args.orbits:g} orbits: classes agree on "

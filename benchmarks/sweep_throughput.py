@@ -8,6 +8,8 @@ Methods (situation 1, paper parameters, unstretched domain-map starts, rtol/atol
   ``project-splitting``: ``run_points`` with ``solver="blanes_moan4"``, the fixed-step
   symplectic splitting (``--split-steps`` per orbit; tolerances unused; its 6 kick
   fields per step are counted as 6 RHS);
+  ``project-float32``, ``project-splitting-float32``: the same two with ``dtype="float32"``
+  (the loop's float32 tolerances, rtol 1e-6 / atol 1e-7, unless ``--f32-rtol``/``--f32-atol``);
 - ``diffrax``: (a) plain ``jax.vmap`` over ``diffrax.diffeqsolve`` (Tsit5, PIDController,
   ``SaveAt(t1=True)``), same chunk size;
 - ``numba``: (b) ``njit(parallel=True)`` adaptive Tsit5 loop, prange over initial
@@ -32,6 +34,7 @@ Usage::
     python benchmarks/sweep_throughput.py                    # default: a few minutes
     python benchmarks/sweep_throughput.py --sizes 256,1024,4096,16384,65536 --diffrax-max 1024
     python benchmarks/sweep_throughput.py --smoke            # seconds
+    python benchmarks/sweep_throughput.py --sizes 4096,16384,65536 --project-only   # float32 vs float64
 """
 
 from __future__ import annotations
@@ -50,8 +53,8 @@ N_REF = 8
 
 
 # the library; the same with XLA's default CPU compile options; with the splitting solver
-PROJECT_WORKERS = ("project", "project-xla-default", "project-splitting")
-ROUNDS_WORKERS = (*PROJECT_WORKERS, "numba", "numba-lanes")  # the methods each of ``--rounds`` runs again
+PROJECT_WORKERS = ("project", "project-xla-default", "project-splitting", "project-float32", "project-splitting-float32")
+BASELINE_ROUNDS_WORKERS = ("numba", "numba-lanes")  # with the project's, the methods each of ``--rounds`` runs again
 
 
 def _merge_round(acc: dict, new: dict) -> dict:
@@ -129,10 +132,14 @@ def worker(args) -> dict:
 
         chunk = default_chunk_size()
 
-        split = dict(solver="blanes_moan4", steps_per_orbit=args.split_steps) if args.worker == "project-splitting" else {}
+        split = dict(solver="blanes_moan4", steps_per_orbit=args.split_steps) if "splitting" in args.worker else {}
+        if args.worker.endswith("float32"):
+            tol = dict(dtype="float32", rtol=args.f32_rtol, atol=args.f32_atol)
+        else:
+            tol = dict(rtol=args.rtol, atol=args.atol)
 
         def run(th, om):
-            return run_points(B.PARAMS, 1, th, om, orbits=args.orbits, rtol=args.rtol, atol=args.atol, progress=False, **split)
+            return run_points(B.PARAMS, 1, th, om, orbits=args.orbits, progress=False, **tol, **split)
 
         th, om = B.sample_points(min(chunk, max(int(s) for s in args.sizes.split(","))))
         _, t_first, _ = timed(lambda: run(th, om))
@@ -207,7 +214,8 @@ def worker(args) -> dict:
 def spawn(method, sizes, args) -> dict:
     cmd = [sys.executable, os.path.abspath(__file__), "--worker", method, "--sizes", ",".join(map(str, sizes)),
            "--orbits", str(args.orbits), "--rtol", str(args.rtol), "--atol", str(args.atol),
-           "--chunk-size", str(args.chunk_size), "--repeats", str(args.repeats), "--split-steps", str(args.split_steps)]
+           "--chunk-size", str(args.chunk_size), "--repeats", str(args.repeats), "--split-steps", str(args.split_steps),
+           "--f32-rtol", str(args.f32_rtol), "--f32-atol", str(args.f32_atol)]
     if args.inprocess:
         import ltsf_jax.solvers.backend
 
@@ -233,6 +241,10 @@ def main(argv=None):
     ap.add_argument("--chunk-size", type=int, default=256, help="lanes per chunk of (a); the project runs with its defaults")
     ap.add_argument("--repeats", type=int, default=2, help="repeats per size (sizes > 1024: one)")
     ap.add_argument("--split-steps", type=int, default=1024, help="steps per orbit of project-splitting")
+    ap.add_argument("--f32-rtol", type=float, default=1e-6, help="rtol of project-float32")
+    ap.add_argument("--f32-atol", type=float, default=1e-7, help="atol of project-float32")
+    ap.add_argument("--project-only", action="store_true",
+                    help="only the project's workers (float64 and float32): no baselines, no speed-up over them")
     ap.add_argument("--rounds", type=int, default=1,
                     help="run the project and numba workers this many times in turn; times are medians over rounds")
     ap.add_argument("--diffrax-max", type=int, default=1024, help="largest N run with (a); above: extrapolated")
@@ -304,18 +316,22 @@ def main(argv=None):
           f"vs rtol 1e-13: median {np.median(ref_self):.1e}, max {ref_self.max():.1e} rad\n")
 
     results = {}
+    rounds_workers = PROJECT_WORKERS if args.project_only else (*PROJECT_WORKERS, *BASELINE_ROUNDS_WORKERS)
     for r in range(args.rounds):  # rounds interleave the compared methods; (a) and (c) run once
-        once = [("diffrax", [n for n in sizes if n <= args.diffrax_max] or sizes[:1])] if r == 0 else []
-        for method, msizes in (*((m, sizes) for m in ROUNDS_WORKERS), *once):
+        once = [("diffrax", [n for n in sizes if n <= args.diffrax_max] or sizes[:1])] if r == 0 and not args.project_only else []
+        for method, msizes in (*((m, sizes) for m in rounds_workers), *once):
             t = time.perf_counter()
             out = spawn(method, msizes, args)
             results[method] = out if r == 0 else _merge_round(results[method], out)
             print(f"[round {r + 1}: {method} done in {time.perf_counter() - t:.0f} s]", file=sys.stderr)
-    results["scipy"] = spawn("scipy", [args.scipy_subset], args)
-    results["scipy-py"] = spawn("scipy-py", [args.scipy_subset], args)
+    baselines = () if args.project_only else ("diffrax", "numba", "numba-lanes", "scipy", "scipy-py")
+    if not args.project_only:
+        results["scipy"] = spawn("scipy", [args.scipy_subset], args)
+        results["scipy-py"] = spawn("scipy-py", [args.scipy_subset], args)
 
     rows, ratios = [], []
-    cls_ref = {n: np.array(results["numba"]["sizes"][str(n)]["classes"]) for n in sizes}
+    class_ref = "project" if args.project_only else "numba"  # whose classes the others are compared with
+    cls_ref = {n: np.array(results[class_ref]["sizes"][str(n)]["classes"]) for n in sizes}
 
     def per_to(e, n):
         return e["wall_s"] / (n * args.orbits) * 1e3, e["cpu_s"] / (n * args.orbits) * 1e3
@@ -323,7 +339,7 @@ def main(argv=None):
     eff_table = {}
     for n in sizes:
         row_times = {}
-        for method in (*PROJECT_WORKERS, "diffrax", "numba", "numba-lanes", "scipy", "scipy-py"):
+        for method in (*PROJECT_WORKERS, *baselines):
             r = results[method]
             measured = sorted(int(k) for k in r["sizes"])
             key = str(n) if str(n) in r["sizes"] else str(measured[-1])
@@ -335,15 +351,17 @@ def main(argv=None):
             gflops = e["steps"] * 6 * f_rhs / e["wall_s"] / 1e9
             gflops_step = e["steps"] * (f_split if method == "project-splitting" else f_step) / e["wall_s"] / 1e9
             cls = ""
-            if "classes" in e and not extrap and method != "numba":
+            if "classes" in e and not extrap and method != class_ref:
                 cls = f"{100 * np.mean(np.array(e['classes']) == cls_ref[n]):.1f}%"
-            elif method == "numba":
+            elif method == class_ref:
                 cls = "(reference)"
             lane = f"{e['lane_eff']:.2f}" if "lane_eff" in e else "n/a"
             if method == "diffrax" and "lane_eff_accepted" in e:
                 lane += f" ({e['lane_eff_accepted']:.2f})"
             label = {"project": "project run_points", "project-xla-default": "project, XLA's default CPU options",
                      "project-splitting": f"project run_points, blanes_moan4 ({args.split_steps} steps / orbit)",
+                     "project-float32": f"project run_points, float32 (rtol {args.f32_rtol:g}, atol {args.f32_atol:g})",
+                     "project-splitting-float32": f"project run_points, blanes_moan4, float32",
                      "diffrax": "(a) vmap diffeqsolve", "numba": "(b) numba Tsit5",
                      "numba-lanes": "(b') numba Tsit5, SIMD across lanes", "scipy": "(c) scipy RK45",
                      "scipy-py": "(c') scipy RK45, Python RHS"}[method]
@@ -354,11 +372,16 @@ def main(argv=None):
                 f"{100 * gflops / peak:.2f}% ({100 * gflops_step / peak:.1f}%) | {np.median(err):.1e} / {err.max():.1e} | "
                 f"{e.get('steps', 0) / (int(key) * args.orbits):.0f} | {cls} |")
         p = row_times["project"]
-        cells = [f"{row_times[m][0] / p[0]:.2f}× ({row_times[m][1] / p[1]:.2f}×)" for m in ("diffrax", "numba", "numba-lanes", "scipy", "scipy-py")]
+        cells = [f"{row_times[m][0] / p[0]:.2f}× ({row_times[m][1] / p[1]:.2f}×)" for m in baselines]
         d = row_times["project-xla-default"]
         cells.append(f"{d[0] / p[0]:.2f}× ({d[1] / p[1]:.2f}×)")
-        sp, nb = row_times["project-splitting"], row_times["numba"]
-        cells.append(f"{p[0] / sp[0]:.2f}× ({p[1] / sp[1]:.2f}×); vs (b) {nb[0] / sp[0]:.2f}× ({nb[1] / sp[1]:.2f}×)")
+        sp = row_times["project-splitting"]
+        versus_b = "" if args.project_only else f"; vs (b) {row_times['numba'][0] / sp[0]:.2f}× ({row_times['numba'][1] / sp[1]:.2f}×)"
+        cells.append(f"{p[0] / sp[0]:.2f}× ({p[1] / sp[1]:.2f}×){versus_b}")
+        for f64, f32 in (("project", "project-float32"), ("project-splitting", "project-splitting-float32")):
+            a, b = row_times[f64], row_times[f32]
+            mem = results[f64]["sizes"][str(n)]["max_rss_mb"] / results[f32]["sizes"][str(n)]["max_rss_mb"]
+            cells.append(f"{a[0] / b[0]:.2f}× ({a[1] / b[1]:.2f}×), RSS {mem:.2f}×")
         ratios.append(f"| {n} | " + " | ".join(cells) + " |")
         eff_table[n] = row_times
     print("| N | method | ms / traj-orbit (wall) | CPU ms / traj-orbit | traj-orbits/s | compile s | peak RSS MiB | "
@@ -366,16 +389,20 @@ def main(argv=None):
           "classes = numba |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
-    print("\nSpeed-up of the project over each baseline (time ratio baseline / project, wall (CPU)):\n")
-    print("| N | vs (a) vmap diffeqsolve | vs (b) numba Tsit5 | vs (b') numba, SIMD across lanes | vs (c) scipy RK45 | "
-          "vs (c') Python RHS | vs the project with XLA's default CPU options (`ltsf_jax.solvers.backend.CPU_COMPILER_OPTIONS`) | "
-          "splitting over the project (and over (b)) |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("\nSpeed-up of the project over each baseline (time ratio baseline / project, wall (CPU)); float32 over "
+          "float64: time ratio float64 / float32 and peak-RSS ratio:\n")
+    heads = ["vs (a) vmap diffeqsolve", "vs (b) numba Tsit5", "vs (b') numba, SIMD across lanes", "vs (c) scipy RK45",
+             "vs (c') Python RHS"][: len(baselines)]
+    heads += ["vs the project with XLA's default CPU options (`ltsf_jax.solvers.backend.CPU_COMPILER_OPTIONS`)",
+              "splitting over the project" + ("" if args.project_only else " (and over (b))"),
+              "float32 over float64, Tsit5", "float32 over float64, splitting"]
+    print("| N | " + " | ".join(heads) + " |")
+    print("|---|" + "---|" * len(heads))
     print("\n".join(ratios))
     print("\npeak RSS (VmHWM) of each worker after imports and before compiling: " + ", ".join(
-        f"{m} {results[m]['rss_start_mb']:.0f} MiB" for m in (*PROJECT_WORKERS, "numba", "numba-lanes", "diffrax", "scipy", "scipy-py")))
+        f"{m} {results[m]['rss_start_mb']:.0f} MiB" for m in (*PROJECT_WORKERS, *baselines)))
     print("failed lanes: " + ", ".join(
-        f"{m} {sum(e.get('failed', 0) for e in results[m]['sizes'].values())}" for m in (*PROJECT_WORKERS, "numba", "numba-lanes", "diffrax")))
+        f"{m} {sum(e.get('failed', 0) for e in results[m]['sizes'].values())}" for m in (*PROJECT_WORKERS, *baselines) if not m.startswith("scipy")))
     print(f"load average at end: {os.getloadavg()}")
     if args.json:
         with open(args.json, "w") as fh:

@@ -325,19 +325,23 @@ def test_matches_dop853_short_horizon_unstretched(params, theta0, omega, half_to
 
 
 @pytest.mark.parametrize(
-    "mother, solver",
-    [("free", "tsit5"), ("held", "tsit5"), ("free", "blanes_moan4")],  # 12 in-plane / 2 x 4 held-pair components
+    "mother, solver, dtype, bound_m, bound_m_s",
+    [("free", "tsit5", "float64", 1e-3, 1e-5), ("held", "tsit5", "float64", 1e-3, 1e-5),  # 12 in-plane / 2 x 4 held-pair
+     ("free", "blanes_moan4", "float64", 1e-3, 1e-5), ("free", "tsit5", "float32", 0.2, 3e-3),
+     ("held", "tsit5", "float32", 0.2, 3e-3), ("free", "blanes_moan4", "float32", 0.2, 3e-3)],
 )
-def test_sweep_final_state_matches_dop853(params, mother, solver):
+def test_sweep_final_state_matches_dop853(params, mother, solver, dtype, bound_m, bound_m_s):
     """The state where each batched run ends (`sweep`'s ``final_position``,
     ``final_velocity``, rebuilt from the loop's reduced layouts) against DOP853 from the
     same start: pre-stretched, taut starts of situation 1 over a quarter orbit, at the
-    sweep's defaults (Tsit5 rtol 1e-8; the splitting at 1024 steps per orbit). Measured
-    (2026-12-16): positions within 5.3e-6 / 2.9e-6 / 1.5e-4 m, velocities within
-    3.7e-7 / 1.2e-7 / 3.3e-7 m/s; a wrong axis, body or unit is off by kilometres, and the
-    free mother moves 30 m."""
+    sweep's defaults (Tsit5 rtol 1e-8, float32: 1e-6; the splitting at 1024 steps per
+    orbit). Measured (2026-12-18): float64 positions within 5.3e-6 / 2.9e-6 / 1.5e-4 m,
+    velocities within 3.7e-7 / 1.2e-7 / 3.3e-7 m/s; float32 within 0.023 / 0.033 / 0.081 m
+    and 5.4e-4 / 5.7e-4 / 9.9e-4 m/s (float32 resolves 1.2 mm of a 10 km tether). A wrong
+    axis, body or unit is off by kilometres, and the free mother moves 30 m."""
     th, om = np.array([0.3, -0.6, 0.0]), np.array([-0.5, 0.4, -3.0])
-    ds = lj.sweep(params, 1, th, om, paired=True, orbits=0.25, prestretch=True, mother=mother, solver=solver, progress=False)
+    ds = lj.sweep(params, 1, th, om, paired=True, orbits=0.25, prestretch=True, mother=mother, solver=solver, dtype=dtype,
+                  progress=False)
     assert np.all(ds.status.values == 0)
     np.testing.assert_allclose(ds.final_time.values, 0.5 * math.pi, rtol=1e-12)
     L0, W = params.rest_length_m, params.orbit_rate_rad_s
@@ -348,8 +352,8 @@ def test_sweep_final_state_matches_dop853(params, mother, solver):
         sol = solve_ivp(make_rhs_si(params, mother == "held"), (0.0, 0.5 * math.pi / W), Y0, method="DOP853", rtol=1e-12, atol=1e-9)
         pos, vel = sol.y[:9, -1].reshape(3, 3), sol.y[9:, -1].reshape(3, 3)
         point = ds.isel(point=k)
-        assert float(np.abs(point.final_position.transpose("body", "axis").values * L0 - pos).max()) < 1e-3
-        assert float(np.abs(point.final_velocity.sel(body=["S0", "S1", "S2"], axis=["x", "y", "z"]).values * L0 * W - vel).max()) < 1e-5
+        assert float(np.abs(point.final_position.transpose("body", "axis").values * L0 - pos).max()) < bound_m
+        assert float(np.abs(point.final_velocity.sel(body=["S0", "S1", "S2"], axis=["x", "y", "z"]).values * L0 * W - vel).max()) < bound_m_s
     s0_moved_m = float(np.abs(ds.final_position.sel(body="S0")).max()) * L0
     assert s0_moved_m > 10.0 if mother == "free" else s0_moved_m == 0.0
 

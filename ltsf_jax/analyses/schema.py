@@ -125,6 +125,7 @@ def attributes(params: FormationParams, situation, options: RunOptions, loop: Lo
         "max_steps": int(loop.max_steps),
         "steps_per_orbit": int(loop.steps_per_orbit),
         "true_anomaly0_rad": float(options.true_anomaly0_rad),
+        "dtype": loop.dtype,
         "paired": int(paired),
         "param_axes": [name for name, _ in param_axes],
         "ltsf_jax_version": __version__,

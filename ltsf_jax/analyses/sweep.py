@@ -23,8 +23,8 @@ from ..physics.params import FormationParams
 from ..physics.situations import get_situation
 from ..solvers.batch import run_points
 from ..solvers.diagnostics import Diagnostics
-from ..solvers.loop import DEFAULTS, LoopSettings
-from ..solvers.options import RunOptions, run_options
+from ..solvers.loop import LoopSettings, loop_options
+from ..solvers.options import RunOptions
 from . import schema
 from .classify import classify
 
@@ -77,7 +77,7 @@ def sweep(
     extra dims ``body`` (S0, S1, S2) and ``axis`` (x, y, z); a run whose solve failed has
     ``motion = failed`` and keeps the diagnostics of what was integrated.
     """
-    options = run_options(options, settings, **DEFAULTS)
+    options = loop_options(options, settings)
     sit = get_situation(situation)
     th = check_grid("theta0", theta0, open_bound=0.5 * math.pi)
     om = check_grid("omega_ratio", omega_ratio)

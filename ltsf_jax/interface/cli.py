@@ -35,7 +35,7 @@ SETTING_FLAGS = {  # a stored sweep's settings (`ltsf_jax.analyses.schema.attrib
     "chunk_size": "--chunk-size", "theta0": "--theta0", "omega_ratio": "--omega", "param_mass_kg": "--mass-kg",
     "param_rest_length_m": "--rest-length-m", "param_axial_stiffness_N": "--axial-stiffness-N",
     "param_orbit_rate_rad_s": "--orbit-rate-rad-s", "param_eccentricity": "--eccentricity",
-    "true_anomaly0_rad": "--true-anomaly0", "max_steps": "the step budget (set by --orbits and --rtol)",
+    "true_anomaly0_rad": "--true-anomaly0", "dtype": "--dtype", "max_steps": "the step budget (set by --orbits and --rtol)",
     "theta0 grid": "--theta0", "omega_ratio grid": "--omega",
 }
 
@@ -83,8 +83,8 @@ def _add_run_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--situation", type=int, choices=(1, 2, 3), default=1, help="situation 1, 2 or 3 (docs/model.md §3); default 1")
     p.add_argument("--orbits", type=_checked(validation.check_positive, "orbits"), default=10.0, help="horizon in orbital periods (default 10)")
     p.add_argument("--mother", choices=("free", "held"), default=None, help="mother satellite mode (default: situation 1 free, 2 and 3 held)")
-    p.add_argument("--rtol", type=_checked(validation.check_positive, "rtol"), default=None, help="relative tolerance of the adaptive solvers (default 1e-8)")
-    p.add_argument("--atol", type=_checked(validation.check_positive, "atol"), default=None, help="absolute tolerance, units of L0 and Omega L0 (default 1e-9)")
+    p.add_argument("--rtol", type=_checked(validation.check_positive, "rtol"), default=None, help="relative tolerance of the adaptive solvers (default 1e-8; 1e-6 with --dtype float32)")
+    p.add_argument("--atol", type=_checked(validation.check_positive, "atol"), default=None, help="absolute tolerance, units of L0 and Omega L0 (default 1e-9; 1e-7 with --dtype float32)")
     g = p.add_argument_group("formation parameters (SI; defaults: the paper's values)")
     positive = lambda name: _checked(validation.check_positive, name)
     g.add_argument("--mass-kg", type=positive("mass_kg"), default=paper.MASS_KG, metavar="KG", help=f"mass m of each satellite, kg (default {paper.MASS_KG:g})")
@@ -110,6 +110,9 @@ def _add_class_flags(p: argparse.ArgumentParser) -> None:
                         "splitting with exact Coriolis rotation, --steps-per-orbit steps per orbit (faster maps, looser runs)")
     p.add_argument("--steps-per-orbit", type=_checked(validation.check_int, "steps_per_orbit"), default=1024,
                    help="steps per orbit of --solver blanes_moan4 (default 1024)")
+    p.add_argument("--dtype", choices=("float64", "float32"), default="float64",
+                   help="arithmetic of the batched runs' state (default float64; float32: about 2x faster maps at class "
+                        "agreement measured in benchmarks/README.md, adaptive tolerances from 1e-6)")
 
 
 def _params(args):
@@ -154,7 +157,7 @@ def _domain(args):
 
     matplotlib.use("Agg")
     t = time.perf_counter()
-    options = _options(args, solver=args.solver, steps_per_orbit=args.steps_per_orbit)
+    options = _options(args, solver=args.solver, steps_per_orbit=args.steps_per_orbit, dtype=args.dtype)
     kw = dict(collapse_threshold=args.threshold, progress=not args.quiet)
     if args.store is not None:  # resumable: computes only the chunks not yet in the store
         # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
@@ -227,11 +230,11 @@ def _simulate(args):
 def _table(args):
     # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
     from ..analyses.taut import critical_table, shown
-    from ..solvers.loop import DEFAULTS
+    from ..solvers.loop import loop_options
 
-    options = _options(args, solver=args.solver, steps_per_orbit=args.steps_per_orbit)
+    options = _options(args, solver=args.solver, steps_per_orbit=args.steps_per_orbit, dtype=args.dtype)
     solver = (f"{args.solver}, {args.steps_per_orbit} steps per orbit" if args.solver == "blanes_moan4"
-              else f"{args.solver}, rtol {options.with_defaults(**DEFAULTS).rtol:g}")
+              else f"{args.solver}, rtol {loop_options(options, {}).rtol:g}") + ("" if args.dtype == "float64" else f", {args.dtype}")
     print(f"Critical |omega0/Omega| at theta0 = {args.theta0:g}, situation {args.situation}, {args.orbits:g} orbits "
           f"(mother {args.mother or 'default'}, {solver}, collapse below {args.threshold:g} L0, bracket width {args.tol:g})")
     print("  class boundary: where the motion class changes on the line; taut boundary: the root of the smooth indicator")

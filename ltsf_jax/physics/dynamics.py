@@ -144,7 +144,7 @@ def full_field_components(tau, c: tuple, model: Model) -> tuple:
     v = [c[9 + 3 * b: 12 + 3 * b] for b in range(3)]
     acc = [frame_components(tau, r[b], v[b], model) for b in range(3)]
     for b in (1, 2):  # tethers S0-S1, S0-S2 (P3, P4)
-        p = pull_components(*(r[b][k] - r[0][k] for k in range(3)), model.kappa, model.smoothing)
+        p = pull_components(r[b], r[0], model.kappa, model.smoothing)
         for k in range(3):
             acc[b][k] = acc[b][k] + p[k]
             acc[0][k] = acc[0][k] - p[k]
@@ -189,7 +189,7 @@ def reduced_field_components(tau, xi: tuple, model: Model) -> tuple:
     sit = model.situation
     r, v = embed_in_plane(xi[0], xi[2], sit), embed_in_plane(xi[1], xi[3], sit)
     acc = frame_components(tau, r, v, model)
-    acc = [a + p for a, p in zip(acc, pull_components(*r, model.kappa, model.smoothing))]
+    acc = [a + p for a, p in zip(acc, pull_components(r, None, model.kappa, model.smoothing))]
     return xi[1], component_along(acc, sit.e_a), xi[3], component_along(acc, sit.e_b)
 
 

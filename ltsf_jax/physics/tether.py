@@ -4,6 +4,13 @@
 the strain is ``d - 1`` (``d`` in tether lengths) and the force per unit mass is
 ``kappa * max(d - 1, 0)`` with ``kappa = EA/(m Omega^2 L0)``.
 
+In float32 (the batched loop's single-precision path) the strain ``d - 1 ~ 5e-4`` would
+keep only three of float32's seven digits if ``d`` were rounded to float32 first: the
+tension's rounding noise (``kappa`` times 1e-7) then swamps the step control's error
+estimate. `separation_and_strain` therefore forms the separation and ``d^2 - 1`` of
+float32 positions in float64 (exact for float32 inputs) and returns the strain rounded
+once, to float32's relative precision (docs/model.md §2, "Single precision").
+
 The switch at ``d = L0`` keeps the force continuous but not its derivative. An optional
 smoothing replaces ``max(e, 0)`` by ``delta * softplus(e / delta)`` (``delta`` is a
 strain, e.g. 1e-6); ``delta = 0`` (the default) is the exact tension-only law.
@@ -23,15 +30,37 @@ def positive_part(e: Float[Array, "..."], smoothing: float = 0.0) -> Float[Array
     return smoothing * jax.nn.softplus(e / smoothing)
 
 
-def pull_components(dx, dy, dz, kappa, smoothing: float = 0.0):
+def separation_and_strain(far: tuple, near: tuple | None = None) -> tuple[tuple, Array, Array]:
+    """``(sep, d, d - 1)`` of a tether from its near end to its far end (components in
+    units of ``L0``, any equal shapes; ``near=None``: the origin; a component may be the
+    Python constant 0.0).
+
+    float64 components: ``sep = far - near``, ``d = |sep|``, ``d - 1`` as written. float32
+    components: ``sep`` and ``d^2 - 1`` in float64, then ``d - 1 = (d^2 - 1)/(d + 1)``
+    rounded to float32 once (module docstring).
+    """
+    if not any(getattr(u, "dtype", None) == jnp.float32 for u in far + (near or ())):
+        sep = far if near is None else tuple(f - n for f, n in zip(far, near))
+        d = jnp.sqrt(sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2])
+        return sep, d, d - 1.0
+    wide = lambda u: jnp.asarray(u, jnp.float64)
+    sep = tuple(wide(f) if near is None else wide(f) - wide(n) for f, n in zip(far, near or far))
+    d2 = sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2]
+    d = jnp.sqrt(d2)
+    narrow = lambda u: u.astype(jnp.float32)
+    return tuple(map(narrow, sep)), narrow(d), narrow((d2 - 1.0) / (d + 1.0))
+
+
+def pull_components(far: tuple, near: tuple | None = None, kappa=1.0, smoothing: float = 0.0):
     """Acceleration ``-kappa max(d-1,0) sep/d`` of a tether's far end (P3, P4), per component.
 
-    ``(dx, dy, dz)``: the separation from the near end to the far end in units of ``L0``
-    (any equal shapes); the near end receives the opposite acceleration (equal masses).
+    ``far``, ``near``: the positions of its ends, components in units of ``L0`` (any equal
+    shapes; ``near=None``: the origin); the near end receives the opposite acceleration
+    (equal masses). The strain is that of `separation_and_strain`.
     """
-    d = jnp.sqrt(dx * dx + dy * dy + dz * dz)
-    t = -kappa * positive_part(d - 1.0, smoothing) / d
-    return t * dx, t * dy, t * dz
+    sep, d, strain = separation_and_strain(tuple(far), None if near is None else tuple(near))
+    t = -kappa * positive_part(strain, smoothing) / d
+    return t * sep[0], t * sep[1], t * sep[2]
 
 
 def elastic_energy_components(dx, dy, dz, kappa):

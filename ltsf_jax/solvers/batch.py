@@ -27,8 +27,8 @@ from ..physics.initial import initial_full
 from ..physics.params import FormationParams
 from .backend import cpu_tuned_jit
 from .diagnostics import Diagnostics
-from .loop import DEFAULTS, LoopSettings, check_solver, run_queue
-from .options import RunOptions, run_options
+from .loop import LoopSettings, check_solver, loop_options, run_queue
+from .options import RunOptions
 
 
 def default_chunk_size() -> int:
@@ -156,7 +156,7 @@ def run_points(
     back in the input order) and each chunk is split over ``devices`` (default: all local
     devices) and, on a CPU, over threads, one per core (`dispatch_chunk`, `host_threads`).
     """
-    options = run_options(options, settings, **DEFAULTS)
+    options = loop_options(options, settings)
     chunk_size = default_chunk_size() if chunk_size is None else check_int("chunk_size", chunk_size)
     model = options.model_of(params, situation)
     loop = LoopSettings.from_options(options)

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..core.validation import check_finite
+from ..core.validation import check_choice, check_finite
 from ..physics.dynamics import Model
 from ..physics.initial import initial_full
 from ..physics.orbit import wrap_angle
@@ -32,7 +32,7 @@ from .backend import OwnBuffer
 from .diagnostics import Diagnostics, SolveStatus
 from .integrate import default_max_steps
 from .layouts import buffered_field, layout_for, splitting_parts
-from .options import ADAPTIVE_SOLVERS, RunOptions, run_options
+from .options import ADAPTIVE_SOLVERS, DTYPES, RunOptions, run_options
 from .stepper import BLANES_MOAN_6B, erk_step, rms_error_ratio, splitting_step
 
 _SAFETY, _FACTOR_MIN, _FACTOR_MAX = 0.9, 0.2, 10.0
@@ -43,7 +43,25 @@ TABLEAUS = {name: (ADAPTIVE_SOLVERS[name].tableau, order) for name, order in (("
 # name -> (kick weights, flight weights) of a fixed-step splitting (`ltsf_jax.solvers.stepper`)
 SPLITTINGS = {"blanes_moan4": BLANES_MOAN_6B}
 DEFAULTS = dict(solver="tsit5", rtol=1e-8, atol=1e-9)
-"""The batched loop's defaults for the `RunOptions` fields left ``None``."""
+"""The batched loop's defaults for the `RunOptions` fields left ``None`` (float64)."""
+FLOAT32_DEFAULTS = dict(solver="tsit5", rtol=1e-6, atol=1e-7)
+"""The same with ``dtype="float32"``: the tightest tolerances float32's rounding leaves
+the step control (`benchmarks/README.md`, "Single precision")."""
+FLOAT32_MIN_RTOL = 1e-6
+ACCUMULATOR = jnp.float64  # the dtype of the loop's time and unwrapped angle, whatever the state's
+
+
+def loop_options(options: RunOptions | None, settings: dict) -> RunOptions:
+    """`ltsf_jax.solvers.options.run_options` with the batched loop's defaults for its dtype."""
+    options = run_options(options, settings)
+    return options.with_defaults(**(FLOAT32_DEFAULTS if options.dtype == "float32" else DEFAULTS))
+
+
+def lower(model: Model, settings: LoopSettings) -> Model:
+    """``model`` with its numbers in the state's dtype (a float64 model is returned as it is)."""
+    if settings.dtype == "float64":
+        return model
+    return jax.tree.map(lambda a: a.astype(settings.dtype) if eqx.is_inexact_array(a) else a, model)
 
 
 class LoopSettings(eqx.Module):
@@ -59,6 +77,9 @@ class LoopSettings(eqx.Module):
     "none": its kicks must not depend on the velocities).
     ``lanes``: concurrent lanes of a batched run (`run_queue`); it sets the speed, not the
     arithmetic of a run. Default ``None``: `default_lanes`.
+    ``dtype``: the state's arithmetic, ``"float64"`` or ``"float32"``; the time, the step
+    count's arithmetic and the angle's unwrapping accumulate in float64 either way
+    (`lower`).
     """
 
     rtol: float = eqx.field(static=True, default=1e-8)
@@ -69,12 +90,14 @@ class LoopSettings(eqx.Module):
     reduce_held: bool = eqx.field(static=True, default=True)
     reduce_plane: bool = eqx.field(static=True, default=True)
     lanes: int | None = eqx.field(static=True, default=None)
+    dtype: str = eqx.field(static=True, default="float64")
 
     def __check_init__(self):
         if self.solver not in TABLEAUS and self.solver not in SPLITTINGS:
             raise ValueError(f"solver must be one of {tuple(TABLEAUS) + tuple(SPLITTINGS)}, got {self.solver!r}")
         if self.lanes is not None and self.lanes < 1:
             raise ValueError(f"lanes must be None or an integer >= 1, got {self.lanes!r}")
+        check_choice("dtype", self.dtype, DTYPES)
 
     @classmethod
     def from_options(cls, options: RunOptions) -> "LoopSettings":
@@ -89,7 +112,7 @@ class LoopSettings(eqx.Module):
             fixed = options.solver in SPLITTINGS
             max_steps = math.ceil(options.orbits * options.steps_per_orbit) + 2 if fixed else default_max_steps(options.orbits, options.rtol)
         return cls(rtol=float(options.rtol), atol=float(options.atol), max_steps=int(max_steps), solver=options.solver,
-                   steps_per_orbit=int(options.steps_per_orbit))
+                   steps_per_orbit=int(options.steps_per_orbit), dtype=options.dtype)
 
     def layout(self, model: Model, stacked: bool):
         """The state layout of `ltsf_jax.solvers.layouts.layout_for` for ``model``."""
@@ -98,7 +121,15 @@ class LoopSettings(eqx.Module):
 
 def check_solver(model: Model, settings: LoopSettings) -> None:
     """Refuse a splitting solver where the acceleration depends on velocities beyond a
-    constant Coriolis term: the PD control, and the varying frame of an eccentric orbit."""
+    constant Coriolis term: the PD control, and the varying frame of an eccentric orbit;
+    refuse float32 where it is not measured (an eccentric orbit) or cannot hold the
+    tolerances (an adaptive solver's rtol below `FLOAT32_MIN_RTOL`)."""
+    if settings.dtype == "float32" and model.eccentric:
+        raise ValueError("dtype 'float32' is measured on circular orbits only; an eccentric orbit's frame needs the "
+                         "time in the vector field to float64 accuracy: use dtype='float64'")
+    if settings.dtype == "float32" and settings.solver in TABLEAUS and settings.rtol < FLOAT32_MIN_RTOL:
+        raise ValueError(f"rtol must be >= {FLOAT32_MIN_RTOL:g} with dtype 'float32' (float32 resolves 1.2e-7 of a "
+                         f"state), got {settings.rtol:g}")
     if settings.solver in SPLITTINGS and model.eccentric:
         raise ValueError(f"solver {settings.solver!r} needs a circular orbit: its exact Coriolis flights assume the "
                          "frame's constant rate, which varies on an eccentric orbit (docs/model.md §9); "
@@ -139,19 +170,20 @@ class _Lane(NamedTuple):
 
 def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
     layout = settings.layout(model, stacked)
-    y = layout.state(y0)
+    y = layout.state(y0.astype(settings.dtype))
     alpha0, omega0, d0 = layout.observe(y)
     zero = jnp.zeros_like(alpha0)
+    wide = lambda u: u.astype(ACCUMULATOR)
     diag = Diagnostics(
         min_distance_01=d0[0],
         min_distance_02=d0[1],
-        max_abs_angle=jnp.abs(alpha0),
-        angle_min=alpha0,
-        angle_max=alpha0,
-        total_rotation=zero,
+        max_abs_angle=wide(jnp.abs(alpha0)),
+        angle_min=wide(alpha0),
+        angle_max=wide(alpha0),
+        total_rotation=wide(zero),
         spin_sign_changes=jnp.array(0),
-        slack_fraction=zero,
-        jacobi_drift=zero,
+        slack_fraction=wide(zero),
+        jacobi_drift=wide(zero),
         num_steps=jnp.array(0),
         num_rejected_steps=jnp.array(0),  # set by `_finish`
         status=jnp.array(int(SolveStatus.SUCCESSFUL)),
@@ -162,7 +194,7 @@ def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
         f0 = jnp.stack(g) if stacked else g
     else:
         f0 = layout.pack(layout.field(zero, y, model))
-    return _Lane(zero, dt0, y, f0, diag, alpha0, layout.jacobi(y), alpha0, jnp.sign(omega0), jnp.array(0), jnp.array(True))
+    return _Lane(wide(zero), dt0, y, f0, diag, alpha0, layout.jacobi(y), alpha0, jnp.sign(omega0), jnp.array(0), jnp.array(True))
 
 
 def _running(lane: _Lane, tau1, settings: LoopSettings):
@@ -178,35 +210,37 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
     """
     layout = settings.layout(model, stacked)
     tau, y, diag = lane.tau, lane.y, lane.diag
-    own = OwnBuffer.from_traced(tau1)
+    wide = lambda u: u.astype(ACCUMULATOR)
+    tau_state = tau.astype(settings.dtype)  # the time the field sees (float32: circular orbits only, `check_solver`)
+    own, own_wide = OwnBuffer.from_traced(jnp.asarray(tau1, settings.dtype)), OwnBuffer.from_traced(tau1)
     if settings.solver in SPLITTINGS:
         scheme = SPLITTINGS[settings.solver]
         n = jnp.maximum(jnp.ceil(settings.steps_per_orbit * tau1 / (2.0 * math.pi) * (1.0 - 1e-12)), 1.0)  # round-off: no extra step
-        dt = tau1 / n
+        dt = (tau1 / n).astype(settings.dtype)
         parts = splitting_parts(settings.layout(model, False), model, dt, scheme, own)
-        y1, f1 = splitting_step(*parts, tau, tuple(y), tuple(lane.f0), dt, scheme)
+        y1, f1 = splitting_step(*parts, tau_state, tuple(y), tuple(lane.f0), dt, scheme)
         y1, f1 = (jnp.stack(y1), jnp.stack(f1)) if stacked else (y1, f1)
         jacobi1 = own(layout.jacobi(y1))  # read by three kernels
         finite = jnp.isfinite(jacobi1)
         accept = own.mask(finite & active)
-        tau_next = jnp.where(diag.num_steps + 1 >= n, tau1, tau + dt)  # n steps land on tau1
+        tau_next = jnp.where(diag.num_steps + 1 >= n, tau1, tau + wide(dt))  # n steps land on tau1
         dt_next, alive_next = dt, finite
     else:
         tableau, order = TABLEAUS[settings.solver]
-        dt = jnp.minimum(lane.dt, tau1 - tau)
-        y1, y_err, f1 = erk_step(buffered_field(layout, own), tau, y, layout.unpack(lane.f0, y), dt, model, tableau)
+        dt = jnp.minimum(lane.dt, (tau1 - tau).astype(settings.dtype))
+        y1, y_err, f1 = erk_step(buffered_field(layout, own), tau_state, y, layout.unpack(lane.f0, y), dt, model, tableau)
         err = rms_error_ratio(y, y1, y_err, settings.rtol, settings.atol, layout.count)  # NaN if y1 is not finite
         finite = jnp.isfinite(err)
         accept = own.mask(finite & (err <= 1.0) & active)
         factor = jnp.where(err > 0, _SAFETY * err ** (-1.0 / order), _FACTOR_MAX)
         factor = jnp.where(finite, jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX), _FACTOR_MIN)
-        tau_next, f1, dt_next = tau + dt, layout.pack(f1), dt * factor
-        alive_next = dt_next > 1e-12 * tau1
+        tau_next, f1, dt_next = tau + wide(dt), layout.pack(f1), dt * factor
+        alive_next = wide(dt_next) > 1e-12 * tau1
         jacobi1 = layout.jacobi(y1)
     alpha1, omega1, d1 = layout.observe(y1)
     alpha1 = own(alpha1)  # or each kernel that reads it recomputes it
-    rotation = own(diag.total_rotation + wrap_angle(alpha1 - lane.alpha_prev))
-    angle = lane.alpha0 + rotation  # unwrapped alpha
+    rotation = own_wide(diag.total_rotation + wide(wrap_angle(alpha1 - lane.alpha_prev)))  # a float64 sum of float32 turns
+    angle = wide(lane.alpha0) + rotation  # unwrapped alpha
     sign1 = jnp.sign(omega1)
     flip = (sign1 != 0) & (lane.sign_prev != 0) & (sign1 != lane.sign_prev)
     new = Diagnostics(
@@ -217,8 +251,8 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
         angle_max=jnp.maximum(diag.angle_max, angle),
         total_rotation=rotation,
         spin_sign_changes=diag.spin_sign_changes + flip.astype(int),
-        slack_fraction=diag.slack_fraction + jnp.where((d1[0] < 1.0) | (d1[1] < 1.0), dt, 0.0) / tau1,
-        jacobi_drift=jnp.maximum(diag.jacobi_drift, jnp.abs(jacobi1 - lane.jacobi0)),
+        slack_fraction=diag.slack_fraction + jnp.where((d1[0] < 1.0) | (d1[1] < 1.0), wide(dt), 0.0) / tau1,
+        jacobi_drift=jnp.maximum(diag.jacobi_drift, wide(jnp.abs(jacobi1 - lane.jacobi0))),
         num_steps=diag.num_steps + 1,
         num_rejected_steps=diag.num_rejected_steps,
         status=diag.status,
@@ -251,6 +285,7 @@ def run_diagnostics(model: Model, y0: Float[Array, "2 3 3"], tau1: Float[Array, 
     One sample, pure; ``jax.vmap`` it over ``y0`` (and ``model``/``tau1`` if batched), or
     run many through `run_queue`, which keeps its lanes busy.
     """
+    model = lower(model, settings)
     lane = jax.lax.while_loop(
         lambda lane: _running(lane, tau1, settings),
         lambda lane: _advance(model, lane, tau1, settings, stacked=True),
@@ -281,6 +316,7 @@ def run_queue(
     last few runs are not reported); ``None``: no call.
     """
     n = y0.shape[0]
+    model, rho, kappa = lower(model, settings), rho.astype(settings.dtype), kappa.astype(settings.dtype)
     lanes = min(settings.lanes or default_lanes(n, settings.solver in SPLITTINGS), n)
     lane_model = lambda r, k: eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k))
     start = jax.vmap(lambda i: _start(lane_model(rho[i], kappa[i]), y0[i], settings, stacked=False))
@@ -346,7 +382,7 @@ def diagnose(
     ``options`` (`RunOptions`) and ``**settings`` as in `ltsf_jax.sweep`; defaults: Tsit5
     at rtol 1e-8, atol 1e-9.
     """
-    options = run_options(options, settings, **DEFAULTS)
+    options = loop_options(options, settings)
     model = options.model_of(params, situation)
     theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
     loop = LoopSettings.from_options(options)

@@ -22,6 +22,7 @@ import math
 
 import diffrax
 import equinox as eqx
+import numpy as np
 
 from ..core.display import fields_repr
 from ..core.validation import check_choice, check_finite, check_int, check_non_negative, check_orbits, check_positive, require_float64
@@ -34,6 +35,9 @@ SPLITTING_SOLVERS = ("blanes_moan4",)
 """Fixed-step symplectic splittings of the batched loop (`ltsf_jax.solvers.stepper`)."""
 SOLVERS = tuple(ADAPTIVE_SOLVERS) + SPLITTING_SOLVERS
 MODELS = ("full", "reduced")
+DTYPES = ("float64", "float32")
+"""Arithmetic of the batched loop's state: float64, or float32 with float64 time and angle
+accumulators (`ltsf_jax.solvers.loop`; accuracy in `benchmarks/README.md`)."""
 
 
 def solver_name(solver):
@@ -47,6 +51,15 @@ def solver_name(solver):
     if isinstance(solver, diffrax.AbstractSolver):
         return solver
     raise ValueError(f"solver must be one of {SOLVERS} or a diffrax solver, got {solver!r}")
+
+
+def dtype_name(dtype):
+    """A dtype's name (``"float32"`` for ``"float32"``, ``np.float32`` or ``jnp.float32``);
+    anything that names no dtype as it is (validation then names the choices)."""
+    try:
+        return np.dtype(dtype).name
+    except TypeError:
+        return dtype
 
 
 class RunOptions(eqx.Module):
@@ -70,6 +83,9 @@ class RunOptions(eqx.Module):
     - ``steps_per_orbit``: steps per orbit of a splitting solver.
     - ``true_anomaly0_rad``: where on its orbit O starts, rad (0: perigee; it matters on
       an eccentric orbit only, docs/model.md §9).
+    - ``dtype``: ``"float64"`` (default) or ``"float32"``, the state's arithmetic in the
+      batched loop (`sweep`, `diagnose`, critical values, stores; circular orbits). Time
+      and angle accumulate in float64 either way; the diffrax path is float64 only.
     """
 
     orbits: float = 10.0
@@ -85,6 +101,7 @@ class RunOptions(eqx.Module):
     max_steps: int | None = None
     steps_per_orbit: int = 1024
     true_anomaly0_rad: float = 0.0
+    dtype: str = eqx.field(default="float64", converter=lambda d: dtype_name(d))
 
     def __check_init__(self):
         check_orbits(self.orbits)
@@ -111,6 +128,7 @@ class RunOptions(eqx.Module):
             check_int("max_steps", self.max_steps)
         check_int("steps_per_orbit", self.steps_per_orbit)
         check_finite("true_anomaly0_rad", self.true_anomaly0_rad)
+        check_choice("dtype", self.dtype, DTYPES)
 
     __repr__ = fields_repr
 
@@ -157,6 +175,9 @@ class RunOptions(eqx.Module):
 
     def diffrax_solver(self) -> diffrax.AbstractSolver:
         """The diffrax solver of ``solver`` (the diffrax path: `simulate`, Poincaré, chaos)."""
+        if self.dtype != "float64":
+            raise ValueError(f"dtype {self.dtype!r} is an arithmetic of the batched loop (sweep, diagnose, critical values, "
+                             "stores); this entry point integrates with diffrax in float64: use dtype='float64'")
         if isinstance(self.solver, diffrax.AbstractSolver):
             return self.solver
         if self.solver in SPLITTING_SOLVERS:

@@ -23,7 +23,7 @@ from ..analyses import schema
 from ..core.validation import check_fraction, check_grid, check_int
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
-from ..solvers.loop import DEFAULTS, LoopSettings, check_solver
+from ..solvers.loop import LoopSettings, check_solver, loop_options
 from ..solvers.options import RunOptions, run_options
 
 #: Accepted short names of parameter axes -> `FormationParams` field (the dataset dim).
@@ -86,7 +86,7 @@ class SweepSpec:
         """
         if not isinstance(params, FormationParams):
             raise ValueError(f"params must be a FormationParams, got {type(params).__name__}")
-        options = run_options(options, settings, **DEFAULTS)
+        options = loop_options(options, settings)
         sit = get_situation(situation)
         th = check_grid("theta0", theta0, open_bound=0.5 * math.pi)
         om = check_grid("omega_ratio", omega_ratio)
