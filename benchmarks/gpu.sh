@@ -10,8 +10,8 @@
 # codecs, fetched elsewhere with `pip download --no-deps zarr numcodecs ...`) is installed
 # with --no-index --no-deps. It checks that JAX sees a GPU, runs the GPU-marked tests (GPU
 # against CPU results) and benchmarks/device_throughput.py at N = 4,096 to 1,048,576
-# (Tsit5 and the splitting, float64; ms per trajectory-orbit, device peak memory, ratio
-# to the 2-core CPU's figure), each step under its own time limit (about 9 minutes in
+# (Tsit5 and the splitting, float64 and float32; ms per trajectory-orbit, device peak
+# memory, ratio to the 2-core CPU's float64 figure; rows written as they finish), each step under its own time limit (about 9 minutes in
 # all), and writes everything into OUT_DIR. LTSF_ALLOW_CPU=1 runs it without a GPU (a dry
 # run of the script itself, at SIZES=${SIZES:-...}).
 set -uo pipefail

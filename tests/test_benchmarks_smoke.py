@@ -36,8 +36,26 @@ def test_sweep_throughput_smoke():
     out = _run_smoke("sweep_throughput.py")
     assert "| N | method | ms / traj-orbit (wall)" in out
     for label in ("project run_points", "project, XLA's default CPU options", "project run_points, blanes_moan4 (1024 steps / orbit)",
+                  "project run_points, float32", "project run_points, blanes_moan4, float32",
                   "(a) vmap diffeqsolve", "(b) numba Tsit5", "(b') numba Tsit5, SIMD across lanes", "(c) scipy RK45"):
         assert f"| 16 | {label}" in out, out
+    assert "float32 over float64, splitting |" in out
+
+
+@pytest.mark.slow  # six short lines, each compiled in both dtypes
+def test_float32_scripts_run(tmp_path):
+    """The float32 critical-value check and the class-agreement script with its reference cache."""
+    p = subprocess.run([sys.executable, os.path.join(BENCH, "float32_critical.py"), "--orbits", "0.2", "--max", "0.2",
+                        "--solvers", "blanes_moan4"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert p.stdout.count("| blanes_moan4 |") == 3 and "all first values identical:" in p.stdout
+    cache = str(tmp_path / "ref.zarr")
+    for _ in range(2):
+        p = subprocess.run([sys.executable, os.path.join(BENCH, "class_agreement.py"), "--n", "4", "--orbits", "0.2", "--dtype",
+                            "float32", "--reference-cache", cache], capture_output=True, text=True, timeout=600)
+        assert p.returncode == 0, p.stderr[-3000:]
+        assert "tsit5, float32, rtol 1e-06" in p.stdout and "classes agree on" in p.stdout
+    assert f"(read from {cache})" in p.stdout
     assert "| N | vs (a) vmap diffeqsolve |" in out
     assert "failed lanes: project 0, project-xla-default 0, project-splitting 0, numba 0, numba-lanes 0, diffrax 0" in out
 
@@ -46,8 +64,9 @@ def test_sweep_throughput_smoke():
 def test_device_throughput_smoke(tmp_path):
     out = _run_smoke("device_throughput.py", "--json", str(tmp_path / "t.json"))
     rows = [ln for ln in out.splitlines() if ln.startswith("| 64 |")]
-    assert [r.split("|")[2].strip() for r in rows] == ["tsit5", "blanes_moan4"], out
-    assert all(r.split("|")[6].strip() == "0" for r in rows), out  # no failed run
+    assert [(r.split("|")[2].strip(), r.split("|")[3].strip()) for r in rows] == [
+        ("tsit5", "float64"), ("tsit5", "float32"), ("blanes_moan4", "float64"), ("blanes_moan4", "float32")], out
+    assert all(r.split("|")[7].strip() == "0" for r in rows), out  # no failed run
     assert (tmp_path / "t.json").stat().st_size > 100
 
 
