@@ -33,6 +33,7 @@ _PUBLIC = {  # name -> the module (below this package) that defines it
     "stroboscopic_map": "analyses.stroboscopic", "stroboscopic_orbit": "analyses.stroboscopic",
     "boundary_curve": "analyses.sensitivity", "critical_sensitivities": "analyses.sensitivity",
     "sweep": "analyses.sweep",
+    "ratio_critical_values": "analyses.ratios", "ratio_params": "analyses.ratios", "ratio_sweep": "analyses.ratios",
     "Model": "physics.dynamics", "full_vector_field": "physics.dynamics", "jacobi_integral": "physics.dynamics",
     "make_model": "physics.dynamics", "reduced_vector_field": "physics.dynamics",
     "true_anomaly": "physics.orbit",
@@ -78,6 +79,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .analyses.boundary import IndicatorSettings
     from .analyses.chaos import ChaosIndicators, chaos_indicators, chaos_map
     from .analyses.classify import Motion, classify
+    from .analyses.ratios import ratio_critical_values, ratio_params, ratio_sweep
     from .analyses.critical import BoundarySearch, CriticalResult, critical_values
     from .analyses.periodic import LambdaMaxCurve, PeriodicOrbit, Stability, lambda_max_curve, periodic_orbit
     from .analyses.poincare import PoincareMap, SectionCrossings, poincare_jacobian, poincare_map, poincare_points

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..core.validation import check_angles, check_array_finite
-from ..physics.dynamics import full_vector_field, reduced_vector_field
+from ..physics.dynamics import full_vector_field, reduced_vector_field, require_symmetric
 from ..physics.initial import initial_full, initial_reduced
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
@@ -105,6 +105,7 @@ def chaos_indicators(
     Failures come back as ``success = False``.
     """
     options = run_options(options, settings, **DEFAULTS)
+    require_symmetric(params, "chaos_indicators", "its variational solve carries the formation's rho, kappa and orbit only")
     sit = get_situation(situation)
     theta0, omega_ratio = jnp.broadcast_arrays(check_array_finite("theta0", theta0), check_array_finite("omega_ratio", omega_ratio))
     shape = theta0.shape

@@ -37,7 +37,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int
 
 from ..core.validation import check_array_finite, check_choice, check_finite, check_int, check_positive
-from ..physics.dynamics import Model, reduced_jacobi_integral, reduced_vector_field
+from ..physics.dynamics import Model, reduced_jacobi_integral, reduced_vector_field, require_symmetric
 from ..physics.initial import initial_reduced
 from ..physics.orbit import require_circular
 from ..physics.params import FormationParams
@@ -247,6 +247,7 @@ def periodic_orbit(
       count as not converged).
     """
     require_circular(params, "periodic_orbit")
+    require_symmetric(params, "periodic_orbit", "the reduced 4-state model: S1's motion, with S2 its mirror image")
     options = reduced_map_options(run_options(options, settings, **MAP_DEFAULTS), "periodic_orbit")
     sit = get_situation(situation)
     check_choice("kink", kink, KINKS)
@@ -281,7 +282,7 @@ def periodic_orbit(
     M = section_matrix(params, sit)
     Ms, Mi = jnp.asarray(M[:, 1:]), jnp.asarray(np.linalg.pinv(M)[1:, :])
     lam_max = jnp.max(jnp.abs(out["lam"]), axis=-1)
-    W, L0 = params.orbit_rate_rad_s, params.rest_length_m
+    W, L0 = params.orbit_rate_rad_s, params.length_unit_m
     r = lambda a, extra=(): a.reshape(shape + extra)
     return PeriodicOrbit(
         point=r(out["x"] @ Ms.T, (3,)),

@@ -60,7 +60,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from ..core.validation import check_array_finite, check_choice, check_int, check_positive
-from ..physics.dynamics import Model, reduced_vector_field
+from ..physics.dynamics import Model, reduced_vector_field, require_symmetric
 from ..physics.initial import initial_full, initial_reduced
 from ..physics.orbit import require_circular
 from ..physics.params import FormationParams
@@ -122,7 +122,7 @@ def section_matrix(params: FormationParams, situation) -> np.ndarray:
     ``a = 0``.
     """
     sit = get_situation(situation)
-    L0, W = params.rest_length_m, params.orbit_rate_rad_s
+    L0, W = params.length_unit_m, params.orbit_rate_rad_s
     M = np.zeros((3, 4))
     for row, (idx, sign) in enumerate(_SECTION[sit.number]):
         M[row, idx] = sign * (L0 * W if idx in _VELOCITY_INDEX else L0)
@@ -256,6 +256,7 @@ def poincare_points(
     Returns a `SectionCrossings`; failures come back as ``success = False``, never raised.
     """
     require_circular(params, "poincare_points")
+    require_symmetric(params, "poincare_points", "the reduced 4-state model: S1's motion, with S2 its mirror image")
     options = run_options(options, settings, **POINTS_DEFAULTS)
     sit = get_situation(situation)
     direction = check_direction(direction)
@@ -394,6 +395,7 @@ def poincare_map(
     the reduced one (mother held).
     """
     require_circular(params, "poincare_map")
+    require_symmetric(params, "poincare_map", "the reduced 4-state model: S1's motion, with S2 its mirror image")
     options = reduced_map_options(run_options(options, settings, **MAP_DEFAULTS), "poincare_map")
     sit = get_situation(situation)
     direction = check_direction(direction, allow_both=False)

@@ -42,8 +42,8 @@ def _flags(codes) -> dict:
 
 VARIABLES: dict[str, Variable] = {
     "motion": Variable(np.int8, "1", "motion class (docs/model.md §7)", _flags(Motion)),
-    "min_distance_01": Variable(np.float64, "1", "minimum distance S0-S1 over L0"),
-    "min_distance_02": Variable(np.float64, "1", "minimum distance S0-S2 over L0"),
+    "min_distance_01": Variable(np.float64, "1", "minimum distance S0-S1 over its rest length L1 (L0)"),
+    "min_distance_02": Variable(np.float64, "1", "minimum distance S0-S2 over its rest length L2 (L0)"),
     "max_abs_angle": Variable(np.float64, "rad", "maximum of |alpha(t)| (unwrapped)"),
     "angle_min": Variable(np.float64, "rad", "minimum of the unwrapped angle alpha"),
     "angle_max": Variable(np.float64, "rad", "maximum of the unwrapped angle alpha"),
@@ -109,7 +109,8 @@ def attributes(params: FormationParams, situation, options: RunOptions, loop: Lo
     """The dataset attributes: parameters not swept, the resolved run settings, the grid's
     layout, the version. Plain JSON types, so that they read back from zarr unchanged."""
     swept = {name for name, _ in param_axes}
-    out = {f"param_{f.name}": float(getattr(params, f.name)) for f in dataclasses.fields(params) if f.name not in swept}
+    value = lambda v: [float(u) for u in v] if isinstance(v, tuple) else float(v)  # one per body or tether (§9.2), or one
+    out = {f"param_{f.name}": value(getattr(params, f.name)) for f in dataclasses.fields(params) if f.name not in swept}
     return out | {
         "situation": get_situation(situation).number,
         "mother": options.mother_for(situation),

@@ -16,6 +16,7 @@ import numpy as np
 import xarray as xr
 
 from ..core.validation import check_choice, check_fraction, check_grid
+from ..physics.dynamics import require_symmetric
 from ..physics.params import FormationParams
 from ..solvers.options import RunOptions, run_options
 from .boundary import BOUNDARIES, IndicatorSettings, indicator_jvp, omega_indicator
@@ -61,6 +62,7 @@ def critical_sensitivities(
         raise ValueError(
             "critical_sensitivities needs a gradient search converged by residual (the implicit-function theorem needs a "
             f"smooth root); got method={search.method!r}, converged_by={search.converged_by!r}" + (f": {search.note}" if search.note else ""))
+    require_symmetric(params, "critical_sensitivities", "its derivatives are with respect to one m, L0 and EA")
     options = run_options(options, settings).replace(prestretch=True)
     indicator = (indicator or IndicatorSettings()).for_run(options)
     model = options.model_of(params, situation)

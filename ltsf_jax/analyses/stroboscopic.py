@@ -48,7 +48,7 @@ SAMPLES_PER_ORBIT = 512
 
 def _scales(params) -> Float[Array, "4"]:
     """SI units of ``(a, a', b, b')``: ``(L0, L0 Omega, L0, L0 Omega)``."""
-    L0, W = params.rest_length_m, params.orbit_rate_rad_s
+    L0, W = params.length_unit_m, params.orbit_rate_rad_s
     return jnp.array([L0, L0 * W, L0, L0 * W])
 
 

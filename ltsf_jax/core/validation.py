@@ -53,6 +53,17 @@ def check_positive(name: str, value) -> float:
     return v
 
 
+def check_per_entry(name: str, value, count: int, what: str):
+    """``value`` as a float (one number: every entry equal) or as a tuple of ``count``
+    floats (one per ``what``), each finite and ``> 0``; the error names the entry."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        entries = list(np.asarray(value, dtype=object).ravel()) if isinstance(value, np.ndarray) else list(value)
+        if len(entries) != count:
+            raise ValueError(f"{name} must be one number or {count} numbers (one per {what}), got {len(entries)}: {value!r}")
+        return tuple(check_positive(f"{name}[{i}]", v) for i, v in enumerate(entries))
+    return check_positive(name, value)
+
+
 def check_non_negative(name: str, value) -> float:
     """A finite number ``>= 0``."""
     v = _number(name, value)

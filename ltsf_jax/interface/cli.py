@@ -56,6 +56,23 @@ def _checked(check, name: str, *args):
     return parse
 
 
+def _per_entry(name: str, count: int, what: str):
+    """An argparse ``type`` for a parameter given once or once per body/tether: ``20000`` or
+    ``20000,1000,1000`` (`ltsf_jax.core.validation.check_per_entry`)."""
+    def parse(text: str):
+        parts = text.split(",")
+        try:
+            numbers = [float(p) for p in parts]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number or {count} comma-separated numbers, got {text!r}") from None
+        try:
+            return validation.check_per_entry(name, numbers[0] if len(numbers) == 1 else numbers, count, what)
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
+
+    return parse
+
+
 def _range(text: str) -> np.ndarray:
     """``START:STOP:N`` -> ``numpy.linspace(START, STOP, N)`` (``pi`` allowed in START/STOP)."""
     parts = text.split(":")
@@ -87,11 +104,12 @@ def _add_run_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--atol", type=_checked(validation.check_positive, "atol"), default=None, help="absolute tolerance, units of L0 and Omega L0 (default 1e-9; 1e-7 with --dtype float32)")
     g = p.add_argument_group("formation parameters (SI; defaults: the paper's values)")
     positive = lambda name: _checked(validation.check_positive, name)
-    g.add_argument("--mass-kg", type=positive("mass_kg"), default=paper.MASS_KG, metavar="KG", help=f"mass m of each satellite, kg (default {paper.MASS_KG:g})")
-    g.add_argument("--rest-length-m", type=positive("rest_length_m"), default=paper.REST_LENGTH_M, metavar="M",
-                   help=f"unstrained tether length L0, m (default {paper.REST_LENGTH_M:g})")
-    g.add_argument("--axial-stiffness-N", type=positive("axial_stiffness_N"), default=paper.AXIAL_STIFFNESS_N, metavar="N",
-                   help=f"tether axial stiffness EA, N (default {paper.AXIAL_STIFFNESS_N:g})")
+    g.add_argument("--mass-kg", type=_per_entry("mass_kg", 3, "body S0, S1, S2"), default=paper.MASS_KG, metavar="KG",
+                   help=f"mass m of each satellite, or m0,m1,m2 one per body (e.g. 20000,1000,1000), kg (default {paper.MASS_KG:g})")
+    g.add_argument("--rest-length-m", type=_per_entry("rest_length_m", 2, "tether S0-S1, S0-S2"), default=paper.REST_LENGTH_M, metavar="M",
+                   help=f"unstrained tether length L0, or L1,L2 one per tether (e.g. 10000,8000), m (default {paper.REST_LENGTH_M:g})")
+    g.add_argument("--axial-stiffness-N", type=_per_entry("axial_stiffness_N", 2, "tether S0-S1, S0-S2"), default=paper.AXIAL_STIFFNESS_N,
+                   metavar="N", help=f"tether axial stiffness EA, or EA1,EA2 one per tether, N (default {paper.AXIAL_STIFFNESS_N:g})")
     g.add_argument("--orbit-rate-rad-s", type=positive("orbit_rate_rad_s"), default=paper.ORBIT_RATE_RAD_S, metavar="RAD_S",
                    help=f"orbital rate Omega, rad/s (default {paper.ORBIT_RATE_RAD_S:g}; one orbit {2 * math.pi / paper.ORBIT_RATE_RAD_S:.0f} s); "
                         "on an eccentric orbit, its mean motion")
@@ -211,7 +229,7 @@ def _simulate(args):
     J = np.asarray(traj.jacobi_m2_s2(params))
     print(f"situation {args.situation}, theta0 = {args.theta0:g} rad, omega0/Omega = {args.omega:g}, {args.orbits:g} orbits ({args.model} model)")
     print(f"  success: {bool(traj.success)} ({int(traj.num_steps)} steps)")
-    print(f"  min d01 = {d[:, 0].min():.1f} m, min d02 = {d[:, 1].min():.1f} m, max = {d.max():.1f} m (L0 = {params.rest_length_m:g} m)")
+    print(f"  min d01 = {d[:, 0].min():.1f} m, min d02 = {d[:, 1].min():.1f} m, max = {d.max():.1f} m (L0 = {params.length_unit_m:g} m)")
     if params.eccentricity == 0.0:
         print(f"  Jacobi integral drift (max over samples, relative): {np.abs(J - J[0]).max() / abs(J[0]):.2e}")
     else:

@@ -16,6 +16,12 @@ and scaled by ``k = mu/r_O^3``, the frame adds ``(nu'^2 - k) (x, 0, z)`` (centri
 beyond the circular part) and the Euler term ``nu'' (z, 0, -x)``, and the Coriolis term
 is ``2 nu' (z', 0, -x')``. At ``e = 0`` every extra term is exactly zero.
 
+An asymmetric formation (docs/model.md §9.2, `Bodies`) has a mass per body and a rest
+length and stiffness per tether: tether ``i`` pulls its sub-satellite by
+``kappa s_i max(d_i/l_i - 1, 0) / (m_i/m1)`` and the mother by the same force over
+``m0/m1``. ``Model.bodies`` is ``None`` for the paper's formation, which then computes
+exactly what it always has.
+
 The control (docs/model.md §3) acts on the situation's suppressed axis: ``"ideal"`` cancels that
 acceleration component exactly (a workless constraint), ``"pd"`` adds a finite-gain
 force ``-(kp q + kd q')`` per unit mass (gains in units of ``Omega^2`` and ``Omega``),
@@ -39,6 +45,37 @@ CONTROLS = ("ideal", "pd", "none")
 MOTHER_MODES = ("free", "held")
 
 
+class Bodies(eqx.Module):
+    """The masses and tethers of an asymmetric formation (docs/model.md §9.2), in the
+    reference of body S1 and tether S0-S1: ``mass = (m0, m1, m2)/m1``, ``rest = (L1, L2)/L1``,
+    ``stiffness = (EA1, EA2)/EA1`` (arrays, so one compiled solve serves every ratio)."""
+
+    mass: Float[Array, "3"]
+    rest: Float[Array, "2"]
+    stiffness: Float[Array, "2"]
+
+    @classmethod
+    def of(cls, ratios) -> "Bodies":
+        """From `ltsf_jax.physics.params.FormationParams.ratios` ``(m0/m1, m2/m1, L2/L1, EA2/EA1)``."""
+        m0, m2, l2, s2 = (float(r) for r in ratios)
+        f = lambda *v: jnp.asarray(v, dtype=float)
+        return cls(f(m0, 1.0, m2), f(1.0, l2), f(1.0, s2))
+
+
+def rest_lengths(model: "Model") -> tuple:
+    """The tethers' rest lengths in units of ``L0``: Python 1.0s for the paper's formation."""
+    return (1.0, 1.0) if model.bodies is None else (model.bodies.rest[0], model.bodies.rest[1])
+
+
+def require_symmetric(model, entry: str, why: str) -> None:
+    """Refuse ``entry`` for an asymmetric formation (docs/model.md §9.2), saying ``why``;
+    ``model``: a `Model`, or `FormationParams` / `DimensionlessGroups`."""
+    if getattr(model, "bodies", None) is not None or getattr(model, "ratios", None) is not None:
+        raise ValueError(f"{entry} assumes equal bodies and tethers ({why}); this formation has mass_kg, rest_length_m or "
+                         "axial_stiffness_N per body or tether: use the full model (simulate with model='full', sweep, "
+                         "diagnose, critical values)")
+
+
 class Model(eqx.Module):
     """Everything the vector fields need: numbers as arrays, switches as static fields.
 
@@ -49,6 +86,8 @@ class Model(eqx.Module):
     varying frame on, so a circular run computes exactly what it always has;
     ``kepler_iterations`` (static): Newton steps on Kepler's equation, enough for any
     eccentricity up to the model's (`ltsf_jax.physics.orbit.kepler_iterations`).
+    ``bodies``: the masses and tethers of an asymmetric formation (`Bodies`), ``None``
+    for equal ones (docs/model.md §9.2).
     """
 
     rho: Float[Array, ""]
@@ -63,6 +102,7 @@ class Model(eqx.Module):
     mean_anomaly0: Float[Array, ""] = 0.0
     eccentric: bool = eqx.field(static=True, default=False)
     kepler_iterations: int = eqx.field(static=True, default=0)
+    bodies: Bodies | None = None
 
     def __check_init__(self):
         check_choice("control", self.control, CONTROLS)
@@ -80,12 +120,15 @@ def make_model(
     smoothing: float = 0.0,
     eccentricity: float = 0.0,
     true_anomaly0: float = 0.0,
+    ratios: tuple | None = None,
 ) -> Model:
     """Build a `Model`; ``mother=None`` takes the situation's default of docs/model.md §3.
 
     ``gains = (kp, kd)`` of the ``"pd"`` control, in units of ``Omega^2`` and ``Omega``
     (default: a 10 Omega, critically damped loop). ``eccentricity`` of O's orbit and its
-    true anomaly at ``tau = 0``, rad (0: perigee; docs/model.md §9).
+    true anomaly at ``tau = 0``, rad (0: perigee; docs/model.md §9). ``ratios``:
+    ``(m0/m1, m2/m1, L2/L1, EA2/EA1)`` of an asymmetric formation
+    (`ltsf_jax.physics.params.FormationParams.ratios`; ``None``: equal bodies and tethers).
     """
     sit = get_situation(situation)
     mother = sit.default_mother if mother is None else check_choice("mother", mother, MOTHER_MODES)
@@ -95,7 +138,8 @@ def make_model(
     e, nu0 = check_eccentricity(eccentricity), check_finite("true_anomaly0", true_anomaly0)
     f = lambda v: jnp.asarray(v, dtype=float)
     return Model(f(rho), f(kappa), f(kp), f(kd), sit, mother == "held", control, check_non_negative("smoothing", smoothing),
-                 f(e), mean_of_true(f(nu0), f(e)), e > 0.0, kepler_iterations(e) if e > 0.0 else 0)
+                 f(e), mean_of_true(f(nu0), f(e)), e > 0.0, kepler_iterations(e) if e > 0.0 else 0,
+                 None if ratios is None else Bodies.of(ratios))
 
 
 def frame_components(tau, r: tuple, v: tuple, model: Model) -> list:
@@ -143,11 +187,16 @@ def full_field_components(tau, c: tuple, model: Model) -> tuple:
     r = [c[3 * b: 3 * b + 3] for b in range(3)]
     v = [c[9 + 3 * b: 12 + 3 * b] for b in range(3)]
     acc = [frame_components(tau, r[b], v[b], model) for b in range(3)]
-    for b in (1, 2):  # tethers S0-S1, S0-S2 (P3, P4)
-        p = pull_components(r[b], r[0], model.kappa, model.smoothing)
+    bodies = model.bodies
+    for b in (1, 2):  # tethers S0-S1, S0-S2 (P3, P4); unequal bodies and tethers: §9.2
+        if bodies is None:
+            p = near = pull_components(r[b], r[0], model.kappa, model.smoothing)
+        else:
+            t = pull_components(r[b], r[0], model.kappa * bodies.stiffness[b - 1], model.smoothing, bodies.rest[b - 1])
+            p, near = [u / bodies.mass[b] for u in t], [u / bodies.mass[0] for u in t]
         for k in range(3):
             acc[b][k] = acc[b][k] + p[k]
-            acc[0][k] = acc[0][k] - p[k]
+            acc[0][k] = acc[0][k] - near[k]
     axis = model.situation.suppressed_axis
     if axis is not None and model.control != "none":
         for b in range(3):
@@ -184,12 +233,20 @@ def component_along(vec, e) -> Array:
     return vec[k] * e[k]
 
 
-def reduced_field_components(tau, xi: tuple, model: Model) -> tuple:
-    """`reduced_vector_field` on the components ``(a, a', b, b')`` (any equal shapes)."""
+def reduced_field_components(tau, xi: tuple, model: Model, tether: int = 0) -> tuple:
+    """`reduced_vector_field` on the components ``(a, a', b, b')`` (any equal shapes) of the
+    sub-satellite on tether ``tether`` (0: S0-S1, 1: S0-S2; they differ in an asymmetric
+    formation, §9.2), the mother held at the origin."""
     sit = model.situation
     r, v = embed_in_plane(xi[0], xi[2], sit), embed_in_plane(xi[1], xi[3], sit)
     acc = frame_components(tau, r, v, model)
-    acc = [a + p for a, p in zip(acc, pull_components(r, None, model.kappa, model.smoothing))]
+    if model.bodies is None:
+        pull = pull_components(r, None, model.kappa, model.smoothing)
+    else:
+        bodies = model.bodies
+        pull = [u / bodies.mass[tether + 1] for u in
+                pull_components(r, None, model.kappa * bodies.stiffness[tether], model.smoothing, bodies.rest[tether])]
+    acc = [a + p for a, p in zip(acc, pull)]
     return xi[1], component_along(acc, sit.e_a), xi[3], component_along(acc, sit.e_b)
 
 
@@ -219,9 +276,16 @@ def not_conserved(value, model: Model):
 def jacobi_components(c: tuple, model: Model):
     """`jacobi_integral` on the flat component tuple of `full_components`."""
     r = [c[3 * b: 3 * b + 3] for b in range(3)]
-    kinetic = 0.5 * sum(u * u for u in c[9:])
-    potential = sum(tidal_potential_components(*r[b], model.rho) for b in range(3))
-    elastic = sum(elastic_energy_components(*(r[b][k] - r[0][k] for k in range(3)), model.kappa) for b in (1, 2))
+    sep = [tuple(r[b][k] - r[0][k] for k in range(3)) for b in (1, 2)]
+    if model.bodies is None:
+        kinetic = 0.5 * sum(u * u for u in c[9:])
+        potential = sum(tidal_potential_components(*r[b], model.rho) for b in range(3))
+        elastic = sum(elastic_energy_components(*sep[i], model.kappa) for i in range(2))
+        return not_conserved(kinetic + potential + elastic, model)
+    m, rest, stiff = model.bodies.mass, model.bodies.rest, model.bodies.stiffness  # per unit mass of S1 (§9.2)
+    kinetic = sum(0.5 * m[b] * sum(u * u for u in c[9 + 3 * b: 12 + 3 * b]) for b in range(3))
+    potential = sum(m[b] * tidal_potential_components(*r[b], model.rho) for b in range(3))
+    elastic = sum(elastic_energy_components(*sep[i], model.kappa * stiff[i], rest[i]) for i in range(2))
     return not_conserved(kinetic + potential + elastic, model)
 
 
@@ -229,6 +293,8 @@ def jacobi_integral(y: Float[Array, "... 2 3 3"], model: Model) -> Float[Array, 
     """Jacobi integral of the full model per unit mass, units ``Omega^2 L0^2`` (docs/model.md §6).
 
     ``J = sum_i |v_i|^2/2 + sum_i U(r_i) + sum_tethers kappa max(d-1,0)^2/2``, conserved
+    (asymmetric formation, §9.2: per unit mass of S1, each body's terms weighted by
+    ``m_i/m1``, each tether's by ``EA_i L_i/(EA1 L1)``),
     without control and with the ideal constraints (their forces do no work while the
     constrained velocity is zero, and a held mother does not move). NaN on an eccentric
     orbit, where no such integral exists (docs/model.md §9).
@@ -236,10 +302,16 @@ def jacobi_integral(y: Float[Array, "... 2 3 3"], model: Model) -> Float[Array, 
     return jacobi_components(full_components(y), model)
 
 
-def reduced_jacobi_components(xi: tuple, model: Model):
-    """`reduced_jacobi_integral` on the components ``(a, a', b, b')``."""
+def reduced_jacobi_components(xi: tuple, model: Model, tether: int = 0):
+    """`reduced_jacobi_integral` on the components ``(a, a', b, b')`` of the sub-satellite
+    on tether ``tether`` (per unit mass of S1, as `jacobi_integral`)."""
     r = embed_in_plane(xi[0], xi[2], model.situation)
-    J = 0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, model.rho) + elastic_energy_components(*r, model.kappa)
+    if model.bodies is None:
+        J = 0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, model.rho) + elastic_energy_components(*r, model.kappa)
+        return not_conserved(J, model)
+    m, rest, stiff = model.bodies.mass[tether + 1], model.bodies.rest[tether], model.bodies.stiffness[tether]
+    J = m * (0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, model.rho)) + \
+        elastic_energy_components(*r, model.kappa * stiff, rest)
     return not_conserved(J, model)
 
 

@@ -71,6 +71,6 @@ def tidal_potential(r: Float[Array, "... 3"], rho) -> Float[Array, "..."]:
 
 def tidal_acceleration_m_s2(params, r_m: Float[ArrayLike, "... 3"]) -> Float[Array, "... 3"]:
     """SI wrapper of `tidal_acceleration`: position in m -> acceleration in m/s^2."""
-    L0 = params.rest_length_m
+    L0 = params.length_unit_m
     a = tidal_acceleration(jnp.asarray(r_m) / L0, params.rho)
     return a * params.orbit_rate_rad_s**2 * L0

@@ -5,9 +5,12 @@ Symbols
 ==================  ===========================================  ============
 name                meaning                                      unit
 ==================  ===========================================  ============
-``mass_kg``         mass ``m`` of each of S0, S1, S2             kg
-``rest_length_m``   unstrained tether length ``L0``              m
-``axial_stiffness_N``  tether axial stiffness ``EA``              N
+``mass_kg``         mass ``m`` of each of S0, S1, S2, or         kg
+                    ``(m0, m1, m2)``, one per body (§9)
+``rest_length_m``   unstrained tether length ``L0``, or          m
+                    ``(L1, L2)``, one per tether S0-S1, S0-S2
+``axial_stiffness_N``  tether axial stiffness ``EA``, or          N
+                    ``(EA1, EA2)``, one per tether
 ``orbit_rate_rad_s``   orbital rate ``Omega``                     rad/s
 ``mu_m3_s2``        gravitational parameter ``mu``               m^3/s^2
 ``eccentricity``    eccentricity ``e`` of the orbit of O (§9)    --
@@ -21,6 +24,11 @@ Internally the model works in the *L0 unit*: lengths over ``L0``, time
 ``tau = Omega t``. Its two numbers are ``rho = r_O/L0`` (orbit radius in tether
 lengths) and ``kappa = EA/(m Omega^2 L0)`` (tether stiffness over the orbital
 scale; ``sqrt(kappa)`` is the tether frequency in units of ``Omega``).
+
+An asymmetric formation (docs/model.md §9.2) takes tether S0-S1 and body S1 as the
+reference: ``L0 = L1``, ``kappa = EA1/(m1 Omega^2 L1)``, and four ratios
+(`FormationParams.ratios`): ``m0/m1``, ``m2/m1``, ``L2/L1``, ``EA2/EA1``, all 1 for the
+paper's formation.
 """
 
 from __future__ import annotations
@@ -31,34 +39,71 @@ import math
 import equinox as eqx
 
 from ..core.display import fields_repr
-from ..core.validation import check_eccentricity, check_positive
+from ..core.validation import check_eccentricity, check_per_entry, check_positive
 from . import paper
 
+PER_ENTRY = {"mass_kg": (3, "body S0, S1, S2"), "rest_length_m": (2, "tether S0-S1, S0-S2"), "axial_stiffness_N": (2, "tether S0-S1, S0-S2")}
+"""The fields that take one value per body or per tether: (count, what each entry is)."""
+RATIOS = ("m0_over_m1", "m2_over_m1", "L2_over_L1", "EA2_over_EA1")
+"""The dimensionless ratios of an asymmetric formation (docs/model.md §9.2), in this order."""
+
+
+def per_entry(name: str):
+    """The converter of a `PER_ENTRY` field: one number, or one per body or tether."""
+    count, what = PER_ENTRY[name]
+    return lambda value: check_per_entry(name, value, count, what)
 
 class FormationParams(eqx.Module):
     """SI parameters of the linear tethered formation; defaults are the paper's values.
 
     Every field but ``eccentricity`` must be finite and strictly positive, ``eccentricity``
-    in ``[0, 0.9)`` (docs/model.md §9); a ``ValueError`` naming the field is raised
-    otherwise. Fields are Python floats (static for ``jit``): a new parameter set
+    in ``[0, 0.9)`` (docs/model.md §9); a ``ValueError`` naming the field (and the entry)
+    is raised otherwise. ``mass_kg`` takes one number (every body) or ``(m0, m1, m2)``;
+    ``rest_length_m`` and ``axial_stiffness_N`` one number or one per tether
+    ``(S0-S1, S0-S2)`` (docs/model.md §9.2). Fields are Python floats (static for ``jit``): a new parameter set
     compiles a new solve. Differentiable studies (sensitivities) pass the
     dimensionless groups as arrays instead (see `ltsf_jax.analyses.sensitivity`).
     """
 
-    mass_kg: float = paper.MASS_KG
-    rest_length_m: float = paper.REST_LENGTH_M
-    axial_stiffness_N: float = paper.AXIAL_STIFFNESS_N
+    mass_kg: float | tuple[float, float, float] = eqx.field(default=paper.MASS_KG, converter=per_entry("mass_kg"))
+    rest_length_m: float | tuple[float, float] = eqx.field(default=paper.REST_LENGTH_M, converter=per_entry("rest_length_m"))
+    axial_stiffness_N: float | tuple[float, float] = eqx.field(default=paper.AXIAL_STIFFNESS_N, converter=per_entry("axial_stiffness_N"))
     orbit_rate_rad_s: float = paper.ORBIT_RATE_RAD_S
     mu_m3_s2: float = paper.MU_M3_S2
     eccentricity: float = 0.0
 
     def __check_init__(self):
         for f in dataclasses.fields(self):
-            if f.name != "eccentricity":
+            if f.name != "eccentricity" and f.name not in PER_ENTRY:
                 check_positive(f.name, getattr(self, f.name))
         check_eccentricity(self.eccentricity)
 
     __repr__ = fields_repr
+
+    # --- one value per body and per tether (docs/model.md §9.2) --------------------------
+    @property
+    def masses_kg(self) -> tuple[float, float, float]:
+        """``(m0, m1, m2)``, kg."""
+        return self.mass_kg if isinstance(self.mass_kg, tuple) else (self.mass_kg,) * 3
+
+    @property
+    def rest_lengths_m(self) -> tuple[float, float]:
+        """``(L1, L2)`` of the tethers S0-S1, S0-S2, m."""
+        return self.rest_length_m if isinstance(self.rest_length_m, tuple) else (self.rest_length_m,) * 2
+
+    @property
+    def axial_stiffnesses_N(self) -> tuple[float, float]:
+        """``(EA1, EA2)``, N."""
+        return self.axial_stiffness_N if isinstance(self.axial_stiffness_N, tuple) else (self.axial_stiffness_N,) * 2
+
+    @property
+    def ratios(self) -> tuple[float, float, float, float] | None:
+        """``(m0/m1, m2/m1, L2/L1, EA2/EA1)`` (`RATIOS`), or ``None`` when every body and
+        every tether is the same (the paper's formation, computed as it always was)."""
+        (m0, m1, m2), (L1, L2), (E1, E2) = self.masses_kg, self.rest_lengths_m, self.axial_stiffnesses_N
+        if m0 == m1 == m2 and L1 == L2 and E1 == E2:
+            return None
+        return (m0 / m1, m2 / m1, L2 / L1, E2 / E1)
 
     # --- derived SI quantities -------------------------------------------------------
     @property
@@ -79,13 +124,15 @@ class FormationParams(eqx.Module):
 
     @property
     def tether_frequency_rad_s(self) -> float:
-        """Radial tether frequency ``sqrt(EA/(m L0))`` with the mother held, rad/s."""
-        return math.sqrt(self.axial_stiffness_N / (self.mass_kg * self.rest_length_m))
+        """Radial tether frequency ``sqrt(EA/(m L0))`` with the mother held, rad/s (tether
+        S0-S1 with body S1)."""
+        return math.sqrt(self.axial_stiffnesses_N[0] / (self.masses_kg[1] * self.rest_lengths_m[0]))
 
     @property
     def force_scale_N(self) -> float:
-        """Force unit ``m Omega^2 l_r`` of the dimensionless force ``F_bar`` (docs/model.md §2), N."""
-        return self.mass_kg * self.orbit_rate_rad_s**2 * self.reference_length_m
+        """Force unit ``m Omega^2 l_r`` of the dimensionless force ``F_bar`` (docs/model.md §2), N
+        (``m = m1``)."""
+        return self.masses_kg[1] * self.orbit_rate_rad_s**2 * self.reference_length_m
 
     # --- dimensionless groups of docs/model.md §2 ----------------------------------------------
     @property
@@ -95,34 +142,35 @@ class FormationParams(eqx.Module):
 
     @property
     def K_bar(self) -> float:
-        """``K_bar = EA / (m Omega^2 l_r)`` (P13), about 12.1 for the paper."""
-        return self.axial_stiffness_N / self.force_scale_N
+        """``K_bar = EA / (m Omega^2 l_r)`` (P13), about 12.1 for the paper (``EA1``, ``m1``)."""
+        return self.axial_stiffnesses_N[0] / self.force_scale_N
 
     @property
     def L0_bar(self) -> float:
-        """``L0_bar = L0 / l_r`` (P13), about 1.44e-3 for the paper."""
-        return self.rest_length_m / self.reference_length_m
+        """``L0_bar = L0 / l_r`` (P13), about 1.44e-3 for the paper (``L0 = L1``)."""
+        return self.rest_lengths_m[0] / self.reference_length_m
 
     @property
     def groups(self) -> "DimensionlessGroups":
         """The dimensionless groups of this parameter set."""
-        return DimensionlessGroups(r_bar=self.r_bar, K_bar=self.K_bar, L0_bar=self.L0_bar, eccentricity=self.eccentricity)
+        ratios = dict(zip(RATIOS, self.ratios or (1.0,) * 4))
+        return DimensionlessGroups(r_bar=self.r_bar, K_bar=self.K_bar, L0_bar=self.L0_bar, eccentricity=self.eccentricity, **ratios)
 
     # --- internal L0 unit ---------------------------------------------------------------
     @property
     def rho(self) -> float:
-        """``rho = r_O / L0``: orbit radius in tether lengths (internal unit)."""
-        return self.orbit_radius_m / self.rest_length_m
+        """``rho = r_O / L0``: orbit radius in tether lengths (internal unit; ``L0 = L1``)."""
+        return self.orbit_radius_m / self.rest_lengths_m[0]
 
     @property
     def kappa(self) -> float:
-        """``kappa = EA / (m Omega^2 L0)``: stiffness in the internal L0 unit."""
-        return self.axial_stiffness_N / (self.mass_kg * self.orbit_rate_rad_s**2 * self.rest_length_m)
+        """``kappa = EA / (m Omega^2 L0)``: stiffness in the internal L0 unit (``EA1``, ``m1``, ``L1``)."""
+        return self.axial_stiffnesses_N[0] / (self.masses_kg[1] * self.orbit_rate_rad_s**2 * self.rest_lengths_m[0])
 
     @property
     def length_unit_m(self) -> float:
-        """Internal length unit (``L0``), m."""
-        return self.rest_length_m
+        """Internal length unit (``L0``; ``L1`` of an asymmetric formation), m."""
+        return self.rest_lengths_m[0]
 
     @property
     def time_unit_s(self) -> float:
@@ -135,14 +183,20 @@ class DimensionlessGroups(eqx.Module):
 
     ``r_bar = r_O/l_r``, ``K_bar = EA/(m Omega^2 l_r)``, ``L0_bar = L0/l_r``;
     ``Omega_bar = 1`` by the choice of time unit; ``eccentricity`` of the orbit (§9, in
-    ``[0, 0.9)``). Two systems with equal groups have equal dimensionless trajectories
-    (dynamic similarity, docs/model.md §8).
+    ``[0, 0.9)``); the asymmetric formation's ratios ``m0_over_m1``, ``m2_over_m1``,
+    ``L2_over_L1``, ``EA2_over_EA1`` (§9.2, default 1: equal bodies and tethers, whose
+    ``EA``, ``m``, ``L0`` are then those of S1 and its tether). Two systems with equal
+    groups have equal dimensionless trajectories (dynamic similarity, docs/model.md §8).
     """
 
     r_bar: float = 1.0
     K_bar: float = FormationParams().K_bar
     L0_bar: float = FormationParams().L0_bar
     eccentricity: float = 0.0
+    m0_over_m1: float = 1.0
+    m2_over_m1: float = 1.0
+    L2_over_L1: float = 1.0
+    EA2_over_EA1: float = 1.0
 
     def __check_init__(self):
         for f in dataclasses.fields(self):
@@ -151,6 +205,12 @@ class DimensionlessGroups(eqx.Module):
         check_eccentricity(self.eccentricity)
 
     __repr__ = fields_repr
+
+    @property
+    def ratios(self) -> tuple[float, float, float, float] | None:
+        """`FormationParams.ratios` of these groups: ``None`` when all four are 1."""
+        values = tuple(float(getattr(self, name)) for name in RATIOS)
+        return None if values == (1.0,) * 4 else values
 
     @property
     def rho(self) -> float:

@@ -30,45 +30,51 @@ def positive_part(e: Float[Array, "..."], smoothing: float = 0.0) -> Float[Array
     return smoothing * jax.nn.softplus(e / smoothing)
 
 
-def separation_and_strain(far: tuple, near: tuple | None = None) -> tuple[tuple, Array, Array]:
-    """``(sep, d, d - 1)`` of a tether from its near end to its far end (components in
+def separation_and_strain(far: tuple, near: tuple | None = None, rest=1.0) -> tuple[tuple, Array, Array]:
+    """``(sep, d, d/rest - 1)`` of a tether from its near end to its far end (components in
     units of ``L0``, any equal shapes; ``near=None``: the origin; a component may be the
-    Python constant 0.0).
+    Python constant 0.0); ``rest``: its rest length in units of ``L0`` (docs/model.md §9.2).
 
-    float64 components: ``sep = far - near``, ``d = |sep|``, ``d - 1`` as written. float32
-    components: ``sep`` and ``d^2 - 1`` in float64, then ``d - 1 = (d^2 - 1)/(d + 1)``
-    rounded to float32 once (module docstring).
+    float64 components: ``sep = far - near``, ``d = |sep|``, the strain as written. float32
+    components: ``sep`` and ``d^2 - rest^2`` in float64, then the strain
+    ``(d^2 - rest^2)/(rest (d + rest))`` rounded to float32 once (module docstring).
     """
     if not any(getattr(u, "dtype", None) == jnp.float32 for u in far + (near or ())):
         sep = far if near is None else tuple(f - n for f, n in zip(far, near))
         d = jnp.sqrt(sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2])
-        return sep, d, d - 1.0
+        return sep, d, (d - 1.0 if isinstance(rest, float) and rest == 1.0 else d / rest - 1.0)
     wide = lambda u: jnp.asarray(u, jnp.float64)
     sep = tuple(wide(f) if near is None else wide(f) - wide(n) for f, n in zip(far, near or far))
     d2 = sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2]
-    d = jnp.sqrt(d2)
+    d, ell = jnp.sqrt(d2), wide(rest)
     narrow = lambda u: u.astype(jnp.float32)
-    return tuple(map(narrow, sep)), narrow(d), narrow((d2 - 1.0) / (d + 1.0))
+    return tuple(map(narrow, sep)), narrow(d), narrow((d2 - ell * ell) / (ell * (d + ell)))
 
 
-def pull_components(far: tuple, near: tuple | None = None, kappa=1.0, smoothing: float = 0.0):
-    """Acceleration ``-kappa max(d-1,0) sep/d`` of a tether's far end (P3, P4), per component.
+def pull_components(far: tuple, near: tuple | None = None, kappa=1.0, smoothing: float = 0.0, rest=1.0):
+    """Acceleration ``-kappa max(d/rest - 1, 0) sep/d`` of a tether's far end (P3, P4), per
+    component.
 
     ``far``, ``near``: the positions of its ends, components in units of ``L0`` (any equal
-    shapes; ``near=None``: the origin); the near end receives the opposite acceleration
-    (equal masses). The strain is that of `separation_and_strain`.
+    shapes; ``near=None``: the origin); the near end receives the opposite force (the
+    same acceleration for equal masses). ``rest``: the rest length in units of ``L0``. The
+    strain is that of `separation_and_strain`.
     """
-    sep, d, strain = separation_and_strain(tuple(far), None if near is None else tuple(near))
+    sep, d, strain = separation_and_strain(tuple(far), None if near is None else tuple(near), rest)
     t = -kappa * positive_part(strain, smoothing) / d
     return t * sep[0], t * sep[1], t * sep[2]
 
 
-def elastic_energy_components(dx, dy, dz, kappa):
-    """Stored energy per unit mass ``kappa max(d-1,0)^2 / 2`` (units ``Omega^2 L0^2``) of a
-    tether with separation ``(dx, dy, dz)`` in units of ``L0``.
+def elastic_energy_components(dx, dy, dz, kappa, rest=1.0):
+    """Stored energy per unit mass ``kappa rest max(d/rest - 1, 0)^2 / 2`` (units
+    ``Omega^2 L0^2``) of a tether with separation ``(dx, dy, dz)`` and rest length ``rest``
+    in units of ``L0``.
 
     This is the exact law's energy; with smoothing on, the Jacobi integral built from it
     is conserved only up to ``O(kappa * smoothing^2)``.
     """
-    e = jnp.sqrt(dx * dx + dy * dy + dz * dz) - 1.0
-    return 0.5 * kappa * jnp.maximum(e, 0.0) ** 2
+    if isinstance(rest, float) and rest == 1.0:
+        e = jnp.sqrt(dx * dx + dy * dy + dz * dz) - 1.0
+        return 0.5 * kappa * jnp.maximum(e, 0.0) ** 2
+    e = jnp.sqrt(dx * dx + dy * dy + dz * dz) / rest - 1.0
+    return 0.5 * kappa * rest * jnp.maximum(e, 0.0) ** 2

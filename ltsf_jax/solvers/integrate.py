@@ -109,8 +109,8 @@ class Trajectory(eqx.Module):
     def jacobi_m2_s2(self, params: FormationParams) -> Float[Array, " n"]:
         """Jacobi integral per unit mass (docs/model.md §6), m^2/s^2; NaN on an eccentric
         orbit, which has none (§9)."""
-        model = make_model(params.rho, params.kappa, self.situation, eccentricity=params.eccentricity)
-        L0, W = params.rest_length_m, params.orbit_rate_rad_s
+        model = make_model(params.rho, params.kappa, self.situation, eccentricity=params.eccentricity, ratios=params.ratios)
+        L0, W = params.length_unit_m, params.orbit_rate_rad_s
         y = jnp.stack([self.positions_m / L0, self.velocities_m_s / (L0 * W)], axis=1)
         return jacobi_integral(y, model) * (W * L0) ** 2
 
@@ -199,7 +199,7 @@ def simulate(
     """
     options = run_options(options, settings, **DEFAULTS)
     sol, ys, sit = _run(params, situation, theta0, omega_ratio, options, n_save)
-    L0, W = params.rest_length_m, params.orbit_rate_rad_s
+    L0, W = params.length_unit_m, params.orbit_rate_rad_s
     return Trajectory(
         t_s=sol.ts / W,
         positions_m=ys[:, 0] * L0,

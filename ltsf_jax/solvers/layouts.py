@@ -30,6 +30,7 @@ from ..physics.dynamics import (
     plane_to_3d,
     reduced_field_components,
     reduced_jacobi_components,
+    rest_lengths,
     stack_full,
 )
 from .backend import OwnBuffer
@@ -53,7 +54,7 @@ class StateLayout(NamedTuple):
     """
 
     field: Callable
-    observe: Callable  # y -> (alpha, alpha', (d01, d02)) in rad, Omega, L0
+    observe: Callable  # y -> (alpha, alpha', (d01/L1, d02/L2)) in rad, Omega, each tether's rest length
     jacobi: Callable
     state: Callable  # full (2, 3, 3) state -> the loop's component tuple
     accelerations: tuple
@@ -78,12 +79,13 @@ class StateLayout(NamedTuple):
 def full_layout(model: Model) -> StateLayout:
     """The 18 components of the full model, in the order of `full_components`."""
     sit = model.situation
+    rest = rest_lengths(model)
 
     def observe(c):
         rel = [[c[9 * p + 3 + k] - c[9 * p + k] for k in range(3)] for p in range(2)]  # S1 - S0, pos/vel
         alpha, omega = angle_rate_components(*(component_along(rel[p], e) for e in (sit.e_a, sit.e_b) for p in range(2)), arctan2=arctan2)
         dist = [jnp.sqrt(sum((c[3 * b + k] - c[k]) ** 2 for k in range(3))) for b in (1, 2)]
-        return alpha, omega, dist
+        return alpha, omega, dist if model.bodies is None else [d / ell for d, ell in zip(dist, rest)]
 
     jacobi = lambda c: jacobi_components(c, model)
     # with the ideal constraint on x or z, the constrained velocity stays 0 and so does its turn
@@ -134,12 +136,15 @@ def held_pair_layout(model: Model) -> StateLayout:
         rel = y[:, 1:, :] - y[:, :1, :]  # (pos/vel, S1/S2, xyz)
         return tuple(component_along(rel[p, i], e) for i in range(2) for e in (sit.e_a, sit.e_b) for p in range(2))
 
+    rest = rest_lengths(model)
+
     def field(tau, xi, model):
-        return reduced_field_components(tau, xi[:4], model) + reduced_field_components(tau, xi[4:], model)
+        return reduced_field_components(tau, xi[:4], model) + reduced_field_components(tau, xi[4:], model, tether=1)
 
     def observe(xi):
         alpha, omega = angle_rate_components(*xi[:4], arctan2=arctan2)
-        return alpha, omega, [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
+        dist = [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
+        return alpha, omega, dist if model.bodies is None else [d / ell for d, ell in zip(dist, rest)]
 
     def full(xi):  # S0 at rest at the origin (`ltsf_jax.physics.initial`), as in `reduced_to_full`
         r = [plane_to_3d(xi[4 * i], xi[4 * i + 2], sit) for i in range(2)]
@@ -147,7 +152,7 @@ def held_pair_layout(model: Model) -> StateLayout:
         at_rest = jnp.zeros_like(r[0])
         return jnp.stack([jnp.stack([at_rest, *r]), jnp.stack([at_rest, *v])])
 
-    jacobi = lambda xi: reduced_jacobi_components(xi[:4], model) + reduced_jacobi_components(xi[4:], model)
+    jacobi = lambda xi: reduced_jacobi_components(xi[:4], model) + reduced_jacobi_components(xi[4:], model, tether=1)
     coriolis = ((1, 3), (5, 7)) if (sit.e_a, sit.e_b) == ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)) else ()  # the x-z plane
     return StateLayout(field, observe, jacobi, state, (1, 3, 5, 7), {0: 1, 2: 3, 4: 5, 6: 7}, coriolis=coriolis, full=full)
 

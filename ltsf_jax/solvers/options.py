@@ -26,7 +26,7 @@ import numpy as np
 
 from ..core.display import fields_repr
 from ..core.validation import check_choice, check_finite, check_int, check_non_negative, check_orbits, check_positive, require_float64
-from ..physics.dynamics import CONTROLS, MOTHER_MODES, Model, make_model
+from ..physics.dynamics import CONTROLS, MOTHER_MODES, Model, make_model, require_symmetric
 from ..physics.situations import Situation, get_situation
 
 ADAPTIVE_SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
@@ -161,17 +161,20 @@ class RunOptions(eqx.Module):
             return "held"
         return get_situation(situation).default_mother if self.mother is None else self.mother
 
-    def model_for(self, rho, kappa, situation: Situation | int, eccentricity: float = 0.0) -> Model:
+    def model_for(self, rho, kappa, situation: Situation | int, eccentricity: float = 0.0, ratios: tuple | None = None) -> Model:
         """The `ltsf_jax.physics.dynamics.Model` of these options (``rho``, ``kappa``,
-        ``eccentricity``: the internal-unit numbers of
+        ``eccentricity``, ``ratios``: the internal-unit numbers of
         `ltsf_jax.physics.params.FormationParams`)."""
-        return make_model(rho, kappa, situation, mother=self.mother_for(situation), control=self.control,
-                          gains=self.gains, smoothing=self.smoothing, eccentricity=eccentricity,
-                          true_anomaly0=self.true_anomaly0_rad)
+        model = make_model(rho, kappa, situation, mother=self.mother_for(situation), control=self.control,
+                           gains=self.gains, smoothing=self.smoothing, eccentricity=eccentricity,
+                           true_anomaly0=self.true_anomaly0_rad, ratios=ratios)
+        if self.model == "reduced":
+            require_symmetric(model, "model='reduced'", "its 4 states are S1's, with S2 its mirror image")
+        return model
 
     def model_of(self, params, situation: Situation | int) -> Model:
         """`model_for` a `ltsf_jax.physics.params.FormationParams` (or `DimensionlessGroups`)."""
-        return self.model_for(params.rho, params.kappa, situation, params.eccentricity)
+        return self.model_for(params.rho, params.kappa, situation, params.eccentricity, params.ratios)
 
     def diffrax_solver(self) -> diffrax.AbstractSolver:
         """The diffrax solver of ``solver`` (the diffrax path: `simulate`, Poincaré, chaos)."""

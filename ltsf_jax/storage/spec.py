@@ -95,6 +95,9 @@ class SweepSpec:
         check_fraction("collapse_threshold", collapse_threshold)
         cs = check_int("chunk_size", chunk_size)
         axes = []
+        if param_axes and params.ratios is not None:
+            raise ValueError("parameter axes need equal bodies and tethers (each lane carries one rho and kappa); for an "
+                             "asymmetric formation sweep a ratio with ltsf_jax.ratio_sweep, one sweep per value")
         for name, values in (param_axes or {}).items():
             field = PARAM_ALIASES.get(name, name)
             if field not in PARAM_FIELDS:

@@ -57,6 +57,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ..core.validation import check_positive
+from ..physics.dynamics import require_symmetric
 from ..physics.params import FormationParams
 from ..solvers.integrate import Trajectory
 
@@ -300,6 +301,7 @@ def testbed_for(
     **Example:** ``testbed_for(FormationParams(), **PAPER_TESTBED).axial_stiffness_N`` is
     89.95 N; ``geometric_axial_stiffness_N`` would give 90 N, i.e. (P16) off by 5.05e-4.
     """
+    require_symmetric(params, "testbed_for", "the testbed's simulators and tethers are built equal (docs/model.md §8)")
     for name, value in (("mass_kg", mass_kg), ("orbit_rate_rad_s", orbit_rate_rad_s), ("rest_length_m", rest_length_m)):
         check_positive(name, value)
     l_rg = rest_length_m / params.L0_bar
