@@ -74,8 +74,8 @@ def test_analyses_that_assume_equal_bodies_refuse():
         lj.simulate(p, 2, 0.0, -1.0, model="reduced", orbits=0.1)
     with pytest.raises(ValueError, match="poincare_map assumes equal bodies and tethers"):
         lj.poincare_map(p, 2, jnp.zeros(3))
-    with pytest.raises(ValueError, match="testbed_for assumes equal bodies"):
-        lj.testbed_for(p, mass_kg=9.5, orbit_rate_rad_s=0.05, rest_length_m=0.45)
+    with pytest.raises(ValueError, match="Testbed assumes equal bodies"):
+        lj.Testbed(lj.testbed_for(p, mass_kg=9.5, orbit_rate_rad_s=0.05, rest_length_m=0.45))
     with pytest.raises(ValueError, match="parameter axes need equal bodies"):
         lj.sweep_to_store(p, 1, [0.0], [1.0], "/nonexistent/never-written.zarr", param_axes={"m": [1.0, 2.0]})
 
@@ -161,6 +161,21 @@ def test_a_heavy_mother_approaches_the_held_mother():
     held = relative(1e7, "held")
     gap = {ratio: float(np.abs(relative(1000.0 * ratio, "free") - held).max()) for ratio in (10.0, 1e4)}
     assert gap[1e4] < 0.01 * gap[10.0] and gap[1e4] < 10.0  # metres, of 10 km tethers
+
+
+def test_a_testbed_of_unequal_simulators_keeps_every_group():
+    """`testbed_for` scales every simulator and tether with S1's: all groups match, the
+    ratios included, and the testbed's trajectory is the orbit's in dimensionless form
+    (its own SI solve, mapped back with the similarity scales)."""
+    p = lj.FormationParams(**ASYM)
+    tb = lj.testbed_for(p, mass_kg=9.5, orbit_rate_rad_s=0.05, rest_length_m=0.45)
+    assert tb.mass_kg == (190.0, 9.5, 14.25) and tb.rest_length_m == pytest.approx((0.45, 0.36), rel=1e-15)
+    assert max(abs(e) for e in tb.mismatch().values()) < 1e-12 and set(tb.mismatch()) >= {"m0_over_m1", "L2_over_L1", "EA2_over_EA1"}
+    kw = dict(orbits=0.1, prestretch=True, rtol=1e-10, atol=1e-10, n_save=21)
+    orbit, table = lj.simulate(p, 1, 0.3, -0.8, **kw), lj.simulate(tb.formation, 1, 0.3, -0.8, **kw)
+    back = tb.trajectory_to_orbit(table)
+    np.testing.assert_allclose(np.asarray(back.positions_m), np.asarray(orbit.positions_m), rtol=0, atol=1e-6 * p.length_unit_m)
+    np.testing.assert_allclose(np.asarray(back.t_s), np.asarray(orbit.t_s), rtol=1e-12)
 
 
 def test_collapse_and_slack_are_judged_per_tether():

@@ -43,8 +43,9 @@ def test_help_and_argument_errors_do_not_load_jax():
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=ENV, timeout=120)
     assert out.stdout.split() == ["False", "False"], out.stderr[-2000:]
     r = _ltsf("domain", "--help")
-    assert r.returncode == 0 and "mass m of each satellite, kg (default 20000)" in r.stdout
-    assert "tether axial stiffness EA, N (default 2e+06)" in r.stdout
+    text = " ".join(r.stdout.split())  # argparse wraps the help lines
+    assert r.returncode == 0 and "mass m of each satellite, or m0,m1,m2 one per body (e.g. 20000,1000,1000), kg (default 20000)" in text
+    assert "tether axial stiffness EA, or EA1,EA2 one per tether, N (default 2e+06)" in text
 
 
 @pytest.mark.parametrize("args, match", [

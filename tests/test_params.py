@@ -105,5 +105,5 @@ def test_repr_shows_every_value():
 
 @pytest.mark.parametrize("value", ["20", True, None, [1.0]])
 def test_a_non_number_is_refused_at_construction(value):
-    with pytest.raises(ValueError, match="mass_kg must be a number"):
+    with pytest.raises(ValueError, match="mass_kg must be (a number|one number or 3 numbers)"):
         lj.FormationParams(mass_kg=value)

@@ -27,6 +27,7 @@ from ..physics.initial import initial_full
 from ..physics.params import FormationParams
 from .backend import cpu_tuned_jit
 from .diagnostics import Diagnostics
+from .integrate import stiffness_factor
 from .loop import LoopSettings, check_solver, loop_options, run_queue
 from .options import RunOptions
 
@@ -159,13 +160,13 @@ def run_points(
     options = loop_options(options, settings)
     chunk_size = default_chunk_size() if chunk_size is None else check_int("chunk_size", chunk_size)
     model = options.model_of(params, situation)
-    loop = LoopSettings.from_options(options)
-    check_solver(model, loop)
     n = theta0.size
     lanes = [theta0, omega_ratio, np.full(n, params.rho) if rho is None else rho, np.full(n, params.kappa) if kappa is None else kappa]
     lanes = [np.asarray(a, dtype=float) for a in lanes]
     if any(a.shape != (n,) for a in lanes):
         raise ValueError(f"theta0, omega_ratio, rho and kappa must be 1-D of one length, got shapes {[a.shape for a in lanes]}")
+    loop = LoopSettings.from_options(options, stiffness_factor(model, lanes[3]) if n else 1)
+    check_solver(model, loop)
     devices = tuple(jax.local_devices()) if devices is None else tuple(devices)
     threads = host_threads(devices, min(int(chunk_size), n))
     n_slices = len(devices) * threads

@@ -17,6 +17,7 @@ import math
 import diffrax
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from ..core.validation import check_finite, check_int, check_positive
@@ -41,14 +42,32 @@ DEFAULTS = dict(model="full", solver="tsit5", rtol=1e-8, atol=1e-9)
 """The diffrax path's defaults for the `RunOptions` fields left ``None``."""
 
 
-def default_max_steps(orbits: float, rtol: float = 1e-8) -> int:
+PAPER_KAPPA = FormationParams().kappa  # the paper's kappa, ~8417: the step budgets are sized for its tether
+
+
+def stiffness_factor(model: Model, kappa=None) -> int:
+    """How many times the paper's tether frequency the model's fastest tether has, rounded
+    up (1 for the paper's formation and softer ones): step budgets grow by it.
+
+    The frequency of tether ``i`` with its sub-satellite goes as ``sqrt(kappa s_i / mu_i)``
+    (docs/model.md §9.2; ``sqrt(kappa)`` for equal bodies). ``kappa``: per-run values of a
+    batch (default the model's own).
+    """
+    k = float(np.max(np.asarray(model.kappa if kappa is None else kappa)))
+    if model.bodies is not None:
+        k *= float(np.max(np.asarray(model.bodies.stiffness) / np.asarray(model.bodies.mass[1:])))
+    return max(1, math.ceil(math.sqrt(k / PAPER_KAPPA) * (1.0 - 1e-9)))
+
+
+def default_max_steps(orbits: float, rtol: float = 1e-8, stiffness: int = 1) -> int:
     """Step budget: about 4 times the ~4,300 Tsit5 steps per orbit at rtol 1e-8.
 
     Tighter tolerances need more steps, as ``(1e-8/rtol)^(1/5)`` for a fifth-order pair;
-    the budget grows by that factor (rounded up) below rtol 1e-8.
+    the budget grows by that factor (rounded up) below rtol 1e-8, and by ``stiffness``
+    (`stiffness_factor`) for tethers faster than the paper's.
     """
     rtol = check_positive("rtol", rtol)
-    return (16384 * math.ceil(orbits) + 4096) * max(1, math.ceil((1e-8 / rtol) ** 0.2))
+    return (16384 * math.ceil(orbits) + 4096) * max(1, math.ceil((1e-8 / rtol) ** 0.2)) * int(stiffness)
 
 
 class Trajectory(eqx.Module):
@@ -157,9 +176,9 @@ def _run(params, situation, theta0, omega_ratio, options: RunOptions, n_save):
     theta0 = check_finite("theta0", theta0)
     omega_ratio = check_finite("omega_ratio", omega_ratio)
     n_save = int(SAVES_PER_ORBIT * options.orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
-    max_steps = default_max_steps(options.orbits, options.rtol) if options.max_steps is None else options.max_steps
     reduced = options.model == "reduced"
     mdl = options.model_of(params, sit)
+    max_steps = default_max_steps(options.orbits, options.rtol, stiffness_factor(mdl)) if options.max_steps is None else options.max_steps
     init = initial_reduced if reduced else initial_full
     y0 = init(mdl, theta0, omega_ratio, options.prestretch)
     sol = solve(

@@ -30,7 +30,7 @@ from ..physics.orbit import wrap_angle
 from ..physics.params import FormationParams
 from .backend import OwnBuffer
 from .diagnostics import Diagnostics, SolveStatus
-from .integrate import default_max_steps
+from .integrate import default_max_steps, stiffness_factor
 from .layouts import buffered_field, layout_for, splitting_parts
 from .options import ADAPTIVE_SOLVERS, DTYPES, RunOptions, run_options
 from .stepper import BLANES_MOAN_6B, erk_step, rms_error_ratio, splitting_step
@@ -100,17 +100,18 @@ class LoopSettings(eqx.Module):
         check_choice("dtype", self.dtype, DTYPES)
 
     @classmethod
-    def from_options(cls, options: RunOptions) -> "LoopSettings":
+    def from_options(cls, options: RunOptions, stiffness: int = 1) -> "LoopSettings":
         """The loop's settings of resolved `RunOptions` (``max_steps=None``:
-        `ltsf_jax.solvers.integrate.default_max_steps` for an adaptive solver, the
-        horizon's step count and a margin of 2 for a splitting)."""
+        `ltsf_jax.solvers.integrate.default_max_steps` for an adaptive solver, grown by
+        ``stiffness`` (`ltsf_jax.solvers.integrate.stiffness_factor`), the horizon's step
+        count and a margin of 2 for a splitting)."""
         if not isinstance(options.solver, str):
             raise ValueError(f"the batched loop takes its solver by name, one of {tuple(TABLEAUS) + tuple(SPLITTINGS)}; "
                              f"got {options.solver!r}")
         max_steps = options.max_steps
         if max_steps is None:
             fixed = options.solver in SPLITTINGS
-            max_steps = math.ceil(options.orbits * options.steps_per_orbit) + 2 if fixed else default_max_steps(options.orbits, options.rtol)
+            max_steps = math.ceil(options.orbits * options.steps_per_orbit) + 2 if fixed else default_max_steps(options.orbits, options.rtol, stiffness)
         return cls(rtol=float(options.rtol), atol=float(options.atol), max_steps=int(max_steps), solver=options.solver,
                    steps_per_orbit=int(options.steps_per_orbit), dtype=options.dtype)
 
@@ -385,6 +386,6 @@ def diagnose(
     options = loop_options(options, settings)
     model = options.model_of(params, situation)
     theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
-    loop = LoopSettings.from_options(options)
+    loop = LoopSettings.from_options(options, stiffness_factor(model))
     check_solver(model, loop)
     return _diagnose_one(model, jnp.asarray(theta0), jnp.asarray(omega_ratio), jnp.asarray(options.tau1), options.prestretch, loop)

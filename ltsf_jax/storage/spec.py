@@ -14,6 +14,7 @@ Units: ``theta0`` rad, ``omega_ratio`` = omega0/Omega (1), parameter axes in SI 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -23,6 +24,7 @@ from ..analyses import schema
 from ..core.validation import check_fraction, check_grid, check_int
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
+from ..solvers.integrate import stiffness_factor
 from ..solvers.loop import LoopSettings, check_solver, loop_options
 from ..solvers.options import RunOptions, run_options
 
@@ -125,8 +127,13 @@ class SweepSpec:
         )
 
     def loop_settings(self) -> LoopSettings:
-        """The `ltsf_jax.solvers.loop.LoopSettings` of the spec."""
-        return LoopSettings.from_options(self.options)
+        """The `ltsf_jax.solvers.loop.LoopSettings` of the spec (its step budget sized for
+        the stiffest tether over the parameter axes, `ltsf_jax.solvers.integrate.stiffness_factor`)."""
+        names = [name for name, _ in self.param_axes]
+        kappas = [dataclasses.replace(self.params, **dict(zip(names, combo))).kappa
+                  for combo in itertools.product(*(vals for _, vals in self.param_axes))]
+        model = self.options.model_of(self.params, self.situation)
+        return LoopSettings.from_options(self.options, stiffness_factor(model, kappas))
 
     # --- layout ---------------------------------------------------------------------
     @property

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..core.validation import check_choice, check_finite, check_int, check_orbits, check_positive, require_float64
-from ..physics.dynamics import MOTHER_MODES, coriolis, make_model
+from ..physics.dynamics import MOTHER_MODES, coriolis, make_model, require_symmetric
 from ..physics.gravity import tidal_acceleration
 from ..physics.initial import equilibrium_length
 from ..physics.orbit import require_circular
@@ -185,6 +185,7 @@ def simulate_testbed(
     slack bounces whose switching makes adaptive solves converge slowly.
     """
     require_circular(testbed.formation, "simulate_testbed", "its plant emulates a circular orbit")
+    require_symmetric(testbed.formation, "simulate_testbed", "its plant is that of three equal simulators")
     require_float64("simulate_testbed")
     sit = get_situation(situation)
     theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)

@@ -25,6 +25,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float, PRNGKeyArray
 
 from ..core.validation import check_finite, check_int, check_non_negative, check_positive
+from ..physics.dynamics import require_symmetric
 from ..physics.orbit import require_circular
 from ..physics.situations import Situation, get_situation
 from ..solvers.integrate import Trajectory
@@ -79,6 +80,7 @@ class Testbed(eqx.Module):
         if not isinstance(self.params, TestbedParams):
             raise ValueError(f"params must be a TestbedParams (see testbed_for), got {type(self.params).__name__}")
         require_circular(self.params.formation, "Testbed", "its plant emulates a circular orbit")
+        require_symmetric(self.params.formation, "Testbed", "its plant and thrusters are those of three equal simulators")
         for name in ("thrust_N", "control_rate_hz", "camera_rate_hz", "mass_start_kg", "mass_end_kg", "gas_duration_s", "field_of_view_m"):
             check_positive(name, getattr(self, name))
         for name in ("camera_noise_m", "camera_latency_s"):

@@ -57,23 +57,25 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ..core.validation import check_positive
-from ..physics.dynamics import require_symmetric
-from ..physics.params import FormationParams
+from ..physics.params import RATIOS, FormationParams, per_entry
 from ..solvers.integrate import Trajectory
 
 PAPER_TESTBED = dict(mass_kg=9.5, orbit_rate_rad_s=0.05, rest_length_m=0.45)
 """The paper's testbed choices (docs/model.md §8)."""
 
-GROUP_NAMES = ("r_bar", "K_bar", "L0_bar")
+GROUP_NAMES = ("r_bar", "K_bar", "L0_bar", *RATIOS)
 
 
 def group_mismatch(orbit: FormationParams, testbed: FormationParams) -> dict[str, float]:
-    """Relative mismatch ``group_testbed/group_orbit - 1`` of ``r_bar``, ``K_bar``, ``L0_bar``.
+    """Relative mismatch ``group_testbed/group_orbit - 1`` of ``r_bar``, ``K_bar``, ``L0_bar``
+    and the asymmetric formation's ratios (``m0/m1``, ``m2/m1``, ``L2/L1``, ``EA2/EA1``, all
+    1 for equal bodies and tethers; docs/model.md §9.2).
 
     ``F_bar`` is matched by construction of the force map (`TestbedParams.force_ratio`)
-    and ``Omega_bar = 1`` on both sides, so these three decide similarity (docs/model.md §8).
+    and ``Omega_bar = 1`` on both sides, so these decide similarity (docs/model.md §8).
     """
-    return {name: getattr(testbed, name) / getattr(orbit, name) - 1.0 for name in GROUP_NAMES}
+    a, b = orbit.groups, testbed.groups
+    return {name: getattr(b, name) / getattr(a, name) - 1.0 for name in GROUP_NAMES}
 
 
 def p16_residual(orbit: FormationParams, *, mass_kg: float, orbit_rate_rad_s: float) -> float:
@@ -115,30 +117,32 @@ class TestbedParams(eqx.Module):
 
     Build it with `testbed_for`. Fields (Python floats, all finite and > 0):
 
-    - ``mass_kg``: nominal simulator mass ``m_g`` (the one the on-board computer uses);
-    - ``rest_length_m``: testbed tether length ``L_g0``;
-    - ``axial_stiffness_N``: testbed tether stiffness ``EA_g``;
+    - ``mass_kg``: nominal simulator mass ``m_g`` (the one the on-board computer uses), or
+      one per simulator ``(m_g0, m_g1, m_g2)`` for an asymmetric formation (§9.2);
+    - ``rest_length_m``: testbed tether length ``L_g0``, or one per tether;
+    - ``axial_stiffness_N``: testbed tether stiffness ``EA_g``, or one per tether;
     - ``orbit_rate_rad_s``: emulated orbit rate ``Omega_g`` (one "orbit" is ``2 pi/Omega_g``);
     - ``mu_m3_s2``: equivalent gravitational parameter ``mu_g`` of the emulated Earth;
     - ``orbit``: the orbital `FormationParams`.
 
     The testbed's own equivalent orbit is `formation` (a `FormationParams`), so every
     orbital tool (``simulate``, ``groups``) applies to it unchanged; it keeps the orbit's
-    eccentricity, a dimensionless group (docs/model.md §9). The testbed's plant and rig
-    (`ltsf_jax.testbed.plant`, `ltsf_jax.testbed.rig`) emulate a circular orbit only.
+    eccentricity and ratios, dimensionless groups (docs/model.md §9). The testbed's plant
+    and rig (`ltsf_jax.testbed.plant`, `ltsf_jax.testbed.rig`) emulate a circular orbit and
+    equal simulators only.
     """
 
     __test__ = False  # not a pytest test class despite the name
 
-    mass_kg: float
-    rest_length_m: float
-    axial_stiffness_N: float
+    mass_kg: float | tuple[float, float, float] = eqx.field(converter=per_entry("mass_kg"))
+    rest_length_m: float | tuple[float, float] = eqx.field(converter=per_entry("rest_length_m"))
+    axial_stiffness_N: float | tuple[float, float] = eqx.field(converter=per_entry("axial_stiffness_N"))
     orbit_rate_rad_s: float
     mu_m3_s2: float
     orbit: FormationParams = FormationParams()
 
     def __check_init__(self):
-        for name in ("mass_kg", "rest_length_m", "axial_stiffness_N", "orbit_rate_rad_s", "mu_m3_s2"):
+        for name in ("orbit_rate_rad_s", "mu_m3_s2"):
             check_positive(name, getattr(self, name))
         if not isinstance(self.orbit, FormationParams):
             raise ValueError(f"orbit must be a FormationParams, got {type(self.orbit).__name__}")
@@ -270,7 +274,7 @@ class TestbedParams(eqx.Module):
             success=traj.success,
             num_steps=traj.num_steps,
             orbit_rate_rad_s=target.orbit_rate_rad_s,
-            rest_length_m=target.rest_length_m,
+            rest_length_m=target.length_unit_m,
             situation=traj.situation,
             model=traj.model,
         )
@@ -295,23 +299,31 @@ def testbed_for(
       `geometric_axial_stiffness_N`) to model a given tether and read the residual
       mismatch from `TestbedParams.mismatch`.
 
+    For an asymmetric formation (docs/model.md §9.2) these are S1's simulator and its
+    tether; the others follow from the ratios (``m_g0 = (m0/m1) m_g``, ``L_g2 = (L2/L1)
+    L_g0``, ``EA_g2 = (EA2/EA1) EA_g``), so every group matches, ratios included.
+
     **Returns:** `TestbedParams` with ``l_rg = L_g0/L0_bar``, ``mu_g = Omega_g^2 l_rg^3``
     (so ``r_bar = 1`` and ``L0_bar`` match exactly) and ``EA_g = K_bar m_g Omega_g^2 l_rg``.
 
     **Example:** ``testbed_for(FormationParams(), **PAPER_TESTBED).axial_stiffness_N`` is
     89.95 N; ``geometric_axial_stiffness_N`` would give 90 N, i.e. (P16) off by 5.05e-4.
     """
-    require_symmetric(params, "testbed_for", "the testbed's simulators and tethers are built equal (docs/model.md §8)")
     for name, value in (("mass_kg", mass_kg), ("orbit_rate_rad_s", orbit_rate_rad_s), ("rest_length_m", rest_length_m)):
         check_positive(name, value)
     l_rg = rest_length_m / params.L0_bar
     mu_g = orbit_rate_rad_s**2 * l_rg**3
     if axial_stiffness_N is None:
         axial_stiffness_N = params.K_bar * mass_kg * orbit_rate_rad_s**2 * l_rg
+    if params.ratios is not None:  # every body and tether scaled with S1's and its tether's: the ratios kept (§9.2)
+        m0, m2, l2, s2 = params.ratios
+        mass_kg, rest_length_m = (m0 * mass_kg, float(mass_kg), m2 * mass_kg), (float(rest_length_m), l2 * rest_length_m)
+        axial_stiffness_N = (float(axial_stiffness_N), s2 * axial_stiffness_N)
+    scalar = lambda v: v if isinstance(v, tuple) else float(v)
     return TestbedParams(
-        mass_kg=float(mass_kg),
-        rest_length_m=float(rest_length_m),
-        axial_stiffness_N=float(axial_stiffness_N),
+        mass_kg=scalar(mass_kg),
+        rest_length_m=scalar(rest_length_m),
+        axial_stiffness_N=scalar(axial_stiffness_N),
         orbit_rate_rad_s=float(orbit_rate_rad_s),
         mu_m3_s2=float(mu_g),
         orbit=params,
