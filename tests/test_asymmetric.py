@@ -165,8 +165,10 @@ def test_a_heavy_mother_approaches_the_held_mother():
 
 def test_a_testbed_of_unequal_simulators_keeps_every_group():
     """`testbed_for` scales every simulator and tether with S1's: all groups match, the
-    ratios included, and the testbed's trajectory is the orbit's in dimensionless form
-    (its own SI solve, mapped back with the similarity scales)."""
+    ratios included, and the testbed's trajectory is the orbit's in dimensionless form:
+    the testbed's equivalent formation solved in its SI units, and the table's own plant
+    (`simulate_testbed`, ideal continuous thrusters), mapped back with the similarity
+    scales, free and held mother."""
     p = lj.FormationParams(**ASYM)
     tb = lj.testbed_for(p, mass_kg=9.5, orbit_rate_rad_s=0.05, rest_length_m=0.45)
     assert tb.mass_kg == (190.0, 9.5, 14.25) and tb.rest_length_m == pytest.approx((0.45, 0.36), rel=1e-15)
@@ -176,6 +178,13 @@ def test_a_testbed_of_unequal_simulators_keeps_every_group():
     back = tb.trajectory_to_orbit(table)
     np.testing.assert_allclose(np.asarray(back.positions_m), np.asarray(orbit.positions_m), rtol=0, atol=1e-6 * p.length_unit_m)
     np.testing.assert_allclose(np.asarray(back.t_s), np.asarray(orbit.t_s), rtol=1e-12)
+    for mother in ("free", "held"):  # the table's own plant, ideal thrusters: the orbit's motion in testbed units
+        orbit = lj.simulate(p, 1, 0.3, -0.8, **(kw | dict(mother=mother)))
+        plant = tb.trajectory_to_orbit(lj.testbed.simulate_testbed(tb, 1, 0.3, -0.8, orbits=0.1, n_save=21, mother=mother,
+                                                                   prestretch=True))
+        np.testing.assert_allclose(np.asarray(plant.positions_m), np.asarray(orbit.positions_m), rtol=0, atol=1e-5 * p.length_unit_m)
+    with pytest.raises(ValueError, match="mass_start_kg and mass_end_kg drift the mass of equal simulators"):
+        lj.testbed.simulate_testbed(tb, 1, 0.3, -0.8, orbits=0.1, mass_start_kg=9.75)
 
 
 def test_collapse_and_slack_are_judged_per_tether():

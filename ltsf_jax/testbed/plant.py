@@ -31,9 +31,9 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..core.validation import check_choice, check_finite, check_int, check_orbits, check_positive, require_float64
-from ..physics.dynamics import MOTHER_MODES, coriolis, make_model, require_symmetric
+from ..physics.dynamics import MOTHER_MODES, coriolis, make_model
 from ..physics.gravity import tidal_acceleration
-from ..physics.initial import equilibrium_length
+from ..physics.initial import equilibrium_length, initial_full
 from ..physics.orbit import require_circular
 from ..physics.situations import Situation, get_situation
 from ..solvers.integrate import Trajectory
@@ -41,28 +41,34 @@ from .similarity import TestbedParams
 
 
 class TablePlant(eqx.Module):
-    """Numbers of the testbed as arrays (one compile serves all), switches static."""
+    """Numbers of the testbed as arrays (one compile serves all), switches static.
 
-    rest_length_m: Float[Array, ""]
-    axial_stiffness_N: Float[Array, ""]
+    ``rest_length_m``, ``axial_stiffness_N``: one value, or one per tether (unequal
+    simulators and tethers, docs/model.md §9.2); ``length_unit_m``: ``L_g0`` (of tether
+    S0-S1)."""
+
+    rest_length_m: Float[Array, "*tethers"]
+    axial_stiffness_N: Float[Array, "*tethers"]
     orbit_rate_rad_s: Float[Array, ""]
     rho: Float[Array, ""]  # r_Og / L_g0
     basis: Float[Array, "2 3"]  # rows e_a, e_b of the situation
     mother_held: bool = eqx.field(static=True)
+    length_unit_m: Float[Array, ""] | None = None
 
 
 def table_plant(tb: TestbedParams, situation: Situation, held: bool) -> TablePlant:
     """The `TablePlant` of testbed ``tb`` in ``situation``'s plane; ``held``: mother anchored."""
     f = lambda v: jnp.asarray(v, dtype=float)
+    unit = tb.formation.length_unit_m
     return TablePlant(
         f(tb.rest_length_m), f(tb.axial_stiffness_N), f(tb.orbit_rate_rad_s),
-        f(tb.orbit_radius_m / tb.rest_length_m), f(situation.basis), held,
+        f(tb.orbit_radius_m / unit), f(situation.basis), held, f(unit),
     )
 
 
 def equivalent_acceleration(plant: TablePlant, r_m, v_m_s):
     """In-plane equivalent acceleration (P8–P11) at table positions/velocities ``(..., 2)``."""
-    L, W = plant.rest_length_m, plant.orbit_rate_rad_s
+    L, W = plant.length_unit_m, plant.orbit_rate_rad_s
     r3 = r_m @ plant.basis
     v3 = v_m_s @ plant.basis
     tidal = tidal_acceleration(r3 / L, plant.rho) * (W * W * L)
@@ -78,8 +84,13 @@ def tether_forces(plant: TablePlant, r_m):
     return jnp.concatenate([-jnp.sum(pull, axis=0, keepdims=True), pull], axis=0)
 
 
+def per_body(mass_kg):
+    """A mass as the loop's forces ``(3, 2)`` divide by it: one value, or ``(3, 1)`` per body."""
+    return jnp.reshape(mass_kg, (-1, 1)) if jnp.ndim(mass_kg) else mass_kg
+
+
 def table_acceleration(plant: TablePlant, r_m, thrust_N, mass_kg):
-    acc = (tether_forces(plant, r_m) + thrust_N) / mass_kg
+    acc = (tether_forces(plant, r_m) + thrust_N) / per_body(mass_kg)
     if plant.mother_held:
         acc = acc.at[0].set(0.0)
     return acc
@@ -100,19 +111,19 @@ def equivalent_force_N(
     """
     sit = get_situation(situation)
     plant = table_plant(testbed, sit, False)
-    m = testbed.mass_kg if mass_kg is None else mass_kg
-    return m * equivalent_acceleration(plant, jnp.asarray(positions_m, float), jnp.asarray(velocities_m_s, float))
+    m = jnp.asarray(testbed.mass_kg if mass_kg is None else mass_kg, float)
+    return per_body(m) * equivalent_acceleration(plant, jnp.asarray(positions_m, float), jnp.asarray(velocities_m_s, float))
 
 
 def _continuous_field(t, y, args):
     plant, m_nominal, m0, m_rate = args
     r, v = y[0], y[1]
-    thrust = m_nominal * equivalent_acceleration(plant, r, v)
+    thrust = per_body(m_nominal) * equivalent_acceleration(plant, r, v)
     return jnp.stack([v, table_acceleration(plant, r, thrust, m0 + m_rate * t)])
 
 
 def initial_table_state(
-    testbed: TestbedParams, situation, theta0: float, omega_ratio: float, prestretch: bool = False
+    testbed: TestbedParams, situation, theta0: float, omega_ratio: float, prestretch: bool = False, held: bool = False
 ) -> Float[Array, "2 3 2"]:
     """Table state ``[pos/vel, S0/S1/S2, a/b]`` of docs/model.md §4 in testbed SI units.
 
@@ -120,8 +131,17 @@ def initial_table_state(
     ``omega_g0 d0 (cos theta0, -sin theta0)`` with ``omega_g0 = omega_ratio Omega_g``;
     S2 = -S1. ``d0 = L_g0`` (unstretched, as a release on the table) or, with
     ``prestretch``, the static equilibrium length of `ltsf_jax.physics.initial.equilibrium_length`.
+    Unequal simulators and tethers: the start of `ltsf_jax.physics.initial.initial_full`
+    (each tether at its own length, the free mother's centre of mass at O, §9.2) in
+    testbed units.
     """
     sit = get_situation(situation)
+    ratios = testbed.formation.ratios
+    if ratios is not None:
+        model = make_model(testbed.formation.rho, testbed.formation.kappa, sit, mother="held" if held else "free", ratios=ratios)
+        y = initial_full(model, theta0, omega_ratio, prestretch) @ jnp.asarray(sit.basis).T  # (2, 3, 2) in L_g0, Omega_g L_g0
+        L = testbed.formation.length_unit_m
+        return y * jnp.asarray([L, L * testbed.orbit_rate_rad_s])[:, None, None]
     d0 = 1.0
     if prestretch:
         model = make_model(testbed.formation.rho, testbed.formation.kappa, sit)
@@ -185,25 +205,28 @@ def simulate_testbed(
     slack bounces whose switching makes adaptive solves converge slowly.
     """
     require_circular(testbed.formation, "simulate_testbed", "its plant emulates a circular orbit")
-    require_symmetric(testbed.formation, "simulate_testbed", "its plant is that of three equal simulators")
     require_float64("simulate_testbed")
     sit = get_situation(situation)
     theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
     orbits = check_orbits(orbits)
     held = mother_held(sit, mother)
     m = testbed.mass_kg
+    if isinstance(m, tuple) and (mass_start_kg is not None or mass_end_kg is not None):
+        raise ValueError("mass_start_kg and mass_end_kg drift the mass of equal simulators; a testbed of unequal "
+                         "simulators (one mass_kg per body) runs at its nominal masses: leave them None")
     m0 = m if mass_start_kg is None else mass_start_kg
     m1 = m if mass_end_kg is None else mass_end_kg
-    check_positive("mass_start_kg", m0)
-    check_positive("mass_end_kg", m1)
+    if not isinstance(m, tuple):
+        check_positive("mass_start_kg", m0)
+        check_positive("mass_end_kg", m1)
     n_save = int(400 * orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
     t1 = orbits * testbed.orbital_period_s
-    atol = rtol * testbed.rest_length_m * min(1.0, testbed.orbit_rate_rad_s) if atol is None else atol
+    atol = rtol * testbed.formation.length_unit_m * min(1.0, testbed.orbit_rate_rad_s) if atol is None else atol
     max_steps = int(16384 * math.ceil(orbits)) + 4096 if max_steps is None else int(max_steps)
     plant = table_plant(testbed, sit, held)
-    y0 = initial_table_state(testbed, sit, theta0, omega_ratio, prestretch)
+    y0 = initial_table_state(testbed, sit, theta0, omega_ratio, prestretch, held)
     f = lambda v: jnp.asarray(v, dtype=float)
-    sol = _solve_continuous(plant, y0, f(t1), n_save, f(m), f(m0), f((m1 - m0) / t1), f(rtol), f(atol), max_steps)
+    sol = _solve_continuous(plant, y0, f(t1), n_save, f(m), f(m0), (f(m1) - f(m0)) / t1, f(rtol), f(atol), max_steps)
     ys = sol.ys
     return Trajectory(
         t_s=sol.ts,
@@ -213,7 +236,7 @@ def simulate_testbed(
         success=(sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(ys)),
         num_steps=sol.stats["num_accepted_steps"],
         orbit_rate_rad_s=testbed.orbit_rate_rad_s,
-        rest_length_m=testbed.rest_length_m,
+        rest_length_m=testbed.formation.length_unit_m,
         situation=sit,
         model="testbed",
     )
