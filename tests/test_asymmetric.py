@@ -152,7 +152,9 @@ def test_free_formations_centre_of_mass_follows_hill():
 
 def test_a_heavy_mother_approaches_the_held_mother():
     """m0/m1 = 1e4, free mother, against the mother held: S1 and S2 relative to S0 agree to
-    ~m1/m0 over a quarter orbit (a tenth of that ratio's mismatch at m0/m1 = 10)."""
+    ~m1/m0 over a quarter orbit. Measured (2026-12-18), largest gap over the run: 0.91 m at
+    m0/m1 = 10, 0.099 m at 100, 0.010 m at 1000, 0.0010 m at 1e4 (of 10 km and 8 km
+    tethers): first order in m1/m0."""
     def relative(m0, mother):
         p = lj.FormationParams(mass_kg=(m0, 1000.0, 1000.0), rest_length_m=(10000.0, 8000.0))
         tr = lj.simulate(p, 1, 0.2, -1.0, orbits=0.25, prestretch=True, mother=mother, rtol=1e-10, atol=1e-10, n_save=51)
