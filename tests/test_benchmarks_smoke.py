@@ -230,3 +230,10 @@ def test_critical_scripts_run(tmp_path):
     text = readme.read_text()
     assert text.startswith("before\n") and text.endswith("after\n") and "old" not in text
     assert text.count("| < 0 |") == 3 and text.count("| > 0 |") == 3
+
+
+@pytest.mark.slow  # eight short critical-value searches and four small maps
+def test_asymmetry_study_smoke(tmp_path):
+    out = _run_smoke("asymmetry_study.py", "--plot", str(tmp_path / "maps.png"))
+    assert "| m0/m1 | pendulum limit |" in out and "| L2/L1 | pendulum limit |" in out
+    assert (tmp_path / "maps.png").stat().st_size > 10_000
