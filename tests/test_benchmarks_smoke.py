@@ -40,6 +40,9 @@ def test_sweep_throughput_smoke():
                   "(a) vmap diffeqsolve", "(b) numba Tsit5", "(b') numba Tsit5, SIMD across lanes", "(c) scipy RK45"):
         assert f"| 16 | {label}" in out, out
     assert "float32 over float64, splitting |" in out
+    assert "| N | vs (a) vmap diffeqsolve |" in out
+    assert ("failed lanes: project 0, project-xla-default 0, project-splitting 0, project-float32 0, project-splitting-float32 0, "
+            "diffrax 0, numba 0, numba-lanes 0") in out
 
 
 @pytest.mark.slow  # six short lines, each compiled in both dtypes
@@ -56,8 +59,6 @@ def test_float32_scripts_run(tmp_path):
         assert p.returncode == 0, p.stderr[-3000:]
         assert "tsit5, float32, rtol 1e-06" in p.stdout and "classes agree on" in p.stdout
     assert f"(read from {cache})" in p.stdout
-    assert "| N | vs (a) vmap diffeqsolve |" in out
-    assert "failed lanes: project 0, project-xla-default 0, project-splitting 0, numba 0, numba-lanes 0, diffrax 0" in out
 
 
 @pytest.mark.slow  # compiles of both solvers

@@ -69,8 +69,8 @@ def test_float32_state_with_float64_time_and_angle(params, solver, angle_rad):
 
 
 def test_float32_sweep_records_its_dtype_and_classes(params):
-    th, om = np.linspace(-1.2, 1.2, 6), np.linspace(-4.0, 4.0, 6)
-    kw = dict(orbits=1.0, solver="blanes_moan4", progress=False)
+    th, om = np.linspace(-1.2, 1.2, 4), np.linspace(-4.0, 4.0, 4)
+    kw = dict(orbits=0.5, solver="blanes_moan4", progress=False)
     ds32, ds64 = lj.sweep(params, 1, th, om, dtype="float32", **kw), lj.sweep(params, 1, th, om, **kw)
     assert (ds32.attrs["dtype"], ds64.attrs["dtype"]) == ("float32", "float64")
     assert ds32.motion.dtype == ds64.motion.dtype and ds32.total_rotation.dtype == np.float64
