@@ -229,7 +229,7 @@ def test_critical_scripts_run(tmp_path):
                         "--tol", "0.01", "--readme", str(readme)], capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     text = readme.read_text()
-    assert text.startswith("before\n") and text.endswith("after\n") and "old" not in text
+    assert text.startswith("before\n") and text.endswith("after\n") and "\nold\n" not in text  # the block replaced
     assert text.count("| < 0 |") == 3 and text.count("| > 0 |") == 3
 
 
