@@ -9,6 +9,8 @@ const`` at each value (`ltsf_jax.critical_values`).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import xarray as xr
 from tqdm.auto import tqdm
@@ -19,6 +21,8 @@ from .critical import CriticalResult, critical_values
 from .sweep import sweep
 
 RATIO_LABELS = {"m0_over_m1": "m0/m1", "m2_over_m1": "m2/m1", "L2_over_L1": "L2/L1", "EA2_over_EA1": "EA2/EA1"}
+RATIO_FIELDS = {"m0_over_m1": "mass_kg", "m2_over_m1": "mass_kg", "L2_over_L1": "rest_length_m", "EA2_over_EA1": "axial_stiffness_N"}
+"""The `FormationParams` field each ratio changes."""
 
 
 def ratio_params(params: FormationParams, ratio: str, value: float) -> FormationParams:
@@ -29,8 +33,7 @@ def ratio_params(params: FormationParams, ratio: str, value: float) -> Formation
     (m0, m1, m2), (L1, L2), (E1, E2) = params.masses_kg, params.rest_lengths_m, params.axial_stiffnesses_N
     change = {"m0_over_m1": dict(mass_kg=(value * m1, m1, m2)), "m2_over_m1": dict(mass_kg=(m0, m1, value * m1)),
               "L2_over_L1": dict(rest_length_m=(L1, value * L1)), "EA2_over_EA1": dict(axial_stiffness_N=(E1, value * E1))}[ratio]
-    return FormationParams(**{**{f: getattr(params, f) for f in ("mass_kg", "rest_length_m", "axial_stiffness_N", "orbit_rate_rad_s",
-                                                                   "mu_m3_s2", "eccentricity")}, **change})
+    return dataclasses.replace(params, **change)
 
 
 def ratio_sweep(params: FormationParams, situation, ratio: str, values, theta0, omega_ratio, options=None, *, progress: bool = True,
@@ -48,9 +51,8 @@ def ratio_sweep(params: FormationParams, situation, ratio: str, values, theta0, 
     vals = check_grid(ratio, values)
     maps = [sweep(ratio_params(params, ratio, v), situation, theta0, omega_ratio, options, progress=False, **kwargs)
             for v in tqdm(vals, desc=f"{RATIO_LABELS[ratio]} sweep", unit="map", disable=not progress)]
-    field = {"m0_over_m1": "mass_kg", "m2_over_m1": "mass_kg", "L2_over_L1": "rest_length_m", "EA2_over_EA1": "axial_stiffness_N"}[ratio]
     ds = xr.concat([m.drop_attrs(deep=False) for m in maps], dim=xr.Variable(ratio, vals, {"units": "1", "long_name": f"ratio {RATIO_LABELS[ratio]}"}))
-    attrs = {k: v for k, v in maps[0].attrs.items() if k != f"param_{field}"}
+    attrs = {k: v for k, v in maps[0].attrs.items() if k != f"param_{RATIO_FIELDS[ratio]}"}
     return ds.assign_attrs(attrs | {"ratio_axis": ratio})
 
 

@@ -23,7 +23,6 @@ from ..physics.params import FormationParams
 from ..physics.situations import get_situation
 from ..solvers.batch import run_points
 from ..solvers.diagnostics import Diagnostics
-from ..solvers.integrate import stiffness_factor
 from ..solvers.loop import LoopSettings, loop_options
 from ..solvers.options import RunOptions
 from . import schema
@@ -94,7 +93,7 @@ def sweep(
         th_flat, om_flat, shape = T.ravel(), W.ravel(), T.shape
     out = run_points(params, sit, th_flat, om_flat, options, chunk_size=chunk_size, progress=progress)
     out["motion"] = np.asarray(classify(Diagnostics(**out), collapse_threshold))
-    loop = LoopSettings.from_options(options, stiffness_factor(options.model_of(params, sit)))  # as `run_points` sets it
+    loop = LoopSettings.from_options(options, options.model_of(params, sit))  # as `run_points` sets it
     attrs = schema.attributes(params, sit, options, loop, collapse_threshold=collapse_threshold,
                               paired=paired)
     return schema.results_dataset(out, schema.grid_coords(th, om, paired), schema.grid_dims(paired), shape, attrs)

@@ -62,9 +62,17 @@ class Bodies(eqx.Module):
         return cls(f(m0, 1.0, m2), f(1.0, l2), f(1.0, s2))
 
 
+def tether_constants(model: "Model", tether: int) -> tuple:
+    """``(kappa s_i, l_i)``: stiffness and rest length of tether ``tether`` (0: S0-S1, 1:
+    S0-S2) in the L0 unit (§9.2); ``(kappa, 1.0)`` for the paper's formation."""
+    if model.bodies is None:
+        return model.kappa, 1.0
+    return model.kappa * model.bodies.stiffness[tether], model.bodies.rest[tether]
+
+
 def rest_lengths(model: "Model") -> tuple:
     """The tethers' rest lengths in units of ``L0``: Python 1.0s for the paper's formation."""
-    return (1.0, 1.0) if model.bodies is None else (model.bodies.rest[0], model.bodies.rest[1])
+    return tuple(tether_constants(model, i)[1] for i in range(2))
 
 
 def require_symmetric(model, entry: str, why: str) -> None:
@@ -189,11 +197,10 @@ def full_field_components(tau, c: tuple, model: Model) -> tuple:
     acc = [frame_components(tau, r[b], v[b], model) for b in range(3)]
     bodies = model.bodies
     for b in (1, 2):  # tethers S0-S1, S0-S2 (P3, P4); unequal bodies and tethers: §9.2
-        if bodies is None:
-            p = near = pull_components(r[b], r[0], model.kappa, model.smoothing)
-        else:
-            t = pull_components(r[b], r[0], model.kappa * bodies.stiffness[b - 1], model.smoothing, bodies.rest[b - 1])
-            p, near = [u / bodies.mass[b] for u in t], [u / bodies.mass[0] for u in t]
+        kappa_b, rest_b = tether_constants(model, b - 1)
+        p = near = pull_components(r[b], r[0], kappa_b, model.smoothing, rest_b)
+        if bodies is not None:  # each end accelerated by its own mass
+            p, near = [u / bodies.mass[b] for u in p], [u / bodies.mass[0] for u in p]
         for k in range(3):
             acc[b][k] = acc[b][k] + p[k]
             acc[0][k] = acc[0][k] - near[k]
@@ -240,12 +247,10 @@ def reduced_field_components(tau, xi: tuple, model: Model, tether: int = 0) -> t
     sit = model.situation
     r, v = embed_in_plane(xi[0], xi[2], sit), embed_in_plane(xi[1], xi[3], sit)
     acc = frame_components(tau, r, v, model)
-    if model.bodies is None:
-        pull = pull_components(r, None, model.kappa, model.smoothing)
-    else:
-        bodies = model.bodies
-        pull = [u / bodies.mass[tether + 1] for u in
-                pull_components(r, None, model.kappa * bodies.stiffness[tether], model.smoothing, bodies.rest[tether])]
+    kappa_i, rest_i = tether_constants(model, tether)
+    pull = pull_components(r, None, kappa_i, model.smoothing, rest_i)
+    if model.bodies is not None:
+        pull = [u / model.bodies.mass[tether + 1] for u in pull]
     acc = [a + p for a, p in zip(acc, pull)]
     return xi[1], component_along(acc, sit.e_a), xi[3], component_along(acc, sit.e_b)
 
@@ -282,10 +287,10 @@ def jacobi_components(c: tuple, model: Model):
         potential = sum(tidal_potential_components(*r[b], model.rho) for b in range(3))
         elastic = sum(elastic_energy_components(*sep[i], model.kappa) for i in range(2))
         return not_conserved(kinetic + potential + elastic, model)
-    m, rest, stiff = model.bodies.mass, model.bodies.rest, model.bodies.stiffness  # per unit mass of S1 (§9.2)
+    m = model.bodies.mass  # per unit mass of S1 (§9.2)
     kinetic = sum(0.5 * m[b] * sum(u * u for u in c[9 + 3 * b: 12 + 3 * b]) for b in range(3))
     potential = sum(m[b] * tidal_potential_components(*r[b], model.rho) for b in range(3))
-    elastic = sum(elastic_energy_components(*sep[i], model.kappa * stiff[i], rest[i]) for i in range(2))
+    elastic = sum(elastic_energy_components(*sep[i], *tether_constants(model, i)) for i in range(2))
     return not_conserved(kinetic + potential + elastic, model)
 
 
@@ -309,9 +314,8 @@ def reduced_jacobi_components(xi: tuple, model: Model, tether: int = 0):
     if model.bodies is None:
         J = 0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, model.rho) + elastic_energy_components(*r, model.kappa)
         return not_conserved(J, model)
-    m, rest, stiff = model.bodies.mass[tether + 1], model.bodies.rest[tether], model.bodies.stiffness[tether]
-    J = m * (0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, model.rho)) + \
-        elastic_energy_components(*r, model.kappa * stiff, rest)
+    J = model.bodies.mass[tether + 1] * (0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, model.rho)) + \
+        elastic_energy_components(*r, *tether_constants(model, tether))
     return not_conserved(J, model)
 
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from .dynamics import Model, embed_in_plane, frame_components, reduced_to_full, stack_full
+from .dynamics import Model, embed_in_plane, frame_components, reduced_to_full, stack_full, tether_constants
 
 
 def equilibrium_length(model: Model, theta0, omega_ratio, iterations: int = 6, tether: int = 0) -> Float[Array, ""]:
@@ -36,7 +36,9 @@ def equilibrium_length(model: Model, theta0, omega_ratio, iterations: int = 6, t
     u = embed_in_plane(jnp.sin(theta0), jnp.cos(theta0), model.situation)
     t = embed_in_plane(jnp.cos(theta0), -jnp.sin(theta0), model.situation)
     b = model.bodies
-    rest, stiffness = (1.0, model.kappa) if b is None else (b.rest[tether], model.kappa * b.stiffness[tether] / b.mass[tether + 1])
+    stiffness, rest = tether_constants(model, tether)
+    if b is not None:  # the tension's acceleration of the sub-satellite
+        stiffness = stiffness / b.mass[tether + 1]
     d = rest * jnp.ones_like(theta0)
     for _ in range(iterations):
         acc = frame_components(0.0, tuple(d * u[k] for k in range(3)), tuple(w * d * t[k] for k in range(3)), model)

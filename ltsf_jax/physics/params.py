@@ -6,7 +6,7 @@ Symbols
 name                meaning                                      unit
 ==================  ===========================================  ============
 ``mass_kg``         mass ``m`` of each of S0, S1, S2, or         kg
-                    ``(m0, m1, m2)``, one per body (§9)
+                    ``(m0, m1, m2)``, one per body (§9.2)
 ``rest_length_m``   unstrained tether length ``L0``, or          m
                     ``(L1, L2)``, one per tether S0-S1, S0-S2
 ``axial_stiffness_N``  tether axial stiffness ``EA``, or          N
@@ -52,6 +52,7 @@ def per_entry(name: str):
     """The converter of a `PER_ENTRY` field: one number, or one per body or tether."""
     count, what = PER_ENTRY[name]
     return lambda value: check_per_entry(name, value, count, what)
+
 
 class FormationParams(eqx.Module):
     """SI parameters of the linear tethered formation; defaults are the paper's values.

@@ -27,7 +27,6 @@ from ..physics.initial import initial_full
 from ..physics.params import FormationParams
 from .backend import cpu_tuned_jit
 from .diagnostics import Diagnostics
-from .integrate import stiffness_factor
 from .loop import LoopSettings, check_solver, loop_options, run_queue
 from .options import RunOptions
 
@@ -165,7 +164,7 @@ def run_points(
     lanes = [np.asarray(a, dtype=float) for a in lanes]
     if any(a.shape != (n,) for a in lanes):
         raise ValueError(f"theta0, omega_ratio, rho and kappa must be 1-D of one length, got shapes {[a.shape for a in lanes]}")
-    loop = LoopSettings.from_options(options, stiffness_factor(model, lanes[3]) if n else 1)
+    loop = LoopSettings.from_options(options, model, lanes[3])
     check_solver(model, loop)
     devices = tuple(jax.local_devices()) if devices is None else tuple(devices)
     threads = host_threads(devices, min(int(chunk_size), n))

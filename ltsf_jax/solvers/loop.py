@@ -100,17 +100,19 @@ class LoopSettings(eqx.Module):
         check_choice("dtype", self.dtype, DTYPES)
 
     @classmethod
-    def from_options(cls, options: RunOptions, stiffness: int = 1) -> "LoopSettings":
+    def from_options(cls, options: RunOptions, model: Model | None = None, kappa=None) -> "LoopSettings":
         """The loop's settings of resolved `RunOptions` (``max_steps=None``:
-        `ltsf_jax.solvers.integrate.default_max_steps` for an adaptive solver, grown by
-        ``stiffness`` (`ltsf_jax.solvers.integrate.stiffness_factor`), the horizon's step
-        count and a margin of 2 for a splitting)."""
+        `ltsf_jax.solvers.integrate.default_max_steps` for an adaptive solver, grown for
+        ``model``'s fastest tether over the runs' ``kappa`` values
+        (`ltsf_jax.solvers.integrate.stiffness_factor`; no model: the paper's budget), the
+        horizon's step count and a margin of 2 for a splitting)."""
         if not isinstance(options.solver, str):
             raise ValueError(f"the batched loop takes its solver by name, one of {tuple(TABLEAUS) + tuple(SPLITTINGS)}; "
                              f"got {options.solver!r}")
         max_steps = options.max_steps
         if max_steps is None:
             fixed = options.solver in SPLITTINGS
+            stiffness = 1 if model is None else stiffness_factor(model, kappa)
             max_steps = math.ceil(options.orbits * options.steps_per_orbit) + 2 if fixed else default_max_steps(options.orbits, options.rtol, stiffness)
         return cls(rtol=float(options.rtol), atol=float(options.atol), max_steps=int(max_steps), solver=options.solver,
                    steps_per_orbit=int(options.steps_per_orbit), dtype=options.dtype)
@@ -213,7 +215,8 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
     tau, y, diag = lane.tau, lane.y, lane.diag
     wide = lambda u: u.astype(ACCUMULATOR)
     tau_state = tau.astype(settings.dtype)  # the time the field sees (float32: circular orbits only, `check_solver`)
-    own, own_wide = OwnBuffer.from_traced(jnp.asarray(tau1, settings.dtype)), OwnBuffer.from_traced(tau1)
+    own = OwnBuffer.from_traced(jnp.asarray(tau1, settings.dtype))
+    own_wide = own if settings.dtype == "float64" else OwnBuffer.from_traced(tau1)  # for the float64 accumulators
     if settings.solver in SPLITTINGS:
         scheme = SPLITTINGS[settings.solver]
         n = jnp.maximum(jnp.ceil(settings.steps_per_orbit * tau1 / (2.0 * math.pi) * (1.0 - 1e-12)), 1.0)  # round-off: no extra step
@@ -386,6 +389,6 @@ def diagnose(
     options = loop_options(options, settings)
     model = options.model_of(params, situation)
     theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
-    loop = LoopSettings.from_options(options, stiffness_factor(model))
+    loop = LoopSettings.from_options(options, model)
     check_solver(model, loop)
     return _diagnose_one(model, jnp.asarray(theta0), jnp.asarray(omega_ratio), jnp.asarray(options.tau1), options.prestretch, loop)

@@ -24,7 +24,6 @@ from ..analyses import schema
 from ..core.validation import check_fraction, check_grid, check_int
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
-from ..solvers.integrate import stiffness_factor
 from ..solvers.loop import LoopSettings, check_solver, loop_options
 from ..solvers.options import RunOptions, run_options
 
@@ -133,7 +132,7 @@ class SweepSpec:
         kappas = [dataclasses.replace(self.params, **dict(zip(names, combo))).kappa
                   for combo in itertools.product(*(vals for _, vals in self.param_axes))]
         model = self.options.model_of(self.params, self.situation)
-        return LoopSettings.from_options(self.options, stiffness_factor(model, kappas))
+        return LoopSettings.from_options(self.options, model, kappas)
 
     # --- layout ---------------------------------------------------------------------
     @property
