@@ -124,6 +124,28 @@ def test_full_model_matches_an_independent_si_reference(mother):
     assert d[0, 1] / d[0, 0] == pytest.approx(0.8, rel=1e-3)  # each tether at its own (pre-stretched) length
 
 
+@pytest.mark.parametrize("formation", [dict(rest_length_m=(1e4, 5e3)), dict(mass_kg=(2e4, 2e4, 4e4))], ids=["L2=L1/2", "m2=2m1"])
+@pytest.mark.parametrize("mother", ["free", "held"])
+def test_the_prestretched_equilibrium_start_holds_each_tether_still(formation, mother):
+    """From the pre-stretched start at the equilibrium (``theta0 = 0``, ``omega0 = 0``) the
+    tethers keep their length: integrated by DOP853 on the independent `si_rhs` over 0.05
+    orbit, each tether's strain swings by at most 2 % of its mean. Balancing each tether as
+    if S0 were held swung them by 39-85 % with the mother free (measured 2026-12-18);
+    the coupled balance with the mother's recoil leaves 4e-5 %."""
+    p = lj.FormationParams(**formation)
+    W = p.orbit_rate_rad_s
+    y0 = lj.initial_full(lj.RunOptions(mother=mother).model_of(p, 1), 0.0, 0.0, prestretch=True)
+    y0 = np.asarray(y0) * np.array([p.length_unit_m, p.length_unit_m * W])[:, None, None]
+    sol = solve_ivp(si_rhs(p, mother == "held"), (0.0, 0.1 * math.pi / W), y0.ravel(), method="DOP853", rtol=1e-11,
+                    atol=1e-8, t_eval=np.linspace(0.0, 0.1 * math.pi / W, 801))
+    assert sol.success
+    r = sol.y[:9].T.reshape(-1, 3, 3)
+    strain = np.linalg.norm(r[:, 1:] - r[:, :1], axis=-1) / np.array(p.rest_lengths_m) - 1.0
+    assert np.all(strain > 0)
+    swing = (strain.max(0) - strain.min(0)) / strain.mean(0)
+    assert swing.max() < 0.02, swing
+
+
 def test_free_formations_centre_of_mass_follows_hill():
     """With gravity effectively linear (a 10 m formation, rho ~ 7e5) the centre of mass of
     a free asymmetric formation moves as one point under Hill's equations, whatever the

@@ -21,30 +21,63 @@ from jaxtyping import Array, ArrayLike, Float
 from .dynamics import Model, embed_in_plane, frame_components, reduced_to_full, stack_full, tether_constants
 
 
-def equilibrium_length(model: Model, theta0, omega_ratio, iterations: int = 6, tether: int = 0) -> Float[Array, ""]:
-    """Static stretch ``d0`` (units of L0) solving ``kappa (d-1) = d w^2 + u.(gravity and frame)``.
+def equilibrium_length(model: Model, theta0, omega_ratio, iterations: int = 6) -> Float[Array, ""]:
+    """Static stretch ``d0`` (units of L0) of the paper's formation, solving
+    ``kappa (d-1) = d w^2 + u.(gravity and frame)`` on S1's side (S2 mirrors it).
 
     ``u`` is the tether direction, ``w = omega_ratio``, and gravity and the frame's
     accelerations are those at ``tau = 0`` (`ltsf_jax.physics.dynamics.frame_components`);
     the fixed-point map contracts by ``O(w^2/kappa)``, so a few iterations reach machine
-    precision. ``tether`` 1 (S0-S2) of an asymmetric formation solves
-    ``kappa s_2 (d/l_2 - 1)/(m2/m1) = ...`` with its own ratios (§9.2), on S1's side as the
-    mirrored start of equal tethers does (the tidal field differs between the two sides
-    by ``O(d/rho)``, a relative 1e-6 of the stretch).
+    precision. For equal bodies the mother's reactions to the two tethers cancel, so this is
+    the balance of a held mother and of a free one alike. An asymmetric formation:
+    `equilibrium_lengths`.
     """
     theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)
     u = embed_in_plane(jnp.sin(theta0), jnp.cos(theta0), model.situation)
     t = embed_in_plane(jnp.cos(theta0), -jnp.sin(theta0), model.situation)
-    b = model.bodies
-    stiffness, rest = tether_constants(model, tether)
-    if b is not None:  # the tension's acceleration of the sub-satellite
-        stiffness = stiffness / b.mass[tether + 1]
-    d = rest * jnp.ones_like(theta0)
+    d = jnp.ones_like(theta0)
     for _ in range(iterations):
         acc = frame_components(0.0, tuple(d * u[k] for k in range(3)), tuple(w * d * t[k] for k in range(3)), model)
-        outward = w * w * d + sum(u[k] * acc[k] for k in range(3))
-        d = 1.0 + outward / stiffness if b is None else rest * (1.0 + outward / stiffness)
+        d = 1.0 + (w * w * d + sum(u[k] * acc[k] for k in range(3))) / model.kappa
     return d
+
+
+def equilibrium_lengths(model: Model, theta0, omega_ratio, iterations: int = 8) -> tuple[Array, Array]:
+    """``(d1, d2)``, units of L0: the static stretches of an asymmetric formation (§9.2).
+
+    The line spins rigidly at ``w = omega_ratio`` with S1 at ``+d1 u`` and S2 at ``-d2 u``
+    from S0, about the formation's centre of mass at O (a free mother) or about S0 at O (a
+    held one). Both lengths stay constant at the start when the tensions
+    ``T_i = kappa s_i (d_i/l_i - 1)`` (per unit mass of S1) balance each tether's relative
+    radial acceleration, the mother's recoil included::
+
+        T_1 (1/mu_1 + 1/mu_0) - T_2/mu_0 = R_1,     T_2 (1/mu_2 + 1/mu_0) - T_1/mu_0 = R_2
+        R_i = w^2 d_i + u_i . (a(r_i, v_i) - a(r_0, v_0))
+
+    with ``u_i`` the outward direction of tether ``i``, ``a`` gravity and the frame's
+    accelerations at ``tau = 0`` and ``mu_b = m_b/m1``; a held mother has no recoil
+    (``1/mu_0 -> 0``). The fixed-point map (lengths -> ``R`` -> tensions -> lengths)
+    contracts by ``O(w^2/kappa)``.
+    """
+    b = model.bodies
+    theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)
+    u = embed_in_plane(jnp.sin(theta0), jnp.cos(theta0), model.situation)
+    t = embed_in_plane(jnp.cos(theta0), -jnp.sin(theta0), model.situation)
+    (k1, l1), (k2, l2) = (tether_constants(model, i) for i in range(2))
+    inv0 = 0.0 if model.mother_held else 1.0 / b.mass[0]
+    inv1, inv2 = 1.0 / b.mass[1], 1.0 / b.mass[2]
+    d1, d2 = l1 * jnp.ones_like(theta0), l2 * jnp.ones_like(theta0)
+    for _ in range(iterations):
+        shift = 0.0 if model.mother_held else (b.mass[1] * d1 - b.mass[2] * d2) / jnp.sum(b.mass)
+        s = (-shift, d1 - shift, -d2 - shift)  # along u from O: S0, S1, S2
+        acc = [frame_components(0.0, tuple(s_b * u[k] for k in range(3)), tuple(w * s_b * t[k] for k in range(3)), model) for s_b in s]
+        rel = [sum(u[k] * (acc[b_][k] - acc[0][k]) for k in range(3)) for b_ in (1, 2)]
+        r1, r2 = w * w * d1 + rel[0], w * w * d2 - rel[1]
+        a11, a22 = inv1 + inv0, inv2 + inv0
+        det = a11 * a22 - inv0 * inv0
+        T1, T2 = (a22 * r1 + inv0 * r2) / det, (a11 * r2 + inv0 * r1) / det
+        d1, d2 = l1 * (1.0 + T1 / k1), l2 * (1.0 + T2 / k2)
+    return d1, d2
 
 
 def initial_reduced(model: Model, theta0: Float[ArrayLike, ""], omega_ratio: Float[ArrayLike, ""], prestretch: bool = False) -> Float[Array, "4"]:
@@ -64,7 +97,7 @@ def initial_full(model: Model, theta0: Float[ArrayLike, ""], omega_ratio: Float[
     theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)
     u = embed_in_plane(jnp.sin(theta0), jnp.cos(theta0), model.situation)
     t = embed_in_plane(jnp.cos(theta0), -jnp.sin(theta0), model.situation)
-    d = [equilibrium_length(model, theta0, w, tether=i) if prestretch else model.bodies.rest[i] * jnp.ones_like(theta0) for i in range(2)]
+    d = equilibrium_lengths(model, theta0, w) if prestretch else [model.bodies.rest[i] * jnp.ones_like(theta0) for i in range(2)]
     zero = jnp.zeros_like(theta0)
     r = [[zero] * 3, [d[0] * u[k] for k in range(3)], [-d[1] * u[k] for k in range(3)]]
     v = [[zero] * 3, [w * d[0] * t[k] for k in range(3)], [-w * d[1] * t[k] for k in range(3)]]
