@@ -48,6 +48,23 @@ def test_strain_of_float32_positions_keeps_float32s_relative_precision():
     assert (np.abs(naive - exact) / exact).max() > 1e-4
 
 
+def test_float32_model_keeps_each_tethers_rest_length_exact():
+    """A float32 run of unequal tethers (``L2/L1 = 1.3``) forms tether 2's strain from the
+    exact rest length: against float64 on the same float32 positions, within 2.4e-7 of
+    the strain, where the rest length rounded to float32 is off by ~3e-3 of a 1e-5 strain."""
+    from ltsf_jax.solvers.loop import LoopSettings, lower
+
+    model = lj.RunOptions().model_of(lj.FormationParams(rest_length_m=(1e4, 1.3e4)), 1)
+    low = lower(model, LoopSettings(dtype="float32"))
+    assert low.kappa.dtype == np.float32
+    rng = np.random.default_rng(1)
+    phi, strain = rng.uniform(-math.pi, math.pi, 2000), rng.uniform(1e-6, 1e-4, 2000)
+    far = tuple(np.asarray(1.3 * (1 + strain) * f(phi), np.float32) for f in (np.sin, np.cos)) + (0.0,)
+    exact = np.hypot(np.float64(far[0]), np.float64(far[1])) / 1.3 - 1.0
+    got = np.asarray(separation_and_strain(far, None, low.bodies.rest[1])[2], np.float64)
+    assert (np.abs(got - exact) / exact).max() < 2.4e-7
+
+
 @pytest.mark.parametrize("solver, angle_rad", [("tsit5", 2e-4), ("blanes_moan4", 1e-3)])
 def test_float32_state_with_float64_time_and_angle(params, solver, angle_rad):
     """The state is float32 (the final positions are float32 numbers); the time lands on
@@ -73,5 +90,7 @@ def test_float32_sweep_records_its_dtype_and_classes(params):
     kw = dict(orbits=0.5, solver="blanes_moan4", progress=False)
     ds32, ds64 = lj.sweep(params, 1, th, om, dtype="float32", **kw), lj.sweep(params, 1, th, om, **kw)
     assert (ds32.attrs["dtype"], ds64.attrs["dtype"]) == ("float32", "float64")
-    assert ds32.motion.dtype == ds64.motion.dtype and ds32.total_rotation.dtype == np.float64
+    as_float32 = lambda ds: ds.final_position.values.astype(np.float32).astype(np.float64)
+    assert np.array_equal(as_float32(ds32), ds32.final_position.values)  # the runs were float32 ...
+    assert not np.array_equal(as_float32(ds64), ds64.final_position.values)  # ... and the float64 ones not
     assert np.mean(ds32.motion.values == ds64.motion.values) >= 0.9

@@ -23,6 +23,19 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 
+def in_dtype_of(rest, *components):
+    """``rest`` in the dtype of the first array among ``components`` (a Python float as it is).
+
+    A float32 model keeps its rest lengths in float64, so that `separation_and_strain` forms
+    the strain from the exact length; the energy and the distance ratios take them in the
+    state's own dtype.
+    """
+    if isinstance(rest, float):
+        return rest
+    like = next((u for u in components if hasattr(u, "dtype")), None)
+    return rest if like is None else rest.astype(like.dtype)
+
+
 def positive_part(e: Float[Array, "..."], smoothing: float = 0.0) -> Float[Array, "..."]:
     """``max(e, 0)``, or ``smoothing * softplus(e/smoothing)`` when ``smoothing > 0``."""
     if smoothing == 0.0:
@@ -76,5 +89,6 @@ def elastic_energy_components(dx, dy, dz, kappa, rest=1.0):
     if isinstance(rest, float) and rest == 1.0:
         e = jnp.sqrt(dx * dx + dy * dy + dz * dz) - 1.0
         return 0.5 * kappa * jnp.maximum(e, 0.0) ** 2
+    rest = in_dtype_of(rest, dx, dy, dz)
     e = jnp.sqrt(dx * dx + dy * dy + dz * dz) / rest - 1.0
     return 0.5 * kappa * rest * jnp.maximum(e, 0.0) ** 2

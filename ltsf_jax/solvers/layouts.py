@@ -33,6 +33,7 @@ from ..physics.dynamics import (
     rest_lengths,
     stack_full,
 )
+from ..physics.tether import in_dtype_of
 from .backend import OwnBuffer
 from .elementary import arctan2
 
@@ -85,7 +86,7 @@ def full_layout(model: Model) -> StateLayout:
         rel = [[c[9 * p + 3 + k] - c[9 * p + k] for k in range(3)] for p in range(2)]  # S1 - S0, pos/vel
         alpha, omega = angle_rate_components(*(component_along(rel[p], e) for e in (sit.e_a, sit.e_b) for p in range(2)), arctan2=arctan2)
         dist = [jnp.sqrt(sum((c[3 * b + k] - c[k]) ** 2 for k in range(3))) for b in (1, 2)]
-        return alpha, omega, dist if model.bodies is None else [d / ell for d, ell in zip(dist, rest)]
+        return alpha, omega, dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)]
 
     jacobi = lambda c: jacobi_components(c, model)
     # with the ideal constraint on x or z, the constrained velocity stays 0 and so does its turn
@@ -144,7 +145,7 @@ def held_pair_layout(model: Model) -> StateLayout:
     def observe(xi):
         alpha, omega = angle_rate_components(*xi[:4], arctan2=arctan2)
         dist = [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
-        return alpha, omega, dist if model.bodies is None else [d / ell for d, ell in zip(dist, rest)]
+        return alpha, omega, dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)]
 
     def full(xi):  # S0 at rest at the origin (`ltsf_jax.physics.initial`), as in `reduced_to_full`
         r = [plane_to_3d(xi[4 * i], xi[4 * i + 2], sit) for i in range(2)]

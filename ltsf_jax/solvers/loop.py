@@ -58,10 +58,15 @@ def loop_options(options: RunOptions | None, settings: dict) -> RunOptions:
 
 
 def lower(model: Model, settings: LoopSettings) -> Model:
-    """``model`` with its numbers in the state's dtype (a float64 model is returned as it is)."""
+    """``model`` with its numbers in the state's dtype (a float64 model is returned as it
+    is), but for the tethers' rest lengths: they stay float64, from which
+    `ltsf_jax.physics.tether.separation_and_strain` forms the strain of float32 positions
+    exactly (a rest length rounded to float32 is off by up to 6e-8 of itself, 1e-3 of a
+    strain of 5e-5)."""
     if settings.dtype == "float64":
         return model
-    return jax.tree.map(lambda a: a.astype(settings.dtype) if eqx.is_inexact_array(a) else a, model)
+    low = jax.tree.map(lambda a: a.astype(settings.dtype) if eqx.is_inexact_array(a) else a, model)
+    return low if model.bodies is None else eqx.tree_at(lambda m: m.bodies.rest, low, model.bodies.rest)
 
 
 class LoopSettings(eqx.Module):
