@@ -146,6 +146,28 @@ def test_the_prestretched_equilibrium_start_holds_each_tether_still(formation, m
     assert swing.max() < 0.02, swing
 
 
+@pytest.mark.parametrize("formation", [dict(rest_length_m=(1e4, 5e3)), dict(mass_kg=(2e4, 2e4, 4e4))], ids=["L2=L1/2", "m2=2m1"])
+def test_the_tension_margin_is_the_tension_the_tethers_carry(formation):
+    """The taut-boundary indicator's tension margin (`analyses.boundary.tension_margin`) is
+    the tension that holds both lengths, mother's recoil included: along a taut swing from
+    the pre-stretched start (free mother, half an orbit) it matches each tether's actual
+    tension ``EA_i (d_i/L_i - 1)`` over ``m_i`` within 2 % of its peak (measured 2026-12-18:
+    0.7-1.1 %, the tether's radial breathing; leaving the recoil out was off by 21-34 %)."""
+    from ltsf_jax.analyses.boundary import tension_margin
+
+    p = lj.FormationParams(**formation)
+    options = lj.RunOptions(prestretch=True, mother="free", rtol=1e-10, atol=1e-11)
+    tr = lj.simulate(p, 1, 0.3, -0.8, options, orbits=0.5, n_save=501)
+    L, W = p.length_unit_m, p.orbit_rate_rad_s
+    ys = jnp.stack([tr.positions_m / L, tr.velocities_m_s / (L * W)], axis=1)
+    margin = np.asarray(tension_margin(tr.t_s * W, ys, options.model_of(p, 1)))
+    force_scale = p.masses_kg[1] * W * W * L  # the margin's unit, Omega^2 L0, times m1
+    actual = np.stack([EA * (d / Li - 1.0) * p.masses_kg[1] / (m * force_scale) for EA, d, Li, m in
+                       zip(p.axial_stiffnesses_N, np.asarray(tr.tether_distances_m).T, p.rest_lengths_m, p.masses_kg[1:])], -1)
+    assert np.all(actual > 0)
+    assert np.all(np.abs(margin - actual).max(0) < 0.02 * actual.max(0))
+
+
 def test_free_formations_centre_of_mass_follows_hill():
     """With gravity effectively linear (a 10 m formation, rho ~ 7e5) the centre of mass of
     a free asymmetric formation moves as one point under Hill's equations, whatever the

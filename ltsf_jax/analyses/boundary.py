@@ -55,9 +55,18 @@ def softmin(x: Float[Array, " n"], temperature: float) -> Float[Array, ""]:
 
 
 def tension_margin(ts: Float[Array, " n"], ys: Float[Array, "n 2 3 3"], model: Model) -> Float[Array, "n 2"]:
-    """Radial acceleration each tether must supply (units ``Omega^2 L0``), per sample at
-    times ``ts``: the centripetal demand of its spin plus the outward relative pull of
-    gravity and the frame (`ltsf_jax.physics.dynamics.frame_components`)."""
+    """Radial acceleration each tether must give its sub-satellite to keep both lengths
+    (units ``Omega^2 L0``), per sample at times ``ts``: the centripetal demand of its spin
+    plus the outward relative pull of gravity and the frame
+    (`ltsf_jax.physics.dynamics.frame_components`), ``R_i = omega_i^2 d_i + u_i . (a_i - a_0)``.
+
+    Equal bodies: ``R_i`` itself (the mother held, or free with the two tethers' reactions
+    on it cancelling, as they do for the symmetric motion of docs/model.md §4). Unequal
+    bodies with a free mother (§9.2): the tensions ``T`` that hold both lengths against the
+    mother's recoil, from the coupled balance
+    ``T_i (1/mu_i + 1/mu_0) + T_j (u_i . u_j)/mu_0 = R_i`` (per unit mass of S1), returned
+    as ``T_i/mu_i``, the acceleration of S_i (``R_i`` again with the mother held).
+    """
     r, v = ys[:, 0], ys[:, 1]
     rel_r = r[:, 1:, :] - r[:, :1, :]
     rel_v = v[:, 1:, :] - v[:, :1, :]
@@ -66,7 +75,16 @@ def tension_margin(ts: Float[Array, " n"], ys: Float[Array, "n 2 3 3"], model: M
     spin2 = jnp.sum(jnp.cross(rel_r, rel_v) ** 2, axis=-1) / d**4  # squared spin rate of each tether
     a = jnp.stack(frame_components(ts[:, None], tuple(r[..., k] for k in range(3)), tuple(v[..., k] for k in range(3)), model), -1)
     rel_a = a[:, 1:, :] - a[:, :1, :]
-    return spin2 * d + jnp.sum(u * rel_a, axis=-1)
+    demand = spin2 * d + jnp.sum(u * rel_a, axis=-1)
+    if model.bodies is None or model.mother_held:
+        return demand
+    inv = 1.0 / model.bodies.mass
+    c = jnp.sum(u[:, 0] * u[:, 1], axis=-1)
+    a11, a22, a12 = inv[1] + inv[0], inv[2] + inv[0], c * inv[0]
+    det = a11 * a22 - a12 * a12  # >= inv1 inv2 + inv0 (inv1 + inv2) > 0
+    T1 = (a22 * demand[:, 0] - a12 * demand[:, 1]) / det
+    T2 = (a11 * demand[:, 1] - a12 * demand[:, 0]) / det
+    return jnp.stack([T1 * inv[1], T2 * inv[2]], axis=-1)
 
 
 def indicator(
