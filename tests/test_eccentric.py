@@ -231,7 +231,7 @@ def test_tiny_eccentricity_is_continuous_with_the_circular_run():
     t1 = lj.simulate(lj.FormationParams(eccentricity=1e-10), 1, 0.3, -1.0, **kw)
     assert bool(t0.success) and float(jnp.min(t0.tether_distances_m)) > P.rest_length_m  # taut: no slack to amplify round-off
     assert float(jnp.max(jnp.abs(t1.positions_m - t0.positions_m))) < 1e-3  # m
-    assert float(jnp.max(jnp.abs(lj.FormationParams(eccentricity=0.0).rho - P.rho))) == 0.0
+    assert lj.RunOptions().model_of(lj.FormationParams(eccentricity=1e-10), 1).eccentric  # the Kepler frame's path ran
 
 
 # ------------------------------------------------------------------------------------

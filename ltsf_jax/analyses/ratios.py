@@ -44,8 +44,9 @@ def ratio_sweep(params: FormationParams, situation, ratio: str, values, theta0, 
     the values as its coordinate; the attributes are those of the first map, with the
     parameter the ratio changes recorded per value (``param_<field>`` dropped, the values
     in the coordinate) and ``ratio_axis`` naming the dim. ``options``, ``**kwargs``: as in
-    `ltsf_jax.sweep`. Every value runs the same compiled program (the ratios are arrays
-    of the model).
+    `ltsf_jax.sweep`. The values of an asymmetric formation share one compiled program
+    (the ratios are arrays of the model); a value at which every body and tether is equal
+    runs the paper's formation's own program, compiled once more.
     """
     check_choice("ratio", ratio, RATIOS)
     vals = check_grid(ratio, values)

@@ -11,7 +11,7 @@ parameter axes; the final state has trailing dims ``body`` (S0, S1, S2) and ``ax
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 import xarray as xr
@@ -74,6 +74,17 @@ def per_run_shape(name: str) -> tuple[int, ...]:
     return STATE_SHAPE if VARIABLES[name].state else ()
 
 
+def variable_dims(name: str, dims: tuple[str, ...]) -> tuple[str, ...]:
+    """The dims of variable ``name`` over a grid of ``dims``: ``(body, axis)`` after them for a state."""
+    return dims + (tuple(STATE_COORDS) if VARIABLES[name].state else ())
+
+
+def variable_attrs(name: str) -> dict:
+    """The attributes of variable ``name``: CF ``units``, ``long_name`` and its own (flags)."""
+    var = VARIABLES[name]
+    return {"units": var.units, "long_name": var.long_name} | var.attrs
+
+
 def bytes_per_run() -> int:
     """Bytes of one run's results, every variable (the final state is most of them)."""
     return sum(np.dtype(v.dtype).itemsize * int(np.prod(per_run_shape(name))) for name, v in VARIABLES.items())
@@ -134,24 +145,13 @@ def attributes(params: FormationParams, situation, options: RunOptions, loop: Lo
     }
 
 
-def build_dataset(coords: dict, dims: tuple[str, ...], shape: tuple[int, ...], attrs: dict,
-                  values: Callable[[str], np.ndarray]) -> xr.Dataset:
-    """The dataset of the schema: ``values(name)`` gives each variable's array of shape
-    ``shape + per_run_shape(name)`` (flat arrays are reshaped)."""
+def results_dataset(results: dict[str, np.ndarray], coords: dict, dims: tuple[str, ...], shape: tuple[int, ...],
+                    attrs: dict) -> xr.Dataset:
+    """The dataset of computed ``results``: per variable, an array of ``shape +
+    per_run_shape(name)`` values (flat arrays in C order are reshaped)."""
     ds = xr.Dataset(coords=coords)
     for name, var in VARIABLES.items():
-        trailing = per_run_shape(name)
-        data = np.asarray(values(name), dtype=var.dtype).reshape(shape + trailing)
-        ds[name] = (dims + (tuple(STATE_COORDS) if var.state else ()), data, {"units": var.units, "long_name": var.long_name} | var.attrs)
+        data = np.asarray(results[name], dtype=var.dtype).reshape(shape + per_run_shape(name))
+        ds[name] = (variable_dims(name, dims), data, variable_attrs(name))
     ds.attrs.update(attrs)
     return ds
-
-
-def results_dataset(results: dict[str, np.ndarray], coords: dict, dims: tuple[str, ...], shape: tuple[int, ...], attrs: dict) -> xr.Dataset:
-    """The dataset of computed ``results`` (flat arrays per variable, C order over ``shape``)."""
-    return build_dataset(coords, dims, shape, attrs, lambda name: results[name])
-
-
-def empty_dataset(coords: dict, dims: tuple[str, ...], shape: tuple[int, ...], attrs: dict) -> xr.Dataset:
-    """The dataset with every cell unfinished (`fill_value`): a store's template."""
-    return build_dataset(coords, dims, shape, attrs, lambda name: np.full(shape + per_run_shape(name), fill_value(name)))

@@ -173,11 +173,6 @@ class FormationParams(eqx.Module):
         """Internal length unit (``L0``; ``L1`` of an asymmetric formation), m."""
         return self.rest_lengths_m[0]
 
-    @property
-    def time_unit_s(self) -> float:
-        """Internal time unit ``1/Omega``, s."""
-        return 1.0 / self.orbit_rate_rad_s
-
 
 class DimensionlessGroups(eqx.Module):
     """The groups of docs/model.md §2 that fix the dimensionless dynamics (P12–P14).

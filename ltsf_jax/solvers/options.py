@@ -149,11 +149,6 @@ class RunOptions(eqx.Module):
         """The horizon in the internal time ``tau = Omega t``, ``2 pi orbits``."""
         return 2.0 * math.pi * float(self.orbits)
 
-    @property
-    def is_splitting(self) -> bool:
-        """The solver is a fixed-step splitting of the batched loop."""
-        return isinstance(self.solver, str) and self.solver in SPLITTING_SOLVERS
-
     def mother_for(self, situation) -> str:
         """``"free"`` or ``"held"``: ``"held"`` for the reduced model, else ``mother`` or the
         situation's default."""

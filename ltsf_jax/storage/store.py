@@ -167,8 +167,8 @@ def _create(path: Path, spec: SweepSpec) -> None:
             trailing = schema.per_run_shape(name)
             group.create_array(
                 name, shape=spec.shape + trailing, chunks=spec.chunk_shape + trailing, dtype=var.dtype,
-                fill_value=schema.fill_value(name), dimension_names=spec.dims + (tuple(schema.STATE_COORDS) if var.state else ()),
-                attributes={"units": var.units, "long_name": var.long_name} | var.attrs | ({"coordinates": shared} if shared else {}),
+                fill_value=schema.fill_value(name), dimension_names=schema.variable_dims(name, spec.dims),
+                attributes=schema.variable_attrs(name) | ({"coordinates": shared} if shared else {}),
             )
         try:
             os.rename(tmp, path)
