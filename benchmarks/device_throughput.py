@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
 from ltsf_jax.solvers.batch import run_points  # noqa: E402
+from ltsf_jax.solvers.record import resolve_loop  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _baselines as B  # noqa: E402
@@ -71,12 +72,12 @@ def main(argv=None):
     print("|---|---|---|---|---|---|---|---|---|", flush=True)
     for name in args.solvers.split(","):
         for dtype in args.dtypes.split(","):
-            kw = dict(SOLVERS[name], orbits=args.orbits, progress=False, dtype=dtype)
+            record = resolve_loop(p, 1, lj.RunOptions(**SOLVERS[name], orbits=args.orbits, dtype=dtype))
             for n in sizes:
                 th, om = B.sample_points(n)
-                run_points(p, 1, th, om, **kw)  # compile (the program depends on the chunk's shape), warm up
+                run_points(record, th, om, progress=False)  # compile (the program depends on the chunk's shape), warm up
                 t = time.perf_counter()
-                out = run_points(p, 1, th, om, **kw)
+                out = run_points(record, th, om, progress=False)
                 wall = time.perf_counter() - t
                 ms = 1e3 * wall / (n * args.orbits)
                 ref = CPU_MS_PER_TRAJ_ORBIT.get(name)

@@ -35,8 +35,7 @@ import numpy as np  # noqa: E402
 import ltsf_jax as lj  # noqa: E402
 from ltsf_jax.solvers.backend import OwnBuffer  # noqa: E402
 from ltsf_jax.solvers.layouts import splitting_parts  # noqa: E402
-from ltsf_jax.solvers.loop import LoopSettings  # noqa: E402
-from ltsf_jax.solvers.options import RunOptions  # noqa: E402
+from ltsf_jax.solvers.record import LoopSettings  # noqa: E402
 from ltsf_jax.solvers.stepper import BLANES_MOAN_6B, splitting_step  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -103,7 +102,7 @@ def main(argv=None):
         args.n, args.orbits, args.steps = 4, "0.02", 256
     p = lj.FormationParams()
     model = lj.make_model(p.rho, p.kappa, 1)
-    system = LoopSettings.from_options(RunOptions(orbits=1.0, solver="blanes_moan4", rtol=1e-8, atol=1e-9)).layout(model, stacked=False)  # the 12 in-plane components
+    system = LoopSettings(solver="blanes_moan4").layout(model, stacked=False)  # the 12 in-plane components
     if system.coriolis != ((6, 7), (8, 9), (10, 11)):  # `first_switch` reads this layout
         raise SystemExit(f"unexpected state layout of the in-plane loop: Coriolis pairs {system.coriolis}")
     th, om = B.sample_points(args.n)

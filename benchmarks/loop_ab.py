@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import inspect
 import io
 import os
 import re
@@ -70,6 +71,17 @@ def import_first(package: str, *modules: str):
     raise SystemExit(f"{package}: none of {modules} found")
 
 
+def runner(package: str, th, om, solver: dict):
+    """``orbits -> diagnostics`` of ``run_points`` in ``package``: with the run's record
+    (`solvers.record.resolve_loop`) where it takes one, else with the settings as keywords."""
+    batch = import_first(package, "solvers.batch", "sweep")  # where run_points lives
+    params = import_first(package, "physics.params", "params").FormationParams()
+    if "record" in inspect.signature(batch.run_points).parameters:
+        resolve, options = import_first(package, "solvers.record").resolve_loop, import_first(package, "solvers.options").RunOptions
+        return lambda orbits: batch.run_points(resolve(params, 1, options(orbits=orbits, **solver)), th, om, progress=False)
+    return lambda orbits: batch.run_points(params, 1, th, om, orbits=orbits, progress=False, **solver)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", default="HEAD", help="git revision of version A (default HEAD)")
@@ -94,11 +106,10 @@ def main(argv=None):
         import _baselines as B  # noqa: E402  (enables float64)
         import numpy as np  # noqa: E402
 
-        sweeps = [import_first(m, "solvers.batch", "sweep") for m in names]  # where run_points lives
-        params = [import_first(m, "physics.params", "params").FormationParams() for m in names]
         th, om = B.sample_points(args.n)
         solver = dict(solver=args.solver, steps_per_orbit=args.steps_per_orbit) if args.solver else {}
-        run = lambda k, orbits: sweeps[k].run_points(params[k], 1, th, om, orbits=orbits, progress=False, **solver)
+        runs = [runner(m, th, om, solver) for m in names]
+        run = lambda k, orbits: runs[k](orbits)
         for k in (0, 1):
             run(k, min(args.orbits, 0.02))  # compile
         walls, outs = [[], []], [None, None]

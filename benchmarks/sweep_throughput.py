@@ -129,6 +129,7 @@ def worker(args) -> dict:
         import ltsf_jax as lj
         from ltsf_jax.solvers.loop import default_lanes
         from ltsf_jax.solvers.batch import default_chunk_size, host_threads, run_points
+        from ltsf_jax.solvers.record import resolve_loop
 
         chunk = default_chunk_size()
 
@@ -138,15 +139,17 @@ def worker(args) -> dict:
         else:
             tol = dict(rtol=args.rtol, atol=args.atol)
 
+        record = resolve_loop(B.PARAMS, 1, lj.RunOptions(orbits=args.orbits, **tol, **split))
+
         def run(th, om):
-            return run_points(B.PARAMS, 1, th, om, orbits=args.orbits, progress=False, **tol, **split)
+            return run_points(record, th, om, progress=False)
 
         th, om = B.sample_points(min(chunk, max(int(s) for s in args.sizes.split(","))))
         _, t_first, _ = timed(lambda: run(th, om))
         _, t_second, _ = timed(lambda: run(th, om))
         res["compile_s"] = max(t_first - t_second, 0.0)
     elif args.worker == "diffrax":
-        from ltsf_jax.solvers.integrate import default_max_steps
+        from ltsf_jax.solvers.record import default_max_steps
 
         solve = B.make_diffrax_solve(max_steps=default_max_steps(args.orbits))
 
@@ -289,7 +292,8 @@ def main(argv=None):
     from ltsf_jax.physics.dynamics import full_components
     from ltsf_jax.solvers.backend import OwnBuffer
     from ltsf_jax.solvers.layouts import splitting_parts
-    from ltsf_jax.solvers.loop import SPLITTINGS, LoopSettings
+    from ltsf_jax.solvers.loop import SPLITTINGS
+    from ltsf_jax.solvers.record import LoopSettings
     from ltsf_jax.solvers.stepper import splitting_step
 
     full = LoopSettings(solver="blanes_moan4", reduce_plane=False).layout(model, stacked=False)

@@ -46,7 +46,8 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
-from ltsf_jax.solvers.loop import LoopSettings, run_diagnostics  # noqa: E402
+from ltsf_jax.solvers.loop import run_diagnostics  # noqa: E402
+from ltsf_jax.solvers.record import LoopSettings  # noqa: E402
 
 THETA0, OMEGA = 0.3, -0.5
 
@@ -106,7 +107,7 @@ def main(argv=None):
         rows.append((method, setting, wall, cpu, int(steps), float(B.angle_error(alpha, alpha_ref)),
                      float(np.abs(y1 - ref).max()) if y1 is not None else float("nan")))
 
-    from ltsf_jax.solvers.integrate import default_max_steps
+    from ltsf_jax.solvers.record import default_max_steps
 
     ms = default_max_steps(orbits) * 4
     for name, solver in (("Tsit5", diffrax.Tsit5()), ("Dopri5", diffrax.Dopri5()), ("Dopri8", diffrax.Dopri8())):

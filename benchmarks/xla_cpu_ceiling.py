@@ -125,15 +125,16 @@ def sweep_loops(solvers=("tsit5", "blanes_moan4"), n: int = 8192, orbits: float 
 
     import ltsf_jax as lj
     from ltsf_jax.solvers.batch import run_chunk, run_points
-    from ltsf_jax.solvers.loop import DEFAULTS, LoopSettings
     from ltsf_jax.solvers.options import RunOptions
+    from ltsf_jax.solvers.record import resolve_loop
 
     p = lj.FormationParams()
     model = lj.make_model(p.rho, p.kappa, 1)
     th, om = B.sample_points(n)
     rows = []
     for solver in solvers:
-        settings = LoopSettings.from_options(RunOptions(orbits=orbits, solver=solver).with_defaults(**DEFAULTS))
+        record = resolve_loop(p, 1, RunOptions(orbits=orbits, solver=solver))
+        settings = record.loop
         runs = n // 2  # one slice
         args = (model, jnp.asarray(th[:runs]), jnp.asarray(om[:runs]), jnp.full(runs, p.rho), jnp.full(runs, p.kappa),
                 jnp.asarray(2 * np.pi * orbits), False, settings)
@@ -143,7 +144,7 @@ def sweep_loops(solvers=("tsit5", "blanes_moan4"), n: int = 8192, orbits: float 
         ops = sum(o for _, o in kernels)
         gbs = None
         if solver != "tsit5":
-            run = lambda: run_points(p, 1, th, om, orbits=orbits, progress=False, solver=solver)
+            run = lambda: run_points(record, th, om, progress=False)
             run()
             walls = []
             for _ in range(3):

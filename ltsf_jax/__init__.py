@@ -27,8 +27,9 @@ _PUBLIC = {  # name -> the module (below this package) that defines it
     "critical_omega": "analyses.taut",
     "LambdaMaxCurve": "analyses.periodic", "PeriodicOrbit": "analyses.periodic", "Stability": "analyses.periodic",
     "lambda_max_curve": "analyses.periodic", "periodic_orbit": "analyses.periodic",
-    "PoincareMap": "analyses.poincare", "SectionCrossings": "analyses.poincare", "poincare_jacobian": "analyses.poincare",
-    "poincare_map": "analyses.poincare", "poincare_points": "analyses.poincare",
+    "PoincareMap": "analyses.poincare", "poincare_jacobian": "analyses.poincare", "poincare_map": "analyses.poincare",
+    "SectionCrossings": "analyses.section", "poincare_points": "analyses.section",
+    "SearchOptions": "analyses.search",
     "StroboscopicMap": "analyses.stroboscopic", "StroboscopicOrbit": "analyses.stroboscopic",
     "stroboscopic_map": "analyses.stroboscopic", "stroboscopic_orbit": "analyses.stroboscopic",
     "boundary_curve": "analyses.sensitivity", "critical_sensitivities": "analyses.sensitivity",
@@ -45,6 +46,7 @@ _PUBLIC = {  # name -> the module (below this package) that defines it
     "simulate_dimensionless": "solvers.integrate",
     "diagnose": "solvers.loop",
     "RunOptions": "solvers.options",
+    "RunRecord": "solvers.record", "resolve_diffrax": "solvers.record", "resolve_loop": "solvers.record",
     "RunReport": "storage.executors", "sweep_to_store": "storage.executors",
     "open_store": "storage.store",
     "run_experiment": "testbed.experiment",
@@ -82,7 +84,9 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .analyses.ratios import ratio_critical_values, ratio_params, ratio_sweep
     from .analyses.critical import BoundarySearch, CriticalResult, critical_values
     from .analyses.periodic import LambdaMaxCurve, PeriodicOrbit, Stability, lambda_max_curve, periodic_orbit
-    from .analyses.poincare import PoincareMap, SectionCrossings, poincare_jacobian, poincare_map, poincare_points
+    from .analyses.poincare import PoincareMap, poincare_jacobian, poincare_map
+    from .analyses.search import SearchOptions
+    from .analyses.section import SectionCrossings, poincare_points
     from .analyses.sensitivity import boundary_curve, critical_sensitivities
     from .analyses.stroboscopic import StroboscopicMap, StroboscopicOrbit, stroboscopic_map, stroboscopic_orbit
     from .analyses.taut import critical_omega
@@ -97,6 +101,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .solvers.integrate import DimensionlessTrajectory, Trajectory, simulate, simulate_dimensionless
     from .solvers.loop import diagnose
     from .solvers.options import RunOptions
+    from .solvers.record import RunRecord, resolve_diffrax, resolve_loop
     from .storage.executors import RunReport, sweep_to_store
     from .storage.store import open_store
     from .testbed import pwpf, similarity

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -14,9 +15,11 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import ltsf_jax as lj
-from ltsf_jax.interface import cli
+from ltsf_jax.interface import cli, flags
 from ltsf_jax.physics.dynamics import Bodies
 from ltsf_jax.solvers.integrate import solve
+from ltsf_jax.solvers.record import run_model
+from ltsf_jax.solvers.solve import SolveConfig
 
 ASYM = dict(mass_kg=(20000.0, 1000.0, 1500.0), rest_length_m=(10000.0, 8000.0), axial_stiffness_N=(2e6, 1.5e6))
 
@@ -65,7 +68,8 @@ def test_per_body_and_per_tether_values_are_validated():
         cli.main(["simulate", "--mass-kg", "1,2"])
     assert exit_.value.code == 2
     args = cli.build_parser().parse_args(["simulate", "--mass-kg", "20000,1000,1500", "--rest-length-m", "10000,8000"])
-    assert cli._params(args).masses_kg == (20000.0, 1000.0, 1500.0) and cli._params(args).rest_lengths_m == (10000.0, 8000.0)
+    params = flags.params_of(args)
+    assert params.masses_kg == (20000.0, 1000.0, 1500.0) and params.rest_lengths_m == (10000.0, 8000.0)
 
 
 def test_analyses_that_assume_equal_bodies_refuse():
@@ -82,14 +86,16 @@ def test_analyses_that_assume_equal_bodies_refuse():
 
 def test_equal_values_through_the_general_path_are_todays_results(params):
     """The asymmetric code path with all ratios 1 against the paper's path: full field,
-    Jacobi integral, initial states (free mother: the centre-of-mass shift is 0) and a
-    batched run's diagnostics agree to round-off."""
+    Jacobi integral, unstretched initial states (free mother: the centre-of-mass shift is
+    0) and a batched run's diagnostics agree to round-off. The pre-stretched starts differ
+    by the tidal field's asymmetry between the two sides, O(L0/r_O) of the stretch: the
+    general path balances each tether at its own place, the paper's mirrors S1's."""
     for situation, mother in ((1, "free"), (2, "held")):
         plain = lj.make_model(params.rho, params.kappa, situation, mother=mother)
         general = eqx.tree_at(lambda m: m.bodies, plain, Bodies.of((1.0, 1.0, 1.0, 1.0)), is_leaf=lambda x: x is None)
-        for prestretch in (False, True):
+        for prestretch, atol in ((False, 1e-15), (True, 2e-6)):  # pre-stretched: measured 6e-7 L0 (6 mm) of a 3.6 m stretch
             y0 = lj.initial_full(plain, 0.4, -2.0, prestretch)
-            np.testing.assert_allclose(lj.initial_full(general, 0.4, -2.0, prestretch), y0, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(lj.initial_full(general, 0.4, -2.0, prestretch), y0, rtol=0, atol=atol)
         y = y0 * (1.0 + 1e-3 * jnp.arange(18.0).reshape(2, 3, 3))  # stretched, asymmetric state
         np.testing.assert_allclose(lj.full_vector_field(0.0, y, general), lj.full_vector_field(0.0, y, plain), rtol=1e-13, atol=1e-12)
         assert float(lj.jacobi_integral(y, general)) == pytest.approx(float(lj.jacobi_integral(y, plain)), rel=1e-14)
@@ -134,7 +140,7 @@ def test_the_prestretched_equilibrium_start_holds_each_tether_still(formation, m
     the coupled balance with the mother's recoil leaves 4e-5 %."""
     p = lj.FormationParams(**formation)
     W = p.orbit_rate_rad_s
-    y0 = lj.initial_full(lj.RunOptions(mother=mother).model_of(p, 1), 0.0, 0.0, prestretch=True)
+    y0 = lj.initial_full(run_model(p, 1, lj.RunOptions(mother=mother)), 0.0, 0.0, prestretch=True)
     y0 = np.asarray(y0) * np.array([p.length_unit_m, p.length_unit_m * W])[:, None, None]
     sol = solve_ivp(si_rhs(p, mother == "held"), (0.0, 0.1 * math.pi / W), y0.ravel(), method="DOP853", rtol=1e-11,
                     atol=1e-8, t_eval=np.linspace(0.0, 0.1 * math.pi / W, 801))
@@ -160,7 +166,7 @@ def test_the_tension_margin_is_the_tension_the_tethers_carry(formation):
     tr = lj.simulate(p, 1, 0.3, -0.8, options, orbits=0.5, n_save=501)
     L, W = p.length_unit_m, p.orbit_rate_rad_s
     ys = jnp.stack([tr.positions_m / L, tr.velocities_m_s / (L * W)], axis=1)
-    margin = np.asarray(tension_margin(tr.t_s * W, ys, options.model_of(p, 1)))
+    margin = np.asarray(tension_margin(tr.t_s * W, ys, run_model(p, 1, options)))
     force_scale = p.masses_kg[1] * W * W * L  # the margin's unit, Omega^2 L0, times m1
     actual = np.stack([EA * (d / Li - 1.0) * p.masses_kg[1] / (m * force_scale) for EA, d, Li, m in
                        zip(p.axial_stiffnesses_N, np.asarray(tr.tether_distances_m).T, p.rest_lengths_m, p.masses_kg[1:])], -1)
@@ -175,15 +181,14 @@ def test_free_formations_centre_of_mass_follows_hill():
     2 w (1 - cos tau)``, ``z = -2 u (1 - cos tau) + w sin tau``. The mother itself moves
     by ~10 % of a tether length."""
     p = lj.FormationParams(mass_kg=(3000.0, 1000.0, 500.0), rest_length_m=(10.0, 7.0), axial_stiffness_N=(120.0, 80.0))
-    model = lj.RunOptions(mother="free").model_of(p, 1)
+    model = run_model(p, 1, lj.RunOptions(mother="free"))
     y0 = lj.initial_full(model, 0.3, -1.5)
     m = np.array(p.masses_kg) / p.masses_kg[1]
     assert np.abs(np.tensordot(m, np.asarray(y0), axes=(0, 1))).max() < 1e-14  # centre of mass at O, at rest
     u, w = 0.05, -0.03
     y0 = y0.at[1, :, 0].add(u).at[1, :, 2].add(w)
     tau1 = 0.5 * math.pi
-    sol = solve(model, y0, jnp.asarray(tau1), 21, reduced=False, solver=lj.RunOptions().replace(solver="dopri8").diffrax_solver(),
-                rtol=1e-11, atol=1e-11, max_steps=2**16)
+    sol = solve(model, y0, jnp.asarray(tau1), 21, SolveConfig(diffrax.Dopri8(), 1e-11, 1e-11, 2**16), reduced=False)
     tau = np.asarray(sol.ts)
     com = np.tensordot(m, np.asarray(sol.ys)[:, 0], axes=(0, 1)) / m.sum()
     x = -3 * u * tau + 4 * u * np.sin(tau) + 2 * w * (1 - np.cos(tau))

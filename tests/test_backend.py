@@ -10,8 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import ltsf_jax.solvers.backend as backend
-from ltsf_jax import FormationParams
+from ltsf_jax import FormationParams, RunOptions
 from ltsf_jax.solvers.batch import run_points
+from ltsf_jax.solvers.record import resolve_loop
 
 
 def test_options_reach_the_compiler_of_that_program_only(tmp_path):
@@ -41,10 +42,10 @@ def test_sweep_results_bit_for_bit_with_xla_defaults(monkeypatch):
     """The documented claim of `CPU_COMPILER_OPTIONS`: wider vectors, same arithmetic."""
     th = np.linspace(-1.2, 1.2, 8)
     om = np.linspace(-4.0, 4.0, 8)
-    kw = dict(orbits=0.3, progress=False)
-    tuned = run_points(FormationParams(), 1, th, om, **kw)
+    record = resolve_loop(FormationParams(), 1, RunOptions(orbits=0.3))
+    tuned = run_points(record, th, om, progress=False)
     monkeypatch.setattr(backend, "CPU_COMPILER_OPTIONS", {})
-    default = run_points(FormationParams(), 1, th, om, **kw)
+    default = run_points(record, th, om, progress=False)
     assert tuned.keys() == default.keys()
     for name in tuned:
         np.testing.assert_array_equal(tuned[name], default[name], err_msg=name)

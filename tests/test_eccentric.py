@@ -28,6 +28,7 @@ import ltsf_jax as lj
 from ltsf_jax.physics.dynamics import full_vector_field
 from ltsf_jax.physics.orbit import eccentric_anomaly, frame_motion, kepler_iterations, mean_of_true, true_anomaly
 from ltsf_jax.solvers.integrate import solve
+from ltsf_jax.solvers.record import run_model, solve_config
 
 P = lj.FormationParams()
 MU, N = P.mu_m3_s2, P.orbit_rate_rad_s
@@ -182,13 +183,13 @@ def test_slack_held_mother_against_inertial_frame():
     taut again, several times within the horizon."""
     e, nu0 = 0.1, math.pi
     p = lj.FormationParams(eccentricity=e)
-    opts = lj.RunOptions(mother="held", true_anomaly0_rad=nu0, solver="dopri8", rtol=1e-12, atol=1e-12)
-    model = opts.model_of(p, 1)
+    opts = lj.RunOptions(mother="held", true_anomaly0_rad=nu0, solver="dopri8", rtol=1e-12, atol=1e-12, max_steps=200000)
+    model = run_model(p, 1, opts)
     y0 = lj.initial_full(model, 0.2, -0.5, True)
     u = y0[0, 1] / jnp.linalg.norm(y0[0, 1])
     y0 = y0.at[1, 1].add(-0.3 * u).at[1, 2].add(0.3 * u)
     tau1 = 2 * math.pi * 0.25
-    sol = solve(model, y0, jnp.asarray(tau1), 101, reduced=False, solver=opts.diffrax_solver(), rtol=1e-12, atol=1e-12, max_steps=200000)
+    sol = solve(model, y0, jnp.asarray(tau1), 101, solve_config(opts), reduced=False)
     L0, W = p.rest_length_m, p.orbit_rate_rad_s
     traj = lj.Trajectory(t_s=sol.ts / W, positions_m=sol.ys[:, 0] * L0, velocities_m_s=sol.ys[:, 1] * L0 * W, result=sol.result,
                          success=jnp.array(True), num_steps=sol.stats["num_accepted_steps"], orbit_rate_rad_s=W, rest_length_m=L0,
@@ -231,7 +232,7 @@ def test_tiny_eccentricity_is_continuous_with_the_circular_run():
     t1 = lj.simulate(lj.FormationParams(eccentricity=1e-10), 1, 0.3, -1.0, **kw)
     assert bool(t0.success) and float(jnp.min(t0.tether_distances_m)) > P.rest_length_m  # taut: no slack to amplify round-off
     assert float(jnp.max(jnp.abs(t1.positions_m - t0.positions_m))) < 1e-3  # m
-    assert lj.RunOptions().model_of(lj.FormationParams(eccentricity=1e-10), 1).eccentric  # the Kepler frame's path ran
+    assert run_model(lj.FormationParams(eccentricity=1e-10), 1, lj.RunOptions()).eccentric  # the Kepler frame's path ran
 
 
 # ------------------------------------------------------------------------------------

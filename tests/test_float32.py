@@ -52,9 +52,10 @@ def test_float32_model_keeps_each_tethers_rest_length_exact():
     """A float32 run of unequal tethers (``L2/L1 = 1.3``) forms tether 2's strain from the
     exact rest length: against float64 on the same float32 positions, within 2.4e-7 of
     the strain, where the rest length rounded to float32 is off by ~3e-3 of a 1e-5 strain."""
-    from ltsf_jax.solvers.loop import LoopSettings, lower
+    from ltsf_jax.solvers.loop import lower
+    from ltsf_jax.solvers.record import LoopSettings, run_model
 
-    model = lj.RunOptions().model_of(lj.FormationParams(rest_length_m=(1e4, 1.3e4)), 1)
+    model = run_model(lj.FormationParams(rest_length_m=(1e4, 1.3e4)), 1, lj.RunOptions())
     low = lower(model, LoopSettings(dtype="float32"))
     assert low.kappa.dtype == np.float32
     rng = np.random.default_rng(1)

@@ -10,6 +10,7 @@ import pytest
 
 import ltsf_jax as lj
 from ltsf_jax.solvers.batch import run_points
+from ltsf_jax.solvers.record import resolve_loop
 
 pytestmark = pytest.mark.gpu
 
@@ -26,9 +27,9 @@ def test_gpu_sweep_matches_cpu(params, solver, dtype, rtol):
         pytest.skip("no CUDA device visible to jax")
     rng = np.random.default_rng(0)
     th, om = rng.uniform(-1.2, 1.2, 256), rng.uniform(-4.0, 4.0, 256)
-    kw = dict(orbits=1.0, prestretch=True, progress=False, dtype=dtype, **solver)
-    gpu = run_points(params, 2, th, om, devices=gpus[:1], **kw)
-    cpu = run_points(params, 2, th, om, devices=jax.devices("cpu")[:1], **kw)
+    record = resolve_loop(params, 2, lj.RunOptions(orbits=1.0, prestretch=True, dtype=dtype, **solver))
+    gpu = run_points(record, th, om, devices=gpus[:1], progress=False)
+    cpu = run_points(record, th, om, devices=jax.devices("cpu")[:1], progress=False)
     cls = lambda out: np.asarray(lj.classify(lj.Diagnostics(**out)))
     assert np.mean(cls(gpu) == cls(cpu)) >= 0.98  # lanes that graze slack may part
     taut = (cpu["min_distance_01"] > 1.0) & (cpu["min_distance_02"] > 1.0)

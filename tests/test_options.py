@@ -39,7 +39,7 @@ def test_a_diffrax_solver_is_taken_by_name():
 
     assert lj.RunOptions(solver=diffrax.Dopri8()).solver == "dopri8"
     other = lj.RunOptions(solver=diffrax.Heun())
-    assert isinstance(other.diffrax_solver(), diffrax.Heun)
+    assert isinstance(lj.simulate(lj.FormationParams(), 1, 0.0, -1.0, other, orbits=ORBITS).options.solver, diffrax.Heun)
     with pytest.raises(ValueError, match="batched loop takes its solver by name"):
         lj.diagnose(lj.FormationParams(), 1, 0.0, -1.0, other, orbits=ORBITS)
     with pytest.raises(ValueError, match="fixed-step splitting of the batched loop"):
@@ -64,7 +64,7 @@ def test_critical_values_run_with_the_given_options(params, monkeypatch):
     and every classification the caller's collapse threshold."""
     seen, thresholds = [], []
     real_run, real_classify = critical.run_points, critical.classify
-    monkeypatch.setattr(critical, "run_points", lambda *a, **k: seen.append(a[4]) or real_run(*a, **k))
+    monkeypatch.setattr(critical, "run_points", lambda *a, **k: seen.append(a[0].options) or real_run(*a, **k))
     monkeypatch.setattr(critical, "classify", lambda d, t: thresholds.append(t) or real_classify(d, t))
     opts = lj.RunOptions(orbits=ORBITS, mother="held", rtol=1e-7, atol=1e-8, solver="dopri5")
     critical.critical_values(params, 1, opts, lo=0.5, hi=3.0, step=1.25, scan_step=0.5, margin=0.5, points=3, tol=1.0,
@@ -96,12 +96,12 @@ def test_ltsf_table_passes_its_flags_to_every_column(monkeypatch, capsys):
                                      True, "width", 0.01, 10)
     result = critical.CriticalResult(2, 0.0, -1, search, dataclasses.replace(search, boundary="spinning"), 10)
 
-    def record(*args, **kwargs):
-        seen.append((args[2], kwargs["collapse_threshold"]))
+    def record(run, search):
+        seen.append((run.options, search.collapse_threshold))
         return result
 
-    monkeypatch.setattr(taut, "critical_values", record)
-    monkeypatch.setattr(taut, "critical_omega", record)
+    monkeypatch.setattr(taut, "class_search", record)
+    monkeypatch.setattr(taut, "taut_search", record)
     assert cli.main(["table", "--situation", "2", "--mother", "held", "--rtol", "1e-7", "--atol", "1e-8", "--orbits", "3",
                      "--solver", "dopri5", "--threshold", "0.9"]) == 0
     assert len(seen) == 6  # 3 columns x 2 signs

@@ -14,6 +14,8 @@ from scipy.integrate import solve_ivp
 
 import ltsf_jax as lj
 from ltsf_jax.analyses import poincare as pc
+from ltsf_jax.analyses import section as sec
+from ltsf_jax.solvers.solve import SolveConfig
 from ltsf_jax.physics.initial import equilibrium_length
 from ltsf_jax.solvers import events as ev
 
@@ -71,7 +73,7 @@ def test_crossings_match_independent_reference(params, prestretch, tol):
     in units of 1/Omega, measured 2e-6 s = 4e-9/Omega). Pre-stretched (taut): 1e-9.
     """
     theta0, w = 0.3, -0.8
-    got = pc.poincare_points(params, 1, theta0, w, prestretch=prestretch, **CROSS)
+    got = sec.poincare_points(params, 1, theta0, w, prestretch=prestretch, **CROSS)
     d0 = 1.0
     if prestretch:
         model = lj.make_model(params.rho, params.kappa, 1, mother="held")
@@ -92,8 +94,8 @@ def test_crossings_match_independent_reference(params, prestretch, tol):
 
 
 def test_restart_and_refine_agree(params):
-    a = pc.poincare_points(params, 1, 0.3, -0.8, method="refine", prestretch=True, **CROSS)
-    b = pc.poincare_points(params, 1, 0.3, -0.8, method="restart", prestretch=True, **CROSS)
+    a = sec.poincare_points(params, 1, 0.3, -0.8, method="refine", prestretch=True, **CROSS)
+    b = sec.poincare_points(params, 1, 0.3, -0.8, method="restart", prestretch=True, **CROSS)
     assert int(a.count) == int(b.count) >= 3
     n = int(a.count)
     np.testing.assert_allclose(np.asarray(a.t_s[:n]), np.asarray(b.t_s[:n]), rtol=0, atol=1e-6)
@@ -104,10 +106,10 @@ def test_restart_and_refine_agree(params):
 def test_vmap_equals_loop(params):
     th = np.array([0.3, -0.2, 0.0])
     w = np.array([-0.8, -2.5, -4.0])
-    batch = pc.poincare_points(params, 1, th, w, **CROSS)
+    batch = sec.poincare_points(params, 1, th, w, **CROSS)
     assert batch.points.shape == (3, CROSS["max_points"], 3) and batch.count.shape == (3,)
     for i in range(3):
-        one = pc.poincare_points(params, 1, th[i], w[i], **CROSS)
+        one = sec.poincare_points(params, 1, th[i], w[i], **CROSS)
         assert int(one.count) == int(batch.count[i])
         n = int(one.count)
         np.testing.assert_allclose(np.asarray(batch.t_s[i, :n]), np.asarray(one.t_s[:n]), rtol=1e-12)
@@ -115,7 +117,7 @@ def test_vmap_equals_loop(params):
 
 
 def test_max_points_caps_and_flags(params):
-    got = pc.poincare_points(params, 1, 0.0, -6.0, **CROSS)  # ~12 crossings in 2 orbits
+    got = sec.poincare_points(params, 1, 0.0, -6.0, **CROSS)  # ~12 crossings in 2 orbits
     assert int(got.count) == CROSS["max_points"] and not bool(got.complete) and bool(got.success)
     assert np.all(np.isfinite(np.asarray(got.t_s)))
 
@@ -123,9 +125,9 @@ def test_max_points_caps_and_flags(params):
 @pytest.mark.slow
 def test_both_directions_is_the_union(params):
     kw = dict(CROSS, max_points=16)
-    both = pc.poincare_points(params, 1, 0.3, -0.8, direction=0, **kw)
-    down = pc.poincare_points(params, 1, 0.3, -0.8, direction=-1, **kw)
-    up = pc.poincare_points(params, 1, 0.3, -0.8, direction=1, **kw)
+    both = sec.poincare_points(params, 1, 0.3, -0.8, direction=0, **kw)
+    down = sec.poincare_points(params, 1, 0.3, -0.8, direction=-1, **kw)
+    up = sec.poincare_points(params, 1, 0.3, -0.8, direction=1, **kw)
     n = int(both.count)
     assert n == int(down.count) + int(up.count)
     t_union = np.sort(np.concatenate([np.asarray(down.t_s[: int(down.count)]), np.asarray(up.t_s[: int(up.count)])]))
@@ -138,8 +140,8 @@ def test_both_directions_is_the_union(params):
 def test_full_model_matches_reduced_with_mother_held(params):
     """docs/model.md §5: with the mother held the full and reduced models agree (situation 2)."""
     kw = dict(CROSS, prestretch=True)
-    red = pc.poincare_points(params, 2, 0.2, -1.0, model="reduced", **kw)
-    full = pc.poincare_points(params, 2, 0.2, -1.0, model="full", **kw)
+    red = sec.poincare_points(params, 2, 0.2, -1.0, model="reduced", **kw)
+    full = sec.poincare_points(params, 2, 0.2, -1.0, model="full", **kw)
     n = int(red.count)
     assert n == int(full.count) >= 2
     np.testing.assert_allclose(np.asarray(full.t_s[:n]), np.asarray(red.t_s[:n]), rtol=0, atol=1e-5)
@@ -176,7 +178,7 @@ def _taut_point(params):
     """Section point of the pre-stretched start theta0 = 0, omega0 = -0.5 Omega."""
     model = lj.make_model(params.rho, params.kappa, 1, mother="held")
     xi = np.asarray(lj.initial_reduced(model, 0.0, -0.5, prestretch=True))
-    return pc.section_matrix(params, 1) @ xi
+    return sec.section_matrix(params, 1) @ xi
 
 
 def test_jacobian_matches_finite_differences_taut(params):
@@ -208,7 +210,7 @@ def test_jacobian_jacfwd_and_step_agree_on_taut_orbit(params):
 def _slack_point(params):
     """First crossing of the unstretched start theta0 = 0.3, omega0 = -0.8 Omega: the next
     return has slack/taut switches at the tether's radial bounces."""
-    r = pc.poincare_points(params, 1, 0.3, -0.8, **CROSS)
+    r = sec.poincare_points(params, 1, 0.3, -0.8, **CROSS)
     return np.asarray(r.points[0])
 
 
@@ -256,14 +258,14 @@ def test_batched_jacobian_equals_loop(params):
 )
 def test_points_bad_inputs(params, kwargs, name):
     with pytest.raises(ValueError, match=name):
-        pc.poincare_points(params, 1, 0.0, -1.0, **kwargs)
+        sec.poincare_points(params, 1, 0.0, -1.0, **kwargs)
 
 
 def test_bad_situation_and_point(params):
     with pytest.raises(ValueError, match="situation"):
-        pc.poincare_points(params, 4, 0.0, -1.0)
+        sec.poincare_points(params, 4, 0.0, -1.0)
     with pytest.raises(ValueError, match="theta0"):
-        pc.poincare_points(params, 1, np.nan, -1.0)
+        sec.poincare_points(params, 1, np.nan, -1.0)
     with pytest.raises(ValueError, match="point"):
         pc.poincare_jacobian(params, 1, np.zeros(4))
     with pytest.raises(ValueError, match="direction"):
@@ -271,16 +273,16 @@ def test_bad_situation_and_point(params):
     with pytest.raises(ValueError, match="kink"):
         pc.poincare_jacobian(params, 1, np.ones(3), tangent="jacfwd")
     with pytest.raises(ValueError, match="mother"):
-        pc.poincare_points(params, 1, 0.0, -1.0, model="reduced", mother="free")
+        sec.poincare_points(params, 1, 0.0, -1.0, model="reduced", mother="free")
 
 
 def test_section_matrix_round_trip(params):
     for s in (1, 2, 3):
-        M = pc.section_matrix(params, s)
+        M = sec.section_matrix(params, s)
         assert M.shape == (3, 4) and np.all(M[:, 0] == 0)
         np.testing.assert_allclose(M @ np.linalg.pinv(M), np.eye(3), atol=1e-12)
     # situation 3: (x', y, y') = (a', -b, -b') since e_b = -y
-    M3 = pc.section_matrix(params, 3)
+    M3 = sec.section_matrix(params, 3)
     assert M3[1, 2] == -params.rest_length_m
 
 
@@ -292,7 +294,7 @@ _SLACK_X = np.array([float.fromhex(h) for h in ("-0x1.b8ce43cbe5674p+0", "0x1.ff
 def _slack_reference(params, tau_end):
     """scipy on docs/model.md §1 in SI from `_SLACK_X`: kink times and direction -1 crossings, in tau."""
     L0, W = params.rest_length_m, params.orbit_rate_rad_s
-    xp, z, zp = pc.section_matrix(params, 1)[:, 1:] @ _SLACK_X  # SI (x', z, z') on x = 0
+    xp, z, zp = sec.section_matrix(params, 1)[:, 1:] @ _SLACK_X  # SI (x', z, z') on x = 0
 
     def kink(t, s):
         return np.hypot(s[0], s[1]) - L0
@@ -309,11 +311,11 @@ def _slack_reference(params, tau_end):
 def _slack_segment(params, kink_events, args):
     model = lj.make_model(params.rho, params.kappa, 1, mother="held")
     system = ev.EventSystem(model, True, 3, kink_events)
-    state = (pc.embed_section_point(jnp.asarray(_SLACK_X)), jnp.asarray(pc.SECTION_EMBEDDING))
+    state = (sec.embed_section_point(jnp.asarray(_SLACK_X)), jnp.asarray(sec.SECTION_EMBEDDING))
     s_sec = ev.sign_after(system, ev.section_value, state, jnp.asarray(True))
     k_sign = ev.sign_after(system, ev.tether_strain, state, jnp.asarray(False)) if kink_events else jnp.asarray(1.0)
-    sol = jax.jit(lambda: ev.segment(system, 0.0, state, 8 * np.pi, args(s_sec, k_sign), solver=diffrax.Dopri8(),
-                                      rtol=1e-11, atol=1e-11, max_steps=20000))()
+    config = SolveConfig(diffrax.Dopri8(), 1e-11, 1e-11, 20000)
+    sol = jax.jit(lambda: ev.segment(system, 0.0, state, 8 * np.pi, args(s_sec, k_sign), config))()
     return sol, system
 
 
@@ -336,9 +338,9 @@ def test_kink_events_from_a_crossing_stop_at_every_kink(params):
     kinks, crossings = _slack_reference(params, 7.0)
     kinks = kinks[kinks < crossings[0]]  # those of the return
     model = lj.make_model(params.rho, params.kappa, 1, mother="held")
-    c = ev.restart_loop(ev.EventSystem(model, True, 0, True), 0.0, pc.embed_section_point(jnp.asarray(_SLACK_X)), 8 * np.pi,
-                         direction=jnp.asarray(-1.0), both=False, max_points=1, max_segments=1000, solver=diffrax.Dopri8(),
-                         rtol=1e-11, atol=1e-11, max_steps=20000, skip_start=True)
+    c = ev.restart_loop(ev.EventSystem(model, True, 0, True), 0.0, sec.embed_section_point(jnp.asarray(_SLACK_X)), 8 * np.pi,
+                         SolveConfig(diffrax.Dopri8(), 1e-11, 1e-11, 20000), direction=jnp.asarray(-1.0), both=False,
+                         max_points=1, max_segments=1000, skip_start=True)
     assert kinks.size == 30 and int(c.count) == 1 and not bool(c.failed)
     assert int(c.n_segments) == kinks.size + 2
     np.testing.assert_allclose(float(c.t_buf[0]), crossings[0], rtol=1e-6)

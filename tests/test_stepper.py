@@ -86,7 +86,7 @@ def test_splitting_is_fourth_order_against_scipy(params, reduce_plane):
     12 in-plane components and on all 18, whose flights turn the velocities exactly."""
     from scipy.integrate import solve_ivp
 
-    from ltsf_jax.solvers.loop import LoopSettings
+    from ltsf_jax.solvers.record import LoopSettings
 
     model = lj.make_model(params.rho, params.kappa, 1)
     y0 = lj.initial_full(model, 0.3, -0.5, True)

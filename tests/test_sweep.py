@@ -151,7 +151,7 @@ def test_held_mother_pair_reduction_equals_full(params, situation):
     """
     import jax.numpy as jnp
 
-    from ltsf_jax.solvers.loop import LoopSettings
+    from ltsf_jax.solvers.record import LoopSettings
     from ltsf_jax.physics.dynamics import make_model
     from ltsf_jax.solvers.batch import run_chunk
 
@@ -181,7 +181,7 @@ def test_in_plane_reduction_equals_full(params, situation, mother):
     """
     import jax.numpy as jnp
 
-    from ltsf_jax.solvers.loop import LoopSettings
+    from ltsf_jax.solvers.record import LoopSettings
     from ltsf_jax.physics.dynamics import make_model
     from ltsf_jax.solvers.batch import run_chunk
 
@@ -210,7 +210,7 @@ def test_in_plane_reduction_equals_full(params, situation, mother):
 def test_loop_layouts_give_back_the_full_state(params, situation, mother, stacked):
     """Each loop layout (18 components, 12 in-plane, 2 x 4 held pair) maps an in-plane
     full state and back exactly: the final state of `Diagnostics` is the loop's own."""
-    from ltsf_jax.solvers.loop import LoopSettings
+    from ltsf_jax.solvers.record import LoopSettings
     from ltsf_jax.physics.dynamics import make_model
 
     model = make_model(params.rho, params.kappa, situation, mother=mother)
@@ -261,7 +261,8 @@ def test_queue_runs_every_point_as_the_one_sample_loop(params):
     import jax.numpy as jnp
 
     from ltsf_jax.solvers.diagnostics import SolveStatus
-    from ltsf_jax.solvers.loop import LoopSettings, run_diagnostics, run_queue
+    from ltsf_jax.solvers.loop import run_diagnostics, run_queue
+    from ltsf_jax.solvers.record import LoopSettings
     from ltsf_jax.physics.dynamics import make_model
     from ltsf_jax.physics.initial import initial_full
 

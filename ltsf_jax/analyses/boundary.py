@@ -43,8 +43,9 @@ from ..core.validation import check_choice, check_int, check_positive
 from ..physics.dynamics import Model, angle_and_rate, frame_components, in_plane
 from ..physics.initial import initial_full
 from ..solvers.integrate import solve
-from ..solvers.loop import DEFAULTS
 from ..solvers.options import RunOptions
+from ..solvers.record import LOOP_DEFAULTS, RunRecord
+from ..solvers.solve import SolveConfig
 
 BOUNDARIES = ("pendulum", "spinning")
 
@@ -87,29 +88,15 @@ def tension_margin(ts: Float[Array, " n"], ys: Float[Array, "n 2 3 3"], model: M
     return jnp.stack([T1 * inv[1], T2 * inv[2]], axis=-1)
 
 
-def indicator(
-    model: Model,
-    theta0,
-    omega_ratio,
-    boundary: str,
-    tau1,
-    *,
-    n_save: int,
-    temperature: float,
-    rtol: float,
-    atol: float,
-    max_steps: int,
-) -> Float[Array, ""]:
+def indicator(model: Model, theta0, omega_ratio, boundary: str, tau1, settings: "IndicatorSettings") -> Float[Array, ""]:
     """The smooth indicator ``g`` of ``boundary`` (see module docstring), not yet linearised.
 
     Differentiable in ``omega_ratio``, ``theta0`` and ``model.rho``, ``model.kappa``
-    (forward mode: ``jax.jvp``); from the pre-stretched start.
+    (forward mode: ``jax.jvp``); from the pre-stretched start; ``settings``: resolved
+    `IndicatorSettings` (`IndicatorSettings.for_run`).
     """
     y0 = initial_full(model, theta0, omega_ratio, True)
-    sol = solve(
-        model, y0, tau1, n_save, reduced=False, solver=diffrax.Tsit5(), rtol=rtol, atol=atol,
-        max_steps=max_steps, adjoint=diffrax.ForwardMode(),
-    )
+    sol = solve(model, y0, tau1, settings.n_save, settings.config(), reduced=False, adjoint=diffrax.ForwardMode())
     check_choice("boundary", boundary, BOUNDARIES)
     ys = sol.ys
     alpha, rate = angle_and_rate(in_plane(ys, model.situation))
@@ -117,7 +104,7 @@ def indicator(
         other = 0.5 * math.pi - jnp.abs(jnp.unwrap(alpha))
     else:
         other = jnp.sign(omega_ratio) * rate
-    g = softmin(jnp.concatenate([tension_margin(sol.ts, ys, model).ravel(), other]), temperature)
+    g = softmin(jnp.concatenate([tension_margin(sol.ts, ys, model).ravel(), other]), settings.temperature)
     return jnp.where(sol.result == diffrax.RESULTS.successful, g, jnp.nan)
 
 
@@ -132,12 +119,12 @@ def indicator_jvp(
 ) -> tuple[Float[Array, ""], Float[Array, ""]]:
     """``(g, dg)`` with ``dg`` the derivative along ``tangent = (d omega_ratio, d rho, d kappa)``.
 
-    ``settings``: `IndicatorSettings` (tolerances left ``None`` take a tenth of the batched
-    loop's defaults). Numbers become arrays before the jitted call, so a new
+    ``settings``: `IndicatorSettings` (``None`` fields: `IndicatorSettings.for_run` of the
+    batched loop's defaults). Numbers become arrays before the jitted call, so a new
     ``omega_ratio`` does not compile again.
     """
     as_array = lambda v: jnp.asarray(v, dtype=float)
-    settings = settings.for_run(None)
+    settings = settings if settings.resolved else settings.for_run(None)
     return _indicator_jvp(model, as_array(theta0), as_array(omega_ratio), as_array(tangent), boundary, as_array(tau1), settings)
 
 
@@ -158,10 +145,7 @@ def omega_indicator(model: Model, theta0, sign: int, boundary: str, tau1, settin
 def _indicator_jvp(model, theta0, omega_ratio, tangent, boundary, tau1, settings):
     def g(w, rho, kappa):
         lane = eqx.tree_at(lambda m: (m.rho, m.kappa), model, (rho, kappa))
-        return indicator(
-            lane, theta0, w, boundary, tau1, n_save=settings.n_save, temperature=settings.temperature,
-            rtol=settings.rtol, atol=settings.atol, max_steps=settings.max_steps,
-        )
+        return indicator(lane, theta0, w, boundary, tau1, settings)
 
     return jax.jvp(g, (omega_ratio, model.rho, model.kappa), tuple(tangent))
 
@@ -192,14 +176,24 @@ class IndicatorSettings(eqx.Module):
                 check_positive(name, getattr(self, name))
         check_int("max_steps", self.max_steps)
 
-    def for_run(self, options: RunOptions | None) -> "IndicatorSettings":
-        """These settings with every ``None`` resolved for a run of ``options`` (default:
-        the batched loop's defaults and 10 orbits)."""
-        options = (options or RunOptions()).with_defaults(**DEFAULTS)
+    @property
+    def resolved(self) -> bool:
+        """Every setting is set (`for_run`)."""
+        return None not in (self.n_save, self.rtol, self.atol)
+
+    def for_run(self, record: RunRecord | None) -> "IndicatorSettings":
+        """These settings with every ``None`` resolved for the runs of ``record`` (a
+        `ltsf_jax.solvers.record.RunRecord`; ``None``: the batched loop's defaults over 10
+        orbits): ``n_save`` 400 per orbit of its horizon, tolerances a tenth of its own."""
+        o = RunOptions().with_defaults(**LOOP_DEFAULTS) if record is None else record.options
         return IndicatorSettings(
-            n_save=int(400 * options.orbits) + 1 if self.n_save is None else self.n_save,
+            n_save=int(400 * o.orbits) + 1 if self.n_save is None else self.n_save,
             temperature=self.temperature,
-            rtol=options.rtol / 10 if self.rtol is None else self.rtol,
-            atol=options.atol / 10 if self.atol is None else self.atol,
+            rtol=o.rtol / 10 if self.rtol is None else self.rtol,
+            atol=o.atol / 10 if self.atol is None else self.atol,
             max_steps=self.max_steps,
         )
+
+    def config(self) -> SolveConfig:
+        """The indicator solve's `SolveConfig` (Tsit5), of resolved settings."""
+        return SolveConfig(diffrax.Tsit5(), float(self.rtol), float(self.atol), int(self.max_steps))

@@ -34,9 +34,8 @@ from ..core.validation import check_angles, check_array_finite
 from ..physics.dynamics import full_vector_field, reduced_vector_field, require_symmetric
 from ..physics.initial import initial_full, initial_reduced
 from ..physics.params import FormationParams
-from ..physics.situations import get_situation
-from ..solvers.options import RunOptions, run_options
-from .poincare import map_max_steps
+from ..solvers.options import RunOptions
+from ..solvers.record import resolve_diffrax
 
 DEFAULTS = dict(model="reduced", solver="dopri8", rtol=1e-9, atol=1e-9)
 """`chaos_indicators`' defaults for the `RunOptions` fields left ``None`` (the tangent is
@@ -49,7 +48,8 @@ class ChaosIndicators(eqx.Module):
     **Fields** (batch shape of the broadcast inputs): ``ftle`` (in units of ``Omega``),
     ``ftle_per_s`` (1/s), ``megno`` (mean MEGNO ``<Y>(T)``, dimensionless),
     ``megno_final`` (``Y(T)``), ``success`` (the solve finished with finite values),
-    ``orbits`` (the horizon, orbital periods).
+    ``orbits`` (the horizon, orbital periods); ``options``: the `RunOptions` of the runs,
+    every setting resolved.
     """
 
     ftle: Float[Array, "..."]
@@ -58,12 +58,11 @@ class ChaosIndicators(eqx.Module):
     megno_final: Float[Array, "..."]
     success: Bool[Array, "..."]
     orbits: float = eqx.field(static=True)
+    options: RunOptions | None = eqx.field(static=True, default=None)
 
 
 @eqx.filter_jit
-def _chaos_impl(rho, kappa, eccentricity, theta0, omega_ratio, tau_end, *, situation, options, max_steps):
-    model = options.model_for(rho, kappa, situation, eccentricity)
-    reduced = options.model == "reduced"
+def _chaos_impl(model, theta0, omega_ratio, tau_end, config, *, reduced, prestretch):
     vector_field = reduced_vector_field if reduced else full_vector_field
 
     def field(t, s, args):
@@ -73,14 +72,10 @@ def _chaos_impl(rho, kappa, eccentricity, theta0, omega_ratio, tau_end, *, situa
         return f, Ae - q * e, q, t * q, jnp.where(t > 0, 2.0 * u / jnp.where(t > 0, t, 1.0), 0.0)
 
     def one(th, w):
-        y0 = (initial_reduced if reduced else initial_full)(model, th, w, options.prestretch)
+        y0 = (initial_reduced if reduced else initial_full)(model, th, w, prestretch)
         e0 = jnp.ones_like(y0) / math.sqrt(y0.size)
         z = jnp.zeros(())
-        sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(field), options.diffrax_solver(), t0=0.0, t1=tau_end, dt0=None, y0=(y0, e0, z, z, z),
-            saveat=diffrax.SaveAt(t1=True), stepsize_controller=diffrax.PIDController(rtol=options.rtol, atol=options.atol),
-            max_steps=max_steps, throw=False,
-        )
+        sol = config.diffeqsolve(field, (y0, e0, z, z, z), 0.0, tau_end, saveat=diffrax.SaveAt(t1=True))
         _, _, l, u, v = jax.tree_util.tree_map(lambda a: a[-1], sol.ys)
         ok = (sol.result == diffrax.RESULTS.successful) & jnp.isfinite(l) & jnp.isfinite(v)
         return l / tau_end, v / tau_end, 2.0 * u / tau_end, ok
@@ -104,20 +99,15 @@ def chaos_indicators(
     and Dopri8 at rtol and atol 1e-9 by default (the tangent is under error control).
     Failures come back as ``success = False``.
     """
-    options = run_options(options, settings, **DEFAULTS)
     require_symmetric(params, "chaos_indicators", "its variational solve carries the formation's rho, kappa and orbit only")
-    sit = get_situation(situation)
+    record = resolve_diffrax(params, situation, options, settings, defaults=DEFAULTS, budget=4)
     theta0, omega_ratio = jnp.broadcast_arrays(check_array_finite("theta0", theta0), check_array_finite("omega_ratio", omega_ratio))
     shape = theta0.shape
-    max_steps = 2 * map_max_steps(options.orbits, options.rtol) if options.max_steps is None else options.max_steps
-    tau_end = options.tau1
-    ftle, megno, y_final, ok = _chaos_impl(
-        params.rho, params.kappa, params.eccentricity, theta0.reshape(-1), omega_ratio.reshape(-1), jnp.asarray(tau_end), situation=sit,
-        options=options, max_steps=max_steps,
-    )
+    ftle, megno, y_final, ok = _chaos_impl(record.model, theta0.reshape(-1), omega_ratio.reshape(-1), jnp.asarray(record.tau1),
+                                           record.solve, reduced=record.reduced, prestretch=record.options.prestretch)
     return ChaosIndicators(
         ftle=ftle.reshape(shape), ftle_per_s=(ftle * params.orbit_rate_rad_s).reshape(shape), megno=megno.reshape(shape),
-        megno_final=y_final.reshape(shape), success=ok.reshape(shape), orbits=options.orbits,
+        megno_final=y_final.reshape(shape), success=ok.reshape(shape), orbits=record.options.orbits, options=record.options,
     )
 
 

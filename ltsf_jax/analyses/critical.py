@@ -28,13 +28,13 @@ import math
 
 import numpy as np
 
-from ..core.validation import check_angle, check_choice, check_fraction, check_int, check_positive
 from ..physics.params import FormationParams
 from ..solvers.batch import run_points
 from ..solvers.diagnostics import Diagnostics
-from ..solvers.options import RunOptions, run_options
-from .boundary import BOUNDARIES
+from ..solvers.options import RunOptions
+from ..solvers.record import RunRecord, resolve_loop
 from .classify import Motion, classify
+from .search import SearchOptions, split_settings
 
 CLASS_BOUNDARY = "class boundary"
 TAUT_BOUNDARY = "taut boundary"
@@ -107,7 +107,8 @@ class BoundarySearch:
 @dataclasses.dataclass(frozen=True)
 class CriticalResult:
     """Both critical values at one ``theta0`` and sign of ``omega0``; ``runs``: class
-    trajectories integrated by the whole call."""
+    trajectories integrated by the whole call; ``options``: the runs' `RunOptions`, every
+    setting resolved; ``search``: the `SearchOptions` searched with."""
 
     situation: int
     theta0: float
@@ -115,6 +116,8 @@ class CriticalResult:
     pendulum: BoundarySearch
     spinning: BoundarySearch
     runs: int
+    options: RunOptions | None = None
+    search: SearchOptions | None = None
 
     @property
     def pendulum_limit(self) -> float:
@@ -139,21 +142,23 @@ def is_new(boundary: str, motion: np.ndarray) -> np.ndarray:
 
 
 class ClassLine:
-    """The classes found so far on one line ``theta0 = const``, kept sorted by ``|omega0/Omega|``.
+    """The classes found so far on the line ``theta0 = search.theta0`` (sign ``search.sign``)
+    of ``record``'s runs, kept sorted by ``|omega0/Omega|``.
 
-    `add` runs new points as one batched sweep in whole chunks of ``chunk`` runs (one
-    compiled shape for every call); failed runs are kept but count as neither class.
+    `add` runs new points as one batched sweep in whole chunks of ``search.chunk`` runs
+    (one compiled shape for every call); failed runs are kept but count as neither class.
     """
 
-    def __init__(self, params, situation, options, theta0, sign, collapse_threshold, chunk, progress=False):
+    def __init__(self, record: RunRecord, search: SearchOptions):
         self.x = np.empty(0)
         self.motion = np.empty(0, int)
         self.runs = 0
+        theta0, sign, chunk = float(search.theta0), search.sign, search.chunk
 
         def classes(x):  # padded to whole chunks: every call reuses one compiled chunk shape
             padded = np.concatenate([x, np.full(-x.size % chunk, x[-1])])
-            out = run_points(params, situation, np.full(padded.size, float(theta0)), sign * padded, options, progress=progress, chunk_size=chunk)
-            return np.asarray(classify(Diagnostics(**out), collapse_threshold))[: x.size]
+            out = run_points(record, np.full(padded.size, theta0), sign * padded, progress=search.progress, chunk_size=chunk)
+            return np.asarray(classify(Diagnostics(**out), search.collapse_threshold))[: x.size]
 
         self.classes = classes
 
@@ -188,9 +193,11 @@ class ClassLine:
         return first_b, last_b
 
 
-def class_boundaries(line: ClassLine, boundaries, *, lo, hi, step, scan_step, margin, tol, points) -> dict[str, BoundarySearch]:
-    """The class boundaries on ``line`` (see module docstring; arguments as in `critical_values`)."""
-    line.coarse(lo, hi, step)
+def class_boundaries(line: ClassLine, search: SearchOptions) -> dict[str, BoundarySearch]:
+    """The class boundaries on ``line`` (see module docstring; ``search``: `SearchOptions`)."""
+    boundaries, lo, hi, margin, tol, points = search.boundaries, search.lo, search.hi, search.margin, search.tol, search.points
+    scan_step = search.scan_step
+    line.coarse(lo, hi, search.step)
     out, scans = {}, {}
     for b in boundaries:
         first, last = line.extremes(b)
@@ -241,65 +248,34 @@ def class_boundaries(line: ClassLine, boundaries, *, lo, hi, step, scan_step, ma
     return {b: dataclasses.replace(out[b], runs=line.runs) for b in boundaries}
 
 
-def check_line(theta0, sign, lo, hi, boundaries):
-    """Validate the arguments shared by the searches; returns ``boundaries`` as a tuple."""
-    if sign not in (-1, 1):
-        raise ValueError(f"sign must be -1 or +1, got {sign!r}")
-    check_angle("theta0", theta0)
-    if not (0.0 <= lo < hi and math.isfinite(hi)):
-        raise ValueError(f"need 0 <= lo < hi < inf, got lo={lo!r}, hi={hi!r}")
-    boundaries = (boundaries,) if isinstance(boundaries, str) else tuple(boundaries)
-    if not boundaries:
-        raise ValueError(f"boundaries must name at least one of {BOUNDARIES}")
-    for b in boundaries:
-        check_choice("boundaries", b, BOUNDARIES)
-    return boundaries
-
-
 def critical_values(
     params: FormationParams,
     situation,
     options: RunOptions | None = None,
-    *,
-    theta0: float = 0.0,
-    sign: int = -1,
-    boundaries=BOUNDARIES,
-    lo: float = 0.0,
-    hi: float = 6.0,
-    step: float = 0.05,
-    scan_step: float = 0.005,
-    margin: float = 0.25,
-    tol: float = 1e-3,
-    points: int = 31,
-    collapse_threshold: float = 0.95,
-    chunk: int = 64,
-    progress: bool = False,
+    search: SearchOptions | None = None,
     **settings,
 ) -> CriticalResult:
     """The class boundaries (pendulum limit, spinning onset) on one line (module docstring).
 
-    ``sign``: the sign of ``omega0`` (±1); ``[lo, hi]``: the searched ``|omega0/Omega|``;
-    ``step``: the coarse scan; ``scan_step``: the fine scan of each fringe, which extends
-    ``margin`` beyond the outermost change on each side; ``tol``: the final bracket
-    width; ``points``: runs per bracket per refinement round; ``chunk``: runs per compiled
-    batch. ``boundaries``: ``"pendulum"``, ``"spinning"`` or both. ``options``
-    (`RunOptions`) and ``**settings``: the runs' settings, as in `ltsf_jax.sweep` (its
-    start: unstretched unless ``prestretch=True``).
+    ``search`` (`SearchOptions`) says which line and how it is searched: ``theta0``,
+    ``sign`` of ``omega0``, ``boundaries``, ``[lo, hi]``, the coarse ``step``, the fine
+    ``scan_step`` and its ``margin``, the final bracket width ``tol``, ``points`` per
+    bracket and round, ``collapse_threshold``, ``chunk``. ``options`` (`RunOptions`): the
+    runs' settings, as in `ltsf_jax.sweep` (its start: unstretched unless
+    ``prestretch=True``). ``**settings``: fields of either, as keywords.
     """
-    options = run_options(options, settings)
-    boundaries = check_line(theta0, sign, lo, hi, boundaries)
-    for name, value in (("step", step), ("scan_step", scan_step), ("margin", margin), ("tol", tol)):
-        check_positive(name, value)
-    points = check_int("points", points, 1)
-    check_fraction("collapse_threshold", collapse_threshold)
-    line = ClassLine(params, situation, options, theta0, sign, collapse_threshold, check_int("chunk", chunk), progress)
-    found = class_boundaries(line, boundaries, lo=lo, hi=hi, step=step, scan_step=scan_step, margin=margin, tol=tol, points=points)
-    return assemble(situation, theta0, sign, found, line.runs)
+    search, run = split_settings(search, settings)
+    return class_search(resolve_loop(params, situation, options, run), search)
 
 
-def assemble(situation, theta0, sign, found: dict, runs: int) -> CriticalResult:
+def class_search(record: RunRecord, search: SearchOptions) -> CriticalResult:
+    """`critical_values` of ``record``'s runs."""
+    line = ClassLine(record, search)
+    return assemble(record, search, class_boundaries(line, search), line.runs)
+
+
+def assemble(record: RunRecord, search: SearchOptions, found: dict, runs: int) -> CriticalResult:
     """A `CriticalResult`; a boundary not searched is marked so."""
     skipped = lambda b: BoundarySearch(b, CLASS_BOUNDARY, math.nan, NAN2, False, math.nan, 0, "bisection", False, "", math.nan, 0, note="not searched")
-    return CriticalResult(int(situation), float(theta0), int(sign), found.get("pendulum") or skipped("pendulum"),
-                          found.get("spinning") or skipped("spinning"), int(runs))
-
+    return CriticalResult(record.situation.number, float(search.theta0), int(search.sign), found.get("pendulum") or skipped("pendulum"),
+                          found.get("spinning") or skipped("spinning"), int(runs), record.options, search)

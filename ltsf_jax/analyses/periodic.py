@@ -43,17 +43,10 @@ from ..physics.orbit import require_circular
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
 from ..solvers.events import EventSystem, over_starts, restart_loop, sequential_on_cpu
-from ..solvers.options import RunOptions, run_options
-from .poincare import (
-    KINKS,
-    MAP_DEFAULTS,
-    check_direction,
-    embed_section_point,
-    map_max_steps,
-    reduced_map_options,
-    return_map,
-    section_matrix,
-)
+from ..solvers.options import RunOptions
+from ..solvers.solve import SolveConfig
+from .poincare import KINKS, reduced_map_record, return_map
+from .section import check_direction, embed_section_point, section_matrix
 
 AT = ("periodic", "initial")
 
@@ -97,6 +90,7 @@ class PeriodicOrbit(eqx.Module):
     - ``min_strain`` (...): smallest tether strain ``d/L0 - 1`` over one period;
       ``taut`` (...): it is positive (no slack along the orbit).
     - ``jacobi_m2_s2`` (...): Jacobi integral of the orbit per unit mass, m^2/s^2.
+    - ``options``: the `RunOptions` of the maps, every setting resolved.
     """
 
     point: Float[Array, "... 3"]
@@ -114,6 +108,7 @@ class PeriodicOrbit(eqx.Module):
     min_strain: Float[Array, "..."]
     taut: Bool[Array, "..."]
     jacobi_m2_s2: Float[Array, "..."]
+    options: RunOptions | None = eqx.field(static=True, default=None)
 
 
 def verdict(lambda_max: Float[ArrayLike, "*batch"], unit_tolerance: float = 1e-6) -> Int[Array, "*batch"]:
@@ -141,38 +136,33 @@ def multiplier_structure(multipliers: Complex[Array, "... 3"]) -> tuple[Float[Ar
     return jnp.take_along_axis(unit, best, -1)[..., 0], jnp.take_along_axis(pair, best, -1)[..., 0]
 
 
-def _min_strain(model: Model, x, tau, *, solver, rtol, atol, max_steps, n=1024):
+def _min_strain(model: Model, x, tau, config: SolveConfig, n=1024):
     ts = jnp.linspace(0.0, jnp.where(jnp.isfinite(tau), tau, 1.0), n)
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(lambda t, y, args: reduced_vector_field(t, y, model)), solver, t0=0.0, t1=ts[-1], dt0=None,
-        y0=embed_section_point(x), saveat=diffrax.SaveAt(ts=ts), stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
-        max_steps=max_steps, throw=False,
-    )
+    sol = config.diffeqsolve(reduced_vector_field, embed_section_point(x), 0.0, ts[-1], args=model, saveat=diffrax.SaveAt(ts=ts))
     return jnp.min(jnp.sqrt(sol.ys[:, 0] ** 2 + sol.ys[:, 2] ** 2)) - 1.0
 
 
-def _periodic_internal(model: Model, theta0, omega_ratio, direction, *, on_section, max_iterations, tolerance, max_step, opts):
+def _periodic_internal(model: Model, theta0, omega_ratio, direction, config: SolveConfig, *, kink_events, horizon, on_section,
+                       max_iterations, tolerance, max_step):
     """Seed, Gauss–Newton with the Jacobi constraint, multipliers (internal L0 unit)."""
     xi_seed = initial_reduced(model, theta0, omega_ratio, prestretch=True)
     if on_section:
         x0 = xi_seed[1:]
     else:
-        c = restart_loop(EventSystem(model, True, 0, opts["kink_events"]), 0.0, xi_seed, opts["horizon"], direction=direction,
-                         both=False, max_points=1, max_segments=100000, solver=opts["solver"], rtol=opts["rtol"],
-                         atol=opts["atol"], max_steps=opts["max_steps"], skip_start=(xi_seed[0] == 0.0))
+        c = restart_loop(EventSystem(model, True, 0, kink_events), 0.0, xi_seed, horizon, config, direction=direction,
+                         both=False, max_points=1, max_segments=100000, skip_start=(xi_seed[0] == 0.0))
         x0 = c.state_buf[0, 1:]
     J = lambda x: reduced_jacobi_integral(embed_section_point(x), model)
     J0 = J(x0)
     eye = jnp.eye(3)
 
-    def evaluate(x, horizon):
-        return return_map(model, x, direction, tangent="variational", kink_events=opts["kink_events"], solver=opts["solver"],
-                          rtol=opts["rtol"], atol=opts["atol"], max_steps=opts["max_steps"], horizon=horizon)
+    def evaluate(x, until):
+        return return_map(model, x, direction, config, tangent="variational", kink_events=kink_events, horizon=until)
 
     def body(c):
         x, it, stopped, _, _, _, _, _ = c
         # under vmap the body also runs for finished lanes: give them an empty horizon
-        Px, DP, tau, ok = evaluate(x, jnp.where(stopped, 0.0, opts["horizon"]))
+        Px, DP, tau, ok = evaluate(x, jnp.where(stopped, 0.0, horizon))
         r = Px - x
         res = jnp.max(jnp.abs(r))
         conv = ok & (res < tolerance)
@@ -193,17 +183,16 @@ def _periodic_internal(model: Model, theta0, omega_ratio, direction, *, on_secti
     unit_err, pair_err = multiplier_structure(lam)
     g = jax.grad(J)(x)
     energy_res = jnp.linalg.norm(g @ (DP - eye)) / jnp.linalg.norm(g)
-    min_strain = _min_strain(model, x, tau, solver=opts["solver"], rtol=opts["rtol"], atol=opts["atol"], max_steps=opts["max_steps"])
+    min_strain = _min_strain(model, x, tau, config)
     return dict(x=x, tau=tau, DP=DP, lam=lam, conv=conv, ok=ok, res=res, it=it, unit_err=unit_err, pair_err=pair_err,
                 energy_res=energy_res, min_strain=min_strain, J=J(x))
 
 
 @eqx.filter_jit
-def _periodic_impl(rho, kappa, theta0, omega_ratio, direction, *, situation, options, on_section, max_iterations, tolerance,
-                   max_step, opts, sequential):
-    model = options.model_for(rho, kappa, situation)
-    fn = lambda th, w, d: _periodic_internal(model, th, w, d, on_section=on_section, max_iterations=max_iterations,
-                                              tolerance=tolerance, max_step=max_step, opts=opts)
+def _periodic_impl(model, theta0, omega_ratio, direction, config, *, kink_events, horizon, on_section, max_iterations, tolerance,
+                   max_step, sequential):
+    fn = lambda th, w, d: _periodic_internal(model, th, w, d, config, kink_events=kink_events, horizon=horizon, on_section=on_section,
+                                              max_iterations=max_iterations, tolerance=tolerance, max_step=max_step)
     return over_starts(fn, theta0, omega_ratio, direction, sequential=sequential)
 
 
@@ -248,14 +237,14 @@ def periodic_orbit(
     """
     require_circular(params, "periodic_orbit")
     require_symmetric(params, "periodic_orbit", "the reduced 4-state model: S1's motion, with S2 its mirror image")
-    options = reduced_map_options(run_options(options, settings, **MAP_DEFAULTS), "periodic_orbit")
-    sit = get_situation(situation)
+    horizon_orbits = check_positive("horizon_orbits", horizon_orbits)
+    record = reduced_map_record(params, situation, options, settings, "periodic_orbit", horizon_orbits)
+    sit = record.situation
     check_choice("kink", kink, KINKS)
     tolerance = check_positive("tolerance", tolerance)
     unit_tolerance = check_positive("unit_tolerance", unit_tolerance)
     max_step = check_positive("max_step", max_step)
     max_iterations = check_int("max_iterations", max_iterations)
-    horizon_orbits = check_positive("horizon_orbits", horizon_orbits)
     theta0 = check_array_finite("theta0", theta0)
     omega_ratio = check_array_finite("omega_ratio", omega_ratio)
     theta0, omega_ratio = jnp.broadcast_arrays(theta0, omega_ratio)
@@ -273,12 +262,9 @@ def periodic_orbit(
         d = jnp.where(omega_ratio > 0, 1.0, -1.0)
     else:
         d = jnp.full(shape, float(check_direction(direction, allow_both=False)))
-    max_steps = map_max_steps(horizon_orbits, options.rtol) if options.max_steps is None else options.max_steps
-    opts = dict(kink_events=(kink == "events"), solver=options.diffrax_solver(), rtol=options.rtol, atol=options.atol,
-                max_steps=max_steps, horizon=2.0 * math.pi * horizon_orbits)
-    out = _periodic_impl(params.rho, params.kappa, theta0.reshape(-1), omega_ratio.reshape(-1), d.reshape(-1), situation=sit,
-                         options=options, on_section=on_section, max_iterations=max_iterations, tolerance=tolerance,
-                         max_step=max_step, opts=opts, sequential=sequential_on_cpu())
+    out = _periodic_impl(record.model, theta0.reshape(-1), omega_ratio.reshape(-1), d.reshape(-1), record.solve,
+                         kink_events=(kink == "events"), horizon=2.0 * math.pi * horizon_orbits, on_section=on_section,
+                         max_iterations=max_iterations, tolerance=tolerance, max_step=max_step, sequential=sequential_on_cpu())
     M = section_matrix(params, sit)
     Ms, Mi = jnp.asarray(M[:, 1:]), jnp.asarray(np.linalg.pinv(M)[1:, :])
     lam_max = jnp.max(jnp.abs(out["lam"]), axis=-1)
@@ -300,6 +286,7 @@ def periodic_orbit(
         min_strain=r(out["min_strain"]),
         taut=r(out["min_strain"] > 0.0),
         jacobi_m2_s2=r(out["J"] * (W * L0) ** 2),
+        options=record.options,
     )
 
 

@@ -57,8 +57,10 @@ def ratio_sweep(params: FormationParams, situation, ratio: str, values, theta0, 
     return ds.assign_attrs(attrs | {"ratio_axis": ratio})
 
 
-def ratio_critical_values(params: FormationParams, situation, ratio: str, values, options=None, **kwargs) -> list[CriticalResult]:
-    """`ltsf_jax.critical_values` (same keywords: ``theta0``, ``sign``, ``tol``, ...) at each
-    value of ``ratio``."""
+def ratio_critical_values(params: FormationParams, situation, ratio: str, values, options=None, search=None,
+                          **settings) -> list[CriticalResult]:
+    """`ltsf_jax.critical_values` at each value of ``ratio`` (``options``, ``search`` and the
+    keywords as there: ``theta0``, ``sign``, ``tol``, ...)."""
     check_choice("ratio", ratio, RATIOS)
-    return [critical_values(ratio_params(params, ratio, v), situation, options, **kwargs) for v in np.asarray(check_grid(ratio, values))]
+    return [critical_values(ratio_params(params, ratio, v), situation, options, search, **settings)
+            for v in np.asarray(check_grid(ratio, values))]

@@ -17,11 +17,8 @@ import numpy as np
 import xarray as xr
 
 from ..core.version import __version__
-from ..physics.params import FormationParams
-from ..physics.situations import get_situation
 from ..solvers.diagnostics import SolveStatus
-from ..solvers.loop import LoopSettings
-from ..solvers.options import RunOptions
+from ..solvers.record import RunRecord
 from .classify import Motion
 
 
@@ -115,29 +112,30 @@ def grid_coords(theta0, omega_ratio, paired: bool, param_axes: tuple = ()) -> di
     return coords
 
 
-def attributes(params: FormationParams, situation, options: RunOptions, loop: LoopSettings, *, collapse_threshold: float,
-               paired: bool, param_axes: tuple = ()) -> dict:
-    """The dataset attributes: parameters not swept, the resolved run settings, the grid's
-    layout, the version. Plain JSON types, so that they read back from zarr unchanged."""
+def attributes(record: RunRecord, *, collapse_threshold: float, paired: bool, param_axes: tuple = ()) -> dict:
+    """The dataset attributes, from the runs' `RunRecord`: the parameters not swept, the
+    resolved run settings, the grid's layout, the version. Plain JSON types, so that they
+    read back from zarr unchanged."""
     swept = {name for name, _ in param_axes}
+    params, o = record.params, record.options
     value = lambda v: [float(u) for u in v] if isinstance(v, tuple) else float(v)  # one per body or tether (§9.2), or one
     out = {f"param_{f.name}": value(getattr(params, f.name)) for f in dataclasses.fields(params) if f.name not in swept}
     return out | {
-        "situation": get_situation(situation).number,
-        "mother": options.mother_for(situation),
-        "control": options.control,
-        "gains": [float(g) for g in options.gains],
-        "orbits": float(options.orbits),
+        "situation": record.situation.number,
+        "mother": o.mother,
+        "control": o.control,
+        "gains": [float(g) for g in o.gains],
+        "orbits": float(o.orbits),
         "collapse_threshold": float(collapse_threshold),
-        "prestretch": int(options.prestretch),
-        "smoothing": float(options.smoothing),
-        "solver": loop.solver,
-        "rtol": float(loop.rtol),
-        "atol": float(loop.atol),
-        "max_steps": int(loop.max_steps),
-        "steps_per_orbit": int(loop.steps_per_orbit),
-        "true_anomaly0_rad": float(options.true_anomaly0_rad),
-        "dtype": loop.dtype,
+        "prestretch": int(o.prestretch),
+        "smoothing": float(o.smoothing),
+        "solver": o.solver,
+        "rtol": float(o.rtol),
+        "atol": float(o.atol),
+        "max_steps": int(o.max_steps),
+        "steps_per_orbit": int(o.steps_per_orbit),
+        "true_anomaly0_rad": float(o.true_anomaly0_rad),
+        "dtype": o.dtype,
         "paired": int(paired),
         "param_axes": [name for name, _ in param_axes],
         "ltsf_jax_version": __version__,

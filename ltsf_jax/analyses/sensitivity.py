@@ -15,12 +15,14 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
-from ..core.validation import check_choice, check_fraction, check_grid
+from ..core.validation import check_choice, check_grid
 from ..physics.dynamics import require_symmetric
 from ..physics.params import FormationParams
-from ..solvers.options import RunOptions, run_options
-from .boundary import BOUNDARIES, IndicatorSettings, indicator_jvp, omega_indicator
+from ..solvers.options import RunOptions
+from ..solvers.record import resolve_loop
+from .boundary import BOUNDARIES, indicator_jvp, omega_indicator
 from .critical import BoundarySearch, ClassLine
+from .search import SearchOptions, split_settings
 from .taut import newton_in_bracket
 
 
@@ -41,34 +43,33 @@ def _internal_derivatives(params: FormationParams) -> dict[str, tuple[float, flo
 def critical_sensitivities(
     params: FormationParams,
     situation,
-    search: BoundarySearch,
+    root: BoundarySearch,
     options: RunOptions | None = None,
-    *,
-    theta0: float = 0.0,
-    sign: int = -1,
-    indicator: IndicatorSettings | None = None,
+    search: SearchOptions | None = None,
     **settings,
 ) -> dict[str, float]:
     """``d|omega_c/Omega| / dp`` for ``p`` in EA, L0, m, Omega by the implicit-function theorem.
 
     ``g(omega_c(p), p) = 0`` gives ``d omega_c/dp = -(dg/dp)/(dg/d omega)``; the
     derivatives of the indicator come from ``jax.jvp`` through the solve, ``p`` enters only
-    through ``rho`` and ``kappa``. Units: per N, per m, per kg, per rad/s. ``search``
-    must be a gradient result of `ltsf_jax.analyses.taut.critical_omega` converged by
-    residual (``converged_by == "residual"``: a root of ``g``, not a bracket shrunk across
-    a jump) with the same ``options``/``settings`` and ``indicator``.
+    through ``rho`` and ``kappa``. Units: per N, per m, per kg, per rad/s. ``root`` must be
+    a gradient result of `ltsf_jax.analyses.taut.critical_omega` converged by residual
+    (``converged_by == "residual"``: a root of ``g``, not a bracket shrunk across a jump)
+    with the same ``options`` and ``search`` (its ``theta0``, ``sign`` and ``indicator``)
+    or keywords ``**settings``.
     """
-    if search.method != "gradient" or not search.converged or search.converged_by != "residual":
+    if root.method != "gradient" or not root.converged or root.converged_by != "residual":
         raise ValueError(
             "critical_sensitivities needs a gradient search converged by residual (the implicit-function theorem needs a "
-            f"smooth root); got method={search.method!r}, converged_by={search.converged_by!r}" + (f": {search.note}" if search.note else ""))
+            f"smooth root); got method={root.method!r}, converged_by={root.converged_by!r}" + (f": {root.note}" if root.note else ""))
     require_symmetric(params, "critical_sensitivities", "its derivatives are with respect to one m, L0 and EA")
-    options = run_options(options, settings).replace(prestretch=True)
-    indicator = (indicator or IndicatorSettings()).for_run(options)
-    model = options.model_of(params, situation)
-    tau1 = jnp.asarray(options.tau1)
-    w = sign * search.value
-    grads = [float(indicator_jvp(model, theta0, w, jnp.asarray(t, float), search.boundary, tau1, indicator)[1]) for t in ((1, 0, 0), (0, 1, 0), (0, 0, 1))]
+    search, run = split_settings(search, settings)
+    record = resolve_loop(params, situation, options, run, force=dict(prestretch=True))
+    indicator = search.indicator.for_run(record)
+    tau1 = jnp.asarray(record.tau1)
+    sign, w = search.sign, search.sign * root.value
+    grads = [float(indicator_jvp(record.model, search.theta0, w, jnp.asarray(t, float), root.boundary, tau1, indicator)[1])
+             for t in ((1, 0, 0), (0, 1, 0), (0, 0, 1))]
     g_w, g_rho, g_kappa = grads
     return {name: -sign * (g_rho * dr + g_kappa * dk) / g_w for name, (dr, dk) in _internal_derivatives(params).items()}
 
@@ -79,40 +80,37 @@ def boundary_curve(
     boundary: str,
     theta0,
     options: RunOptions | None = None,
+    search: SearchOptions | None = None,
     *,
-    sign: int = -1,
     start: float | None = None,
-    width: float = 0.05,
-    xtol: float = 1e-7,
-    gtol: float = 1e-9,
-    max_iter: int = 30,
-    indicator: IndicatorSettings | None = None,
-    collapse_threshold: float = 0.95,
     **settings,
 ) -> xr.Dataset:
     """The taut boundary ``|omega_c/Omega|(theta0)`` by continuation (`ltsf_jax.analyses.boundary`).
 
     Walks the sorted ``theta0`` values (rad, inside ``(-pi/2, pi/2)``) outward from the one
     nearest 0, each Newton iteration started from its neighbour's root inside a bracket
-    ``± width`` that is widened until the indicator changes sign. ``start`` seeds that first
-    point (default: the middle of the class bracket on a scan of step ``width`` there).
-    Returns an `xarray.Dataset` over ``theta0`` with ``omega_c`` (``|omega0/Omega|``), ``g``
-    (the indicator there), ``converged_by``, ``converged`` (by residual) and ``iterations``. Only roots converged by
-    residual (``|g| < gtol``) are used: ``omega_c`` is NaN elsewhere, and each direction
-    stops at the first point without one (a bracket shrunk across a jump of ``g``, or no
-    sign change near the guess: the taut boundary has ended or jumped). ``options``,
-    ``**settings``, ``indicator``: as in `critical_sensitivities`; ``collapse_threshold``: of
-    the seed's classes, as in `ltsf_jax.analyses.classify.classify`.
+    ``± search.step`` that is widened until the indicator changes sign. ``start`` seeds that
+    first point (default: the middle of the class bracket on a scan of step ``search.step``
+    there). Returns an `xarray.Dataset` over ``theta0`` with ``omega_c``
+    (``|omega0/Omega|``), ``g`` (the indicator there), ``converged_by``, ``converged`` (by
+    residual) and ``iterations``. Only roots converged by residual (``|g| < gtol``) are used:
+    ``omega_c`` is NaN elsewhere, and each direction stops at the first point without one (a
+    bracket shrunk across a jump of ``g``, or no sign change near the guess: the taut
+    boundary has ended or jumped). ``options``, ``search`` (its ``sign``, ``step``,
+    ``xtol``, ``gtol``, ``max_iter``, ``indicator`` and the seed's ``collapse_threshold``)
+    and ``**settings``: as in `ltsf_jax.critical_omega`.
     """
     check_choice("boundary", boundary, BOUNDARIES)
     th = np.sort(check_grid("theta0", theta0, open_bound=0.5 * math.pi))
-    options = run_options(options, settings).replace(prestretch=True)
-    indicator = (indicator or IndicatorSettings()).for_run(options)
-    model = options.model_of(params, situation)
-    tau1 = jnp.asarray(options.tau1)
+    search, run = split_settings(search, settings)
+    record = resolve_loop(params, situation, options, run, force=dict(prestretch=True))
+    indicator = search.indicator.for_run(record)
+    model, sign, width = record.model, search.sign, search.step
+    xtol, gtol, max_iter = search.xtol, search.gtol, search.max_iter
+    tau1 = jnp.asarray(record.tau1)
     center = int(np.argmin(np.abs(th)))  # continuation runs outward from the theta0 nearest 0
     if start is None:
-        line = ClassLine(params, situation, options, float(th[center]), sign, check_fraction("collapse_threshold", collapse_threshold), 64)
+        line = ClassLine(record, search.replace(theta0=float(th[center])))
         line.coarse(0.0, 6.0, width)
         first, last = line.extremes(boundary)
         bracket = first if boundary == "pendulum" else last
@@ -157,5 +155,5 @@ def boundary_curve(
             "iterations": ("theta0", iterations),
         },
         coords={"theta0": ("theta0", th, {"units": "rad"})},
-        attrs={"situation": int(situation), "boundary": boundary, "sign": int(sign), "orbits": float(options.orbits)},
+        attrs={"situation": record.situation.number, "boundary": boundary, "sign": int(sign), "orbits": float(record.options.orbits)},
     )

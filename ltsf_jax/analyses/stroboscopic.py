@@ -38,9 +38,11 @@ from ..physics.orbit import mean_of_true
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
 from ..solvers.events import EventSystem
-from ..solvers.options import RunOptions, run_options
+from ..solvers.options import RunOptions
+from ..solvers.record import RunRecord
+from ..solvers.solve import SolveConfig
 from .periodic import verdict
-from .poincare import MAP_DEFAULTS, map_max_steps, reduced_map_options
+from .poincare import reduced_map_record
 
 SAMPLES_PER_ORBIT = 512
 """Samples per orbit on which a fixed point's smallest strain is judged."""
@@ -52,16 +54,12 @@ def _scales(params) -> Float[Array, "4"]:
     return jnp.array([L0, L0 * W, L0, L0 * W])
 
 
-def _map_and_jacobian(model: Model, xi, tau1, n_save, solve):
+def _map_and_jacobian(model: Model, xi, tau1, n_save, config: SolveConfig):
     """``(S(xi), DS, states, ok)`` in the L0 unit: the flow from ``tau = 0`` with its
     variational equation (so that the step-size control watches the tangent too), states
     at ``n_save`` even times up to ``tau1``."""
     system = EventSystem(model, reduced=True, n_tangent=4, kink_events=False)  # its field carries the tangents
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(system.field), solve["solver"], t0=0.0, t1=tau1, dt0=None, y0=(xi, jnp.eye(4)),
-        saveat=diffrax.SaveAt(ts=jnp.linspace(0.0, tau1, n_save)),
-        stepsize_controller=diffrax.PIDController(rtol=solve["rtol"], atol=solve["atol"]), max_steps=solve["max_steps"], throw=False,
-    )
+    sol = config.diffeqsolve(system.field, (xi, jnp.eye(4)), 0.0, tau1, saveat=diffrax.SaveAt(ts=jnp.linspace(0.0, tau1, n_save)))
     ys, Phi = sol.ys
     return ys[-1], Phi[-1], ys, sol.result == diffrax.RESULTS.successful
 
@@ -71,28 +69,26 @@ class StroboscopicMap(eqx.Module):
     relative to S0 in the situation's plane (m, m/s).
 
     **Fields:** ``image`` (..., 4); ``jacobian`` (..., 4, 4), ``DS`` in the same units
-    (row: output, column: input); ``success`` (...); NaN where the solve failed.
+    (row: output, column: input); ``success`` (...); NaN where the solve failed;
+    ``options``: the `RunOptions` of the map, every setting resolved.
     """
 
     image: Float[Array, "... 4"]
     jacobian: Float[Array, "... 4 4"]
     success: Bool[Array, "..."]
+    options: RunOptions | None = eqx.field(static=True, default=None)
 
 
-def _prepare(params, situation, options, settings, periods, entry):
+def _prepare(params, situation, options, settings, periods, entry) -> tuple[RunRecord, float]:
     if not isinstance(params, FormationParams):
         raise ValueError(f"params must be a FormationParams, got {type(params).__name__}")
-    options = reduced_map_options(run_options(options, settings, **MAP_DEFAULTS), entry)
     periods = check_int("periods", periods)
-    max_steps = map_max_steps(periods, options.rtol) if options.max_steps is None else options.max_steps
-    model = options.model_of(params, get_situation(situation))
-    solve = dict(solver=options.diffrax_solver(), rtol=float(options.rtol), atol=float(options.atol), max_steps=max_steps)
-    return options, model, solve, 2.0 * math.pi * periods
+    return reduced_map_record(params, situation, options, settings, entry, periods), 2.0 * math.pi * periods
 
 
 @eqx.filter_jit
-def _map_batch(model, xi, tau1, solve):
-    return jax.vmap(lambda x: _map_and_jacobian(model, x, tau1, 2, solve))(xi)
+def _map_batch(model, xi, tau1, config):
+    return jax.vmap(lambda x: _map_and_jacobian(model, x, tau1, 2, config))(xi)
 
 
 def stroboscopic_map(
@@ -110,18 +106,19 @@ def stroboscopic_map(
     (``true_anomaly0_rad``), the tension law, solver (default Dopri8 at rtol and atol
     1e-11) and step budget; the model is the reduced one (mother held).
     """
-    options, model, solve, tau1 = _prepare(params, situation, options, settings, periods, "stroboscopic_map")
+    record, tau1 = _prepare(params, situation, options, settings, periods, "stroboscopic_map")
     x = check_array_finite("state", state)
     if x.ndim < 1 or x.shape[-1] != 4:
         raise ValueError(f"state must have shape (..., 4) (a, a', b, b' of S1 in SI), got shape {x.shape}")
     s = _scales(params)
-    img, DS, _, ok = _map_batch(model, (x.reshape(-1, 4) / s), jnp.asarray(tau1), solve)
+    img, DS, _, ok = _map_batch(record.model, (x.reshape(-1, 4) / s), jnp.asarray(tau1), record.solve)
     ok = ok & jnp.all(jnp.isfinite(img), -1)
     shape = x.shape[:-1]
     return StroboscopicMap(
         image=jnp.where(ok[:, None], img * s, jnp.nan).reshape(shape + (4,)),
         jacobian=jnp.where(ok[:, None, None], s[:, None] * DS / s[None, :], jnp.nan).reshape(shape + (4, 4)),
         success=ok.reshape(shape),
+        options=record.options,
     )
 
 
@@ -133,7 +130,8 @@ class StroboscopicOrbit(eqx.Module):
     ``lambda_max``; ``stability`` (`ltsf_jax.analyses.periodic.Stability` code of P23);
     ``converged`` (``|S(x) - x| < tolerance`` in the L0 unit); ``residual``;
     ``determinant_error`` ``|det DS - 1|`` (zero for the Hamiltonian flow);
-    ``min_strain`` over the period and ``taut`` (it is positive); ``periods``.
+    ``min_strain`` over the period and ``taut`` (it is positive); ``periods``; ``options``:
+    the `RunOptions` of the maps, every setting resolved.
     """
 
     state: Float[Array, "... 4"]
@@ -147,14 +145,15 @@ class StroboscopicOrbit(eqx.Module):
     min_strain: Float[Array, "..."]
     taut: Bool[Array, "..."]
     periods: int = eqx.field(static=True)
+    options: RunOptions | None = eqx.field(static=True, default=None)
 
 
 @eqx.filter_jit
-def _newton_batch(model, xi0, tau1, n_save, iterations, tolerance, stages, nu0, solve):
+def _newton_batch(model, xi0, tau1, n_save, iterations, tolerance, stages, nu0, config):
     def newton(m, x0):
         def body(carry):
             x, k, _ = carry
-            img, DS, _, ok = _map_and_jacobian(m, x, tau1, 2, solve)
+            img, DS, _, ok = _map_and_jacobian(m, x, tau1, 2, config)
             step = jnp.linalg.solve(DS - jnp.eye(4), img - x)
             x_new = jnp.where(ok & jnp.all(jnp.isfinite(step)), x - step, jnp.nan * x)
             return x_new, k + 1, jnp.max(jnp.abs(img - x))
@@ -168,7 +167,7 @@ def _newton_batch(model, xi0, tau1, n_save, iterations, tolerance, stages, nu0, 
 
     def one(x0):
         x = jax.lax.fori_loop(1, stages + 1, lambda k, x: newton(at_stage(k), x), x0)
-        img, DS, ys, ok = _map_and_jacobian(model, x, tau1, n_save, solve)
+        img, DS, ys, ok = _map_and_jacobian(model, x, tau1, n_save, config)
         strain = jnp.sqrt(ys[:, 0] ** 2 + ys[:, 2] ** 2) - 1.0
         return x, DS, jnp.max(jnp.abs(img - x)), ok, jnp.min(strain)
 
@@ -200,7 +199,8 @@ def stroboscopic_orbit(
     ``options`` and ``**settings`` as in `stroboscopic_map`; ``tolerance`` on
     ``|S(x) - x|`` in the L0 unit, ``unit_tolerance`` for P23's verdict.
     """
-    options, model, solve, tau1 = _prepare(params, situation, options, settings, periods, "stroboscopic_orbit")
+    record, tau1 = _prepare(params, situation, options, settings, periods, "stroboscopic_orbit")
+    model = record.model
     max_iterations = check_int("max_iterations", max_iterations)
     tolerance, unit_tolerance = check_positive("tolerance", tolerance), check_positive("unit_tolerance", unit_tolerance)
     theta0, omega_ratio = jnp.broadcast_arrays(check_array_finite("theta0", theta0), check_array_finite("omega_ratio", omega_ratio))
@@ -208,7 +208,7 @@ def stroboscopic_orbit(
     xi0 = jax.vmap(lambda t, w: initial_reduced(model, t, w, True))(theta0.reshape(-1), omega_ratio.reshape(-1))
     stages = max(1, math.ceil(params.eccentricity / check_positive("eccentricity_step", eccentricity_step) - 1e-9))
     x, DS, res, ok, strain = _newton_batch(model, xi0, jnp.asarray(tau1), SAMPLES_PER_ORBIT * periods + 1, max_iterations,
-                                           tolerance, stages, jnp.asarray(options.true_anomaly0_rad), solve)
+                                           tolerance, stages, jnp.asarray(record.options.true_anomaly0_rad), record.solve)
     lam = jnp.linalg.eigvals(DS)
     lam = jnp.take_along_axis(lam, jnp.argsort(-jnp.abs(lam), axis=-1), -1)
     lmax = jnp.abs(lam[:, 0])
@@ -226,4 +226,5 @@ def stroboscopic_orbit(
         min_strain=r(strain),
         taut=r(strain > 0.0),
         periods=periods,
+        options=record.options,
     )

@@ -20,11 +20,10 @@ import xarray as xr
 from ..core.resources import available_memory_bytes, format_bytes
 from ..core.validation import check_fraction, check_grid
 from ..physics.params import FormationParams
-from ..physics.situations import get_situation
 from ..solvers.batch import run_points
 from ..solvers.diagnostics import Diagnostics
-from ..solvers.loop import LoopSettings, loop_options
 from ..solvers.options import RunOptions
+from ..solvers.record import resolve_loop
 from . import schema
 from .classify import classify
 
@@ -77,8 +76,7 @@ def sweep(
     extra dims ``body`` (S0, S1, S2) and ``axis`` (x, y, z); a run whose solve failed has
     ``motion = failed`` and keeps the diagnostics of what was integrated.
     """
-    options = loop_options(options, settings)
-    sit = get_situation(situation)
+    record = resolve_loop(params, situation, options, settings)
     th = check_grid("theta0", theta0, open_bound=0.5 * math.pi)
     om = check_grid("omega_ratio", omega_ratio)
     check_fraction("collapse_threshold", collapse_threshold)
@@ -91,9 +89,7 @@ def sweep(
     else:
         T, W = np.meshgrid(th, om, indexing="ij")
         th_flat, om_flat, shape = T.ravel(), W.ravel(), T.shape
-    out = run_points(params, sit, th_flat, om_flat, options, chunk_size=chunk_size, progress=progress)
+    out = run_points(record, th_flat, om_flat, chunk_size=chunk_size, progress=progress)
     out["motion"] = np.asarray(classify(Diagnostics(**out), collapse_threshold))
-    loop = LoopSettings.from_options(options, options.model_of(params, sit))  # as `run_points` sets it
-    attrs = schema.attributes(params, sit, options, loop, collapse_threshold=collapse_threshold,
-                              paired=paired)
+    attrs = schema.attributes(record, collapse_threshold=collapse_threshold, paired=paired)
     return schema.results_dataset(out, schema.grid_coords(th, om, paired), schema.grid_dims(paired), shape, attrs)

@@ -18,14 +18,12 @@ import time
 import jax.numpy as jnp
 import numpy as np
 
-from ..core.validation import check_choice, check_fraction, check_int, check_positive
 from ..physics.params import FormationParams
-from ..solvers.options import RunOptions, run_options
-from .boundary import BOUNDARIES, IndicatorSettings, omega_indicator
-from .critical import TAUT_BOUNDARY, BoundarySearch, ClassLine, CriticalResult, assemble, check_line, class_boundaries, critical_values
-
-METHODS = ("gradient", "bisection")
-CHECKS = ("local", "bisection")
+from ..solvers.options import RunOptions
+from ..solvers.record import RunRecord, resolve_loop
+from .boundary import omega_indicator
+from .critical import TAUT_BOUNDARY, BoundarySearch, ClassLine, CriticalResult, assemble, class_boundaries, class_search
+from .search import SearchOptions, split_settings
 CLASS_NAMES = {"pendulum": {False: "pendulum-like", True: "not pendulum-like"}, "spinning": {False: "not spinning", True: "spinning"}}
 
 
@@ -97,30 +95,11 @@ def critical_omega(
     params: FormationParams,
     situation,
     options: RunOptions | None = None,
-    *,
-    theta0: float = 0.0,
-    sign: int = -1,
-    method: str = "gradient",
-    check: str = "local",
-    check_width: float = 0.02,
-    boundaries=BOUNDARIES,
-    lo: float = 0.0,
-    hi: float = 6.0,
-    step: float = 0.05,
-    scan_step: float = 0.005,
-    margin: float = 0.25,
-    tol: float = 1e-3,
-    points: int = 31,
-    xtol: float = 1e-7,
-    gtol: float = 1e-9,
-    max_iter: int = 30,
-    indicator: IndicatorSettings | None = None,
-    collapse_threshold: float = 0.95,
-    chunk: int = 64,
+    search: SearchOptions | None = None,
     **settings,
 ) -> CriticalResult:
     """Critical ``|omega0/Omega|`` from the pre-stretched start: the taut boundary by Newton
-    (``method="gradient"``) or the class boundary (``method="bisection"``, `critical_values`).
+    (``search.method="gradient"``) or the class boundary (``"bisection"``, `critical_values`).
 
     Both start pre-stretched whatever ``prestretch`` says (from the unstretched start the
     flow is not differentiable, `ltsf_jax.analyses.boundary`). The gradient search takes
@@ -133,46 +112,42 @@ def critical_omega(
     - ``check="bisection"``: the full class search is clean and its change lies within
       ``check_width`` of the root.
     A root converged only by bracket (a jump of ``g``), a failed check or no regular side
-    falls back to the class boundary, with the reason in ``note``. Other arguments as in
-    `critical_values`; ``options`` (`RunOptions`) and ``**settings`` as in
-    `ltsf_jax.sweep`; ``indicator``: `IndicatorSettings` (tolerances default to a tenth
-    of the runs').
+    falls back to the class boundary, with the reason in ``note``. ``search``
+    (`SearchOptions`) as in `critical_values`, with the Newton settings and ``indicator``
+    (`IndicatorSettings`: tolerances default to a tenth of the runs'); ``options``
+    (`RunOptions`) as in `ltsf_jax.sweep`; ``**settings``: fields of either.
     """
-    options = run_options(options, settings).replace(prestretch=True)
-    check_choice("method", method, METHODS)
-    check_choice("check", check, CHECKS)
-    check_positive("check_width", check_width)
-    class_args = dict(lo=lo, hi=hi, step=step, scan_step=scan_step, margin=margin, tol=tol, points=points)
-    if method == "bisection":
-        return critical_values(params, situation, options, theta0=theta0, sign=sign, boundaries=boundaries,
-                               collapse_threshold=collapse_threshold, chunk=chunk, **class_args)
-    boundaries = check_line(theta0, sign, lo, hi, boundaries)
-    for name, value in (("step", step), ("xtol", xtol), ("gtol", gtol)):
-        check_positive(name, value)
-    check_fraction("collapse_threshold", collapse_threshold)
-    indicator = (indicator or IndicatorSettings()).for_run(options)
-    line = ClassLine(params, situation, options, theta0, sign, collapse_threshold, check_int("chunk", chunk))
-    line.coarse(lo, hi, step)
-    model = options.model_of(params, situation)
-    tau1 = jnp.asarray(options.tau1)
+    search, run = split_settings(search, settings)
+    return taut_search(resolve_loop(params, situation, options, run, force=dict(prestretch=True)), search)
+
+
+def taut_search(record: RunRecord, search: SearchOptions) -> CriticalResult:
+    """`critical_omega` of ``record``'s runs (resolved with ``prestretch=True``)."""
+    if search.method == "bisection":
+        return class_search(record, search)
+    indicator = search.indicator.for_run(record)
+    line = ClassLine(record, search)
+    line.coarse(search.lo, search.hi, search.step)
+    tau1 = jnp.asarray(record.tau1)
     class_result = {}
 
     def fallback(b, why, history=()):
         if not class_result:
-            class_result.update(class_boundaries(line, boundaries, **class_args))
+            class_result.update(class_boundaries(line, search))
         found = class_result[b]
         return dataclasses.replace(found, note=f"fallback to the class boundary: {why}" if why else found.note,
                                    solves=len(history), history=history)
 
     out = {}
-    for b in boundaries:
+    check_width, xtol = search.check_width, search.xtol
+    for b in search.boundaries:
         first, last = line.extremes(b)
         bracket = first if b == "pendulum" else last
         if bracket is None:
             out[b] = fallback(b, "")
             continue
 
-        f = omega_indicator(model, theta0, sign, b, tau1, indicator)
+        f = omega_indicator(record.model, search.theta0, search.sign, b, tau1, indicator)
         hist, seen = [], {}
 
         def logged(x, f=f):  # each indicator solve once, in the history
@@ -181,7 +156,7 @@ def critical_omega(
                 hist.append((x, *seen[x]))
             return seen[x]
 
-        found = taut_root(logged, b, bracket, lo, hi, xtol, gtol, max_iter)
+        found = taut_root(logged, b, bracket, search.lo, search.hi, xtol, search.gtol, search.max_iter)
         if found is None:
             out[b] = fallback(b, "the indicator has no positive (regular) side near the class bracket", tuple(hist))
             continue
@@ -190,7 +165,7 @@ def critical_omega(
             why = "Newton did not converge" if not by else f"Newton's bracket shrank to {xtol:g} at {x:.6f} with g = {g:.2e} (a jump, not a root)"
             out[b] = fallback(b, why, tuple(hist))
             continue
-        if check == "local":
+        if search.check == "local":
             xs = np.array([x - check_width, x + check_width])
             line.add(xs)
             xl, new = line.labelled(b)
@@ -214,34 +189,34 @@ def critical_omega(
             why = (f"the class boundary is fragmented over [{lo_c:.4f}, {hi_c:.4f}]" if ref.fragmented else
                    f"the taut boundary {x:.4f} is {distance:.4f} from the class change [{lo_c:.4f}, {hi_c:.4f}] (more than {check_width:g})")
         out[b] = fallback(b, why, tuple(hist))
-    return assemble(situation, theta0, sign, {b: dataclasses.replace(s, runs=line.runs) for b, s in out.items()}, line.runs)
+    return assemble(record, search, {b: dataclasses.replace(s, runs=line.runs) for b, s in out.items()}, line.runs)
 
 
 COLUMNS = (("unstretched", "class bisection"), ("pre-stretched", "gradient"), ("pre-stretched", "class bisection"))
 
 
-def critical_table(params: FormationParams, situation, options: RunOptions | None = None, *, theta0: float = 0.0,
-                   tol: float = 1e-3, collapse_threshold: float = 0.95, gradient: bool = True, **settings) -> list[tuple]:
+def critical_table(params: FormationParams, situation, options: RunOptions | None = None, search: SearchOptions | None = None, *,
+                   gradient: bool = True, **settings) -> list[tuple]:
     """The critical values of both signs of ``omega0`` as `ltsf table` shows them.
 
     Rows ``(sign, start, method, CriticalResult, seconds)`` for each sign and column of
     `COLUMNS`: the class boundary from the paper's (unstretched) start, the gradient
     search and the class boundary from the pre-stretched start; every column with the same
-    ``options`` (`RunOptions`), ``collapse_threshold`` and ``tol``. ``gradient=False``
-    skips the gradient column.
+    ``options`` (`RunOptions`) and ``search`` (`SearchOptions`: ``theta0``, ``tol``,
+    ``collapse_threshold``, ...; its ``sign`` and ``method`` are the table's).
+    ``gradient=False`` skips the gradient column.
     """
-    options = run_options(options, settings)
-    kw = dict(theta0=theta0, tol=tol, collapse_threshold=collapse_threshold)
+    search, run = split_settings(search, settings)
+    records = {start: resolve_loop(params, situation, options, run, force=dict(prestretch=start == "pre-stretched"))
+               for start in ("unstretched", "pre-stretched")}
     rows = []
     for sign in (-1, 1):
         for start, method in COLUMNS:
             if method == "gradient" and not gradient:
                 continue
             t = time.perf_counter()
-            if start == "unstretched":
-                r = critical_values(params, situation, options.replace(prestretch=False), sign=sign, **kw)
-            else:
-                r = critical_omega(params, situation, options, sign=sign, method="gradient" if method == "gradient" else "bisection", **kw)
+            line = search.replace(sign=sign, method="gradient" if method == "gradient" else "bisection")
+            r = class_search(records[start], line) if start == "unstretched" else taut_search(records[start], line)
             rows.append((sign, start, method, r, time.perf_counter() - t))
     return rows
 

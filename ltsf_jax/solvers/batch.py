@@ -1,6 +1,7 @@
 """Many runs at once: the batched loop over chunks, devices and CPU threads.
 
-`run_points` takes paired starts ``(theta0[k], omega_ratio[k])``, queues them by
+`run_points` takes the `RunRecord` of an entry point (`ltsf_jax.solvers.record`) and
+paired starts ``(theta0[k], omega_ratio[k])``, queues them by
 expected length, cuts them into chunks of one compiled size (the last one padded) and
 runs each chunk through `ltsf_jax.solvers.loop.run_queue`, split over the devices and,
 on a CPU, over one thread per core (`dispatch_chunk`). It returns the `Diagnostics`
@@ -24,11 +25,10 @@ from tqdm.auto import tqdm
 
 from ..core.validation import check_int
 from ..physics.initial import initial_full
-from ..physics.params import FormationParams
 from .backend import cpu_tuned_jit
 from .diagnostics import Diagnostics
-from .loop import LoopSettings, check_solver, loop_options, run_queue
-from .options import RunOptions
+from .loop import run_queue
+from .record import RunRecord
 
 
 def default_chunk_size() -> int:
@@ -49,8 +49,9 @@ def host_threads(devices, runs: int) -> int:
     return max(1, min(cores, runs // (2 * len(devices))))
 
 
-def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSettings, devices=None, threads: int = 1) -> dict[str, np.ndarray]:
-    """Run one chunk on ``devices``, ``threads`` slices per device (see `host_threads`).
+def dispatch_chunk(record: RunRecord, lanes, devices=None, threads: int = 1, tau1: float | None = None) -> dict[str, np.ndarray]:
+    """Run one chunk of ``record``'s runs on ``devices``, ``threads`` slices per device (see
+    `host_threads`).
 
     Slice ``i`` of ``k`` takes every ``k``-th lane from lane ``i`` (the chunk comes sorted
     by expected length, so each slice gets its share of long and short runs). Every slice
@@ -59,11 +60,13 @@ def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSe
     kernels of *one* loop over the cores at a high synchronisation cost
     (`benchmarks/README.md`). ``lanes``: ``(theta0, omega_ratio, rho, kappa)``
     of equal length, a multiple of ``len(devices) * threads``; ``devices=None``: the
-    default device. Returns the `Diagnostics` fields as NumPy arrays, in lane order.
+    default device; ``tau1``: the horizon (default the record's; a compile's warm-up takes
+    a tiny one). Returns the `Diagnostics` fields as NumPy arrays, in lane order.
     """
     devices = (jax.devices()[0],) if devices is None else tuple(devices)
     k = len(devices) * int(threads)
-    dyn, static = eqx.partition(model, eqx.is_array)
+    dyn, static = eqx.partition(record.model, eqx.is_array)
+    tau1 = record.tau1 if tau1 is None else tau1
 
     def run(i):
         dev = devices[i % len(devices)]
@@ -72,7 +75,7 @@ def dispatch_chunk(model, lanes, tau1: float, prestretch: bool, settings: LoopSe
         else:
             put = lambda a: jax.device_put(jnp.asarray(a), dev)
         lane_model = eqx.combine(jax.tree.map(put, dyn), static)
-        out = run_chunk(lane_model, *(put(a[i::k]) for a in lanes), put(tau1), prestretch, settings)
+        out = run_chunk(lane_model, *(put(a[i::k]) for a in lanes), put(tau1), record.options.prestretch, record.loop)
         return {f.name: np.asarray(getattr(out, f.name)) for f in dataclasses.fields(Diagnostics)}
 
     if k == 1:
@@ -130,42 +133,37 @@ def run_chunk(model, theta0, omega_ratio, rho, kappa, tau1, prestretch, settings
 
 
 def run_points(
-    params: FormationParams,
-    situation,
+    record: RunRecord,
     theta0: np.ndarray,
     omega_ratio: np.ndarray,
-    options: RunOptions | None = None,
     *,
     chunk_size: int | None = None,
     progress: bool = True,
     rho: np.ndarray | None = None,
     kappa: np.ndarray | None = None,
     devices=None,
-    **settings,
 ) -> dict[str, np.ndarray]:
     """Diagnostics for paired points ``(theta0[k], omega_ratio[k])`` as NumPy arrays.
 
-    The batched core of `ltsf_jax.sweep`: chunks of ``chunk_size`` runs, the last one
+    The batched core of `ltsf_jax.sweep`, for the runs of ``record`` (a `RunRecord` of
+    `ltsf_jax.solvers.record.resolve_loop`): chunks of ``chunk_size`` runs, the last one
     padded by repeating its final point (padding results are dropped); each chunk runs on
     ``LoopSettings.lanes`` concurrent lanes fed from a queue
-    (`ltsf_jax.solvers.loop.run_queue`). ``options`` and ``**settings``: the run's
-    `RunOptions` (defaults of the batched loop: Tsit5, rtol 1e-8, atol 1e-9). ``rho``,
-    ``kappa`` (`FormationParams.rho`, `.kappa`, one per point) vary the parameters per
-    run; default: those of ``params`` for every point. Runs are queued by decreasing
-    ``|omega_ratio|`` (long runs first, so that the short ones fill the end; results come
-    back in the input order) and each chunk is split over ``devices`` (default: all local
-    devices) and, on a CPU, over threads, one per core (`dispatch_chunk`, `host_threads`).
+    (`ltsf_jax.solvers.loop.run_queue`). ``rho``, ``kappa`` (`FormationParams.rho`,
+    `.kappa`, one per point) vary the parameters per run (the record's step budget must
+    have been resolved for those ``kappa``); default: those of ``record.params`` for every
+    point. Runs are queued by decreasing ``|omega_ratio|`` (long runs first, so that the
+    short ones fill the end; results come back in the input order) and each chunk is split
+    over ``devices`` (default: all local devices) and, on a CPU, over threads, one per core
+    (`dispatch_chunk`, `host_threads`).
     """
-    options = loop_options(options, settings)
     chunk_size = default_chunk_size() if chunk_size is None else check_int("chunk_size", chunk_size)
-    model = options.model_of(params, situation)
-    n = theta0.size
+    params = record.params
+    n = np.size(theta0)
     lanes = [theta0, omega_ratio, np.full(n, params.rho) if rho is None else rho, np.full(n, params.kappa) if kappa is None else kappa]
     lanes = [np.asarray(a, dtype=float) for a in lanes]
     if any(a.shape != (n,) for a in lanes):
         raise ValueError(f"theta0, omega_ratio, rho and kappa must be 1-D of one length, got shapes {[a.shape for a in lanes]}")
-    loop = LoopSettings.from_options(options, model, lanes[3])
-    check_solver(model, loop)
     devices = tuple(jax.local_devices()) if devices is None else tuple(devices)
     threads = host_threads(devices, min(int(chunk_size), n))
     n_slices = len(devices) * threads
@@ -174,12 +172,11 @@ def run_points(
     order = np.argsort(-np.abs(lanes[1]), kind="stable")
     pad = n_chunks * chunk_size - n
     lanes = [np.concatenate([a[order], np.full(pad, a[order][-1])]) for a in lanes]
-    tau1 = options.tau1
     parts = []
-    with ProgressBar(n, f"situation {model.situation.number}", progress) as bar:
+    with ProgressBar(n, f"situation {record.situation.number}", progress) as bar:
         for k in range(n_chunks):
             sl = slice(k * chunk_size, (k + 1) * chunk_size)
-            parts.append(dispatch_chunk(model, [a[sl] for a in lanes], tau1, options.prestretch, loop, devices, threads))
+            parts.append(dispatch_chunk(record, [a[sl] for a in lanes], devices, threads))
             bar.done(min(sl.stop, n))
     result = {}
     for f in parts[0]:

@@ -26,6 +26,7 @@ import optimistix as optx
 from jaxtyping import Array
 
 from ..physics.dynamics import Model, full_vector_field, in_plane, reduced_vector_field
+from .solve import SolveConfig
 
 # Root finder of every event: the event functions below are arranged to go from > 0 to
 # <= 0 at the event (diffrax `direction=False`), so bisection needs no sign detection.
@@ -87,7 +88,7 @@ def sign_after(system: EventSystem, g, state, at_root):
     return jnp.where(s == 0, 1.0, s)
 
 
-def segment(system: EventSystem, tau0, state0, tau1, args, *, solver, rtol, atol, max_steps):
+def segment(system: EventSystem, tau0, state0, tau1, args, config: SolveConfig):
     """One solve from ``tau0`` to ``tau1`` ending at the first event (section, kink).
 
     ``args = (section_sign, section_start, kink_sign)``: the section event function is
@@ -105,20 +106,8 @@ def segment(system: EventSystem, tau0, state0, tau1, args, *, solver, rtol, atol
 
     # Step floor (module docstring): an event fires only on an accepted step.
     dtmin = DT_FLOOR_ULPS * jnp.finfo(jnp.result_type(float)).eps * jnp.maximum(jnp.maximum(jnp.abs(tau0), jnp.abs(tau1)), 1.0)
-    return diffrax.diffeqsolve(
-        diffrax.ODETerm(system.field),
-        solver,
-        t0=tau0,
-        t1=tau1,
-        dt0=None,
-        y0=state0,
-        args=args,
-        saveat=diffrax.SaveAt(t1=True),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, dtmin=dtmin),
-        event=diffrax.Event(cond, root_finder=ROOT_FINDER, direction=False),
-        max_steps=max_steps,
-        throw=False,
-    )
+    return config.diffeqsolve(system.field, state0, tau0, tau1, args=args, saveat=diffrax.SaveAt(t1=True), dtmin=dtmin,
+                              event=diffrax.Event(cond, root_finder=ROOT_FINDER, direction=False))
 
 
 def event_ok(result):
@@ -163,7 +152,8 @@ class RestartState(eqx.Module):
     dir_buf: Array
 
 
-def restart_loop(system: EventSystem, tau0, state0, tau_end, *, direction, both, max_points, max_segments, solver, rtol, atol, max_steps, skip_start=False):
+def restart_loop(system: EventSystem, tau0, state0, tau_end, config: SolveConfig, *, direction, both, max_points, max_segments,
+                 skip_start=False):
     """Crossings of ``a = 0, b > 0`` in ``(tau0, tau_end]`` by restarting at each event.
 
     ``direction`` (traced, ``+-1``) is used when ``both`` is false. Returns the loop state
@@ -191,7 +181,7 @@ def restart_loop(system: EventSystem, tau0, state0, tau_end, *, direction, both,
             k_sign = jnp.asarray(1.0)
         # under vmap the body also runs for finished lanes: give them an empty interval
         t1 = jnp.where(c.running, tau_end, c.tau)
-        sol = segment(system, c.tau, c.state, t1, (sec_sign, sec_start, k_sign), solver=solver, rtol=rtol, atol=atol, max_steps=max_steps)
+        sol = segment(system, c.tau, c.state, t1, (sec_sign, sec_start, k_sign), config)
         ok = event_ok(sol.result) & c.running
         tf = sol.ts[-1]
         yf = jax.tree_util.tree_map(lambda u: u[-1], sol.ys)

@@ -35,39 +35,14 @@ from ..physics.initial import initial_full, initial_reduced
 from ..physics.orbit import mean_of_true, true_anomaly
 from ..physics.params import DimensionlessGroups, FormationParams
 from ..physics.situations import Situation, get_situation
-from .options import RunOptions, run_options
+from .options import RunOptions
+from .record import RunRecord, resolve_diffrax
+from .solve import SolveConfig
 
 SAVES_PER_ORBIT = 400
 DEFAULTS = dict(model="full", solver="tsit5", rtol=1e-8, atol=1e-9)
 """The diffrax path's defaults for the `RunOptions` fields left ``None``."""
 
-
-PAPER_KAPPA = FormationParams().kappa  # the paper's kappa, ~8417: the step budgets are sized for its tether
-
-
-def stiffness_factor(model: Model, kappa=None) -> int:
-    """How many times the paper's tether frequency the model's fastest tether has, rounded
-    up (1 for the paper's formation and softer ones): step budgets grow by it.
-
-    The frequency of tether ``i`` with its sub-satellite goes as ``sqrt(kappa s_i / mu_i)``
-    (docs/model.md §9.2; ``sqrt(kappa)`` for equal bodies). ``kappa``: per-run values of a
-    batch (default the model's own).
-    """
-    k = float(np.max(np.asarray(model.kappa if kappa is None else kappa)))
-    if model.bodies is not None:
-        k *= float(np.max(np.asarray(model.bodies.stiffness) / np.asarray(model.bodies.mass[1:])))
-    return max(1, math.ceil(math.sqrt(k / PAPER_KAPPA) * (1.0 - 1e-9)))
-
-
-def default_max_steps(orbits: float, rtol: float = 1e-8, stiffness: int = 1) -> int:
-    """Step budget: about 4 times the ~4,300 Tsit5 steps per orbit at rtol 1e-8.
-
-    Tighter tolerances need more steps, as ``(1e-8/rtol)^(1/5)`` for a fifth-order pair;
-    the budget grows by that factor (rounded up) below rtol 1e-8, and by ``stiffness``
-    (`stiffness_factor`) for tethers faster than the paper's.
-    """
-    rtol = check_positive("rtol", rtol)
-    return (16384 * math.ceil(orbits) + 4096) * max(1, math.ceil((1e-8 / rtol) ** 0.2)) * int(stiffness)
 
 
 class Trajectory(eqx.Module):
@@ -79,7 +54,8 @@ class Trajectory(eqx.Module):
     finished and every state is finite; ``num_steps`` accepted steps; ``orbit_rate_rad_s``,
     ``rest_length_m`` the units used; ``situation``; ``model`` ("full" or "reduced":
     a reduced run fills S0 = 0 and S2 = -S1); ``eccentricity`` and ``true_anomaly0_rad``:
-    O's orbit and where on it the run started (docs/model.md §9).
+    O's orbit and where on it the run started (docs/model.md §9); ``options``: the run's
+    `RunOptions`, every setting resolved (`ltsf_jax.solvers.record.RunRecord`).
     """
 
     t_s: Float[Array, " n"]
@@ -94,6 +70,7 @@ class Trajectory(eqx.Module):
     model: str = eqx.field(static=True)
     eccentricity: float = eqx.field(static=True, default=0.0)
     true_anomaly0_rad: float = eqx.field(static=True, default=0.0)
+    options: RunOptions | None = eqx.field(static=True, default=None)
 
     @property
     def true_anomaly(self) -> Float[Array, " n"]:
@@ -140,53 +117,30 @@ def solve(
     y0: Array,
     tau1: Array,
     n_save: int,
+    config: SolveConfig,
     *,
     reduced: bool,
-    solver: diffrax.AbstractSolver,
-    rtol: float,
-    atol: float,
-    max_steps: int,
-    adjoint: diffrax.AbstractAdjoint = diffrax.RecursiveCheckpointAdjoint(),
+    adjoint: diffrax.AbstractAdjoint | None = None,
 ) -> diffrax.Solution:
     """Integrate from ``tau = 0`` to ``tau1`` (internal units), saving ``n_save`` even samples.
 
     ``adjoint=diffrax.ForwardMode()`` for ``jax.jvp``/``jacfwd`` through the solve.
     """
     field = reduced_vector_field if reduced else full_vector_field
-    ts = jnp.linspace(0.0, tau1, n_save)
-    return diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        solver,
-        t0=0.0,
-        t1=tau1,
-        dt0=None,
-        y0=y0,
-        args=model,
-        saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
-        max_steps=max_steps,
-        adjoint=adjoint,
-        throw=False,
-    )
+    saveat = diffrax.SaveAt(ts=jnp.linspace(0.0, tau1, n_save))
+    return config.diffeqsolve(field, y0, 0.0, tau1, args=model, saveat=saveat, adjoint=adjoint)
 
 
-def _run(params, situation, theta0, omega_ratio, options: RunOptions, n_save):
-    """Validate, solve in the L0 unit and return ``(solution, full states, situation)``."""
-    sit = get_situation(situation)
+def _run(record: RunRecord, theta0, omega_ratio, n_save):
+    """Validate the start, solve in the L0 unit and return ``(solution, full states)``."""
     theta0 = check_finite("theta0", theta0)
     omega_ratio = check_finite("omega_ratio", omega_ratio)
-    n_save = int(SAVES_PER_ORBIT * options.orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
-    reduced = options.model == "reduced"
-    mdl = options.model_of(params, sit)
-    max_steps = default_max_steps(options.orbits, options.rtol, stiffness_factor(mdl)) if options.max_steps is None else options.max_steps
-    init = initial_reduced if reduced else initial_full
-    y0 = init(mdl, theta0, omega_ratio, options.prestretch)
-    sol = solve(
-        mdl, y0, jnp.asarray(options.tau1), n_save,
-        reduced=reduced, solver=options.diffrax_solver(), rtol=float(options.rtol), atol=float(options.atol), max_steps=max_steps,
-    )
-    ys = reduced_to_full(sol.ys, sit) if reduced else sol.ys
-    return sol, ys, sit
+    n_save = int(SAVES_PER_ORBIT * record.options.orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
+    init = initial_reduced if record.reduced else initial_full
+    y0 = init(record.model, theta0, omega_ratio, record.options.prestretch)
+    sol = solve(record.model, y0, jnp.asarray(record.tau1), n_save, record.solve, reduced=record.reduced)
+    ys = reduced_to_full(sol.ys, record.situation) if record.reduced else sol.ys
+    return sol, ys
 
 
 def _success(sol, ys):
@@ -216,8 +170,8 @@ def simulate(
       ``L0`` and ``Omega L0``), a budget of `default_max_steps`.
     - ``n_save``: evenly spaced samples (default 400 per orbit, endpoints included).
     """
-    options = run_options(options, settings, **DEFAULTS)
-    sol, ys, sit = _run(params, situation, theta0, omega_ratio, options, n_save)
+    record = resolve_diffrax(params, situation, options, settings, defaults=DEFAULTS)
+    sol, ys = _run(record, theta0, omega_ratio, n_save)
     L0, W = params.length_unit_m, params.orbit_rate_rad_s
     return Trajectory(
         t_s=sol.ts / W,
@@ -228,10 +182,11 @@ def simulate(
         num_steps=sol.stats["num_accepted_steps"],
         orbit_rate_rad_s=W,
         rest_length_m=L0,
-        situation=sit,
-        model=options.model,
+        situation=record.situation,
+        model=record.options.model,
         eccentricity=params.eccentricity,
-        true_anomaly0_rad=options.true_anomaly0_rad,
+        true_anomaly0_rad=record.options.true_anomaly0_rad,
+        options=record.options,
     )
 
 
@@ -260,8 +215,8 @@ def simulate_dimensionless(
     **settings,
 ) -> DimensionlessTrajectory:
     """`simulate` in the dimensionless form of docs/model.md §2 (P12–P14); same arguments."""
-    options = run_options(options, settings, **DEFAULTS)
-    sol, ys, _ = _run(groups, situation, theta0, omega_ratio, options, n_save)
+    record = resolve_diffrax(groups, situation, options, settings, defaults=DEFAULTS)
+    sol, ys = _run(record, theta0, omega_ratio, n_save)
     return DimensionlessTrajectory(
         tau=sol.ts,
         positions=ys[:, 0] * groups.L0_bar,

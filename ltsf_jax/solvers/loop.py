@@ -23,16 +23,16 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..core.validation import check_choice, check_finite
+from ..core.validation import check_finite
 from ..physics.dynamics import Model
 from ..physics.initial import initial_full
 from ..physics.orbit import wrap_angle
 from ..physics.params import FormationParams
 from .backend import OwnBuffer
 from .diagnostics import Diagnostics, SolveStatus
-from .integrate import default_max_steps, stiffness_factor
-from .layouts import buffered_field, layout_for, splitting_parts
-from .options import ADAPTIVE_SOLVERS, DTYPES, RunOptions, run_options
+from .layouts import buffered_field, splitting_parts
+from .options import ADAPTIVE_SOLVERS, RunOptions
+from .record import LoopSettings, resolve_loop
 from .stepper import BLANES_MOAN_6B, erk_step, rms_error_ratio, splitting_step
 
 _SAFETY, _FACTOR_MIN, _FACTOR_MAX = 0.9, 0.2, 10.0
@@ -42,19 +42,7 @@ CPU_LANES_FIXED_STEP = 1024  # the same for a splitting solver, whose runs all t
 TABLEAUS = {name: (ADAPTIVE_SOLVERS[name].tableau, order) for name, order in (("tsit5", 5), ("dopri5", 5), ("dopri8", 8))}
 # name -> (kick weights, flight weights) of a fixed-step splitting (`ltsf_jax.solvers.stepper`)
 SPLITTINGS = {"blanes_moan4": BLANES_MOAN_6B}
-DEFAULTS = dict(solver="tsit5", rtol=1e-8, atol=1e-9)
-"""The batched loop's defaults for the `RunOptions` fields left ``None`` (float64)."""
-FLOAT32_DEFAULTS = dict(solver="tsit5", rtol=1e-6, atol=1e-7)
-"""The same with ``dtype="float32"``: the tightest tolerances float32's rounding leaves
-the step control (`benchmarks/README.md`, "Single precision")."""
-FLOAT32_MIN_RTOL = 1e-6
 ACCUMULATOR = jnp.float64  # the dtype of the loop's time and unwrapped angle, whatever the state's
-
-
-def loop_options(options: RunOptions | None, settings: dict) -> RunOptions:
-    """`ltsf_jax.solvers.options.run_options` with the batched loop's defaults for its dtype."""
-    options = run_options(options, settings)
-    return options.with_defaults(**(FLOAT32_DEFAULTS if options.dtype == "float32" else DEFAULTS))
 
 
 def lower(model: Model, settings: LoopSettings) -> Model:
@@ -67,84 +55,6 @@ def lower(model: Model, settings: LoopSettings) -> Model:
         return model
     low = jax.tree.map(lambda a: a.astype(settings.dtype) if eqx.is_inexact_array(a) else a, model)
     return low if model.bodies is None else eqx.tree_at(lambda m: m.bodies.rest, low, model.bodies.rest)
-
-
-class LoopSettings(eqx.Module):
-    """Static settings of the diagnostic loop (tolerances on the L0-unit state).
-
-    ``reduce_held``: with the mother held and the ideal constraint, integrate S1 and S2 as
-    two independent 4-state problems (exact, about 2x cheaper) instead of 18 states.
-    ``reduce_plane``: otherwise, where the motion stays in the situation's plane exactly
-    (situation 1, or the ideal constraint), integrate the 12 in-plane components.
-    ``solver``: an adaptive pair of `TABLEAUS` (``rtol``, ``atol`` set its steps) or a
-    fixed-step splitting of `SPLITTINGS`, which takes ``steps_per_orbit`` steps per
-    ``2 pi`` of ``tau`` (the horizon's count rounded up; it needs ``control`` "ideal" or
-    "none": its kicks must not depend on the velocities).
-    ``lanes``: concurrent lanes of a batched run (`run_queue`); it sets the speed, not the
-    arithmetic of a run. Default ``None``: `default_lanes`.
-    ``dtype``: the state's arithmetic, ``"float64"`` or ``"float32"``; the time, the step
-    count's arithmetic and the angle's unwrapping accumulate in float64 either way
-    (`lower`).
-    """
-
-    rtol: float = eqx.field(static=True, default=1e-8)
-    atol: float = eqx.field(static=True, default=1e-9)
-    max_steps: int = eqx.field(static=True, default=167936)
-    solver: str = eqx.field(static=True, default="tsit5")
-    steps_per_orbit: int = eqx.field(static=True, default=1024)
-    reduce_held: bool = eqx.field(static=True, default=True)
-    reduce_plane: bool = eqx.field(static=True, default=True)
-    lanes: int | None = eqx.field(static=True, default=None)
-    dtype: str = eqx.field(static=True, default="float64")
-
-    def __check_init__(self):
-        if self.solver not in TABLEAUS and self.solver not in SPLITTINGS:
-            raise ValueError(f"solver must be one of {tuple(TABLEAUS) + tuple(SPLITTINGS)}, got {self.solver!r}")
-        if self.lanes is not None and self.lanes < 1:
-            raise ValueError(f"lanes must be None or an integer >= 1, got {self.lanes!r}")
-        check_choice("dtype", self.dtype, DTYPES)
-
-    @classmethod
-    def from_options(cls, options: RunOptions, model: Model | None = None, kappa=None) -> "LoopSettings":
-        """The loop's settings of resolved `RunOptions` (``max_steps=None``:
-        `ltsf_jax.solvers.integrate.default_max_steps` for an adaptive solver, grown for
-        ``model``'s fastest tether over the runs' ``kappa`` values
-        (`ltsf_jax.solvers.integrate.stiffness_factor`; no model: the paper's budget), the
-        horizon's step count and a margin of 2 for a splitting)."""
-        if not isinstance(options.solver, str):
-            raise ValueError(f"the batched loop takes its solver by name, one of {tuple(TABLEAUS) + tuple(SPLITTINGS)}; "
-                             f"got {options.solver!r}")
-        max_steps = options.max_steps
-        if max_steps is None:
-            fixed = options.solver in SPLITTINGS
-            stiffness = 1 if model is None else stiffness_factor(model, kappa)
-            max_steps = math.ceil(options.orbits * options.steps_per_orbit) + 2 if fixed else default_max_steps(options.orbits, options.rtol, stiffness)
-        return cls(rtol=float(options.rtol), atol=float(options.atol), max_steps=int(max_steps), solver=options.solver,
-                   steps_per_orbit=int(options.steps_per_orbit), dtype=options.dtype)
-
-    def layout(self, model: Model, stacked: bool):
-        """The state layout of `ltsf_jax.solvers.layouts.layout_for` for ``model``."""
-        return layout_for(model, reduce_held=self.reduce_held, reduce_plane=self.reduce_plane, stacked=stacked)
-
-
-def check_solver(model: Model, settings: LoopSettings) -> None:
-    """Refuse a splitting solver where the acceleration depends on velocities beyond a
-    constant Coriolis term: the PD control, and the varying frame of an eccentric orbit;
-    refuse float32 where it is not measured (an eccentric orbit) or cannot hold the
-    tolerances (an adaptive solver's rtol below `FLOAT32_MIN_RTOL`)."""
-    if settings.dtype == "float32" and model.eccentric:
-        raise ValueError("dtype 'float32' is measured on circular orbits only; an eccentric orbit's frame needs the "
-                         "time in the vector field to float64 accuracy: use dtype='float64'")
-    if settings.dtype == "float32" and settings.solver in TABLEAUS and settings.rtol < FLOAT32_MIN_RTOL:
-        raise ValueError(f"rtol must be >= {FLOAT32_MIN_RTOL:g} with dtype 'float32' (float32 resolves 1.2e-7 of a "
-                         f"state), got {settings.rtol:g}")
-    if settings.solver in SPLITTINGS and model.eccentric:
-        raise ValueError(f"solver {settings.solver!r} needs a circular orbit: its exact Coriolis flights assume the "
-                         "frame's constant rate, which varies on an eccentric orbit (docs/model.md §9); "
-                         f"use an adaptive solver, one of {tuple(TABLEAUS)}")
-    if settings.solver in SPLITTINGS and model.control == "pd" and model.situation.suppressed_axis is not None:
-        raise ValueError(f"solver {settings.solver!r} needs control 'ideal' or 'none' in situation "
-                         f"{model.situation.number} (its kicks must not depend on velocities), got control 'pd'")
 
 
 def default_lanes(n: int, fixed_step: bool = False) -> int:
@@ -197,7 +107,7 @@ def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
         status=jnp.array(int(SolveStatus.SUCCESSFUL)),
     )
     dt0 = 0.02 * 2.0 * math.pi / jnp.sqrt(model.kappa)  # 1/50 of the tether period 2 pi/sqrt(kappa)
-    if settings.solver in SPLITTINGS:  # carries the kicks' acceleration instead of the field
+    if settings.fixed_step:  # carries the kicks' acceleration instead of the field
         g = splitting_parts(settings.layout(model, False), model, dt0, SPLITTINGS[settings.solver], OwnBuffer(1.0)).kick_field(zero, tuple(y))
         f0 = jnp.stack(g) if stacked else g
     else:
@@ -222,7 +132,7 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
     tau_state = tau.astype(settings.dtype)  # the time the field sees (float32: circular orbits only, `check_solver`)
     own = OwnBuffer.from_traced(jnp.asarray(tau1, settings.dtype))
     own_wide = own if settings.dtype == "float64" else OwnBuffer.from_traced(tau1)  # for the float64 accumulators
-    if settings.solver in SPLITTINGS:
+    if settings.fixed_step:
         scheme = SPLITTINGS[settings.solver]
         n = jnp.maximum(jnp.ceil(settings.steps_per_orbit * tau1 / (2.0 * math.pi) * (1.0 - 1e-12)), 1.0)  # round-off: no extra step
         dt = (tau1 / n).astype(settings.dtype)
@@ -268,7 +178,7 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
     )
     keep = lambda a, b: jax.tree.map(lambda u, v: jnp.where(accept, u, v), a, b)
     tau, diag, alpha_prev = keep((tau_next, new, alpha1), (tau, diag, lane.alpha_prev))
-    if settings.solver in SPLITTINGS:  # no rejected steps; a lane whose run ends is not read again
+    if settings.fixed_step:  # no rejected steps; a lane whose run ends is not read again
         y, f0 = y1, f1
     else:
         y, f0 = keep((y1, f1), (y, lane.f0))
@@ -326,7 +236,7 @@ def run_queue(
     """
     n = y0.shape[0]
     model, rho, kappa = lower(model, settings), rho.astype(settings.dtype), kappa.astype(settings.dtype)
-    lanes = min(settings.lanes or default_lanes(n, settings.solver in SPLITTINGS), n)
+    lanes = min(settings.lanes or default_lanes(n, settings.fixed_step), n)
     lane_model = lambda r, k: eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k))
     start = jax.vmap(lambda i: _start(lane_model(rho[i], kappa[i]), y0[i], settings, stacked=False))
     advance = jax.vmap(lambda r, k, lane, active: _advance(lane_model(r, k), lane, tau1, settings, stacked=False, active=active))
@@ -391,9 +301,7 @@ def diagnose(
     ``options`` (`RunOptions`) and ``**settings`` as in `ltsf_jax.sweep`; defaults: Tsit5
     at rtol 1e-8, atol 1e-9.
     """
-    options = loop_options(options, settings)
-    model = options.model_of(params, situation)
+    record = resolve_loop(params, situation, options, settings)
     theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
-    loop = LoopSettings.from_options(options, model)
-    check_solver(model, loop)
-    return _diagnose_one(model, jnp.asarray(theta0), jnp.asarray(omega_ratio), jnp.asarray(options.tau1), options.prestretch, loop)
+    return _diagnose_one(record.model, jnp.asarray(theta0), jnp.asarray(omega_ratio), jnp.asarray(record.tau1),
+                         record.options.prestretch, record.loop)

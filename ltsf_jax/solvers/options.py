@@ -1,6 +1,6 @@
 """`RunOptions`: how a run is set up and integrated, one validated record for every entry
 point that runs the model (`simulate`, `diagnose`, `sweep`, the critical values, the
-Poincaré and chaos analyses, the stores).
+Poincaré and chaos analyses, the stores, the testbed's plant).
 
 Each entry point takes ``options`` (a `RunOptions`, default ``RunOptions()``) and, for
 convenience, the same fields as keywords, which override it::
@@ -12,7 +12,8 @@ convenience, the same fields as keywords, which override it::
 
 Fields left ``None`` take the entry point's own default (a Poincaré map integrates at
 rtol 1e-11 with Dopri8, a sweep at 1e-8 with Tsit5), so one options object serves them
-all; results record the values actually used.
+all. The entry point resolves them once, into a `ltsf_jax.solvers.record.RunRecord`, and
+its results record the values used.
 """
 
 from __future__ import annotations
@@ -25,9 +26,9 @@ import equinox as eqx
 import numpy as np
 
 from ..core.display import fields_repr
-from ..core.validation import check_choice, check_finite, check_int, check_non_negative, check_orbits, check_positive, require_float64
-from ..physics.dynamics import CONTROLS, MOTHER_MODES, Model, make_model, require_symmetric
-from ..physics.situations import Situation, get_situation
+from ..core.validation import check_choice, check_finite, check_int, check_non_negative, check_orbits, check_positive
+from ..physics.dynamics import CONTROLS, MOTHER_MODES
+from ..physics.situations import get_situation
 
 ADAPTIVE_SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
 """Embedded Runge–Kutta pairs, by name: on the diffrax path and in the batched loop."""
@@ -155,45 +156,3 @@ class RunOptions(eqx.Module):
         if self.model == "reduced":
             return "held"
         return get_situation(situation).default_mother if self.mother is None else self.mother
-
-    def model_for(self, rho, kappa, situation: Situation | int, eccentricity: float = 0.0, ratios: tuple | None = None) -> Model:
-        """The `ltsf_jax.physics.dynamics.Model` of these options (``rho``, ``kappa``,
-        ``eccentricity``, ``ratios``: the internal-unit numbers of
-        `ltsf_jax.physics.params.FormationParams`)."""
-        model = make_model(rho, kappa, situation, mother=self.mother_for(situation), control=self.control,
-                           gains=self.gains, smoothing=self.smoothing, eccentricity=eccentricity,
-                           true_anomaly0=self.true_anomaly0_rad, ratios=ratios)
-        if self.model == "reduced":
-            require_symmetric(model, "model='reduced'", "its 4 states are S1's, with S2 its mirror image")
-        return model
-
-    def model_of(self, params, situation: Situation | int) -> Model:
-        """`model_for` a `ltsf_jax.physics.params.FormationParams` (or `DimensionlessGroups`)."""
-        return self.model_for(params.rho, params.kappa, situation, params.eccentricity, params.ratios)
-
-    def diffrax_solver(self) -> diffrax.AbstractSolver:
-        """The diffrax solver of ``solver`` (the diffrax path: `simulate`, Poincaré, chaos)."""
-        if self.dtype != "float64":
-            raise ValueError(f"dtype {self.dtype!r} is an arithmetic of the batched loop (sweep, diagnose, critical values, "
-                             "stores); this entry point integrates with diffrax in float64: use dtype='float64'")
-        if isinstance(self.solver, diffrax.AbstractSolver):
-            return self.solver
-        if self.solver in SPLITTING_SOLVERS:
-            raise ValueError(f"solver {self.solver!r} is a fixed-step splitting of the batched loop (sweep, diagnose); "
-                             f"this entry point integrates with diffrax: use one of {tuple(ADAPTIVE_SOLVERS)}")
-        return ADAPTIVE_SOLVERS[self.solver]()
-
-
-def run_options(options: RunOptions | None, settings: dict, **defaults) -> RunOptions:
-    """An entry point's options: ``options`` (default ``RunOptions()``), the keyword
-    ``settings`` on top, then the entry point's ``defaults`` for fields still ``None``.
-
-    Every entry point that runs the model comes through here, so this is also where a
-    run without JAX's float64 is refused (`ltsf_jax.core.validation.require_float64`).
-    """
-    require_float64("ltsf_jax")
-    if options is None:
-        options = RunOptions()
-    elif not isinstance(options, RunOptions):
-        raise ValueError(f"options must be a RunOptions, got {type(options).__name__}")
-    return options.replace(**settings).with_defaults(**defaults)

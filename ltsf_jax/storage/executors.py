@@ -82,12 +82,9 @@ class ChunkKernel:
         self.threads = host_threads(self.devices, spec.batch) if threads is None else int(threads)
         n = len(self.devices) * self.threads
         self.lanes = math.ceil(spec.batch / n) * n
-        self._model = spec.options.model_of(spec.params, spec.situation)
-        self._settings = spec.loop_settings()
-        self._tau1 = spec.options.tau1
 
-    def _launch(self, lanes: list[np.ndarray], tau1: float):
-        return dispatch_chunk(self._model, lanes, tau1, self.spec.options.prestretch, self._settings, self.devices, self.threads)
+    def _launch(self, lanes: list[np.ndarray], tau1: float | None = None):
+        return dispatch_chunk(self.spec.record, lanes, self.devices, self.threads, tau1=tau1)
 
     def __call__(self, theta0, omega_ratio, rho, kappa) -> dict[str, np.ndarray]:
         lanes = [np.asarray(a, dtype=float) for a in (theta0, omega_ratio, rho, kappa)]
@@ -95,7 +92,7 @@ class ChunkKernel:
         if not 1 <= n <= self.lanes or any(a.shape != (n,) for a in lanes):
             raise ValueError(f"a chunk takes 1 to {self.lanes} lanes of equal 1-D shape, got {[a.shape for a in lanes]}")
         lanes = [np.concatenate([a, np.full(self.lanes - n, a[-1])]) for a in lanes]
-        res = {f: v[:n] for f, v in self._launch(lanes, self._tau1).items()}
+        res = {f: v[:n] for f, v in self._launch(lanes).items()}
         res["motion"] = np.asarray(classify(Diagnostics(**res), self.spec.collapse_threshold))
         return res
 

@@ -24,8 +24,8 @@ from ..analyses import schema
 from ..core.validation import check_fraction, check_grid, check_int
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
-from ..solvers.loop import LoopSettings, check_solver, loop_options
-from ..solvers.options import RunOptions, run_options
+from ..solvers.options import RunOptions
+from ..solvers.record import RunRecord, on_host, resolve_loop
 
 #: Accepted short names of parameter axes -> `FormationParams` field (the dataset dim).
 PARAM_ALIASES = {
@@ -47,8 +47,10 @@ class SweepSpec:
     - ``params``: base `FormationParams` (SI); ``param_axes``: ``((field, values), ...)``
       swept parameters (SI, dataset dims in this order, before the grid dims);
     - ``situation`` (1, 2, 3), ``theta0`` (rad), ``omega_ratio`` (omega0/Omega), ``paired``;
-    - ``options``: the runs' `RunOptions`, the batched loop's defaults resolved;
-      ``collapse_threshold`` (fraction of L0);
+    - ``record``: the runs' `ltsf_jax.solvers.record.RunRecord` (the batched loop's
+      settings, the step budget sized for the stiffest tether over the parameter axes; its
+      model's numbers on the host, `ltsf_jax.solvers.record.on_host`, so that a spec sent
+      to a Ray worker unpickles as float64); ``collapse_threshold`` (fraction of L0);
     - ``tile``: chunk shape over the grid dims (``(n_theta0, n_omega)`` or ``(n_point,)``);
       parameter dims have tile 1. ``batch`` = runs per chunk = product of ``tile``.
     """
@@ -59,7 +61,7 @@ class SweepSpec:
     omega_ratio: tuple[float, ...]
     paired: bool
     param_axes: tuple[tuple[str, tuple[float, ...]], ...]
-    options: RunOptions
+    record: RunRecord
     collapse_threshold: float
     tile: tuple[int, ...]
 
@@ -87,7 +89,6 @@ class SweepSpec:
         """
         if not isinstance(params, FormationParams):
             raise ValueError(f"params must be a FormationParams, got {type(params).__name__}")
-        options = loop_options(options, settings)
         sit = get_situation(situation)
         th = check_grid("theta0", theta0, open_bound=0.5 * math.pi)
         om = check_grid("omega_ratio", omega_ratio)
@@ -119,20 +120,13 @@ class SweepSpec:
         else:
             cw = min(cs, om.size)
             tile = (min(th.size, max(1, cs // cw)), cw)
-        check_solver(options.model_of(params, sit), LoopSettings.from_options(options))
+        names = [name for name, _ in axes]
+        kappas = [dataclasses.replace(params, **dict(zip(names, combo))).kappa for combo in itertools.product(*(v for _, v in axes))]
+        record = on_host(resolve_loop(params, sit, options, settings, kappa=kappas))
         return cls(
             params=params, situation=sit.number, theta0=tuple(float(v) for v in th), omega_ratio=tuple(float(v) for v in om),
-            paired=bool(paired), param_axes=tuple(axes), options=options, collapse_threshold=float(collapse_threshold), tile=tile,
+            paired=bool(paired), param_axes=tuple(axes), record=record, collapse_threshold=float(collapse_threshold), tile=tile,
         )
-
-    def loop_settings(self) -> LoopSettings:
-        """The `ltsf_jax.solvers.loop.LoopSettings` of the spec (its step budget sized for
-        the stiffest tether over the parameter axes, `ltsf_jax.solvers.integrate.stiffness_factor`)."""
-        names = [name for name, _ in self.param_axes]
-        kappas = [dataclasses.replace(self.params, **dict(zip(names, combo))).kappa
-                  for combo in itertools.product(*(vals for _, vals in self.param_axes))]
-        model = self.options.model_of(self.params, self.situation)
-        return LoopSettings.from_options(self.options, model, kappas)
 
     # --- layout ---------------------------------------------------------------------
     @property
@@ -200,8 +194,8 @@ class SweepSpec:
     # --- metadata -------------------------------------------------------------------
     def attrs(self) -> dict:
         """Dataset attributes: those of `ltsf_jax.sweep` (`ltsf_jax.analyses.schema.attributes`)."""
-        return schema.attributes(self.params, self.situation, self.options, self.loop_settings(),
-                                 collapse_threshold=self.collapse_threshold, paired=self.paired, param_axes=self.param_axes)
+        return schema.attributes(self.record, collapse_threshold=self.collapse_threshold, paired=self.paired,
+                                 param_axes=self.param_axes)
 
     def coords(self) -> dict[str, xr.Variable]:
         """The dataset's coordinates (`ltsf_jax.analyses.schema.grid_coords`)."""

@@ -30,13 +30,16 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..core.validation import check_choice, check_finite, check_int, check_orbits, check_positive, require_float64
+from ..core.validation import check_choice, check_finite, check_int, check_positive
 from ..physics.dynamics import MOTHER_MODES, coriolis, make_model
 from ..physics.gravity import tidal_acceleration
 from ..physics.initial import equilibrium_length, initial_full
 from ..physics.orbit import require_circular
 from ..physics.situations import Situation, get_situation
 from ..solvers.integrate import Trajectory
+from ..solvers.options import RunOptions
+from ..solvers.record import merge_options, solve_config
+from ..solvers.solve import SolveConfig
 from .similarity import TestbedParams
 
 
@@ -160,20 +163,13 @@ def mother_held(situation: Situation, mother) -> bool:
 
 
 @eqx.filter_jit
-def _solve_continuous(plant, y0, t1, n_save, m_nominal, m0, m_rate, rtol, atol, max_steps):
-    return diffrax.diffeqsolve(
-        diffrax.ODETerm(_continuous_field),
-        diffrax.Tsit5(),
-        t0=0.0,
-        t1=t1,
-        dt0=None,
-        y0=y0,
-        args=(plant, m_nominal, m0, m_rate),
-        saveat=diffrax.SaveAt(ts=jnp.linspace(0.0, t1, n_save)),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
-        max_steps=max_steps,
-        throw=False,
-    )
+def _solve_continuous(plant, y0, t1, n_save, m_nominal, m0, m_rate, config: SolveConfig):
+    saveat = diffrax.SaveAt(ts=jnp.linspace(0.0, t1, n_save))
+    return config.diffeqsolve(_continuous_field, y0, 0.0, t1, args=(plant, m_nominal, m0, m_rate), saveat=saveat)
+
+
+DEFAULTS = dict(solver="tsit5", rtol=1e-10)
+"""`simulate_testbed`'s defaults for the `RunOptions` fields left ``None`` (``atol``: see there)."""
 
 
 def simulate_testbed(
@@ -181,16 +177,12 @@ def simulate_testbed(
     situation,
     theta0: float,
     omega_ratio: float,
+    options: RunOptions | None = None,
     *,
-    orbits: float = 1.0,
     n_save: int | None = None,
-    mother: str | None = None,
-    prestretch: bool = False,
     mass_start_kg: float | None = None,
     mass_end_kg: float | None = None,
-    rtol: float = 1e-10,
-    atol: float | None = None,
-    max_steps: int | None = None,
+    **settings,
 ) -> Trajectory:
     """The testbed with ideal continuous thrusters, integrated in testbed SI (adaptive Tsit5).
 
@@ -200,16 +192,26 @@ def simulate_testbed(
     Returns a `Trajectory` in testbed SI with positions in the orbital-frame axes of the
     situation (table axes embedded, out-of-plane coordinate 0), ``orbit_rate_rad_s =
     Omega_g`` and ``rest_length_m = L_g0``; map it with `TestbedParams.trajectory_to_orbit`.
-    ``atol`` defaults to ``rtol * L_g0 * min(1, Omega_g)`` (metres and m/s mixed).
-    ``prestretch`` starts at the static equilibrium length (docs/model.md §4), which avoids the
-    slack bounces whose switching makes adaptive solves converge slowly.
+
+    ``options`` (`RunOptions`) and ``**settings``, as for every run: the horizon
+    (``orbits``, of ``2 pi/Omega_g`` each; the paper's table holds about 1.2), ``mother``
+    (default: the situation's), ``prestretch`` (the static equilibrium length of
+    docs/model.md §4, which avoids the slack bounces whose switching makes adaptive solves
+    converge slowly), the solver (default Tsit5 at ``rtol`` 1e-10 on the table state in
+    SI), ``atol`` (default ``rtol * L_g0 * min(1, Omega_g)``, metres and m/s mixed) and
+    the step budget (default ``16384`` steps per orbit begun, plus 4096). The plant
+    emulates the ideal suppression by the table's reaction: ``control``, ``gains`` and
+    ``smoothing`` are not its settings.
     """
     require_circular(testbed.formation, "simulate_testbed", "its plant emulates a circular orbit")
-    require_float64("simulate_testbed")
+    options = merge_options(options, settings, **DEFAULTS)
+    if (options.control, options.smoothing, options.model) != ("ideal", 0.0, None):
+        raise ValueError("simulate_testbed's plant is the table (its reaction is the ideal suppression, its tethers the exact "
+                         f"law): control, smoothing and model are not its settings, got control={options.control!r}, "
+                         f"smoothing={options.smoothing!r}, model={options.model!r}")
     sit = get_situation(situation)
     theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
-    orbits = check_orbits(orbits)
-    held = mother_held(sit, mother)
+    orbits, held = options.orbits, options.mother_for(sit) == "held"
     m = testbed.mass_kg
     if isinstance(m, tuple) and (mass_start_kg is not None or mass_end_kg is not None):
         raise ValueError("mass_start_kg and mass_end_kg drift the mass of equal simulators; a testbed of unequal "
@@ -221,12 +223,12 @@ def simulate_testbed(
         check_positive("mass_end_kg", m1)
     n_save = int(400 * orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
     t1 = orbits * testbed.orbital_period_s
-    atol = rtol * testbed.formation.length_unit_m * min(1.0, testbed.orbit_rate_rad_s) if atol is None else atol
-    max_steps = int(16384 * math.ceil(orbits)) + 4096 if max_steps is None else int(max_steps)
+    options = options.with_defaults(atol=options.rtol * testbed.formation.length_unit_m * min(1.0, testbed.orbit_rate_rad_s),
+                                    max_steps=int(16384 * math.ceil(orbits)) + 4096).replace(mother="held" if held else "free")
     plant = table_plant(testbed, sit, held)
-    y0 = initial_table_state(testbed, sit, theta0, omega_ratio, prestretch, held)
+    y0 = initial_table_state(testbed, sit, theta0, omega_ratio, options.prestretch, held)
     f = lambda v: jnp.asarray(v, dtype=float)
-    sol = _solve_continuous(plant, y0, f(t1), n_save, f(m), f(m0), (f(m1) - f(m0)) / t1, f(rtol), f(atol), max_steps)
+    sol = _solve_continuous(plant, y0, f(t1), n_save, f(m), f(m0), (f(m1) - f(m0)) / t1, solve_config(options))
     ys = sol.ys
     return Trajectory(
         t_s=sol.ts,
@@ -239,4 +241,5 @@ def simulate_testbed(
         rest_length_m=testbed.formation.length_unit_m,
         situation=sit,
         model="testbed",
+        options=options,
     )

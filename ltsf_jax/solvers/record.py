@@ -1,0 +1,265 @@
+"""The resolved run record: what an entry point makes of `RunOptions` and its keywords, once.
+
+Every public entry point that runs the model turns ``options`` (a `RunOptions`, default
+``RunOptions()``) and its keyword settings into one frozen `RunRecord`, right at its top,
+with `resolve_loop` (the batched loop: `ltsf_jax.sweep`, `ltsf_jax.diagnose`, the
+critical values, the stores) or `resolve_diffrax` (`ltsf_jax.simulate`, the Poincaré,
+periodic-orbit, chaos and stroboscopic analyses). The record holds
+
+- ``options``: the `RunOptions` with every field the entry point leaves ``None``
+  resolved (mother, model, solver, tolerances, step budget);
+- ``model``: the `ltsf_jax.physics.dynamics.Model` the runs integrate;
+- ``loop`` (`LoopSettings`, the batched loop) or ``solve`` (`SolveConfig`, diffrax);
+
+and everything below the entry point takes the record, never the options again. Results
+carry it: a sweep's dataset attributes are written from it
+(`ltsf_jax.analyses.schema.attributes`), a `Trajectory` keeps its resolved options.
+
+The step budgets live here too: `default_max_steps` grows with the horizon, with tighter
+tolerances and with the fastest tether (`stiffness_factor`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import diffrax
+import equinox as eqx
+import jax
+import numpy as np
+
+from ..core.validation import check_choice, check_positive, require_float64
+from ..physics.dynamics import Model, make_model, require_symmetric
+from ..physics.params import DimensionlessGroups, FormationParams
+from ..physics.situations import Situation, get_situation
+from .layouts import StateLayout, layout_for
+from .options import ADAPTIVE_SOLVERS, DTYPES, SOLVERS, SPLITTING_SOLVERS, RunOptions
+from .solve import SolveConfig
+
+LOOP_DEFAULTS = dict(solver="tsit5", rtol=1e-8, atol=1e-9)
+"""The batched loop's defaults for the `RunOptions` fields left ``None`` (float64)."""
+FLOAT32_DEFAULTS = dict(solver="tsit5", rtol=1e-6, atol=1e-7)
+"""The same with ``dtype="float32"``: the tightest tolerances float32's rounding leaves
+the step control (`benchmarks/README.md`, "Single precision")."""
+FLOAT32_MIN_RTOL = 1e-6
+PAPER_KAPPA = FormationParams().kappa  # the paper's kappa, ~8417: the step budgets are sized for its tether
+
+
+# ----------------------------------------------------------------------------------------
+# step budgets
+# ----------------------------------------------------------------------------------------
+def stiffness_factor(model: Model, kappa=None) -> int:
+    """How many times the paper's tether frequency the model's fastest tether has, rounded
+    up (1 for the paper's formation and softer ones): step budgets grow by it.
+
+    The frequency of tether ``i`` with its sub-satellite goes as ``sqrt(kappa s_i / mu_i)``
+    (docs/model.md §9.2; ``sqrt(kappa)`` for equal bodies). ``kappa``: per-run values of a
+    batch (default the model's own).
+    """
+    k = float(np.max(np.asarray(model.kappa if kappa is None else kappa)))
+    if model.bodies is not None:
+        k *= float(np.max(np.asarray(model.bodies.stiffness) / np.asarray(model.bodies.mass[1:])))
+    return max(1, math.ceil(math.sqrt(k / PAPER_KAPPA) * (1.0 - 1e-9)))
+
+
+def default_max_steps(orbits: float, rtol: float = 1e-8, stiffness: int = 1) -> int:
+    """Step budget: about 4 times the ~4,300 Tsit5 steps per orbit at rtol 1e-8.
+
+    Tighter tolerances need more steps, as ``(1e-8/rtol)^(1/5)`` for a fifth-order pair;
+    the budget grows by that factor (rounded up) below rtol 1e-8, and by ``stiffness``
+    (`stiffness_factor`) for tethers faster than the paper's.
+    """
+    rtol = check_positive("rtol", rtol)
+    return (16384 * math.ceil(orbits) + 4096) * max(1, math.ceil((1e-8 / rtol) ** 0.2)) * int(stiffness)
+
+
+# ----------------------------------------------------------------------------------------
+# the batched loop's settings
+# ----------------------------------------------------------------------------------------
+class LoopSettings(eqx.Module):
+    """Static settings of the diagnostic loop (`ltsf_jax.solvers.loop`; tolerances on the
+    L0-unit state).
+
+    ``reduce_held``: with the mother held and the ideal constraint, integrate S1 and S2 as
+    two independent 4-state problems (exact, about 2x cheaper) instead of 18 states.
+    ``reduce_plane``: otherwise, where the motion stays in the situation's plane exactly
+    (situation 1, or the ideal constraint), integrate the 12 in-plane components.
+    ``solver``: an adaptive pair (``"tsit5"``, ``"dopri5"``, ``"dopri8"``: ``rtol``,
+    ``atol`` set its steps) or a fixed-step splitting (``"blanes_moan4"``), which takes
+    ``steps_per_orbit`` steps per ``2 pi`` of ``tau`` (the horizon's count rounded up; it
+    needs ``control`` "ideal" or "none": its kicks must not depend on the velocities).
+    ``lanes``: concurrent lanes of a batched run (`ltsf_jax.solvers.loop.run_queue`); it
+    sets the speed, not the arithmetic of a run. Default ``None``:
+    `ltsf_jax.solvers.loop.default_lanes`.
+    ``dtype``: the state's arithmetic, ``"float64"`` or ``"float32"``; the time, the step
+    count's arithmetic and the angle's unwrapping accumulate in float64 either way.
+    """
+
+    rtol: float = eqx.field(static=True, default=1e-8)
+    atol: float = eqx.field(static=True, default=1e-9)
+    max_steps: int = eqx.field(static=True, default=167936)
+    solver: str = eqx.field(static=True, default="tsit5")
+    steps_per_orbit: int = eqx.field(static=True, default=1024)
+    reduce_held: bool = eqx.field(static=True, default=True)
+    reduce_plane: bool = eqx.field(static=True, default=True)
+    lanes: int | None = eqx.field(static=True, default=None)
+    dtype: str = eqx.field(static=True, default="float64")
+
+    def __check_init__(self):
+        check_choice("solver", self.solver, SOLVERS)
+        if self.lanes is not None and self.lanes < 1:
+            raise ValueError(f"lanes must be None or an integer >= 1, got {self.lanes!r}")
+        check_choice("dtype", self.dtype, DTYPES)
+
+    @property
+    def fixed_step(self) -> bool:
+        """The solver is a fixed-step splitting."""
+        return self.solver in SPLITTING_SOLVERS
+
+    def layout(self, model: Model, stacked: bool) -> StateLayout:
+        """The state layout of `ltsf_jax.solvers.layouts.layout_for` for ``model``."""
+        return layout_for(model, reduce_held=self.reduce_held, reduce_plane=self.reduce_plane, stacked=stacked)
+
+
+def check_solver(model: Model, settings: LoopSettings) -> None:
+    """Refuse a splitting solver where the acceleration depends on velocities beyond a
+    constant Coriolis term: the PD control, and the varying frame of an eccentric orbit;
+    refuse float32 where it is not measured (an eccentric orbit) or cannot hold the
+    tolerances (an adaptive solver's rtol below `FLOAT32_MIN_RTOL`)."""
+    if settings.dtype == "float32" and model.eccentric:
+        raise ValueError("dtype 'float32' is measured on circular orbits only; an eccentric orbit's frame needs the "
+                         "time in the vector field to float64 accuracy: use dtype='float64'")
+    if settings.dtype == "float32" and not settings.fixed_step and settings.rtol < FLOAT32_MIN_RTOL:
+        raise ValueError(f"rtol must be >= {FLOAT32_MIN_RTOL:g} with dtype 'float32' (float32 resolves 1.2e-7 of a "
+                         f"state), got {settings.rtol:g}")
+    if settings.fixed_step and model.eccentric:
+        raise ValueError(f"solver {settings.solver!r} needs a circular orbit: its exact Coriolis flights assume the "
+                         "frame's constant rate, which varies on an eccentric orbit (docs/model.md §9); "
+                         f"use an adaptive solver, one of {tuple(ADAPTIVE_SOLVERS)}")
+    if settings.fixed_step and model.control == "pd" and model.situation.suppressed_axis is not None:
+        raise ValueError(f"solver {settings.solver!r} needs control 'ideal' or 'none' in situation "
+                         f"{model.situation.number} (its kicks must not depend on velocities), got control 'pd'")
+
+
+# ----------------------------------------------------------------------------------------
+# the record
+# ----------------------------------------------------------------------------------------
+class RunRecord(eqx.Module):
+    """The resolved settings of an entry point's runs (module docstring).
+
+    **Fields:** ``params`` (`FormationParams`, or the `DimensionlessGroups` of
+    `ltsf_jax.simulate_dimensionless`); ``situation``; ``options``: `RunOptions` with every
+    field resolved; ``model``: the `Model` of the runs; ``loop``: the batched loop's
+    `LoopSettings` (or ``None``); ``solve``: the diffrax path's `SolveConfig` (or ``None``).
+    """
+
+    params: FormationParams | DimensionlessGroups
+    situation: Situation = eqx.field(static=True)
+    options: RunOptions = eqx.field(static=True)
+    model: Model
+    loop: LoopSettings | None = None
+    solve: SolveConfig | None = None
+
+    @property
+    def tau1(self) -> float:
+        """The horizon in the internal time ``tau = Omega t``, ``2 pi orbits``."""
+        return self.options.tau1
+
+    @property
+    def reduced(self) -> bool:
+        """The runs integrate the reduced 4-state model (docs/model.md §5)."""
+        return self.options.model == "reduced"
+
+
+def merge_options(options: RunOptions | None, settings: dict | None = None, **defaults) -> RunOptions:
+    """``options`` (default ``RunOptions()``), the keyword ``settings`` on top, then
+    ``defaults`` for the fields still ``None``; refused without JAX's float64
+    (`ltsf_jax.core.validation.require_float64`). The first step of `resolve_loop` and
+    `resolve_diffrax`, and of an entry point that builds its own solve (the testbed's plant).
+    """
+    require_float64("ltsf_jax")
+    if options is None:
+        options = RunOptions()
+    elif not isinstance(options, RunOptions):
+        raise ValueError(f"options must be a RunOptions, got {type(options).__name__}")
+    return options.replace(**(settings or {})).with_defaults(**defaults)
+
+
+def run_model(params: FormationParams | DimensionlessGroups, situation: Situation, options: RunOptions) -> Model:
+    """The `Model` of ``params`` under ``options`` (mother ``None``: the situation's default;
+    ``model="reduced"`` holds the mother and needs equal bodies)."""
+    model = make_model(params.rho, params.kappa, situation, mother=options.mother_for(situation), control=options.control,
+                       gains=options.gains, smoothing=options.smoothing, eccentricity=params.eccentricity,
+                       true_anomaly0=options.true_anomaly0_rad, ratios=params.ratios)
+    if options.model == "reduced":
+        require_symmetric(model, "model='reduced'", "its 4 states are S1's, with S2 its mirror image")
+    return model
+
+
+def resolve_loop(params, situation, options: RunOptions | None = None, settings: dict | None = None, *,
+                 force: dict | None = None, kappa=None) -> RunRecord:
+    """The `RunRecord` of runs of the batched loop: the loop's defaults for its dtype
+    (`LOOP_DEFAULTS`, `FLOAT32_DEFAULTS`), the model, and `LoopSettings` whose step budget
+    (``max_steps=None``) is `default_max_steps` grown for the fastest tether over the runs'
+    ``kappa`` values (default the model's own; `stiffness_factor`), or the horizon's step
+    count and a margin of 2 for a splitting. ``force``: settings that override the
+    caller's (a search that always starts pre-stretched). Refuses what the loop cannot run
+    (`check_solver`).
+    """
+    options = merge_options(options, settings).replace(**(force or {}))
+    options = options.with_defaults(**(FLOAT32_DEFAULTS if options.dtype == "float32" else LOOP_DEFAULTS))
+    if not isinstance(options.solver, str):
+        raise ValueError(f"the batched loop takes its solver by name, one of {SOLVERS}; got {options.solver!r}")
+    sit = get_situation(situation)
+    model = run_model(params, sit, options)
+    fixed = options.solver in SPLITTING_SOLVERS
+    if options.max_steps is None:
+        budget = (math.ceil(options.orbits * options.steps_per_orbit) + 2 if fixed else
+                  default_max_steps(options.orbits, options.rtol, stiffness_factor(model, kappa)))
+        options = options.replace(max_steps=int(budget))
+    options = options.replace(mother=options.mother_for(sit), model=options.model or "full")
+    loop = LoopSettings(rtol=float(options.rtol), atol=float(options.atol), max_steps=int(options.max_steps),
+                        solver=options.solver, steps_per_orbit=int(options.steps_per_orbit), dtype=options.dtype)
+    check_solver(model, loop)
+    return RunRecord(params, sit, options, model, loop=loop)
+
+
+def solve_config(options: RunOptions) -> SolveConfig:
+    """The `SolveConfig` of resolved ``options`` (a solver name of the diffrax path, or a
+    diffrax solver instance); refuses float32 and the loop's splittings."""
+    if options.dtype != "float64":
+        raise ValueError(f"dtype {options.dtype!r} is an arithmetic of the batched loop (sweep, diagnose, critical values, "
+                         "stores); this entry point integrates with diffrax in float64: use dtype='float64'")
+    if isinstance(options.solver, diffrax.AbstractSolver):
+        solver = options.solver
+    elif options.solver in SPLITTING_SOLVERS:
+        raise ValueError(f"solver {options.solver!r} is a fixed-step splitting of the batched loop (sweep, diagnose); "
+                         f"this entry point integrates with diffrax: use one of {tuple(ADAPTIVE_SOLVERS)}")
+    else:
+        solver = ADAPTIVE_SOLVERS[options.solver]()
+    return SolveConfig(solver, float(options.rtol), float(options.atol), int(options.max_steps))
+
+
+def resolve_diffrax(params, situation, options: RunOptions | None = None, settings: dict | None = None, *,
+                    defaults: dict, force: dict | None = None, horizon_orbits: float | None = None,
+                    budget: int = 1) -> RunRecord:
+    """The `RunRecord` of diffrax solves: the entry point's ``defaults`` for the fields left
+    ``None``, the model, and the `SolveConfig` whose step budget (``max_steps=None``) is
+    ``budget`` times `default_max_steps` of ``horizon_orbits`` (default the run's
+    horizon), grown for the fastest tether. ``force``: as in `resolve_loop`.
+    """
+    options = merge_options(options, settings).replace(**(force or {})).with_defaults(**defaults)
+    sit = get_situation(situation)
+    model = run_model(params, sit, options)
+    if options.max_steps is None:
+        horizon = options.orbits if horizon_orbits is None else horizon_orbits
+        options = options.replace(max_steps=int(budget) * default_max_steps(horizon, options.rtol, stiffness_factor(model)))
+    options = options.replace(mother=options.mother_for(sit))
+    return RunRecord(params, sit, options, model, solve=solve_config(options))
+
+
+def on_host(record: RunRecord) -> RunRecord:
+    """``record`` with its model's numbers as NumPy arrays: a record that crosses to another
+    process (a Ray worker) unpickles there as float64 whatever that process's JAX float64
+    setting is at that moment; the batched loop puts them on its devices itself."""
+    return eqx.tree_at(lambda r: r.model, record, jax.tree.map(np.asarray, record.model))
