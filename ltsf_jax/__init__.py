@@ -21,41 +21,78 @@ from .core.version import __version__
 
 _PUBLIC = {  # name -> the module (below this package) that defines it
     "IndicatorSettings": "analyses.boundary",
-    "ChaosIndicators": "analyses.chaos", "chaos_indicators": "analyses.chaos", "chaos_map": "analyses.chaos",
-    "Motion": "analyses.classify", "classify": "analyses.classify",
-    "BoundarySearch": "analyses.critical", "CriticalResult": "analyses.critical", "critical_values": "analyses.critical",
+    "ChaosIndicators": "analyses.chaos",
+    "chaos_indicators": "analyses.chaos",
+    "chaos_map": "analyses.chaos",
+    "Motion": "analyses.classify",
+    "classify": "analyses.classify",
+    "BoundarySearch": "analyses.critical",
+    "CriticalResult": "analyses.critical",
+    "critical_values": "analyses.critical",
     "critical_omega": "analyses.taut",
-    "LambdaMaxCurve": "analyses.periodic", "PeriodicOrbit": "analyses.periodic", "Stability": "analyses.periodic",
-    "lambda_max_curve": "analyses.periodic", "periodic_orbit": "analyses.periodic",
-    "PoincareMap": "analyses.poincare", "poincare_jacobian": "analyses.poincare", "poincare_map": "analyses.poincare",
-    "SectionCrossings": "analyses.section", "poincare_points": "analyses.section",
+    "LambdaMaxCurve": "analyses.periodic",
+    "PeriodicOrbit": "analyses.periodic",
+    "Stability": "analyses.periodic",
+    "lambda_max_curve": "analyses.periodic",
+    "periodic_orbit": "analyses.periodic",
+    "PoincareMap": "analyses.poincare",
+    "poincare_jacobian": "analyses.poincare",
+    "poincare_map": "analyses.poincare",
+    "SectionCrossings": "analyses.section",
+    "poincare_points": "analyses.section",
     "SearchOptions": "analyses.search",
-    "StroboscopicMap": "analyses.stroboscopic", "StroboscopicOrbit": "analyses.stroboscopic",
-    "stroboscopic_map": "analyses.stroboscopic", "stroboscopic_orbit": "analyses.stroboscopic",
-    "boundary_curve": "analyses.sensitivity", "critical_sensitivities": "analyses.sensitivity",
+    "StroboscopicMap": "analyses.stroboscopic",
+    "StroboscopicOrbit": "analyses.stroboscopic",
+    "stroboscopic_map": "analyses.stroboscopic",
+    "stroboscopic_orbit": "analyses.stroboscopic",
+    "boundary_curve": "analyses.sensitivity",
+    "critical_sensitivities": "analyses.sensitivity",
     "sweep": "analyses.sweep",
-    "ratio_critical_values": "analyses.ratios", "ratio_params": "analyses.ratios", "ratio_sweep": "analyses.ratios",
-    "Model": "physics.dynamics", "full_vector_field": "physics.dynamics", "jacobi_integral": "physics.dynamics",
-    "make_model": "physics.dynamics", "reduced_vector_field": "physics.dynamics",
+    "ratio_critical_values": "analyses.ratios",
+    "ratio_params": "analyses.ratios",
+    "ratio_sweep": "analyses.ratios",
+    "Model": "physics.dynamics",
+    "full_vector_field": "physics.dynamics",
+    "jacobi_integral": "physics.dynamics",
+    "make_model": "physics.dynamics",
+    "reduced_vector_field": "physics.dynamics",
     "true_anomaly": "physics.orbit",
-    "initial_full": "physics.initial", "initial_reduced": "physics.initial",
-    "DimensionlessGroups": "physics.params", "FormationParams": "physics.params",
-    "SITUATIONS": "physics.situations", "Situation": "physics.situations", "get_situation": "physics.situations",
-    "Diagnostics": "solvers.diagnostics", "SolveStatus": "solvers.diagnostics",
-    "DimensionlessTrajectory": "solvers.integrate", "Trajectory": "solvers.integrate", "simulate": "solvers.integrate",
+    "initial_full": "physics.initial",
+    "initial_reduced": "physics.initial",
+    "DimensionlessGroups": "physics.params",
+    "FormationParams": "physics.params",
+    "SITUATIONS": "physics.situations",
+    "Situation": "physics.situations",
+    "get_situation": "physics.situations",
+    "Diagnostics": "solvers.diagnostics",
+    "SolveStatus": "solvers.diagnostics",
+    "DimensionlessTrajectory": "solvers.integrate",
+    "Trajectory": "solvers.integrate",
+    "simulate": "solvers.integrate",
     "simulate_dimensionless": "solvers.integrate",
     "diagnose": "solvers.loop",
     "RunOptions": "solvers.options",
-    "RunRecord": "solvers.record", "resolve_diffrax": "solvers.record", "resolve_loop": "solvers.record",
-    "RunReport": "storage.executors", "sweep_to_store": "storage.executors",
+    "RunRecord": "solvers.record",
+    "resolve_diffrax": "solvers.record",
+    "resolve_loop": "solvers.record",
+    "RunReport": "storage.executors",
+    "sweep_to_store": "storage.executors",
     "open_store": "storage.store",
     "run_experiment": "testbed.experiment",
     "Testbed": "testbed.rig",
-    "TestbedParams": "testbed.similarity", "testbed_for": "testbed.similarity",
+    "TestbedParams": "testbed.similarity",
+    "testbed_for": "testbed.similarity",
 }
 _MODULES = {  # short module names of the public API -> their module
-    "plotting": "interface.plotting", "pwpf": "testbed.pwpf", "similarity": "testbed.similarity", "testbed": "testbed",
-    "core": "core", "physics": "physics", "solvers": "solvers", "analyses": "analyses", "storage": "storage",
+    "plotting": "interface.plotting",
+    "pwpf": "testbed.pwpf",
+    "similarity": "testbed.similarity",
+    "testbed": "testbed",
+    "core": "core",
+    "physics": "physics",
+    "solvers": "solvers",
+    "analyses": "analyses",
+    "storage": "storage",
     "interface": "interface",
 }
 __all__ = ["__version__", *_PUBLIC, *_MODULES]
@@ -81,16 +118,21 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .analyses.boundary import IndicatorSettings
     from .analyses.chaos import ChaosIndicators, chaos_indicators, chaos_map
     from .analyses.classify import Motion, classify
-    from .analyses.ratios import ratio_critical_values, ratio_params, ratio_sweep
     from .analyses.critical import BoundarySearch, CriticalResult, critical_values
     from .analyses.periodic import LambdaMaxCurve, PeriodicOrbit, Stability, lambda_max_curve, periodic_orbit
     from .analyses.poincare import PoincareMap, poincare_jacobian, poincare_map
+    from .analyses.ratios import ratio_critical_values, ratio_params, ratio_sweep
     from .analyses.search import SearchOptions
     from .analyses.section import SectionCrossings, poincare_points
     from .analyses.sensitivity import boundary_curve, critical_sensitivities
-    from .analyses.stroboscopic import StroboscopicMap, StroboscopicOrbit, stroboscopic_map, stroboscopic_orbit
-    from .analyses.taut import critical_omega
+    from .analyses.stroboscopic import (
+        StroboscopicMap,
+        StroboscopicOrbit,
+        stroboscopic_map,
+        stroboscopic_orbit,
+    )
     from .analyses.sweep import sweep
+    from .analyses.taut import critical_omega
     from .interface import plotting
     from .physics.dynamics import Model, full_vector_field, jacobi_integral, make_model, reduced_vector_field
     from .physics.initial import initial_full, initial_reduced

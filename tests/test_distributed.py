@@ -99,14 +99,13 @@ def test_multi_device_equals_serial(reference, tmp_path):
         from ltsf_jax.storage.spec import SweepSpec
         spec = SweepSpec.make(lj.FormationParams(), 1, TH, OM, orbits=0.5, chunk_size=4)
         kernel = ChunkKernel(spec)  # all devices
-        lanes = [np.resize(a, kernel.lanes) for a in spec.chunk_lanes(0)[:4]]
         sw = sys.modules["ltsf_jax.solvers.batch"]
         used, run = set(), sw.run_chunk
         def spy(model, theta0, *rest):  # record where each slice runs
             used.update(theta0.devices())
             return run(model, theta0, *rest)
         sw.run_chunk = spy
-        kernel._launch(lanes, 1e-3)  # one slice per device
+        kernel.warm_up()  # one slice per device
         sw.run_chunk = run
         shards = [len(used)]
         _, rep = sweep_to_store(lj.FormationParams(), 1, TH, OM, {str(path)!r}, **KW)

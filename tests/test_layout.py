@@ -1,5 +1,6 @@
 """The package's architecture, enforced: floors import only downward, no private name
-crosses a module boundary, function-level imports say why, no module grows past 450 lines.
+crosses a module boundary (imported, or read as an attribute), function-level imports say
+why, no module grows past 450 lines; the tests use the package's public names only.
 
 The floors (bottom to top) are the subpackages of `FLOORS`; ``storage`` and ``testbed``
 share a floor and do not import each other. The package root (``__init__.py``,
@@ -11,9 +12,11 @@ import shutil
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "ltsf_jax"
+TESTS = Path(__file__).resolve().parent
 FLOORS = {"core": 0, "physics": 1, "solvers": 2, "analyses": 3, "storage": 4, "testbed": 4, "interface": 5}
 ROOT_FLOOR = max(FLOORS.values()) + 1
 MAX_LINES = 450
+PUBLIC_UNDERSCORE = {"_replace", "_asdict", "_fields", "_make", "_exit"}  # namedtuple's API, os._exit
 
 
 def _module_name(path: Path, package: Path) -> str:
@@ -83,6 +86,37 @@ def _explained(lines: list[str], lineno: int) -> bool:
     return k > 0 and lines[k - 1].strip().startswith("#")
 
 
+def private_attributes(path: Path) -> list[tuple[int, str]]:
+    """``(line, "owner._name")`` of every read of a private attribute in ``path``, but on
+    ``self`` and ``cls`` (a class's own) and the few public names that start with ``_``."""
+    tree = ast.parse(path.read_text(), str(path))
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__"):
+            owner = node.value.id if isinstance(node.value, ast.Name) else "..."
+            if owner not in ("self", "cls") and node.attr not in PUBLIC_UNDERSCORE:
+                out.append((node.lineno, f"{owner}.{node.attr}"))
+    return out
+
+
+def violations_in_tests(tests: Path = TESTS, package: Path = PACKAGE) -> list[str]:
+    """The tests' breaches: a private name of the package, or of another test module,
+    imported or read as an attribute."""
+    out = []
+    for path in sorted(tests.glob("*.py")):
+        where = path.name
+        tree = ast.parse(path.read_text(), str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                for alias in node.names:
+                    private = alias.name.startswith("_") and not alias.name.startswith("__")
+                    ours = node.module.split(".")[0] == package.name or (tests / f"{node.module}.py").exists()
+                    if private and ours:
+                        out.append(f"{where}:{node.lineno}: imports the private name {alias.name} from {node.module}")
+        out += [f"{where}:{line}: reads the private attribute {name}" for line, name in private_attributes(path)]
+    return out
+
+
 def layering_violations(package: Path = PACKAGE) -> list[str]:
     """Every breach of the rules in this module's docstring, one line each."""
     out = []
@@ -92,6 +126,8 @@ def layering_violations(package: Path = PACKAGE) -> list[str]:
         where = f"{path.relative_to(package.parent)}"
         if len(lines) >= MAX_LINES:
             out.append(f"{where}: {len(lines)} lines (at most {MAX_LINES - 1})")
+        for lineno, name in private_attributes(path):
+            out.append(f"{where}:{lineno}: reads the private attribute {name}")
         for lineno, target, names, top in _imports(path, package):
             if not top and not _explained(lines, lineno):
                 out.append(f"{where}:{lineno}: import of {target} inside a function without a comment saying why")
@@ -117,6 +153,10 @@ def test_the_package_keeps_its_floors():
     assert layering_violations() == []
 
 
+def test_the_tests_use_public_names_only():
+    assert violations_in_tests() == []
+
+
 def test_every_floor_is_a_folder_and_every_module_on_a_floor():
     rooms = {p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
     assert rooms == set(FLOORS)
@@ -133,8 +173,23 @@ def test_the_checker_catches_a_forbidden_import(tmp_path):
     params.write_text(params.read_text() + "\nfrom ..solvers.options import RunOptions\n")
     loop = copy / "solvers" / "loop.py"
     loop.write_text(loop.read_text() + "\nfrom .layouts import _helper\n\n\ndef late():\n    import diffrax\n    return diffrax\n")
+    batch = copy / "solvers" / "batch.py"
+    batch.write_text(batch.read_text() + "\n\ndef peek(store):\n    return store._arrays\n")
     found = layering_violations(copy)
     assert any("physics/params.py" in v and "imports run downward only" in v for v in found), found
     assert any("solvers/loop.py" in v and "private name _helper" in v for v in found), found
     assert any("solvers/loop.py" in v and "import of diffrax inside a function" in v for v in found), found
-    assert len(found) == 3, found
+    assert any("solvers/batch.py" in v and "private attribute store._arrays" in v for v in found), found
+    assert len(found) == 4, found
+
+
+def test_the_checker_catches_a_test_that_reaches_inside(tmp_path):
+    """A test that imports a private name of the package or of another test module, or reads
+    a private attribute, is reported; the tests as they are, not."""
+    for path in TESTS.glob("*.py"):
+        shutil.copy(path, tmp_path / path.name)
+    planted = tmp_path / "test_planted.py"
+    planted.write_text("from ltsf_jax.solvers.loop import _Lane\nfrom test_poincare import _helper\n\n\n"
+                       "def test_x(store):\n    assert store._arrays\n")
+    found = violations_in_tests(tmp_path)
+    assert len(found) == 3 and all(v.startswith("test_planted.py") for v in found), found

@@ -3,7 +3,7 @@
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from test_poincare import _reference_crossings
+from test_poincare import reference_crossings
 
 import ltsf_jax as lj
 from ltsf_jax.analyses import periodic as po
@@ -40,7 +40,7 @@ def test_fixed_point_returns_under_independent_integration(params, orbit_sit1):
     x_dot, z, z_dot = np.asarray(o.point)
     L0, W = params.rest_length_m, params.orbit_rate_rad_s
     s0 = np.array([0.0, z, x_dot, z_dot])  # (x, z, x', z') on the section x = 0
-    t_ref, p_ref = _reference_crossings(params, s0, 1.2 * float(o.period_s) * W / (2 * np.pi))
+    t_ref, p_ref = reference_crossings(params, s0, 1.2 * float(o.period_s) * W / (2 * np.pi))
     later = t_ref > 1.0  # scipy reports the start, which lies on the section, as an event
     t_ref, p_ref = t_ref[later], p_ref[later]
     assert abs(t_ref[0] - float(o.period_s)) < 1e-5

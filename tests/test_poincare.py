@@ -48,7 +48,7 @@ def _reference_rhs(params):
     return rhs
 
 
-def _reference_crossings(params, s0, orbits, direction=-1):
+def reference_crossings(params, s0, orbits, direction=-1):
     """`_reference_rhs` from ``s0`` (SI); scipy DOP853 events: crossing times (s) and ``(x', z, z')``."""
 
     def event(t, s):
@@ -78,7 +78,7 @@ def test_crossings_match_independent_reference(params, prestretch, tol):
     if prestretch:
         model = lj.make_model(params.rho, params.kappa, 1, mother="held")
         d0 = float(equilibrium_length(model, theta0, w))
-    t_ref, p_ref = _reference_crossings(params, _start_si(params, theta0, w, d0), CROSS["orbits"])
+    t_ref, p_ref = reference_crossings(params, _start_si(params, theta0, w, d0), CROSS["orbits"])
     n = int(got.count)
     assert bool(got.success) and bool(got.complete)
     assert n == len(t_ref) >= 3

@@ -6,6 +6,7 @@ batch shape).
 """
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -79,6 +80,9 @@ def test_store_equals_sweep_and_resumes(params, tmp_path):
     xr.testing.assert_identical(_data(ds), ref)  # bitwise, every variable, coordinate and attribute
     assert ds.attrs["orbits"] == ORBITS and ds["done"].attrs["chunk_tile"] == [1, 4] and ds.attrs["situation"] == 1
     assert store_progress(path) == (8, 8)
+    with warnings.catch_warnings():  # its metadata is consolidated: xarray's own reader opens it without a word
+        warnings.simplefilter("error")
+        xr.testing.assert_identical(xr.open_zarr(path).load().drop_vars("done"), ref)
     # rerun: nothing to do
     _, rep = sweep_to_store(params, 1, TH, OM, path, **KW)
     assert rep.computed == () and rep.skipped == tuple(range(8))
@@ -101,8 +105,9 @@ def test_torn_done_flag_counts_as_missing(params, tmp_path):
     path = tmp_path / "map.zarr"
     spec = SweepSpec.make(params, 1, TH, OM, orbits=ORBITS, chunk_size=4)
     store = ChunkStore.open(path, spec)
-    store._arrays["done"][spec.chunk_index(2)] = 1
-    store._arrays["done"][spec.chunk_index(5)] = 1
+    done = zarr.open_group(str(path), mode="r+")["done"]
+    done[spec.chunk_index(2)] = 1
+    done[spec.chunk_index(5)] = 1
     (path / "done" / "c" / "2" / "1").write_bytes(b"\x28\xb5")  # chunk 5's flag, cut short
     assert store.pending() == [0, 1, 3, 4, 5, 6, 7]
 
@@ -174,7 +179,7 @@ def test_cli_domain_store_resumes(tmp_path, capsys):
 
 
 def test_cli_solver_choices_are_the_loops():
-    from ltsf_jax.interface.cli import SOLVER_CHOICES
+    from ltsf_jax.interface.flags import SOLVER_CHOICES
     from ltsf_jax.solvers.options import SOLVERS
 
     assert SOLVER_CHOICES == SOLVERS

@@ -1,4 +1,5 @@
-"""Smooth indicators whose zero level is a regime boundary (docs/model.md §7.1), differentiable through the solve.
+"""Smooth indicators whose zero level is a regime boundary (docs/model.md §7.1), differentiable
+through the solve.
 
 Both are soft minima over the samples ``y(t_k)`` of a diffrax solve of the full model,
 ``softmin_T(x) = -T log(sum_k exp(-x_k/T))``, a lower bound of ``min(x)`` within
@@ -74,7 +75,12 @@ def tension_margin(ts: Float[Array, " n"], ys: Float[Array, "n 2 3 3"], model: M
     d = jnp.linalg.norm(rel_r, axis=-1)
     u = rel_r / d[..., None]
     spin2 = jnp.sum(jnp.cross(rel_r, rel_v) ** 2, axis=-1) / d**4  # squared spin rate of each tether
-    a = jnp.stack(frame_components(ts[:, None], tuple(r[..., k] for k in range(3)), tuple(v[..., k] for k in range(3)), model), -1)
+    a = jnp.stack(
+        frame_components(
+            ts[:, None], tuple(r[..., k] for k in range(3)), tuple(v[..., k] for k in range(3)), model
+        ),
+        -1,
+    )
     rel_a = a[:, 1:, :] - a[:, :1, :]
     demand = spin2 * d + jnp.sum(u * rel_a, axis=-1)
     if model.bodies is None or model.mother_held:
@@ -88,7 +94,9 @@ def tension_margin(ts: Float[Array, " n"], ys: Float[Array, "n 2 3 3"], model: M
     return jnp.stack([T1 * inv[1], T2 * inv[2]], axis=-1)
 
 
-def indicator(model: Model, theta0, omega_ratio, boundary: str, tau1, settings: "IndicatorSettings") -> Float[Array, ""]:
+def indicator(
+    model: Model, theta0, omega_ratio, boundary: str, tau1, settings: IndicatorSettings
+) -> Float[Array, ""]:
     """The smooth indicator ``g`` of ``boundary`` (see module docstring), not yet linearised.
 
     Differentiable in ``omega_ratio``, ``theta0`` and ``model.rho``, ``model.kappa``
@@ -96,7 +104,9 @@ def indicator(model: Model, theta0, omega_ratio, boundary: str, tau1, settings: 
     `IndicatorSettings` (`IndicatorSettings.for_run`).
     """
     y0 = initial_full(model, theta0, omega_ratio, True)
-    sol = solve(model, y0, tau1, settings.n_save, settings.config(), reduced=False, adjoint=diffrax.ForwardMode())
+    sol = solve(
+        model, y0, tau1, settings.n_save, settings.config(), reduced=False, adjoint=diffrax.ForwardMode()
+    )
     check_choice("boundary", boundary, BOUNDARIES)
     ys = sol.ys
     alpha, rate = angle_and_rate(in_plane(ys, model.situation))
@@ -112,10 +122,10 @@ def indicator_jvp(
     model: Model,
     theta0,
     omega_ratio,
-    tangent: Float[Array, "3"],
+    tangent: Float[Array, 3],
     boundary: str,
     tau1,
-    settings: "IndicatorSettings",
+    settings: IndicatorSettings,
 ) -> tuple[Float[Array, ""], Float[Array, ""]]:
     """``(g, dg)`` with ``dg`` the derivative along ``tangent = (d omega_ratio, d rho, d kappa)``.
 
@@ -125,10 +135,12 @@ def indicator_jvp(
     """
     as_array = lambda v: jnp.asarray(v, dtype=float)
     settings = settings if settings.resolved else settings.for_run(None)
-    return _indicator_jvp(model, as_array(theta0), as_array(omega_ratio), as_array(tangent), boundary, as_array(tau1), settings)
+    return _indicator_jvp(
+        model, as_array(theta0), as_array(omega_ratio), as_array(tangent), boundary, as_array(tau1), settings
+    )
 
 
-def omega_indicator(model: Model, theta0, sign: int, boundary: str, tau1, settings: "IndicatorSettings"):
+def omega_indicator(model: Model, theta0, sign: int, boundary: str, tau1, settings: IndicatorSettings):
     """``x -> (g, dg/dx)`` as floats at ``|omega0/Omega| = x`` for the sign ``sign`` of
     ``omega0``: the function the Newton searches of `ltsf_jax.analyses.taut` and
     `ltsf_jax.analyses.sensitivity` iterate on (`indicator_jvp` along ``omega_ratio``)."""
@@ -181,7 +193,7 @@ class IndicatorSettings(eqx.Module):
         """Every setting is set (`for_run`)."""
         return None not in (self.n_save, self.rtol, self.atol)
 
-    def for_run(self, record: RunRecord | None) -> "IndicatorSettings":
+    def for_run(self, record: RunRecord | None) -> IndicatorSettings:
         """These settings with every ``None`` resolved for the runs of ``record`` (a
         `ltsf_jax.solvers.record.RunRecord`; ``None``: the batched loop's defaults over 10
         orbits): ``n_save`` 400 per orbit of its horizon, tolerances a tenth of its own."""

@@ -52,11 +52,11 @@ class ChaosIndicators(eqx.Module):
     every setting resolved.
     """
 
-    ftle: Float[Array, "..."]
-    ftle_per_s: Float[Array, "..."]
-    megno: Float[Array, "..."]
-    megno_final: Float[Array, "..."]
-    success: Bool[Array, "..."]
+    ftle: Float[Array, ...]
+    ftle_per_s: Float[Array, ...]
+    megno: Float[Array, ...]
+    megno_final: Float[Array, ...]
+    success: Bool[Array, ...]
     orbits: float = eqx.field(static=True)
     options: RunOptions | None = eqx.field(static=True, default=None)
 
@@ -76,9 +76,9 @@ def _chaos_impl(model, theta0, omega_ratio, tau_end, config, *, reduced, prestre
         e0 = jnp.ones_like(y0) / math.sqrt(y0.size)
         z = jnp.zeros(())
         sol = config.diffeqsolve(field, (y0, e0, z, z, z), 0.0, tau_end, saveat=diffrax.SaveAt(t1=True))
-        _, _, l, u, v = jax.tree_util.tree_map(lambda a: a[-1], sol.ys)
-        ok = (sol.result == diffrax.RESULTS.successful) & jnp.isfinite(l) & jnp.isfinite(v)
-        return l / tau_end, v / tau_end, 2.0 * u / tau_end, ok
+        _, _, log_norm, u, v = jax.tree_util.tree_map(lambda a: a[-1], sol.ys)
+        ok = (sol.result == diffrax.RESULTS.successful) & jnp.isfinite(log_norm) & jnp.isfinite(v)
+        return log_norm / tau_end, v / tau_end, 2.0 * u / tau_end, ok
 
     return jax.vmap(one)(theta0, omega_ratio)
 
@@ -99,15 +99,31 @@ def chaos_indicators(
     and Dopri8 at rtol and atol 1e-9 by default (the tangent is under error control).
     Failures come back as ``success = False``.
     """
-    require_symmetric(params, "chaos_indicators", "its variational solve carries the formation's rho, kappa and orbit only")
+    require_symmetric(
+        params, "chaos_indicators", "its variational solve carries the formation's rho, kappa and orbit only"
+    )
     record = resolve_diffrax(params, situation, options, settings, defaults=DEFAULTS, budget=4)
-    theta0, omega_ratio = jnp.broadcast_arrays(check_array_finite("theta0", theta0), check_array_finite("omega_ratio", omega_ratio))
+    theta0, omega_ratio = jnp.broadcast_arrays(
+        check_array_finite("theta0", theta0), check_array_finite("omega_ratio", omega_ratio)
+    )
     shape = theta0.shape
-    ftle, megno, y_final, ok = _chaos_impl(record.model, theta0.reshape(-1), omega_ratio.reshape(-1), jnp.asarray(record.tau1),
-                                           record.solve, reduced=record.reduced, prestretch=record.options.prestretch)
+    ftle, megno, y_final, ok = _chaos_impl(
+        record.model,
+        theta0.reshape(-1),
+        omega_ratio.reshape(-1),
+        jnp.asarray(record.tau1),
+        record.solve,
+        reduced=record.reduced,
+        prestretch=record.options.prestretch,
+    )
     return ChaosIndicators(
-        ftle=ftle.reshape(shape), ftle_per_s=(ftle * params.orbit_rate_rad_s).reshape(shape), megno=megno.reshape(shape),
-        megno_final=y_final.reshape(shape), success=ok.reshape(shape), orbits=record.options.orbits, options=record.options,
+        ftle=ftle.reshape(shape),
+        ftle_per_s=(ftle * params.orbit_rate_rad_s).reshape(shape),
+        megno=megno.reshape(shape),
+        megno_final=y_final.reshape(shape),
+        success=ok.reshape(shape),
+        orbits=record.options.orbits,
+        options=record.options,
     )
 
 

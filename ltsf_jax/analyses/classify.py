@@ -47,7 +47,9 @@ def classify(diag: Diagnostics, collapse_threshold: float = 0.95) -> Int[Array, 
     taut = jnp.minimum(diag.min_distance_01, diag.min_distance_02) >= collapse_threshold
     pendulum = taut & (diag.max_abs_angle < 0.5 * math.pi)
     spinning = taut & (diag.spin_sign_changes == 0) & (jnp.abs(diag.total_rotation) > 2.0 * math.pi)
-    code = jnp.where(pendulum, int(Motion.PENDULUM), jnp.where(spinning, int(Motion.SPINNING), int(Motion.IRREGULAR)))
+    code = jnp.where(
+        pendulum, int(Motion.PENDULUM), jnp.where(spinning, int(Motion.SPINNING), int(Motion.IRREGULAR))
+    )
     return jnp.where(diag.status == int(SolveStatus.SUCCESSFUL), code, int(Motion.FAILED)).astype(jnp.int8)
 
 

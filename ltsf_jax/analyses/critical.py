@@ -98,10 +98,13 @@ class BoundarySearch:
         if not math.isfinite(lo):
             return f"{name}: none in the searched range"
         if self.fragmented:
-            return (f"{name}: fragmented over [{lo:.{digits}f}, {hi:.{digits}f}] ({self.new_fraction:.0%} "
-                    f"{'not pendulum-like' if self.boundary == 'pendulum' else 'spinning'}, {self.changes} changes "
-                    f"on a {self.grid_step:g} grid)")
-        return f"{name}: {self.value:.{digits}f} ({self.quantity}; class change in [{lo:.{digits}f}, {hi:.{digits}f}])"
+            return (
+                f"{name}: fragmented over [{lo:.{digits}f}, {hi:.{digits}f}] ({self.new_fraction:.0%} "
+                f"{'not pendulum-like' if self.boundary == 'pendulum' else 'spinning'}, "
+                f"{self.changes} changes on a {self.grid_step:g} grid)"
+            )
+        interval = f"[{lo:.{digits}f}, {hi:.{digits}f}]"
+        return f"{name}: {self.value:.{digits}f} ({self.quantity}; class change in {interval})"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,7 +135,8 @@ class CriticalResult:
         return self.pendulum.converged and self.spinning.converged
 
     def __str__(self) -> str:
-        head = f"situation {self.situation}, theta0 = {self.theta0:g} rad, omega0 {'<' if self.sign < 0 else '>'} 0"
+        sign = "<" if self.sign < 0 else ">"
+        head = f"situation {self.situation}, theta0 = {self.theta0:g} rad, omega0 {sign} 0"
         return "\n".join([head] + [f"  {s.describe()}" for s in (self.pendulum, self.spinning)])
 
 
@@ -157,7 +161,13 @@ class ClassLine:
 
         def classes(x):  # padded to whole chunks: every call reuses one compiled chunk shape
             padded = np.concatenate([x, np.full(-x.size % chunk, x[-1])])
-            out = run_points(record, np.full(padded.size, theta0), sign * padded, progress=search.progress, chunk_size=chunk)
+            out = run_points(
+                record,
+                np.full(padded.size, theta0),
+                sign * padded,
+                progress=search.progress,
+                chunk_size=chunk,
+            )
             return np.asarray(classify(Diagnostics(**out), search.collapse_threshold))[: x.size]
 
         self.classes = classes
@@ -195,18 +205,40 @@ class ClassLine:
 
 def class_boundaries(line: ClassLine, search: SearchOptions) -> dict[str, BoundarySearch]:
     """The class boundaries on ``line`` (see module docstring; ``search``: `SearchOptions`)."""
-    boundaries, lo, hi, margin, tol, points = search.boundaries, search.lo, search.hi, search.margin, search.tol, search.points
+    boundaries, lo, hi, margin, tol, points = (
+        search.boundaries,
+        search.lo,
+        search.hi,
+        search.margin,
+        search.tol,
+        search.points,
+    )
     scan_step = search.scan_step
     line.coarse(lo, hi, search.step)
     out, scans = {}, {}
     for b in boundaries:
         first, last = line.extremes(b)
         if first is None or last is None:
-            out[b] = BoundarySearch(b, CLASS_BOUNDARY, math.nan, NAN2, False, math.nan, 0, "bisection", False, "", math.nan, line.runs,
-                                    note=f"no change from the old to the new class in [{lo:g}, {hi:g}]")
+            out[b] = BoundarySearch(
+                b,
+                CLASS_BOUNDARY,
+                math.nan,
+                NAN2,
+                False,
+                math.nan,
+                0,
+                "bisection",
+                False,
+                "",
+                math.nan,
+                line.runs,
+                note=f"no change from the old to the new class in [{lo:g}, {hi:g}]",
+            )
         else:
             scans[b] = [max(lo, min(first[1], last[0]) - margin), min(hi, max(first[1], last[0]) + margin)]
-    scan_grid = lambda a, z: np.arange(math.ceil(a / scan_step - 1e-9), math.floor(z / scan_step + 1e-9) + 1) * scan_step
+    scan_grid = lambda a, z: (
+        np.arange(math.ceil(a / scan_step - 1e-9), math.floor(z / scan_step + 1e-9) + 1) * scan_step
+    )
     # fine scan of each fringe, widened while a change lies within margin/2 of its edge
     for _ in range(16):
         line.add(np.concatenate([scan_grid(a, z) for a, z in scans.values()] or [np.empty(0)]))
@@ -231,8 +263,14 @@ def class_boundaries(line: ClassLine, search: SearchOptions) -> dict[str, Bounda
         x, new = line.labelled(b)
         fine = scan_grid(s0, s1)
         changes = int(np.count_nonzero(np.diff(new[np.isin(x, fine)].astype(int))))
-        common = dict(method="bisection", converged=ok, converged_by="width" if ok else "", runs=line.runs, grid_step=scan_step,
-                      residual=0.5 * max(first[1] - first[0], last[1] - last[0]))
+        common = dict(
+            method="bisection",
+            converged=ok,
+            converged_by="width" if ok else "",
+            runs=line.runs,
+            grid_step=scan_step,
+            residual=0.5 * max(first[1] - first[0], last[1] - last[0]),
+        )
         if last[0] - first[1] > tol:  # fragmented: the new class begins more than tol below the old one ends
             grid = np.isin(x, fine) & (x >= first[1]) & (x <= last[0])
             if np.count_nonzero(grid) < 3:  # narrower than the scan: a uniform grid of its own
@@ -240,11 +278,21 @@ def class_boundaries(line: ClassLine, search: SearchOptions) -> dict[str, Bounda
                 line.add(g)
                 x, new = line.labelled(b)
                 grid = np.isin(x, g)
-            out[b] = BoundarySearch(b, CLASS_BOUNDARY, math.nan, (float(first[1]), float(last[0])), True,
-                                    float(np.mean(new[grid])), max(changes, 2), **common)
+            out[b] = BoundarySearch(
+                b,
+                CLASS_BOUNDARY,
+                math.nan,
+                (float(first[1]), float(last[0])),
+                True,
+                float(np.mean(new[grid])),
+                max(changes, 2),
+                **common,
+            )
         else:  # one change at the width searched: both brackets (the same one if it is clean) hold it
             hull = (float(min(first[0], last[0])), float(max(first[1], last[1])))
-            out[b] = BoundarySearch(b, CLASS_BOUNDARY, 0.5 * (hull[0] + hull[1]), hull, False, math.nan, changes, **common)
+            out[b] = BoundarySearch(
+                b, CLASS_BOUNDARY, 0.5 * (hull[0] + hull[1]), hull, False, math.nan, changes, **common
+            )
     return {b: dataclasses.replace(out[b], runs=line.runs) for b in boundaries}
 
 
@@ -276,6 +324,28 @@ def class_search(record: RunRecord, search: SearchOptions) -> CriticalResult:
 
 def assemble(record: RunRecord, search: SearchOptions, found: dict, runs: int) -> CriticalResult:
     """A `CriticalResult`; a boundary not searched is marked so."""
-    skipped = lambda b: BoundarySearch(b, CLASS_BOUNDARY, math.nan, NAN2, False, math.nan, 0, "bisection", False, "", math.nan, 0, note="not searched")
-    return CriticalResult(record.situation.number, float(search.theta0), int(search.sign), found.get("pendulum") or skipped("pendulum"),
-                          found.get("spinning") or skipped("spinning"), int(runs), record.options, search)
+    skipped = lambda b: BoundarySearch(
+        b,
+        CLASS_BOUNDARY,
+        math.nan,
+        NAN2,
+        False,
+        math.nan,
+        0,
+        "bisection",
+        False,
+        "",
+        math.nan,
+        0,
+        note="not searched",
+    )
+    return CriticalResult(
+        record.situation.number,
+        float(search.theta0),
+        int(search.sign),
+        found.get("pendulum") or skipped("pendulum"),
+        found.get("spinning") or skipped("spinning"),
+        int(runs),
+        record.options,
+        search,
+    )

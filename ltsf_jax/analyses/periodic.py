@@ -94,20 +94,20 @@ class PeriodicOrbit(eqx.Module):
     """
 
     point: Float[Array, "... 3"]
-    period_s: Float[Array, "..."]
+    period_s: Float[Array, ...]
     jacobian: Float[Array, "... 3 3"]
     multipliers: Complex[Array, "... 3"]
-    lambda_max: Float[Array, "..."]
-    stability: Int[Array, "..."]
-    converged: Bool[Array, "..."]
-    residual: Float[Array, "..."]
-    iterations: Int[Array, "..."]
-    unit_multiplier_error: Float[Array, "..."]
-    reciprocity_error: Float[Array, "..."]
-    energy_residual: Float[Array, "..."]
-    min_strain: Float[Array, "..."]
-    taut: Bool[Array, "..."]
-    jacobi_m2_s2: Float[Array, "..."]
+    lambda_max: Float[Array, ...]
+    stability: Int[Array, ...]
+    converged: Bool[Array, ...]
+    residual: Float[Array, ...]
+    iterations: Int[Array, ...]
+    unit_multiplier_error: Float[Array, ...]
+    reciprocity_error: Float[Array, ...]
+    energy_residual: Float[Array, ...]
+    min_strain: Float[Array, ...]
+    taut: Bool[Array, ...]
+    jacobi_m2_s2: Float[Array, ...]
     options: RunOptions | None = eqx.field(static=True, default=None)
 
 
@@ -115,11 +115,16 @@ def verdict(lambda_max: Float[ArrayLike, "*batch"], unit_tolerance: float = 1e-6
     """`Stability` codes of P23 from ``|lambda|_max``: stable below ``1 - tol``, unstable
     above ``1 + tol``, undecided between."""
     lm = jnp.asarray(lambda_max)
-    return jnp.where(lm > 1.0 + unit_tolerance, int(Stability.UNSTABLE),
-                     jnp.where(lm < 1.0 - unit_tolerance, int(Stability.STABLE), int(Stability.UNDECIDED))).astype(jnp.int8)
+    return jnp.where(
+        lm > 1.0 + unit_tolerance,
+        int(Stability.UNSTABLE),
+        jnp.where(lm < 1.0 - unit_tolerance, int(Stability.STABLE), int(Stability.UNDECIDED)),
+    ).astype(jnp.int8)
 
 
-def multiplier_structure(multipliers: Complex[Array, "... 3"]) -> tuple[Float[Array, "..."], Float[Array, "..."]]:
+def multiplier_structure(
+    multipliers: Complex[Array, "... 3"],
+) -> tuple[Float[Array, ...], Float[Array, ...]]:
     """``(|lambda_1 - 1|, |lambda_2 lambda_3 - 1|)`` for the best split into 1 and a pair.
 
     A conservative section map has one multiplier 1 and a reciprocal pair (docs/model.md §6); the
@@ -138,26 +143,52 @@ def multiplier_structure(multipliers: Complex[Array, "... 3"]) -> tuple[Float[Ar
 
 def _min_strain(model: Model, x, tau, config: SolveConfig, n=1024):
     ts = jnp.linspace(0.0, jnp.where(jnp.isfinite(tau), tau, 1.0), n)
-    sol = config.diffeqsolve(reduced_vector_field, embed_section_point(x), 0.0, ts[-1], args=model, saveat=diffrax.SaveAt(ts=ts))
+    sol = config.diffeqsolve(
+        reduced_vector_field, embed_section_point(x), 0.0, ts[-1], args=model, saveat=diffrax.SaveAt(ts=ts)
+    )
     return jnp.min(jnp.sqrt(sol.ys[:, 0] ** 2 + sol.ys[:, 2] ** 2)) - 1.0
 
 
-def _periodic_internal(model: Model, theta0, omega_ratio, direction, config: SolveConfig, *, kink_events, horizon, on_section,
-                       max_iterations, tolerance, max_step):
+def _periodic_internal(
+    model: Model,
+    theta0,
+    omega_ratio,
+    direction,
+    config: SolveConfig,
+    *,
+    kink_events,
+    horizon,
+    on_section,
+    max_iterations,
+    tolerance,
+    max_step,
+):
     """Seed, Gauss–Newton with the Jacobi constraint, multipliers (internal L0 unit)."""
     xi_seed = initial_reduced(model, theta0, omega_ratio, prestretch=True)
     if on_section:
         x0 = xi_seed[1:]
     else:
-        c = restart_loop(EventSystem(model, True, 0, kink_events), 0.0, xi_seed, horizon, config, direction=direction,
-                         both=False, max_points=1, max_segments=100000, skip_start=(xi_seed[0] == 0.0))
+        c = restart_loop(
+            EventSystem(model, True, 0, kink_events),
+            0.0,
+            xi_seed,
+            horizon,
+            config,
+            direction=direction,
+            both=False,
+            max_points=1,
+            max_segments=100000,
+            skip_start=(xi_seed[0] == 0.0),
+        )
         x0 = c.state_buf[0, 1:]
     J = lambda x: reduced_jacobi_integral(embed_section_point(x), model)
     J0 = J(x0)
     eye = jnp.eye(3)
 
     def evaluate(x, until):
-        return return_map(model, x, direction, config, tangent="variational", kink_events=kink_events, horizon=until)
+        return return_map(
+            model, x, direction, config, tangent="variational", kink_events=kink_events, horizon=until
+        )
 
     def body(c):
         x, it, stopped, _, _, _, _, _ = c
@@ -176,7 +207,16 @@ def _periodic_internal(model: Model, theta0, omega_ratio, direction, config: Sol
         return x_next, it, stop, conv, res, DP, tau, ok
 
     nan = jnp.asarray(jnp.nan)
-    init = (x0, jnp.asarray(0), jnp.asarray(False), jnp.asarray(False), nan, jnp.full((3, 3), jnp.nan), nan, jnp.asarray(False))
+    init = (
+        x0,
+        jnp.asarray(0),
+        jnp.asarray(False),
+        jnp.asarray(False),
+        nan,
+        jnp.full((3, 3), jnp.nan),
+        nan,
+        jnp.asarray(False),
+    )
     x, it, _, conv, res, DP, tau, ok = jax.lax.while_loop(lambda c: ~c[2], body, init)
     lam = jnp.linalg.eigvals(DP)
     lam = lam[jnp.argsort(-jnp.abs(lam))]
@@ -184,15 +224,52 @@ def _periodic_internal(model: Model, theta0, omega_ratio, direction, config: Sol
     g = jax.grad(J)(x)
     energy_res = jnp.linalg.norm(g @ (DP - eye)) / jnp.linalg.norm(g)
     min_strain = _min_strain(model, x, tau, config)
-    return dict(x=x, tau=tau, DP=DP, lam=lam, conv=conv, ok=ok, res=res, it=it, unit_err=unit_err, pair_err=pair_err,
-                energy_res=energy_res, min_strain=min_strain, J=J(x))
+    return dict(
+        x=x,
+        tau=tau,
+        DP=DP,
+        lam=lam,
+        conv=conv,
+        ok=ok,
+        res=res,
+        it=it,
+        unit_err=unit_err,
+        pair_err=pair_err,
+        energy_res=energy_res,
+        min_strain=min_strain,
+        J=J(x),
+    )
 
 
 @eqx.filter_jit
-def _periodic_impl(model, theta0, omega_ratio, direction, config, *, kink_events, horizon, on_section, max_iterations, tolerance,
-                   max_step, sequential):
-    fn = lambda th, w, d: _periodic_internal(model, th, w, d, config, kink_events=kink_events, horizon=horizon, on_section=on_section,
-                                              max_iterations=max_iterations, tolerance=tolerance, max_step=max_step)
+def _periodic_impl(
+    model,
+    theta0,
+    omega_ratio,
+    direction,
+    config,
+    *,
+    kink_events,
+    horizon,
+    on_section,
+    max_iterations,
+    tolerance,
+    max_step,
+    sequential,
+):
+    fn = lambda th, w, d: _periodic_internal(
+        model,
+        th,
+        w,
+        d,
+        config,
+        kink_events=kink_events,
+        horizon=horizon,
+        on_section=on_section,
+        max_iterations=max_iterations,
+        tolerance=tolerance,
+        max_step=max_step,
+    )
     return over_starts(fn, theta0, omega_ratio, direction, sequential=sequential)
 
 
@@ -236,7 +313,9 @@ def periodic_orbit(
       count as not converged).
     """
     require_circular(params, "periodic_orbit")
-    require_symmetric(params, "periodic_orbit", "the reduced 4-state model: S1's motion, with S2 its mirror image")
+    require_symmetric(
+        params, "periodic_orbit", "the reduced 4-state model: S1's motion, with S2 its mirror image"
+    )
     horizon_orbits = check_positive("horizon_orbits", horizon_orbits)
     record = reduced_map_record(params, situation, options, settings, "periodic_orbit", horizon_orbits)
     sit = record.situation
@@ -252,8 +331,10 @@ def periodic_orbit(
     if concrete:
         th, w = np.asarray(theta0), np.asarray(omega_ratio)
         if np.any((th == 0.0) & (w == 0.0)):
-            raise ValueError("omega_ratio must be nonzero when theta0 = 0: that start is the static equilibrium, "
-                             "where the Poincaré map is undefined (allowed range: omega_ratio != 0)")
+            raise ValueError(
+                "omega_ratio must be nonzero when theta0 = 0: that start is the static equilibrium, "
+                "where the Poincaré map is undefined (allowed range: omega_ratio != 0)"
+            )
         if np.any(np.abs(th) >= math.pi / 2):
             raise ValueError(f"theta0 must lie in (-pi/2, pi/2) (docs/model.md §7), got {theta0!r}")
     on_section = bool(concrete and np.all(np.asarray(theta0) == 0.0))
@@ -262,9 +343,20 @@ def periodic_orbit(
         d = jnp.where(omega_ratio > 0, 1.0, -1.0)
     else:
         d = jnp.full(shape, float(check_direction(direction, allow_both=False)))
-    out = _periodic_impl(record.model, theta0.reshape(-1), omega_ratio.reshape(-1), d.reshape(-1), record.solve,
-                         kink_events=(kink == "events"), horizon=2.0 * math.pi * horizon_orbits, on_section=on_section,
-                         max_iterations=max_iterations, tolerance=tolerance, max_step=max_step, sequential=sequential_on_cpu())
+    out = _periodic_impl(
+        record.model,
+        theta0.reshape(-1),
+        omega_ratio.reshape(-1),
+        d.reshape(-1),
+        record.solve,
+        kink_events=(kink == "events"),
+        horizon=2.0 * math.pi * horizon_orbits,
+        on_section=on_section,
+        max_iterations=max_iterations,
+        tolerance=tolerance,
+        max_step=max_step,
+        sequential=sequential_on_cpu(),
+    )
     M = section_matrix(params, sit)
     Ms, Mi = jnp.asarray(M[:, 1:]), jnp.asarray(np.linalg.pinv(M)[1:, :])
     lam_max = jnp.max(jnp.abs(out["lam"]), axis=-1)
@@ -341,6 +433,14 @@ def lambda_max_curve(
     orb = periodic_orbit(params, sit, jnp.full(w.shape, theta0), w, options, **kwargs)
     converged = orb.converged if at == "periodic" else jnp.isfinite(orb.lambda_max)
     return LambdaMaxCurve(
-        omega_ratios=w, lambda_max=orb.lambda_max, multipliers=orb.multipliers, stability=orb.stability,
-        converged=converged, taut=orb.taut, period_s=orb.period_s, situation=sit.number, theta0=theta0, at=at,
+        omega_ratios=w,
+        lambda_max=orb.lambda_max,
+        multipliers=orb.multipliers,
+        stability=orb.stability,
+        converged=converged,
+        taut=orb.taut,
+        period_s=orb.period_s,
+        situation=sit.number,
+        theta0=theta0,
+        at=at,
     )

@@ -54,20 +54,28 @@ MAP_DEFAULTS = dict(model="reduced", solver="dopri8", rtol=1e-11, atol=1e-11)
 fifth of Tsit5's steps at these tolerances."""
 
 
-def reduced_map_record(params, situation, options, settings, entry: str, horizon_orbits: float | None = None) -> RunRecord:
+def reduced_map_record(
+    params, situation, options, settings, entry: str, horizon_orbits: float | None = None
+) -> RunRecord:
     """The `RunRecord` of a map of the reduced model (mother held, ideal constraint):
     `MAP_DEFAULTS`, a step budget of twice `ltsf_jax.solvers.record.default_max_steps` of
     ``horizon_orbits`` (default the run's horizon)."""
-    record = resolve_diffrax(params, situation, options, settings, defaults=MAP_DEFAULTS, horizon_orbits=horizon_orbits, budget=2)
+    record = resolve_diffrax(
+        params, situation, options, settings, defaults=MAP_DEFAULTS, horizon_orbits=horizon_orbits, budget=2
+    )
     if record.options.model != "reduced":
-        raise ValueError(f"{entry} maps the reduced model (docs/model.md §5, §6); got model={record.options.model!r}")
+        raise ValueError(
+            f"{entry} maps the reduced model (docs/model.md §5, §6); got model={record.options.model!r}"
+        )
     return record
 
 
 # ----------------------------------------------------------------------------------------
 # the map and its exact Jacobian
 # ----------------------------------------------------------------------------------------
-def return_map(model: Model, x, direction, config: SolveConfig, *, tangent, kink_events, horizon, with_jacobian=True):
+def return_map(
+    model: Model, x, direction, config: SolveConfig, *, tangent, kink_events, horizon, with_jacobian=True
+):
     """Poincaré map in internal section coordinates ``x = (a', b, b')`` (L0 unit), one sample.
 
     Returns ``(P(x), DP (3, 3) or None, return time tau, ok)``. ``DP`` by P20–P22:
@@ -77,8 +85,18 @@ def return_map(model: Model, x, direction, config: SolveConfig, *, tangent, kink
     use_var = with_jacobian and tangent == "variational"
     system = EventSystem(model, True, 3 if use_var else 0, kink_events)
     state0 = (xi0, jnp.asarray(SECTION_EMBEDDING)) if use_var else xi0
-    c = restart_loop(system, 0.0, state0, horizon, config, direction=direction, both=False, max_points=1, max_segments=100000,
-                     skip_start=True)
+    c = restart_loop(
+        system,
+        0.0,
+        state0,
+        horizon,
+        config,
+        direction=direction,
+        both=False,
+        max_points=1,
+        max_segments=100000,
+        skip_start=True,
+    )
     ok = (~c.failed) & (c.count == 1)
     tau_s = c.t_buf[0]
     yf = jax.tree_util.tree_map(lambda u: u[0], c.state_buf)
@@ -91,8 +109,15 @@ def return_map(model: Model, x, direction, config: SolveConfig, *, tangent, kink
         tau_fixed = jax.lax.stop_gradient(tau_s)
 
         def flow(u):
-            sol = config.diffeqsolve(reduced_vector_field, embed_section_point(u), 0.0, tau_fixed, args=model,
-                                     saveat=diffrax.SaveAt(t1=True), adjoint=diffrax.ForwardMode())
+            sol = config.diffeqsolve(
+                reduced_vector_field,
+                embed_section_point(u),
+                0.0,
+                tau_fixed,
+                args=model,
+                saveat=diffrax.SaveAt(t1=True),
+                adjoint=diffrax.ForwardMode(),
+            )
             return sol.ys[-1]
 
         PhiE = jax.jacfwd(flow)(x)
@@ -114,8 +139,8 @@ class PoincareMap(eqx.Module):
 
     image: Float[Array, "... 3"]
     jacobian: Float[Array, "... 3 3"]
-    return_time_s: Float[Array, "..."]
-    success: Bool[Array, "..."]
+    return_time_s: Float[Array, ...]
+    success: Bool[Array, ...]
     options: RunOptions | None = eqx.field(static=True, default=None)
 
 
@@ -124,8 +149,16 @@ def _map_impl(model, x, config, *, direction, tangent, kink_events, with_jacobia
     d = jnp.asarray(float(direction))
 
     def one(u):
-        Px, DP, tau, ok = return_map(model, u, d, config, tangent=tangent, kink_events=kink_events, horizon=horizon,
-                                     with_jacobian=with_jacobian)
+        Px, DP, tau, ok = return_map(
+            model,
+            u,
+            d,
+            config,
+            tangent=tangent,
+            kink_events=kink_events,
+            horizon=horizon,
+            with_jacobian=with_jacobian,
+        )
         if DP is None:
             DP = jnp.full((3, 3), jnp.nan)
         return Px, DP, tau, ok
@@ -159,7 +192,9 @@ def poincare_map(
     one (mother held).
     """
     require_circular(params, "poincare_map")
-    require_symmetric(params, "poincare_map", "the reduced 4-state model: S1's motion, with S2 its mirror image")
+    require_symmetric(
+        params, "poincare_map", "the reduced 4-state model: S1's motion, with S2 its mirror image"
+    )
     horizon_orbits = check_positive("horizon_orbits", horizon_orbits)
     record = reduced_map_record(params, situation, options, settings, "poincare_map", horizon_orbits)
     sit = record.situation
@@ -167,16 +202,28 @@ def poincare_map(
     check_choice("kink", kink, KINKS)
     check_choice("tangent", tangent, TANGENTS)
     if tangent == "jacfwd" and kink == "events":
-        raise ValueError("tangent='jacfwd' differentiates one fixed-duration solve and cannot restart at kinks; use kink='step' (or tangent='variational')")
+        raise ValueError(
+            "tangent='jacfwd' differentiates one fixed-duration solve and cannot restart at kinks; use "
+            "kink='step' (or tangent='variational')"
+        )
     point = check_array_finite("point", point)
     if point.ndim < 1 or point.shape[-1] != 3:
-        raise ValueError(f"point must have shape (..., 3) (section coordinates {sit.section_coordinates}), got shape {point.shape}")
+        raise ValueError(
+            f"point must have shape (..., 3) (section coordinates {sit.section_coordinates}), got shape "
+            f"{point.shape}"
+        )
     M = section_matrix(params, sit)
     Minv = np.linalg.pinv(M)  # (4, 3), row 0 zero
     x = jnp.asarray(point).reshape(-1, 3) @ jnp.asarray(Minv[1:, :]).T  # internal (a', b, b')
     Px, DP, tau, ok = _map_impl(
-        record.model, x, record.solve, direction=direction, tangent=tangent, kink_events=(kink == "events"),
-        with_jacobian=bool(jacobian), horizon=jnp.asarray(2.0 * math.pi * horizon_orbits),
+        record.model,
+        x,
+        record.solve,
+        direction=direction,
+        tangent=tangent,
+        kink_events=(kink == "events"),
+        with_jacobian=bool(jacobian),
+        horizon=jnp.asarray(2.0 * math.pi * horizon_orbits),
         sequential=sequential_on_cpu() and bool(jacobian) and tangent == "variational",
     )
     Ms, Mi = jnp.asarray(M[:, 1:]), jnp.asarray(Minv[1:, :])

@@ -3,8 +3,8 @@ attributes, from which both the in-memory `ltsf_jax.sweep` result and the zarr s
 `ltsf_jax.storage` are built (so the two open as equal datasets).
 
 Variables (`VARIABLES`): ``motion`` (`Motion` codes with CF flags) and every field of
-`ltsf_jax.solvers.diagnostics.Diagnostics`, over the grid dims ``(theta0, omega_ratio)`` or ``(point,)``, after any
-parameter axes; the final state has trailing dims ``body`` (S0, S1, S2) and ``axis``
+`ltsf_jax.solvers.diagnostics.Diagnostics`, over the grid dims ``(theta0, omega_ratio)`` or
+``(point,)``, after any parameter axes; the final state has trailing dims ``body`` (S0, S1, S2) and ``axis``
 (x, y, z). Attributes record the parameters and the resolved run settings.
 """
 
@@ -34,7 +34,10 @@ class Variable(NamedTuple):
 
 
 def _flags(codes) -> dict:
-    return {"flag_values": [int(c) for c in codes], "flag_meanings": " ".join(c.label.replace("-", "_") for c in codes)}
+    return {
+        "flag_values": [int(c) for c in codes],
+        "flag_meanings": " ".join(c.label.replace("-", "_") for c in codes),
+    }
 
 
 VARIABLES: dict[str, Variable] = {
@@ -53,7 +56,11 @@ VARIABLES: dict[str, Variable] = {
     "status": Variable(np.int64, "1", "solver status code", _flags(SolveStatus)),
     "final_position": Variable(np.float64, "1", "position at final_time over L0", state=True),
     "final_velocity": Variable(np.float64, "1", "velocity at final_time over Omega L0", state=True),
-    "final_time": Variable(np.float64, "rad", "Omega t at the end of the run: the horizon, or the last accepted step of a failed solve"),
+    "final_time": Variable(
+        np.float64,
+        "rad",
+        "Omega t at the end of the run: the horizon, or the last accepted step of a failed solve",
+    ),
 }
 
 STATE_COORDS = {  # variable-length strings: zarr v3 specifies them (fixed-length ones warn)
@@ -62,7 +69,13 @@ STATE_COORDS = {  # variable-length strings: zarr v3 specifies them (fixed-lengt
 }
 STATE_SHAPE = tuple(len(v) for v in STATE_COORDS.values())  # (3, 3): the per-run shape of a state variable
 
-PARAM_UNITS = {"mass_kg": "kg", "rest_length_m": "m", "axial_stiffness_N": "N", "orbit_rate_rad_s": "rad/s", "mu_m3_s2": "m^3/s^2"}
+PARAM_UNITS = {
+    "mass_kg": "kg",
+    "rest_length_m": "m",
+    "axial_stiffness_N": "N",
+    "orbit_rate_rad_s": "rad/s",
+    "mu_m3_s2": "m^3/s^2",
+}
 NOTE = "classes near a boundary depend on the horizon and the collapse threshold (docs/model.md §7)"
 
 
@@ -84,7 +97,9 @@ def variable_attrs(name: str) -> dict:
 
 def bytes_per_run() -> int:
     """Bytes of one run's results, every variable (the final state is most of them)."""
-    return sum(np.dtype(v.dtype).itemsize * int(np.prod(per_run_shape(name))) for name, v in VARIABLES.items())
+    return sum(
+        np.dtype(v.dtype).itemsize * int(np.prod(per_run_shape(name))) for name, v in VARIABLES.items()
+    )
 
 
 def fill_value(name: str):
@@ -101,8 +116,14 @@ def grid_coords(theta0, omega_ratio, paired: bool, param_axes: tuple = ()) -> di
     """Coordinates of a sweep over ``theta0`` (rad) × ``omega_ratio`` (or paired points) and
     ``param_axes`` (``((FormationParams field, SI values), ...)``), plus ``body`` and ``axis``."""
     th, om = np.asarray(theta0, dtype=float), np.asarray(omega_ratio, dtype=float)
-    coords = {name: xr.Variable(name, np.asarray(vals, dtype=float), {"units": PARAM_UNITS[name], "long_name": f"parameter axis {name}"})
-              for name, vals in param_axes}
+    coords = {
+        name: xr.Variable(
+            name,
+            np.asarray(vals, dtype=float),
+            {"units": PARAM_UNITS[name], "long_name": f"parameter axis {name}"},
+        )
+        for name, vals in param_axes
+    }
     t_attrs = {"units": "rad", "long_name": "initial angle theta0"}
     w_attrs = {"units": "1", "long_name": "initial spin rate omega0/Omega"}
     dim_t, dim_w = ("point", "point") if paired else ("theta0", "omega_ratio")
@@ -118,8 +139,14 @@ def attributes(record: RunRecord, *, collapse_threshold: float, paired: bool, pa
     read back from zarr unchanged."""
     swept = {name for name, _ in param_axes}
     params, o = record.params, record.options
-    value = lambda v: [float(u) for u in v] if isinstance(v, tuple) else float(v)  # one per body or tether (§9.2), or one
-    out = {f"param_{f.name}": value(getattr(params, f.name)) for f in dataclasses.fields(params) if f.name not in swept}
+    value = lambda v: (
+        [float(u) for u in v] if isinstance(v, tuple) else float(v)
+    )  # one per body or tether (§9.2), or one
+    out = {
+        f"param_{f.name}": value(getattr(params, f.name))
+        for f in dataclasses.fields(params)
+        if f.name not in swept
+    }
     return out | {
         "situation": record.situation.number,
         "mother": o.mother,
@@ -143,8 +170,9 @@ def attributes(record: RunRecord, *, collapse_threshold: float, paired: bool, pa
     }
 
 
-def results_dataset(results: dict[str, np.ndarray], coords: dict, dims: tuple[str, ...], shape: tuple[int, ...],
-                    attrs: dict) -> xr.Dataset:
+def results_dataset(
+    results: dict[str, np.ndarray], coords: dict, dims: tuple[str, ...], shape: tuple[int, ...], attrs: dict
+) -> xr.Dataset:
     """The dataset of computed ``results``: per variable, an array of ``shape +
     per_run_shape(name)`` values (flat arrays in C order are reshaped)."""
     ds = xr.Dataset(coords=coords)

@@ -96,7 +96,7 @@ class SearchOptions(eqx.Module):
 
     __repr__ = fields_repr
 
-    def replace(self, **changes) -> "SearchOptions":
+    def replace(self, **changes) -> SearchOptions:
         """A copy with ``changes`` (field names of `SearchOptions`) applied and validated."""
         return dataclasses.replace(self, **changes) if changes else self
 

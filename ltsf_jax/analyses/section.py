@@ -68,7 +68,10 @@ def check_direction(direction, allow_both: bool = True) -> int:
     """A crossing direction: ``-1`` (``a`` decreasing), ``+1``, or ``0`` (both)."""
     allowed = DIRECTIONS if allow_both else (-1, 1)
     if isinstance(direction, bool) or direction not in allowed:
-        raise ValueError(f"direction must be one of {allowed} (-1: a decreasing, +1: increasing, 0: both), got {direction!r}")
+        raise ValueError(
+            f"direction must be one of {allowed} (-1: a decreasing, +1: increasing, 0: both), got "
+            f"{direction!r}"
+        )
     return int(direction)
 
 
@@ -111,13 +114,15 @@ class SectionCrossings(eqx.Module):
     t_s: Float[Array, "... p"]
     points: Float[Array, "... p 3"]
     directions: Int[Array, "... p"]
-    count: Int[Array, "..."]
-    complete: Bool[Array, "..."]
-    success: Bool[Array, "..."]
+    count: Int[Array, ...]
+    complete: Bool[Array, ...]
+    success: Bool[Array, ...]
     options: RunOptions | None = eqx.field(static=True, default=None)
 
 
-def _refine_crossings(system: EventSystem, tau_end, y0, config: SolveConfig, *, direction, both, max_points, n_samples):
+def _refine_crossings(
+    system: EventSystem, tau_end, y0, config: SolveConfig, *, direction, both, max_points, n_samples
+):
     """Detect-then-refine: sign changes on a sample grid, each refined by a short solve."""
     ts = jnp.linspace(0.0, tau_end, n_samples)
     sol = config.diffeqsolve(system.field, y0, 0.0, tau_end, saveat=diffrax.SaveAt(ts=ts))
@@ -153,8 +158,22 @@ def _refine_crossings(system: EventSystem, tau_end, y0, config: SolveConfig, *, 
 
 
 @eqx.filter_jit
-def _points_impl(model, theta0, omega_ratio, tau_end, config, *, reduced, prestretch, direction, method, max_points, n_samples,
-                 max_segments, sequential):
+def _points_impl(
+    model,
+    theta0,
+    omega_ratio,
+    tau_end,
+    config,
+    *,
+    reduced,
+    prestretch,
+    direction,
+    method,
+    max_points,
+    n_samples,
+    max_segments,
+    sequential,
+):
     system = EventSystem(model, reduced, 0, False)
     both = direction == 0
     d = jnp.asarray(-1.0 if direction == 0 else float(direction))
@@ -163,12 +182,24 @@ def _points_impl(model, theta0, omega_ratio, tau_end, config, *, reduced, prestr
         y0 = (initial_reduced if reduced else initial_full)(model, th, w, prestretch)
         if method == "restart":
             xi0 = system.xi(y0)
-            c = restart_loop(system, 0.0, y0, tau_end, config, direction=d, both=both, max_points=max_points,
-                             max_segments=max_segments, skip_start=(xi0[0] == 0.0))
+            c = restart_loop(
+                system,
+                0.0,
+                y0,
+                tau_end,
+                config,
+                direction=d,
+                both=both,
+                max_points=max_points,
+                max_segments=max_segments,
+                skip_start=(xi0[0] == 0.0),
+            )
             xi_c = jax.vmap(system.xi)(c.state_buf)
             good = jnp.arange(max_points) < c.count
             return c.t_buf, xi_c, good, c.count, c.reached_end, ~c.failed
-        return _refine_crossings(system, tau_end, y0, config, direction=d, both=both, max_points=max_points, n_samples=n_samples)
+        return _refine_crossings(
+            system, tau_end, y0, config, direction=d, both=both, max_points=max_points, n_samples=n_samples
+        )
 
     return over_starts(one, theta0, omega_ratio, sequential=sequential)
 
@@ -207,7 +238,9 @@ def poincare_points(
     Returns a `SectionCrossings`; failures come back as ``success = False``, never raised.
     """
     require_circular(params, "poincare_points")
-    require_symmetric(params, "poincare_points", "the reduced 4-state model: S1's motion, with S2 its mirror image")
+    require_symmetric(
+        params, "poincare_points", "the reduced 4-state model: S1's motion, with S2 its mirror image"
+    )
     record = resolve_diffrax(params, situation, options, settings, defaults=POINTS_DEFAULTS, budget=2)
     sit, orbits = record.situation, record.options.orbits
     direction = check_direction(direction)
@@ -219,9 +252,18 @@ def poincare_points(
     theta0, omega_ratio = jnp.broadcast_arrays(theta0, omega_ratio)
     shape = theta0.shape
     t_c, xi_c, good, count, complete, ok = _points_impl(
-        record.model, theta0.reshape(-1), omega_ratio.reshape(-1), jnp.asarray(record.tau1), record.solve,
-        reduced=record.reduced, prestretch=record.options.prestretch, direction=direction, method=method, max_points=max_points,
-        n_samples=int(math.ceil(samples_per_orbit * orbits)) + 1, max_segments=4 * max_points + 8,
+        record.model,
+        theta0.reshape(-1),
+        omega_ratio.reshape(-1),
+        jnp.asarray(record.tau1),
+        record.solve,
+        reduced=record.reduced,
+        prestretch=record.options.prestretch,
+        direction=direction,
+        method=method,
+        max_points=max_points,
+        n_samples=int(math.ceil(samples_per_orbit * orbits)) + 1,
+        max_segments=4 * max_points + 8,
         sequential=sequential_on_cpu() and method == "restart",
     )
     M = jnp.asarray(section_matrix(params, sit))

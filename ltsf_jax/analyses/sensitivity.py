@@ -25,7 +25,6 @@ from .critical import BoundarySearch, ClassLine
 from .search import SearchOptions, split_settings
 from .taut import newton_in_bracket
 
-
 SENSITIVITY_PARAMETERS = ("axial_stiffness_N", "rest_length_m", "mass_kg", "orbit_rate_rad_s")
 
 
@@ -36,7 +35,10 @@ def _internal_derivatives(params: FormationParams) -> dict[str, tuple[float, flo
         "axial_stiffness_N": (0.0, kappa / params.axial_stiffness_N),
         "rest_length_m": (-rho / params.rest_length_m, -kappa / params.rest_length_m),
         "mass_kg": (0.0, -kappa / params.mass_kg),
-        "orbit_rate_rad_s": (-2.0 / 3.0 * rho / params.orbit_rate_rad_s, -2.0 * kappa / params.orbit_rate_rad_s),
+        "orbit_rate_rad_s": (
+            -2.0 / 3.0 * rho / params.orbit_rate_rad_s,
+            -2.0 * kappa / params.orbit_rate_rad_s,
+        ),
     }
 
 
@@ -60,18 +62,32 @@ def critical_sensitivities(
     """
     if root.method != "gradient" or not root.converged or root.converged_by != "residual":
         raise ValueError(
-            "critical_sensitivities needs a gradient search converged by residual (the implicit-function theorem needs a "
-            f"smooth root); got method={root.method!r}, converged_by={root.converged_by!r}" + (f": {root.note}" if root.note else ""))
-    require_symmetric(params, "critical_sensitivities", "its derivatives are with respect to one m, L0 and EA")
+            "critical_sensitivities needs a gradient search converged by residual (the implicit-function "
+            "theorem needs a "
+            f"smooth root); got method={root.method!r}, converged_by={root.converged_by!r}"
+            + (f": {root.note}" if root.note else "")
+        )
+    require_symmetric(
+        params, "critical_sensitivities", "its derivatives are with respect to one m, L0 and EA"
+    )
     search, run = split_settings(search, settings)
     record = resolve_loop(params, situation, options, run, force=dict(prestretch=True))
     indicator = search.indicator.for_run(record)
     tau1 = jnp.asarray(record.tau1)
     sign, w = search.sign, search.sign * root.value
-    grads = [float(indicator_jvp(record.model, search.theta0, w, jnp.asarray(t, float), root.boundary, tau1, indicator)[1])
-             for t in ((1, 0, 0), (0, 1, 0), (0, 0, 1))]
+    grads = [
+        float(
+            indicator_jvp(
+                record.model, search.theta0, w, jnp.asarray(t, float), root.boundary, tau1, indicator
+            )[1]
+        )
+        for t in ((1, 0, 0), (0, 1, 0), (0, 0, 1))
+    ]
     g_w, g_rho, g_kappa = grads
-    return {name: -sign * (g_rho * dr + g_kappa * dk) / g_w for name, (dr, dk) in _internal_derivatives(params).items()}
+    return {
+        name: -sign * (g_rho * dr + g_kappa * dk) / g_w
+        for name, (dr, dk) in _internal_derivatives(params).items()
+    }
 
 
 def boundary_curve(
@@ -115,7 +131,10 @@ def boundary_curve(
         first, last = line.extremes(boundary)
         bracket = first if boundary == "pendulum" else last
         if bracket is None:
-            raise ValueError(f"no {boundary} class change for |omega0/Omega| in [0, 6] at theta0 = {th[center]:.4f}: give start")
+            raise ValueError(
+                f"no {boundary} class change for |omega0/Omega| in [0, 6] at theta0 = {th[center]:.4f}: "
+                "give start"
+            )
         start = 0.5 * (bracket[0] + bracket[1])
     values = np.full(th.size, np.nan)
     residuals = np.full(th.size, np.nan)
@@ -148,12 +167,29 @@ def boundary_curve(
             values[k] = guess = x
     return xr.Dataset(
         {
-            "omega_c": ("theta0", values, {"units": "1", "long_name": f"{boundary} taut boundary |omega0/Omega|"}),
-            "converged": ("theta0", converged_by == "residual", {"long_name": "a root converged by residual"}),
+            "omega_c": (
+                "theta0",
+                values,
+                {"units": "1", "long_name": f"{boundary} taut boundary |omega0/Omega|"},
+            ),
+            "converged": (
+                "theta0",
+                converged_by == "residual",
+                {"long_name": "a root converged by residual"},
+            ),
             "g": ("theta0", residuals, {"long_name": "indicator at the last Newton iterate"}),
-            "converged_by": ("theta0", converged_by.astype(str), {"long_name": "residual (a root) / bracket (a jump) / no sign change / ''"}),
+            "converged_by": (
+                "theta0",
+                converged_by.astype(str),
+                {"long_name": "residual (a root) / bracket (a jump) / no sign change / ''"},
+            ),
             "iterations": ("theta0", iterations),
         },
         coords={"theta0": ("theta0", th, {"units": "rad"})},
-        attrs={"situation": record.situation.number, "boundary": boundary, "sign": int(sign), "orbits": float(record.options.orbits)},
+        attrs={
+            "situation": record.situation.number,
+            "boundary": boundary,
+            "sign": int(sign),
+            "orbits": float(record.options.orbits),
+        },
     )

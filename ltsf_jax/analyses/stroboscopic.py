@@ -14,11 +14,12 @@ same step-size control (differentiating the solve with ``jax.jacfwd`` instead le
 tangent out of the error norm: near an equilibrium the steps grow and ``DS`` comes out
 wrong). It is exact to solver precision while the tether stays taut; a slack interval
 puts the tension's kink inside steps (`StroboscopicOrbit.taut` says whether it
-happened). A fixed point of ``S`` is a motion whose period is ``periods`` orbits: the forced libration that replaces the circular
-orbit's equilibrium, or a spin locked to the orbit. The flow is Hamiltonian, so
-``det DS = 1`` and its multipliers come in pairs ``lambda, 1/lambda``; stability follows
-P23 from ``|lambda|_max``. On a circular orbit the map exists as well (the flow is
-autonomous, and a fixed point is then a motion whose period divides ``periods`` orbits).
+happened). A fixed point of ``S`` is a motion whose period is ``periods`` orbits: the
+forced libration that replaces the circular orbit's equilibrium, or a spin locked to the
+orbit. The flow is Hamiltonian, so ``det DS = 1`` and its multipliers come in pairs
+``lambda, 1/lambda``; stability follows P23 from ``|lambda|_max``. On a circular orbit the
+map exists as well (the flow is autonomous, and a fixed point is then a motion whose period
+divides ``periods`` orbits).
 """
 
 from __future__ import annotations
@@ -32,11 +33,10 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int
 
 from ..core.validation import check_array_finite, check_int, check_positive
-from ..physics.dynamics import Model, reduced_vector_field
+from ..physics.dynamics import Model
 from ..physics.initial import initial_reduced
 from ..physics.orbit import mean_of_true
 from ..physics.params import FormationParams
-from ..physics.situations import get_situation
 from ..solvers.events import EventSystem
 from ..solvers.options import RunOptions
 from ..solvers.record import RunRecord
@@ -48,7 +48,7 @@ SAMPLES_PER_ORBIT = 512
 """Samples per orbit on which a fixed point's smallest strain is judged."""
 
 
-def _scales(params) -> Float[Array, "4"]:
+def _scales(params) -> Float[Array, 4]:
     """SI units of ``(a, a', b, b')``: ``(L0, L0 Omega, L0, L0 Omega)``."""
     L0, W = params.length_unit_m, params.orbit_rate_rad_s
     return jnp.array([L0, L0 * W, L0, L0 * W])
@@ -58,8 +58,12 @@ def _map_and_jacobian(model: Model, xi, tau1, n_save, config: SolveConfig):
     """``(S(xi), DS, states, ok)`` in the L0 unit: the flow from ``tau = 0`` with its
     variational equation (so that the step-size control watches the tangent too), states
     at ``n_save`` even times up to ``tau1``."""
-    system = EventSystem(model, reduced=True, n_tangent=4, kink_events=False)  # its field carries the tangents
-    sol = config.diffeqsolve(system.field, (xi, jnp.eye(4)), 0.0, tau1, saveat=diffrax.SaveAt(ts=jnp.linspace(0.0, tau1, n_save)))
+    system = EventSystem(
+        model, reduced=True, n_tangent=4, kink_events=False
+    )  # its field carries the tangents
+    sol = config.diffeqsolve(
+        system.field, (xi, jnp.eye(4)), 0.0, tau1, saveat=diffrax.SaveAt(ts=jnp.linspace(0.0, tau1, n_save))
+    )
     ys, Phi = sol.ys
     return ys[-1], Phi[-1], ys, sol.result == diffrax.RESULTS.successful
 
@@ -75,7 +79,7 @@ class StroboscopicMap(eqx.Module):
 
     image: Float[Array, "... 4"]
     jacobian: Float[Array, "... 4 4"]
-    success: Bool[Array, "..."]
+    success: Bool[Array, ...]
     options: RunOptions | None = eqx.field(static=True, default=None)
 
 
@@ -137,13 +141,13 @@ class StroboscopicOrbit(eqx.Module):
     state: Float[Array, "... 4"]
     jacobian: Float[Array, "... 4 4"]
     multipliers: Complex[Array, "... 4"]
-    lambda_max: Float[Array, "..."]
-    stability: Int[Array, "..."]
-    converged: Bool[Array, "..."]
-    residual: Float[Array, "..."]
-    determinant_error: Float[Array, "..."]
-    min_strain: Float[Array, "..."]
-    taut: Bool[Array, "..."]
+    lambda_max: Float[Array, ...]
+    stability: Int[Array, ...]
+    converged: Bool[Array, ...]
+    residual: Float[Array, ...]
+    determinant_error: Float[Array, ...]
+    min_strain: Float[Array, ...]
+    taut: Bool[Array, ...]
     periods: int = eqx.field(static=True)
     options: RunOptions | None = eqx.field(static=True, default=None)
 
@@ -159,7 +163,9 @@ def _newton_batch(model, xi0, tau1, n_save, iterations, tolerance, stages, nu0, 
             return x_new, k + 1, jnp.max(jnp.abs(img - x))
 
         carry = (x0, jnp.array(0), jnp.array(jnp.inf))
-        return jax.lax.while_loop(lambda c: (c[1] < iterations) & (c[2] > tolerance) & jnp.all(jnp.isfinite(c[0])), body, carry)[0]
+        return jax.lax.while_loop(
+            lambda c: (c[1] < iterations) & (c[2] > tolerance) & jnp.all(jnp.isfinite(c[0])), body, carry
+        )[0]
 
     def at_stage(k):  # the orbit of eccentricity e k / stages, started at the same true anomaly
         e = model.eccentricity * k / stages
@@ -202,13 +208,31 @@ def stroboscopic_orbit(
     record, tau1 = _prepare(params, situation, options, settings, periods, "stroboscopic_orbit")
     model = record.model
     max_iterations = check_int("max_iterations", max_iterations)
-    tolerance, unit_tolerance = check_positive("tolerance", tolerance), check_positive("unit_tolerance", unit_tolerance)
-    theta0, omega_ratio = jnp.broadcast_arrays(check_array_finite("theta0", theta0), check_array_finite("omega_ratio", omega_ratio))
+    tolerance, unit_tolerance = (
+        check_positive("tolerance", tolerance),
+        check_positive("unit_tolerance", unit_tolerance),
+    )
+    theta0, omega_ratio = jnp.broadcast_arrays(
+        check_array_finite("theta0", theta0), check_array_finite("omega_ratio", omega_ratio)
+    )
     shape = theta0.shape
-    xi0 = jax.vmap(lambda t, w: initial_reduced(model, t, w, True))(theta0.reshape(-1), omega_ratio.reshape(-1))
-    stages = max(1, math.ceil(params.eccentricity / check_positive("eccentricity_step", eccentricity_step) - 1e-9))
-    x, DS, res, ok, strain = _newton_batch(model, xi0, jnp.asarray(tau1), SAMPLES_PER_ORBIT * periods + 1, max_iterations,
-                                           tolerance, stages, jnp.asarray(record.options.true_anomaly0_rad), record.solve)
+    xi0 = jax.vmap(lambda t, w: initial_reduced(model, t, w, True))(
+        theta0.reshape(-1), omega_ratio.reshape(-1)
+    )
+    stages = max(
+        1, math.ceil(params.eccentricity / check_positive("eccentricity_step", eccentricity_step) - 1e-9)
+    )
+    x, DS, res, ok, strain = _newton_batch(
+        model,
+        xi0,
+        jnp.asarray(tau1),
+        SAMPLES_PER_ORBIT * periods + 1,
+        max_iterations,
+        tolerance,
+        stages,
+        jnp.asarray(record.options.true_anomaly0_rad),
+        record.solve,
+    )
     lam = jnp.linalg.eigvals(DS)
     lam = jnp.take_along_axis(lam, jnp.argsort(-jnp.abs(lam), axis=-1), -1)
     lmax = jnp.abs(lam[:, 0])

@@ -27,7 +27,6 @@ from ..solvers.record import resolve_loop
 from . import schema
 from .classify import classify
 
-
 MEMORY_PER_RUN = 5 * schema.bytes_per_run() + 64
 """Bytes a sweep holds per run at its peak, about: the results and their copies on the way
 out (chunks, their concatenation, the input order, the dataset) and the inputs."""
@@ -37,9 +36,12 @@ def check_fits_in_memory(runs: int, what: str) -> None:
     """Refuse a sweep whose results would not fit in the memory available now."""
     need, available = runs * MEMORY_PER_RUN, available_memory_bytes()
     if available is not None and need > 0.8 * available:
-        raise ValueError(f"{what} is {runs:.3g} runs: their results need ~{format_bytes(need)} of memory, more than the "
-                         f"{format_bytes(available)} available; write them chunk by chunk to disk with ltsf_jax.sweep_to_store "
-                         "(ltsf domain --store FILE.zarr), or take a smaller grid")
+        raise ValueError(
+            f"{what} is {runs:.3g} runs: their results need ~{format_bytes(need)} of memory, more than the "
+            f"{format_bytes(available)} available; write them chunk by chunk to disk with "
+            "ltsf_jax.sweep_to_store "
+            "(ltsf domain --store FILE.zarr), or take a smaller grid"
+        )
 
 
 def sweep(
@@ -80,11 +82,15 @@ def sweep(
     th = check_grid("theta0", theta0, open_bound=0.5 * math.pi)
     om = check_grid("omega_ratio", omega_ratio)
     check_fraction("collapse_threshold", collapse_threshold)
-    check_fits_in_memory(th.size if paired else th.size * om.size,
-                         f"{th.size} paired points" if paired else f"a grid of {th.size} x {om.size}")
+    check_fits_in_memory(
+        th.size if paired else th.size * om.size,
+        f"{th.size} paired points" if paired else f"a grid of {th.size} x {om.size}",
+    )
     if paired:
         if th.size != om.size:
-            raise ValueError(f"paired=True needs theta0 and omega_ratio of equal length, got {th.size} and {om.size}")
+            raise ValueError(
+                f"paired=True needs theta0 and omega_ratio of equal length, got {th.size} and {om.size}"
+            )
         th_flat, om_flat, shape = th, om, (th.size,)
     else:
         T, W = np.meshgrid(th, om, indexing="ij")
@@ -92,4 +98,6 @@ def sweep(
     out = run_points(record, th_flat, om_flat, chunk_size=chunk_size, progress=progress)
     out["motion"] = np.asarray(classify(Diagnostics(**out), collapse_threshold))
     attrs = schema.attributes(record, collapse_threshold=collapse_threshold, paired=paired)
-    return schema.results_dataset(out, schema.grid_coords(th, om, paired), schema.grid_dims(paired), shape, attrs)
+    return schema.results_dataset(
+        out, schema.grid_coords(th, om, paired), schema.grid_dims(paired), shape, attrs
+    )

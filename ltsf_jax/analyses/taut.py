@@ -22,9 +22,21 @@ from ..physics.params import FormationParams
 from ..solvers.options import RunOptions
 from ..solvers.record import RunRecord, resolve_loop
 from .boundary import omega_indicator
-from .critical import TAUT_BOUNDARY, BoundarySearch, ClassLine, CriticalResult, assemble, class_boundaries, class_search
+from .critical import (
+    TAUT_BOUNDARY,
+    BoundarySearch,
+    ClassLine,
+    CriticalResult,
+    assemble,
+    class_boundaries,
+    class_search,
+)
 from .search import SearchOptions, split_settings
-CLASS_NAMES = {"pendulum": {False: "pendulum-like", True: "not pendulum-like"}, "spinning": {False: "not spinning", True: "spinning"}}
+
+CLASS_NAMES = {
+    "pendulum": {False: "pendulum-like", True: "not pendulum-like"},
+    "spinning": {False: "not spinning", True: "spinning"},
+}
 
 
 def newton_in_bracket(f, regular: float, other: float, xtol: float, gtol: float, max_iter: int):
@@ -135,8 +147,12 @@ def taut_search(record: RunRecord, search: SearchOptions) -> CriticalResult:
         if not class_result:
             class_result.update(class_boundaries(line, search))
         found = class_result[b]
-        return dataclasses.replace(found, note=f"fallback to the class boundary: {why}" if why else found.note,
-                                   solves=len(history), history=history)
+        return dataclasses.replace(
+            found,
+            note=f"fallback to the class boundary: {why}" if why else found.note,
+            solves=len(history),
+            history=history,
+        )
 
     out = {}
     check_width, xtol = search.check_width, search.xtol
@@ -150,7 +166,7 @@ def taut_search(record: RunRecord, search: SearchOptions) -> CriticalResult:
         f = omega_indicator(record.model, search.theta0, search.sign, b, tau1, indicator)
         hist, seen = [], {}
 
-        def logged(x, f=f):  # each indicator solve once, in the history
+        def logged(x, f=f, seen=seen, hist=hist):  # each indicator solve once, in the history
             if x not in seen:
                 seen[x] = f(x)
                 hist.append((x, *seen[x]))
@@ -158,11 +174,17 @@ def taut_search(record: RunRecord, search: SearchOptions) -> CriticalResult:
 
         found = taut_root(logged, b, bracket, search.lo, search.hi, xtol, search.gtol, search.max_iter)
         if found is None:
-            out[b] = fallback(b, "the indicator has no positive (regular) side near the class bracket", tuple(hist))
+            out[b] = fallback(
+                b, "the indicator has no positive (regular) side near the class bracket", tuple(hist)
+            )
             continue
         x, g, its, by, _ = found
         if by != "residual":
-            why = "Newton did not converge" if not by else f"Newton's bracket shrank to {xtol:g} at {x:.6f} with g = {g:.2e} (a jump, not a root)"
+            why = (
+                "Newton did not converge"
+                if not by
+                else f"Newton's bracket shrank to {xtol:g} at {x:.6f} with g = {g:.2e} (a jump, not a root)"
+            )
             out[b] = fallback(b, why, tuple(hist))
             continue
         if search.check == "local":
@@ -171,32 +193,75 @@ def taut_search(record: RunRecord, search: SearchOptions) -> CriticalResult:
             xl, new = line.labelled(b)
             on = new[np.isin(xl, xs)]
             if on.size == 2 and not on[0] and on[1]:
-                out[b] = BoundarySearch(b, TAUT_BOUNDARY, x, (float(xs[0]), float(xs[1])), False, math.nan, 1, "gradient", True,
-                                        "residual", g, line.runs, len(hist), history=tuple(hist))
+                out[b] = BoundarySearch(
+                    b,
+                    TAUT_BOUNDARY,
+                    x,
+                    (float(xs[0]), float(xs[1])),
+                    False,
+                    math.nan,
+                    1,
+                    "gradient",
+                    True,
+                    "residual",
+                    g,
+                    line.runs,
+                    len(hist),
+                    history=tuple(hist),
+                )
                 continue
             names = CLASS_NAMES[b]
-            why = (f"a class run next to the taut boundary {x:.4f} failed" if on.size < 2 else
-                   f"the classes at the taut boundary {x:.4f} -/+ {check_width:g} are {names[on[0]]} / {names[on[1]]}, "
-                   f"where a change through it needs {names[False]} below and {names[True]} above")
+            why = (
+                f"a class run next to the taut boundary {x:.4f} failed"
+                if on.size < 2
+                else f"the classes at the taut boundary {x:.4f} -/+ {check_width:g} are "
+                f"{names[on[0]]} / {names[on[1]]}, where a change through it needs {names[False]} below and "
+                f"{names[True]} above"
+            )
         else:
             ref = fallback(b, "")
             lo_c, hi_c = ref.interval
             distance = max(lo_c - x, x - hi_c, 0.0)
             if ref.converged and not ref.fragmented and distance <= check_width:
-                out[b] = dataclasses.replace(ref, quantity=TAUT_BOUNDARY, value=x, method="gradient", converged_by="residual",
-                                             residual=g, solves=len(hist), history=tuple(hist))
+                out[b] = dataclasses.replace(
+                    ref,
+                    quantity=TAUT_BOUNDARY,
+                    value=x,
+                    method="gradient",
+                    converged_by="residual",
+                    residual=g,
+                    solves=len(hist),
+                    history=tuple(hist),
+                )
                 continue
-            why = (f"the class boundary is fragmented over [{lo_c:.4f}, {hi_c:.4f}]" if ref.fragmented else
-                   f"the taut boundary {x:.4f} is {distance:.4f} from the class change [{lo_c:.4f}, {hi_c:.4f}] (more than {check_width:g})")
+            why = (
+                f"the class boundary is fragmented over [{lo_c:.4f}, {hi_c:.4f}]"
+                if ref.fragmented
+                else f"the taut boundary {x:.4f} is {distance:.4f} from the class change "
+                f"[{lo_c:.4f}, {hi_c:.4f}] (more than {check_width:g})"
+            )
         out[b] = fallback(b, why, tuple(hist))
-    return assemble(record, search, {b: dataclasses.replace(s, runs=line.runs) for b, s in out.items()}, line.runs)
+    return assemble(
+        record, search, {b: dataclasses.replace(s, runs=line.runs) for b, s in out.items()}, line.runs
+    )
 
 
-COLUMNS = (("unstretched", "class bisection"), ("pre-stretched", "gradient"), ("pre-stretched", "class bisection"))
+COLUMNS = (
+    ("unstretched", "class bisection"),
+    ("pre-stretched", "gradient"),
+    ("pre-stretched", "class bisection"),
+)
 
 
-def critical_table(params: FormationParams, situation, options: RunOptions | None = None, search: SearchOptions | None = None, *,
-                   gradient: bool = True, **settings) -> list[tuple]:
+def critical_table(
+    params: FormationParams,
+    situation,
+    options: RunOptions | None = None,
+    search: SearchOptions | None = None,
+    *,
+    gradient: bool = True,
+    **settings,
+) -> list[tuple]:
     """The critical values of both signs of ``omega0`` as `ltsf table` shows them.
 
     Rows ``(sign, start, method, CriticalResult, seconds)`` for each sign and column of
@@ -207,8 +272,10 @@ def critical_table(params: FormationParams, situation, options: RunOptions | Non
     ``gradient=False`` skips the gradient column.
     """
     search, run = split_settings(search, settings)
-    records = {start: resolve_loop(params, situation, options, run, force=dict(prestretch=start == "pre-stretched"))
-               for start in ("unstretched", "pre-stretched")}
+    records = {
+        start: resolve_loop(params, situation, options, run, force=dict(prestretch=start == "pre-stretched"))
+        for start in ("unstretched", "pre-stretched")
+    }
     rows = []
     for sign in (-1, 1):
         for start, method in COLUMNS:
@@ -216,7 +283,11 @@ def critical_table(params: FormationParams, situation, options: RunOptions | Non
                 continue
             t = time.perf_counter()
             line = search.replace(sign=sign, method="gradient" if method == "gradient" else "bisection")
-            r = class_search(records[start], line) if start == "unstretched" else taut_search(records[start], line)
+            r = (
+                class_search(records[start], line)
+                if start == "unstretched"
+                else taut_search(records[start], line)
+            )
             rows.append((sign, start, method, r, time.perf_counter() - t))
     return rows
 

@@ -23,7 +23,8 @@ def require_float64(entry: str) -> None:
     if not jax.config.jax_enable_x64:
         raise ValueError(
             f"{entry} computes in float64, and JAX's float64 is off: call "
-            "jax.config.update('jax_enable_x64', True) before using ltsf_jax (or start Python with JAX_ENABLE_X64=1)"
+            "jax.config.update('jax_enable_x64', True) before using ltsf_jax (or start Python with "
+            "JAX_ENABLE_X64=1)"
         )
 
 
@@ -57,9 +58,14 @@ def check_per_entry(name: str, value, count: int, what: str):
     """``value`` as a float (one number: every entry equal) or as a tuple of ``count``
     floats (one per ``what``), each finite and ``> 0``; the error names the entry."""
     if isinstance(value, (list, tuple, np.ndarray)):
-        entries = list(np.asarray(value, dtype=object).ravel()) if isinstance(value, np.ndarray) else list(value)
+        entries = (
+            list(np.asarray(value, dtype=object).ravel()) if isinstance(value, np.ndarray) else list(value)
+        )
         if len(entries) != count:
-            raise ValueError(f"{name} must be one number or {count} numbers (one per {what}), got {len(entries)}: {value!r}")
+            raise ValueError(
+                f"{name} must be one number or {count} numbers (one per {what}), got {len(entries)}: "
+                f"{value!r}"
+            )
         return tuple(check_positive(f"{name}[{i}]", v) for i, v in enumerate(entries))
     return check_positive(name, value)
 
@@ -88,7 +94,9 @@ def check_eccentricity(value) -> float:
     """An orbital eccentricity in ``[0, MAX_ECCENTRICITY)``."""
     v = _number("eccentricity", value)
     if not 0.0 <= v < MAX_ECCENTRICITY:
-        raise ValueError(f"eccentricity must be in [0, {MAX_ECCENTRICITY}) (0: circular orbit), got {value!r}")
+        raise ValueError(
+            f"eccentricity must be in [0, {MAX_ECCENTRICITY}) (0: circular orbit), got {value!r}"
+        )
     return v
 
 
@@ -139,7 +147,9 @@ def check_angles(name: str, value):
 
     arr = check_array_finite(name, value)
     if not isinstance(arr, jax.core.Tracer) and not bool(jnp.all(jnp.abs(arr) < 0.5 * math.pi)):
-        raise ValueError(f"{name} must lie in {ANGLE_RANGE}, got values up to {float(jnp.max(jnp.abs(arr))):.6g}")
+        raise ValueError(
+            f"{name} must lie in {ANGLE_RANGE}, got values up to {float(jnp.max(jnp.abs(arr))):.6g}"
+        )
     return arr
 
 
@@ -154,7 +164,11 @@ def check_grid(name: str, values, *, open_bound: float | None = None) -> np.ndar
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must contain only finite values, got {arr[~np.isfinite(arr)][:3]} ...")
     if open_bound is not None and np.any(np.abs(arr) >= open_bound):
-        where = ANGLE_RANGE if open_bound == 0.5 * math.pi else f"the open interval (-{open_bound:.6g}, {open_bound:.6g})"
+        where = (
+            ANGLE_RANGE
+            if open_bound == 0.5 * math.pi
+            else f"the open interval (-{open_bound:.6g}, {open_bound:.6g})"
+        )
         raise ValueError(f"{name} must lie in {where}, got values up to {np.abs(arr).max():.6g}")
     return arr
 

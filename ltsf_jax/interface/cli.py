@@ -33,43 +33,120 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="ltsf", description="Linear tethered satellite formations: simulate, map motion domains, find critical spin rates.")
+    parser = _Parser(
+        prog="ltsf",
+        description="Linear tethered satellite formations: simulate, map motion domains, find critical spin "
+        "rates.",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("domain", help="map motion classes over a (theta0, omega0/Omega) grid", description="Map motion classes (docs/model.md §7) over a grid of initial conditions.")
+    p = sub.add_parser(
+        "domain",
+        help="map motion classes over a (theta0, omega0/Omega) grid",
+        description="Map motion classes (docs/model.md §7) over a grid of initial conditions.",
+    )
     add_run_flags(p)
-    p.add_argument("--theta0", type=angle_grid, default=number_range("-1.5:1.5:25"), help="theta0 grid START:STOP:N in rad, inside (-pi/2, pi/2) (default -1.5:1.5:25)")
-    p.add_argument("--omega", type=number_range, default=number_range("-6:6:49"), help="omega0/Omega grid START:STOP:N (default -6:6:49)")
+    p.add_argument(
+        "--theta0",
+        type=angle_grid,
+        default=number_range("-1.5:1.5:25"),
+        help="theta0 grid START:STOP:N in rad, inside (-pi/2, pi/2) (default -1.5:1.5:25)",
+    )
+    p.add_argument(
+        "--omega",
+        type=number_range,
+        default=number_range("-6:6:49"),
+        help="omega0/Omega grid START:STOP:N (default -6:6:49)",
+    )
     add_class_flags(p)
-    p.add_argument("--chunk-size", type=checked(validation.check_int, "chunk_size"), default=None,
-                   help="runs per compiled batch (default: sized so that a map shows its progress; with --store 2048, or the store's own)")
-    p.add_argument("--out", help="write the dataset to this zarr store (an existing zarr store there is replaced)")
-    p.add_argument("--store", help="resumable chunked zarr store: each finished chunk is written at once; rerunning the same command computes only the missing chunks (a store with other settings is refused)")
-    p.add_argument("--executor", choices=("serial", "ray"), default="serial", help="where chunks run: this process (default) or a Ray cluster (needs --store)")
-    p.add_argument("--address", default=None, help="Ray cluster address ('auto': the running cluster; default: start a local one)")
+    p.add_argument(
+        "--chunk-size",
+        type=checked(validation.check_int, "chunk_size"),
+        default=None,
+        help="runs per compiled batch (default: sized so that a map shows its progress; with --store 2048, "
+        "or the store's own)",
+    )
+    p.add_argument(
+        "--out", help="write the dataset to this zarr store (an existing zarr store there is replaced)"
+    )
+    p.add_argument(
+        "--store",
+        help="resumable chunked zarr store: each finished chunk is written at once; rerunning the same "
+        "command computes only the missing chunks (a store with other settings is refused)",
+    )
+    p.add_argument(
+        "--executor",
+        choices=("serial", "ray"),
+        default="serial",
+        help="where chunks run: this process (default) or a Ray cluster (needs --store)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster address ('auto': the running cluster; default: start a local one)",
+    )
     p.add_argument("--plot", help="write the domain map to this figure file (.png, .pdf, .svg, ...)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=domain)
 
-    p = sub.add_parser("simulate", help="simulate one initial condition", description="Simulate one initial condition; print a summary, optionally plot it.")
+    p = sub.add_parser(
+        "simulate",
+        help="simulate one initial condition",
+        description="Simulate one initial condition; print a summary, optionally plot it.",
+    )
     add_run_flags(p)
-    p.add_argument("--theta0", type=checked(validation.check_finite, "theta0"), default=0.0,
-                   help="initial angle in rad, any orientation (maps cover (-pi/2, pi/2)); default 0")
-    p.add_argument("--omega", type=checked(validation.check_finite, "omega_ratio"), default=-1.0, help="initial spin rate omega0/Omega (default -1)")
-    p.add_argument("--model", choices=("full", "reduced"), default="full", help="18-state full or 4-state reduced model (mother held)")
+    p.add_argument(
+        "--theta0",
+        type=checked(validation.check_finite, "theta0"),
+        default=0.0,
+        help="initial angle in rad, any orientation (maps cover (-pi/2, pi/2)); default 0",
+    )
+    p.add_argument(
+        "--omega",
+        type=checked(validation.check_finite, "omega_ratio"),
+        default=-1.0,
+        help="initial spin rate omega0/Omega (default -1)",
+    )
+    p.add_argument(
+        "--model",
+        choices=("full", "reduced"),
+        default="full",
+        help="18-state full or 4-state reduced model (mother held)",
+    )
     p.add_argument("--prestretch", action="store_true", help="start at the static equilibrium length")
-    p.add_argument("--plot", help="write trajectory, distances and spin rate to this figure file (.png, .pdf, .svg, ...)")
+    p.add_argument(
+        "--plot", help="write trajectory, distances and spin rate to this figure file (.png, .pdf, .svg, ...)"
+    )
     p.set_defaults(func=simulate)
 
-    p = sub.add_parser("table", help="critical spin rates at theta0 = 0 (paper's tables 2-4)",
-                       description="Critical |omega0/Omega| for both signs of omega0: the class boundary from the paper's start and "
-                                   "from the pre-stretched one, and the taut boundary by the gradient search; fragmented "
-                                   "boundaries as intervals. Every column runs with the same flags.")
+    p = sub.add_parser(
+        "table",
+        help="critical spin rates at theta0 = 0 (paper's tables 2-4)",
+        description="Critical |omega0/Omega| for both signs of omega0: the class boundary from the paper's "
+        "start and "
+        "from the pre-stretched one, and the taut boundary by the gradient search; fragmented "
+        "boundaries as intervals. Every column runs with the same flags.",
+    )
     add_run_flags(p)
     add_class_flags(p)
-    p.add_argument("--theta0", type=checked(validation.check_angle, "theta0"), default=0.0, help="initial angle in rad, inside (-pi/2, pi/2) (default 0)")
-    p.add_argument("--tol", type=checked(validation.check_positive, "tol"), default=0.001, help="final bracket width of the class bisections (default 0.001)")
-    p.add_argument("--method", choices=("both", "bisection"), default="both", help="'bisection' skips the gradient search")
+    p.add_argument(
+        "--theta0",
+        type=checked(validation.check_angle, "theta0"),
+        default=0.0,
+        help="initial angle in rad, inside (-pi/2, pi/2) (default 0)",
+    )
+    p.add_argument(
+        "--tol",
+        type=checked(validation.check_positive, "tol"),
+        default=0.001,
+        help="final bracket width of the class bisections (default 0.001)",
+    )
+    p.add_argument(
+        "--method",
+        choices=("both", "bisection"),
+        default="both",
+        help="'bisection' skips the gradient search",
+    )
     p.set_defaults(func=table)
     return parser
 

@@ -16,14 +16,29 @@ import numpy as np
 from . import outputs
 from .flags import options_of, params_of
 
-SETTING_FLAGS = {  # a stored sweep's settings (`ltsf_jax.analyses.schema.attributes`) -> the flag that sets them
-    "situation": "--situation", "orbits": "--orbits", "mother": "--mother", "rtol": "--rtol", "atol": "--atol",
-    "solver": "--solver", "steps_per_orbit": "--steps-per-orbit", "collapse_threshold": "--threshold",
-    "chunk_size": "--chunk-size", "theta0": "--theta0", "omega_ratio": "--omega", "param_mass_kg": "--mass-kg",
-    "param_rest_length_m": "--rest-length-m", "param_axial_stiffness_N": "--axial-stiffness-N",
-    "param_orbit_rate_rad_s": "--orbit-rate-rad-s", "param_eccentricity": "--eccentricity",
-    "true_anomaly0_rad": "--true-anomaly0", "dtype": "--dtype", "max_steps": "the step budget (set by --orbits and --rtol)",
-    "theta0 grid": "--theta0", "omega_ratio grid": "--omega",
+# a stored sweep's settings (`ltsf_jax.analyses.schema.attributes`) -> the flag that sets them
+SETTING_FLAGS = {
+    "situation": "--situation",
+    "orbits": "--orbits",
+    "mother": "--mother",
+    "rtol": "--rtol",
+    "atol": "--atol",
+    "solver": "--solver",
+    "steps_per_orbit": "--steps-per-orbit",
+    "collapse_threshold": "--threshold",
+    "chunk_size": "--chunk-size",
+    "theta0": "--theta0",
+    "omega_ratio": "--omega",
+    "param_mass_kg": "--mass-kg",
+    "param_rest_length_m": "--rest-length-m",
+    "param_axial_stiffness_N": "--axial-stiffness-N",
+    "param_orbit_rate_rad_s": "--orbit-rate-rad-s",
+    "param_eccentricity": "--eccentricity",
+    "true_anomaly0_rad": "--true-anomaly0",
+    "dtype": "--dtype",
+    "max_steps": "the step budget (set by --orbits and --rtol)",
+    "theta0 grid": "--theta0",
+    "omega_ratio grid": "--omega",
 }
 
 
@@ -35,7 +50,9 @@ class Saved:
     @classmethod
     def describe(cls) -> str:
         if cls.store is None or not outputs.is_zarr_store(Path(cls.store)):
-            return "nothing was written (with --store FILE.zarr, finished chunks are kept and a rerun resumes)"
+            return (
+                "nothing was written (with --store FILE.zarr, finished chunks are kept and a rerun resumes)"
+            )
         # imported at interrupt time only: reading the store's flags needs zarr
         from ..storage.store import store_progress
 
@@ -59,8 +76,18 @@ def domain(args):
         from ..storage.executors import sweep_to_store
 
         Saved.store = args.store
-        ds, report = sweep_to_store(params_of(args), args.situation, args.theta0, args.omega, args.store, options,
-                                    executor=args.executor, address=args.address, chunk_size=args.chunk_size, **kw)
+        ds, report = sweep_to_store(
+            params_of(args),
+            args.situation,
+            args.theta0,
+            args.omega,
+            args.store,
+            options,
+            executor=args.executor,
+            address=args.address,
+            chunk_size=args.chunk_size,
+            **kw,
+        )
         print(f"store {args.store}: {report.summary()}")
         ds = ds.drop_vars("done").load()
     else:
@@ -68,10 +95,17 @@ def domain(args):
             kw["chunk_size"] = args.chunk_size
         ds = sweep(params_of(args), args.situation, args.theta0, args.omega, options, **kw)
     elapsed = time.perf_counter() - t
-    counts = {label: int((ds["motion"] == code).sum()) for code, label in zip(ds["motion"].attrs["flag_values"], ds["motion"].attrs["flag_meanings"].split())}
-    print(f"situation {args.situation}: {ds['motion'].size} runs of {args.orbits:g} orbits in {elapsed:.1f} s; " + ", ".join(f"{k}: {v}" for k, v in counts.items()))
+    counts = {
+        label: int((ds["motion"] == code).sum())
+        for code, label in zip(ds["motion"].attrs["flag_values"], ds["motion"].attrs["flag_meanings"].split())
+    }
+    print(
+        f"situation {args.situation}: {ds['motion'].size} runs of {args.orbits:g} orbits in {elapsed:.1f} s; "
+        + ", ".join(f"{k}: {v}" for k, v in counts.items())
+    )
     problems = []
     if args.out:
+
         def write_zarr(path):
             with warnings.catch_warnings():  # zarr 3 notes that consolidated metadata is an extension
                 warnings.simplefilter("ignore", UserWarning)
@@ -82,7 +116,9 @@ def domain(args):
         problems += [problem] if problem else []
     if args.plot:
         ax = domain_map(ds)
-        where, problem = outputs.write_or_rescue(lambda path: ax.figure.savefig(path, dpi=130), Path(args.plot), "--plot")
+        where, problem = outputs.write_or_rescue(
+            lambda path: ax.figure.savefig(path, dpi=130), Path(args.plot), "--plot"
+        )
         print(f"wrote {where}")
         problems += [problem] if problem else []
     if problems:
@@ -104,19 +140,31 @@ def simulate(args):
     traj = simulate(params, args.situation, args.theta0, args.omega, options)
     d = np.asarray(traj.tether_distances_m)
     J = np.asarray(traj.jacobi_m2_s2(params))
-    print(f"situation {args.situation}, theta0 = {args.theta0:g} rad, omega0/Omega = {args.omega:g}, {args.orbits:g} orbits ({args.model} model)")
+    print(
+        f"situation {args.situation}, theta0 = {args.theta0:g} rad, omega0/Omega = {args.omega:g}, "
+        f"{args.orbits:g} orbits ({args.model} model)"
+    )
     print(f"  success: {bool(traj.success)} ({int(traj.num_steps)} steps)")
-    print(f"  min d01 = {d[:, 0].min():.1f} m, min d02 = {d[:, 1].min():.1f} m, max = {d.max():.1f} m (L0 = {params.length_unit_m:g} m)")
+    print(
+        f"  min d01 = {d[:, 0].min():.1f} m, min d02 = {d[:, 1].min():.1f} m, max = {d.max():.1f} m (L0 = "
+        f"{params.length_unit_m:g} m)"
+    )
     if params.eccentricity == 0.0:
-        print(f"  Jacobi integral drift (max over samples, relative): {np.abs(J - J[0]).max() / abs(J[0]):.2e}")
+        print(
+            f"  Jacobi integral drift (max over samples, relative): {np.abs(J - J[0]).max() / abs(J[0]):.2e}"
+        )
     else:
         print("  Jacobi integral: none on an eccentric orbit (docs/model.md §9)")
     if args.model == "full":
         diag = diagnose(params, args.situation, args.theta0, args.omega, options.replace(model=None))
         print(f"  motion class (docs/model.md §7): {Motion(int(classify(diag))).label}")
     if args.plot:
-        fig = trajectory_summary(traj, title=f"situation {args.situation}: theta0 = {args.theta0:g}, omega0/Omega = {args.omega:g}")
-        where, problem = outputs.write_or_rescue(lambda path: fig.savefig(path, dpi=130), Path(args.plot), "--plot")
+        fig = trajectory_summary(
+            traj, title=f"situation {args.situation}: theta0 = {args.theta0:g}, omega0/Omega = {args.omega:g}"
+        )
+        where, problem = outputs.write_or_rescue(
+            lambda path: fig.savefig(path, dpi=130), Path(args.plot), "--plot"
+        )
         print(f"wrote {where}")
         if problem:
             raise OSError(problem + " (the figure was saved in the folder named above instead)")
@@ -131,14 +179,33 @@ def table(args):
     params = params_of(args)
     options = options_of(args, solver=args.solver, steps_per_orbit=args.steps_per_orbit, dtype=args.dtype)
     rtol = resolve_loop(params, args.situation, options).options.rtol
-    solver = (f"{args.solver}, {args.steps_per_orbit} steps per orbit" if args.solver == "blanes_moan4"
-              else f"{args.solver}, rtol {rtol:g}") + ("" if args.dtype == "float64" else f", {args.dtype}")
-    print(f"Critical |omega0/Omega| at theta0 = {args.theta0:g}, situation {args.situation}, {args.orbits:g} orbits "
-          f"(mother {args.mother or 'default'}, {solver}, collapse below {args.threshold:g} L0, bracket width {args.tol:g})")
-    print("  class boundary: where the motion class changes on the line; taut boundary: the root of the smooth indicator")
-    print("  (first slack of a taut tether, exact jvp). Where the classes alternate (fragmented), no single number is claimed:")
-    print("  the onset interval runs from the first value of the new class to the last value of the old class.")
-    head = f"{'sign':>4} | {'start':<13} | {'method':<15} | {'boundary':<14} | {'quantity':<14} | {'value':>7} | {'class change in':<40} | {'s':>4}"
+    solver = (
+        f"{args.solver}, {args.steps_per_orbit} steps per orbit"
+        if args.solver == "blanes_moan4"
+        else f"{args.solver}, rtol {rtol:g}"
+    ) + ("" if args.dtype == "float64" else f", {args.dtype}")
+    print(
+        f"Critical |omega0/Omega| at theta0 = {args.theta0:g}, situation {args.situation}, {args.orbits:g} "
+        "orbits "
+        f"(mother {args.mother or 'default'}, {solver}, collapse below {args.threshold:g} L0, bracket width "
+        f"{args.tol:g})"
+    )
+    print(
+        "  class boundary: where the motion class changes on the line; taut boundary: the root of the "
+        "smooth indicator"
+    )
+    print(
+        "  (first slack of a taut tether, exact jvp). Where the classes alternate (fragmented), no single "
+        "number is claimed:"
+    )
+    print(
+        "  the onset interval runs from the first value of the new class to the last value of the old class."
+    )
+    head = (
+        f"{'sign':>4} | {'start':<13} | {'method':<15} | {'boundary':<14} | {'quantity':<14} | "
+        f"{'value':>7} | "
+        f"{'class change in':<40} | {'s':>4}"
+    )
     print(head)
     print("-" * len(head))
     notes = []
@@ -150,21 +217,37 @@ def table(args):
             used = method + ("*" if method == "gradient" and s.method != "gradient" else "")
             value, where = shown(s)
             quantity = s.quantity if value != "-" or s.fragmented else "-"
-            print(f"{'-' if sign < 0 else '+':>4} | {start:<13} | {used:<15} | {name:<14} | {quantity:<14} | {value:>7} | {where:<40} | {seconds:4.0f}")
+            print(
+                f"{'-' if sign < 0 else '+':>4} | {start:<13} | {used:<15} | {name:<14} | {quantity:<14} | "
+                f"{value:>7} | {where:<40} | {seconds:4.0f}"
+            )
             if s.note and method == "gradient":
                 notes.append(f"  * {'-' if sign < 0 else '+'} {name}: {s.note}")
     if notes:
         print("gradient* fell back to the class boundary:")
         print("\n".join(notes))
     if args.situation == 1:
-        print("published (docs/model.md §7, omega0 < 0, unstretched start): pendulum-like below 1.33, spinning above 1.83")
+        print(
+            "published (docs/model.md §7, omega0 < 0, unstretched start): pendulum-like below 1.33, "
+            "spinning above 1.83"
+        )
 
 
 def store_mismatch_line(err) -> str:
     """A store's refusal in the flags to change (`ltsf_jax.storage.store.StoreMismatch`)."""
     named = {name for name, _, _ in err.differences}
-    budget_follows = named & {"orbits", "rtol", "solver", "steps_per_orbit"}  # then the step budget's difference says nothing new
-    parts = [f"{SETTING_FLAGS.get(name, name)} {stored} (this run: {wanted})" for name, stored, wanted in err.differences
-             if not (name == "max_steps" and budget_follows)]
-    return (f"the store {err.path} was written with other settings: {'; '.join(parts)}; "
-            "rerun with the store's values, or give another --store path")
+    budget_follows = named & {
+        "orbits",
+        "rtol",
+        "solver",
+        "steps_per_orbit",
+    }  # then the step budget's difference says nothing new
+    parts = [
+        f"{SETTING_FLAGS.get(name, name)} {stored} (this run: {wanted})"
+        for name, stored, wanted in err.differences
+        if not (name == "max_steps" and budget_follows)
+    ]
+    return (
+        f"the store {err.path} was written with other settings: {'; '.join(parts)}; "
+        "rerun with the store's values, or give another --store path"
+    )

@@ -15,12 +15,18 @@ import numpy as np
 from ..core import validation
 from ..physics import paper
 
-SOLVER_CHOICES = ("tsit5", "dopri5", "dopri8", "blanes_moan4")  # `ltsf_jax.solvers.options.SOLVERS`, without importing jax for --help
+SOLVER_CHOICES = (
+    "tsit5",
+    "dopri5",
+    "dopri8",
+    "blanes_moan4",
+)  # `ltsf_jax.solvers.options.SOLVERS`, without importing jax for --help
 
 
 def checked(check, name: str, *args):
     """An argparse ``type``: parse a number and judge it as the library will, so that a
     bad value is refused at once, before JAX loads (`ltsf_jax.core.validation`)."""
+
     def parse(text: str):
         try:
             number = float(text)
@@ -37,12 +43,15 @@ def checked(check, name: str, *args):
 def per_entry(name: str, count: int, what: str):
     """An argparse ``type`` for a parameter given once or once per body/tether: ``20000`` or
     ``20000,1000,1000`` (`ltsf_jax.core.validation.check_per_entry`)."""
+
     def parse(text: str):
         parts = text.split(",")
         try:
             numbers = [float(p) for p in parts]
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number or {count} comma-separated numbers, got {text!r}") from None
+            raise argparse.ArgumentTypeError(
+                f"{name} must be a number or {count} comma-separated numbers, got {text!r}"
+            ) from None
         try:
             return validation.check_per_entry(name, numbers[0] if len(numbers) == 1 else numbers, count, what)
         except ValueError as err:
@@ -75,40 +84,118 @@ def angle_grid(text: str) -> np.ndarray:
 
 
 def add_run_flags(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--situation", type=int, choices=(1, 2, 3), default=1, help="situation 1, 2 or 3 (docs/model.md §3); default 1")
-    p.add_argument("--orbits", type=checked(validation.check_positive, "orbits"), default=10.0, help="horizon in orbital periods (default 10)")
-    p.add_argument("--mother", choices=("free", "held"), default=None, help="mother satellite mode (default: situation 1 free, 2 and 3 held)")
-    p.add_argument("--rtol", type=checked(validation.check_positive, "rtol"), default=None, help="relative tolerance of the adaptive solvers (default 1e-8; 1e-6 with --dtype float32)")
-    p.add_argument("--atol", type=checked(validation.check_positive, "atol"), default=None, help="absolute tolerance, units of L0 and Omega L0 (default 1e-9; 1e-7 with --dtype float32)")
+    p.add_argument(
+        "--situation",
+        type=int,
+        choices=(1, 2, 3),
+        default=1,
+        help="situation 1, 2 or 3 (docs/model.md §3); default 1",
+    )
+    p.add_argument(
+        "--orbits",
+        type=checked(validation.check_positive, "orbits"),
+        default=10.0,
+        help="horizon in orbital periods (default 10)",
+    )
+    p.add_argument(
+        "--mother",
+        choices=("free", "held"),
+        default=None,
+        help="mother satellite mode (default: situation 1 free, 2 and 3 held)",
+    )
+    p.add_argument(
+        "--rtol",
+        type=checked(validation.check_positive, "rtol"),
+        default=None,
+        help="relative tolerance of the adaptive solvers (default 1e-8; 1e-6 with --dtype float32)",
+    )
+    p.add_argument(
+        "--atol",
+        type=checked(validation.check_positive, "atol"),
+        default=None,
+        help="absolute tolerance, units of L0 and Omega L0 (default 1e-9; 1e-7 with --dtype float32)",
+    )
     g = p.add_argument_group("formation parameters (SI; defaults: the paper's values)")
     positive = lambda name: checked(validation.check_positive, name)
-    g.add_argument("--mass-kg", type=per_entry("mass_kg", 3, "body S0, S1, S2"), default=paper.MASS_KG, metavar="KG",
-                   help=f"mass m of each satellite, or m0,m1,m2 one per body (e.g. 20000,1000,1000), kg (default {paper.MASS_KG:g})")
-    g.add_argument("--rest-length-m", type=per_entry("rest_length_m", 2, "tether S0-S1, S0-S2"), default=paper.REST_LENGTH_M, metavar="M",
-                   help=f"unstrained tether length L0, or L1,L2 one per tether (e.g. 10000,8000), m (default {paper.REST_LENGTH_M:g})")
-    g.add_argument("--axial-stiffness-N", type=per_entry("axial_stiffness_N", 2, "tether S0-S1, S0-S2"), default=paper.AXIAL_STIFFNESS_N,
-                   metavar="N", help=f"tether axial stiffness EA, or EA1,EA2 one per tether, N (default {paper.AXIAL_STIFFNESS_N:g})")
-    g.add_argument("--orbit-rate-rad-s", type=positive("orbit_rate_rad_s"), default=paper.ORBIT_RATE_RAD_S, metavar="RAD_S",
-                   help=f"orbital rate Omega, rad/s (default {paper.ORBIT_RATE_RAD_S:g}; one orbit {2 * math.pi / paper.ORBIT_RATE_RAD_S:.0f} s); "
-                        "on an eccentric orbit, its mean motion")
-    g.add_argument("--eccentricity", type=checked(lambda name, v: validation.check_eccentricity(v), "eccentricity"), default=0.0,
-                   metavar="E", help=f"eccentricity of the orbit, in [0, {validation.MAX_ECCENTRICITY:g}) (default 0: circular; docs/model.md §9)")
-    g.add_argument("--true-anomaly0", type=checked(validation.check_finite, "true_anomaly0_rad"), default=0.0, metavar="RAD",
-                   help="true anomaly of the orbit where the run starts, rad (default 0: perigee)")
+    g.add_argument(
+        "--mass-kg",
+        type=per_entry("mass_kg", 3, "body S0, S1, S2"),
+        default=paper.MASS_KG,
+        metavar="KG",
+        help="mass m of each satellite, or m0,m1,m2 one per body (e.g. 20000,1000,1000), kg (default "
+        f"{paper.MASS_KG:g})",
+    )
+    g.add_argument(
+        "--rest-length-m",
+        type=per_entry("rest_length_m", 2, "tether S0-S1, S0-S2"),
+        default=paper.REST_LENGTH_M,
+        metavar="M",
+        help="unstrained tether length L0, or L1,L2 one per tether (e.g. 10000,8000), m (default "
+        f"{paper.REST_LENGTH_M:g})",
+    )
+    g.add_argument(
+        "--axial-stiffness-N",
+        type=per_entry("axial_stiffness_N", 2, "tether S0-S1, S0-S2"),
+        default=paper.AXIAL_STIFFNESS_N,
+        metavar="N",
+        help=f"tether axial stiffness EA, or EA1,EA2 one per tether, N (default {paper.AXIAL_STIFFNESS_N:g})",
+    )
+    g.add_argument(
+        "--orbit-rate-rad-s",
+        type=positive("orbit_rate_rad_s"),
+        default=paper.ORBIT_RATE_RAD_S,
+        metavar="RAD_S",
+        help=f"orbital rate Omega, rad/s (default {paper.ORBIT_RATE_RAD_S:g}; one orbit "
+        f"{2 * math.pi / paper.ORBIT_RATE_RAD_S:.0f} s); "
+        "on an eccentric orbit, its mean motion",
+    )
+    g.add_argument(
+        "--eccentricity",
+        type=checked(lambda name, v: validation.check_eccentricity(v), "eccentricity"),
+        default=0.0,
+        metavar="E",
+        help=f"eccentricity of the orbit, in [0, {validation.MAX_ECCENTRICITY:g}) (default 0: circular; "
+        "docs/model.md §9)",
+    )
+    g.add_argument(
+        "--true-anomaly0",
+        type=checked(validation.check_finite, "true_anomaly0_rad"),
+        default=0.0,
+        metavar="RAD",
+        help="true anomaly of the orbit where the run starts, rad (default 0: perigee)",
+    )
 
 
 def add_class_flags(p: argparse.ArgumentParser) -> None:
     """Flags of the commands that classify batches of runs (``domain``, ``table``)."""
-    p.add_argument("--threshold", type=checked(validation.check_fraction, "collapse_threshold"), default=0.95,
-                   help="tether collapse threshold as a fraction of L0 (default 0.95)")
-    p.add_argument("--solver", choices=SOLVER_CHOICES, default="tsit5",
-                   help="tsit5 (default, adaptive: --rtol/--atol), dopri5, dopri8, or blanes_moan4: fixed-step symplectic "
-                        "splitting with exact Coriolis rotation, --steps-per-orbit steps per orbit (faster maps, looser runs)")
-    p.add_argument("--steps-per-orbit", type=checked(validation.check_int, "steps_per_orbit"), default=1024,
-                   help="steps per orbit of --solver blanes_moan4 (default 1024)")
-    p.add_argument("--dtype", choices=("float64", "float32"), default="float64",
-                   help="arithmetic of the batched runs' state (default float64; float32: about 2x faster maps at class "
-                        "agreement measured in benchmarks/README.md, adaptive tolerances from 1e-6)")
+    p.add_argument(
+        "--threshold",
+        type=checked(validation.check_fraction, "collapse_threshold"),
+        default=0.95,
+        help="tether collapse threshold as a fraction of L0 (default 0.95)",
+    )
+    p.add_argument(
+        "--solver",
+        choices=SOLVER_CHOICES,
+        default="tsit5",
+        help="tsit5 (default, adaptive: --rtol/--atol), dopri5, dopri8, or blanes_moan4: fixed-step "
+        "symplectic "
+        "splitting with exact Coriolis rotation, --steps-per-orbit steps per orbit (faster maps, looser "
+        "runs)",
+    )
+    p.add_argument(
+        "--steps-per-orbit",
+        type=checked(validation.check_int, "steps_per_orbit"),
+        default=1024,
+        help="steps per orbit of --solver blanes_moan4 (default 1024)",
+    )
+    p.add_argument(
+        "--dtype",
+        choices=("float64", "float32"),
+        default="float64",
+        help="arithmetic of the batched runs' state (default float64; float32: about 2x faster maps at class "
+        "agreement measured in benchmarks/README.md, adaptive tolerances from 1e-6)",
+    )
 
 
 def params_of(args):
@@ -116,8 +203,13 @@ def params_of(args):
     # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
     from ..physics.params import FormationParams
 
-    return FormationParams(mass_kg=args.mass_kg, rest_length_m=args.rest_length_m, axial_stiffness_N=args.axial_stiffness_N,
-                           orbit_rate_rad_s=args.orbit_rate_rad_s, eccentricity=args.eccentricity)
+    return FormationParams(
+        mass_kg=args.mass_kg,
+        rest_length_m=args.rest_length_m,
+        axial_stiffness_N=args.axial_stiffness_N,
+        orbit_rate_rad_s=args.orbit_rate_rad_s,
+        eccentricity=args.eccentricity,
+    )
 
 
 def options_of(args, **extra):
@@ -125,8 +217,14 @@ def options_of(args, **extra):
     # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
     from ..solvers.options import RunOptions
 
-    return RunOptions(orbits=args.orbits, mother=args.mother, rtol=args.rtol, atol=args.atol,
-                      true_anomaly0_rad=args.true_anomaly0, **extra)
+    return RunOptions(
+        orbits=args.orbits,
+        mother=args.mother,
+        rtol=args.rtol,
+        atol=args.atol,
+        true_anomaly0_rad=args.true_anomaly0,
+        **extra,
+    )
 
 
 def join_negative_ranges(argv: list[str]) -> list[str]:

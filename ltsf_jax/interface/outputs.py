@@ -9,8 +9,8 @@ from __future__ import annotations
 import os
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 PLOT_FORMATS = ("png", "pdf", "svg", "jpg", "jpeg", "tif", "tiff", "eps", "ps", "webp")
 """File formats of ``--plot`` (matplotlib's, by the file's extension)."""
@@ -26,7 +26,9 @@ def _writable_folder(path: Path, flag: str) -> None:
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".ltsf-probe-"):
             pass
     except OSError as err:
-        raise ValueError(f"{flag} {path}: the folder {folder} is not writable ({err.strerror or err})") from None
+        raise ValueError(
+            f"{flag} {path}: the folder {folder} is not writable ({err.strerror or err})"
+        ) from None
 
 
 def is_zarr_store(path: Path) -> bool:
@@ -65,8 +67,10 @@ def check_plot_output(path: str, flag: str = "--plot") -> Path:
     p = Path(path).expanduser()
     fmt = p.suffix.lower().lstrip(".")
     if fmt not in PLOT_FORMATS:
-        raise ValueError(f"{flag} {p}: unknown figure format {p.suffix or '(no extension)'!r}; use one of "
-                         + ", ".join(f".{f}" for f in PLOT_FORMATS))
+        raise ValueError(
+            f"{flag} {p}: unknown figure format {p.suffix or '(no extension)'!r}; use one of "
+            + ", ".join(f".{f}" for f in PLOT_FORMATS)
+        )
     if p.is_dir():
         raise ValueError(f"{flag} {p}: is a folder; give a file name")
     _writable_folder(p, flag)

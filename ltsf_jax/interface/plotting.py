@@ -32,13 +32,18 @@ def domain_map(ds, ax=None, title: str | None = None):
     motion = np.asarray(ds["motion"].transpose("theta0", "omega_ratio"))
     ax.pcolormesh(ds["omega_ratio"], ds["theta0"], motion, cmap=cmap, norm=norm, shading="nearest")
     present = set(np.unique(motion).tolist())
-    handles = [Patch(color=COLOURS[m], label=m.label) for m in Motion if int(m) in present or m != Motion.FAILED]
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=len(handles), frameon=False)
+    handles = [
+        Patch(color=COLOURS[m], label=m.label) for m in Motion if int(m) in present or m != Motion.FAILED
+    ]
+    ax.legend(
+        handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=len(handles), frameon=False
+    )
     ax.set_xlabel(r"$\omega_0/\Omega$")
     ax.set_ylabel(r"$\theta_0$ (rad)")
     sit, e = ds.attrs.get("situation", "?"), ds.attrs.get("param_eccentricity", 0.0)
     orbit = f", $e$ = {e:g}, $\\nu_0$ = {ds.attrs.get('true_anomaly0_rad', 0.0):.3g}" if e else ""
-    ax.set_title(title or f"situation {sit}: {ds.attrs.get('orbits', '?'):g} orbits, collapse < {ds.attrs.get('collapse_threshold', 0.95):g} $L_0${orbit}")
+    horizon, collapse = ds.attrs.get("orbits", "?"), ds.attrs.get("collapse_threshold", 0.95)
+    ax.set_title(title or f"situation {sit}: {horizon:g} orbits, collapse < {collapse:g} $L_0${orbit}")
     return ax
 
 

@@ -50,19 +50,19 @@ class Bodies(eqx.Module):
     reference of body S1 and tether S0-S1: ``mass = (m0, m1, m2)/m1``, ``rest = (L1, L2)/L1``,
     ``stiffness = (EA1, EA2)/EA1`` (arrays, so one compiled solve serves every ratio)."""
 
-    mass: Float[Array, "3"]
-    rest: Float[Array, "2"]
-    stiffness: Float[Array, "2"]
+    mass: Float[Array, 3]
+    rest: Float[Array, 2]
+    stiffness: Float[Array, 2]
 
     @classmethod
-    def of(cls, ratios) -> "Bodies":
+    def of(cls, ratios) -> Bodies:
         """From `ltsf_jax.physics.params.FormationParams.ratios` ``(m0/m1, m2/m1, L2/L1, EA2/EA1)``."""
         m0, m2, l2, s2 = (float(r) for r in ratios)
         f = lambda *v: jnp.asarray(v, dtype=float)
         return cls(f(m0, 1.0, m2), f(1.0, l2), f(1.0, s2))
 
 
-def tether_constants(model: "Model", tether: int) -> tuple:
+def tether_constants(model: Model, tether: int) -> tuple:
     """``(kappa s_i, l_i)``: stiffness and rest length of tether ``tether`` (0: S0-S1, 1:
     S0-S2) in the L0 unit (§9.2); ``(kappa, 1.0)`` for the paper's formation."""
     if model.bodies is None:
@@ -70,7 +70,7 @@ def tether_constants(model: "Model", tether: int) -> tuple:
     return model.kappa * model.bodies.stiffness[tether], model.bodies.rest[tether]
 
 
-def rest_lengths(model: "Model") -> tuple:
+def rest_lengths(model: Model) -> tuple:
     """The tethers' rest lengths in units of ``L0``: Python 1.0s for the paper's formation."""
     return tuple(tether_constants(model, i)[1] for i in range(2))
 
@@ -79,9 +79,11 @@ def require_symmetric(model, entry: str, why: str) -> None:
     """Refuse ``entry`` for an asymmetric formation (docs/model.md §9.2), saying ``why``;
     ``model``: a `Model`, or `FormationParams` / `DimensionlessGroups`."""
     if getattr(model, "bodies", None) is not None or getattr(model, "ratios", None) is not None:
-        raise ValueError(f"{entry} assumes equal bodies and tethers ({why}); this formation has mass_kg, rest_length_m or "
-                         "axial_stiffness_N per body or tether: use the full model (simulate with model='full', sweep, "
-                         "diagnose, critical values)")
+        raise ValueError(
+            f"{entry} assumes equal bodies and tethers ({why}); this formation has mass_kg, rest_length_m or "
+            "axial_stiffness_N per body or tether: use the full model (simulate with model='full', sweep, "
+            "diagnose, critical values)"
+        )
 
 
 class Model(eqx.Module):
@@ -145,9 +147,21 @@ def make_model(
     kp, kd = (check_non_negative(name, g) for name, g in zip(("gains kp", "gains kd"), gains))
     e, nu0 = check_eccentricity(eccentricity), check_finite("true_anomaly0", true_anomaly0)
     f = lambda v: jnp.asarray(v, dtype=float)
-    return Model(f(rho), f(kappa), f(kp), f(kd), sit, mother == "held", control, check_non_negative("smoothing", smoothing),
-                 f(e), mean_of_true(f(nu0), f(e)), e > 0.0, kepler_iterations(e) if e > 0.0 else 0,
-                 None if ratios is None else Bodies.of(ratios))
+    return Model(
+        f(rho),
+        f(kappa),
+        f(kp),
+        f(kd),
+        sit,
+        mother == "held",
+        control,
+        check_non_negative("smoothing", smoothing),
+        f(e),
+        mean_of_true(f(nu0), f(e)),
+        e > 0.0,
+        kepler_iterations(e) if e > 0.0 else 0,
+        None if ratios is None else Bodies.of(ratios),
+    )
 
 
 def frame_components(tau, r: tuple, v: tuple, model: Model) -> list:
@@ -165,9 +179,11 @@ def frame_components(tau, r: tuple, v: tuple, model: Model) -> list:
     o = frame_motion(tau, model.eccentricity, model.mean_anomaly0, model.rho, model.kepler_iterations)
     t = tidal_components(*r, o.r_O)
     c = o.nu_dot * o.nu_dot - o.k
-    return [o.k * t[0] + c * x + o.nu_ddot * z + 2.0 * o.nu_dot * v[2],
-            o.k * t[1],
-            o.k * t[2] + c * z - o.nu_ddot * x - 2.0 * o.nu_dot * v[0]]
+    return [
+        o.k * t[0] + c * x + o.nu_ddot * z + 2.0 * o.nu_dot * v[2],
+        o.k * t[1],
+        o.k * t[2] + c * z - o.nu_ddot * x - 2.0 * o.nu_dot * v[0],
+    ]
 
 
 def coriolis(v: Float[Array, "... 3"]) -> Float[Array, "... 3"]:
@@ -186,14 +202,14 @@ def full_components(y: Float[Array, "... 2 3 3"]) -> tuple:
 
 def stack_full(c: tuple) -> Float[Array, "... 2 3 3"]:
     """Inverse of `full_components`."""
-    rows = [jnp.stack(c[3 * i: 3 * i + 3], axis=-1) for i in range(6)]
+    rows = [jnp.stack(c[3 * i : 3 * i + 3], axis=-1) for i in range(6)]
     return jnp.stack([jnp.stack(rows[:3], axis=-2), jnp.stack(rows[3:], axis=-2)], axis=-3)
 
 
 def full_field_components(tau, c: tuple, model: Model) -> tuple:
     """`full_vector_field` on the flat component tuple of `full_components` (docs/model.md §1, §3)."""
-    r = [c[3 * b: 3 * b + 3] for b in range(3)]
-    v = [c[9 + 3 * b: 12 + 3 * b] for b in range(3)]
+    r = [c[3 * b : 3 * b + 3] for b in range(3)]
+    v = [c[9 + 3 * b : 12 + 3 * b] for b in range(3)]
     acc = [frame_components(tau, r[b], v[b], model) for b in range(3)]
     bodies = model.bodies
     for b in (1, 2):  # tethers S0-S1, S0-S2 (P3, P4); unequal bodies and tethers: §9.2
@@ -255,7 +271,7 @@ def reduced_field_components(tau, xi: tuple, model: Model, tether: int = 0) -> t
     return xi[1], component_along(acc, sit.e_a), xi[3], component_along(acc, sit.e_b)
 
 
-def reduced_vector_field(tau, xi: Float[Array, "4"], model: Model) -> Float[Array, "4"]:
+def reduced_vector_field(tau, xi: Float[Array, 4], model: Model) -> Float[Array, 4]:
     """Time derivative of the reduced model ``xi = (a, a', b, b')`` (docs/model.md §5, P29 corrected).
 
     S0 is fixed at the origin and the motion is held in the plane (ideal constraint), so
@@ -280,7 +296,7 @@ def not_conserved(value, model: Model):
 
 def jacobi_components(c: tuple, model: Model):
     """`jacobi_integral` on the flat component tuple of `full_components`."""
-    r = [c[3 * b: 3 * b + 3] for b in range(3)]
+    r = [c[3 * b : 3 * b + 3] for b in range(3)]
     sep = [tuple(r[b][k] - r[0][k] for k in range(3)) for b in (1, 2)]
     if model.bodies is None:
         kinetic = 0.5 * sum(u * u for u in c[9:])
@@ -288,13 +304,13 @@ def jacobi_components(c: tuple, model: Model):
         elastic = sum(elastic_energy_components(*sep[i], model.kappa) for i in range(2))
         return not_conserved(kinetic + potential + elastic, model)
     m = model.bodies.mass  # per unit mass of S1 (§9.2)
-    kinetic = sum(0.5 * m[b] * sum(u * u for u in c[9 + 3 * b: 12 + 3 * b]) for b in range(3))
+    kinetic = sum(0.5 * m[b] * sum(u * u for u in c[9 + 3 * b : 12 + 3 * b]) for b in range(3))
     potential = sum(m[b] * tidal_potential_components(*r[b], model.rho) for b in range(3))
     elastic = sum(elastic_energy_components(*sep[i], *tether_constants(model, i)) for i in range(2))
     return not_conserved(kinetic + potential + elastic, model)
 
 
-def jacobi_integral(y: Float[Array, "... 2 3 3"], model: Model) -> Float[Array, "..."]:
+def jacobi_integral(y: Float[Array, "... 2 3 3"], model: Model) -> Float[Array, ...]:
     """Jacobi integral of the full model per unit mass, units ``Omega^2 L0^2`` (docs/model.md §6).
 
     ``J = sum_i |v_i|^2/2 + sum_i U(r_i) + sum_tethers kappa max(d-1,0)^2/2``, conserved
@@ -312,14 +328,19 @@ def reduced_jacobi_components(xi: tuple, model: Model, tether: int = 0):
     on tether ``tether`` (per unit mass of S1, as `jacobi_integral`)."""
     r = embed_in_plane(xi[0], xi[2], model.situation)
     if model.bodies is None:
-        J = 0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, model.rho) + elastic_energy_components(*r, model.kappa)
+        J = (
+            0.5 * (xi[1] ** 2 + xi[3] ** 2)
+            + tidal_potential_components(*r, model.rho)
+            + elastic_energy_components(*r, model.kappa)
+        )
         return not_conserved(J, model)
-    J = model.bodies.mass[tether + 1] * (0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, model.rho)) + \
-        elastic_energy_components(*r, *tether_constants(model, tether))
+    J = model.bodies.mass[tether + 1] * (
+        0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, model.rho)
+    ) + elastic_energy_components(*r, *tether_constants(model, tether))
     return not_conserved(J, model)
 
 
-def reduced_jacobi_integral(xi: Float[Array, "... 4"], model: Model) -> Float[Array, "..."]:
+def reduced_jacobi_integral(xi: Float[Array, "... 4"], model: Model) -> Float[Array, ...]:
     """Jacobi integral of S1 in the reduced model (units ``Omega^2 L0^2``; NaN on an
     eccentric orbit)."""
     return reduced_jacobi_components(tuple(xi[..., k] for k in range(4)), model)
@@ -333,7 +354,7 @@ def in_plane(y: Float[Array, "... 2 3 3"], situation) -> Float[Array, "... 4"]:
     return jnp.stack([ab[..., 0, 0], ab[..., 1, 0], ab[..., 0, 1], ab[..., 1, 1]], axis=-1)
 
 
-def angle_and_rate(xi: Float[Array, "... 4"]) -> tuple[Float[Array, "..."], Float[Array, "..."]]:
+def angle_and_rate(xi: Float[Array, "... 4"]) -> tuple[Float[Array, ...], Float[Array, ...]]:
     """Angle ``alpha = atan2(a, b)`` (wrapped to (-pi, pi]) and spin rate ``alpha'`` (units Omega)."""
     return angle_rate_components(xi[..., 0], xi[..., 1], xi[..., 2], xi[..., 3])
 

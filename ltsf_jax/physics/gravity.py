@@ -44,7 +44,9 @@ def tidal_components(x, y, z, rho):
     """
     s = _s(x, y, z, rho)
     q = (1.0 + s) * jnp.sqrt(1.0 + s)  # (1+s)^(3/2) = |r - R|^3 / r_O^3
-    fs = s * (3.0 + 3.0 * s + s * s) / ((1.0 + q) * q)  # Battin f(s) (1+s)^(-3/2), f = s (3 + 3s + s^2)/(1 + q)
+    fs = (
+        s * (3.0 + 3.0 * s + s * s) / ((1.0 + q) * q)
+    )  # Battin f(s) (1+s)^(-3/2), f = s (3 + 3s + s^2)/(1 + q)
     return x * fs, -y / q, (z - rho) * fs
 
 
@@ -64,7 +66,7 @@ def tidal_potential_components(x, y, z, rho):
     return 0.5 * y * y - rs * rs * (2.0 + w) / (2.0 * w * (1.0 + w) ** 2)
 
 
-def tidal_potential(r: Float[Array, "... 3"], rho) -> Float[Array, "..."]:
+def tidal_potential(r: Float[Array, "... 3"], rho) -> Float[Array, ...]:
     """Potential of `tidal_acceleration` relative to the origin, units of ``Omega^2 L0^2``."""
     return tidal_potential_components(r[..., 0], r[..., 1], r[..., 2], rho)
 

@@ -37,7 +37,9 @@ def equilibrium_length(model: Model, theta0, omega_ratio, iterations: int = 6) -
     t = embed_in_plane(jnp.cos(theta0), -jnp.sin(theta0), model.situation)
     d = jnp.ones_like(theta0)
     for _ in range(iterations):
-        acc = frame_components(0.0, tuple(d * u[k] for k in range(3)), tuple(w * d * t[k] for k in range(3)), model)
+        acc = frame_components(
+            0.0, tuple(d * u[k] for k in range(3)), tuple(w * d * t[k] for k in range(3)), model
+        )
         d = 1.0 + (w * w * d + sum(u[k] * acc[k] for k in range(3))) / model.kappa
     return d
 
@@ -70,7 +72,12 @@ def equilibrium_lengths(model: Model, theta0, omega_ratio, iterations: int = 8) 
     for _ in range(iterations):
         shift = 0.0 if model.mother_held else (b.mass[1] * d1 - b.mass[2] * d2) / jnp.sum(b.mass)
         s = (-shift, d1 - shift, -d2 - shift)  # along u from O: S0, S1, S2
-        acc = [frame_components(0.0, tuple(s_b * u[k] for k in range(3)), tuple(w * s_b * t[k] for k in range(3)), model) for s_b in s]
+        acc = [
+            frame_components(
+                0.0, tuple(s_b * u[k] for k in range(3)), tuple(w * s_b * t[k] for k in range(3)), model
+            )
+            for s_b in s
+        ]
         rel = [sum(u[k] * (acc[b_][k] - acc[0][k]) for k in range(3)) for b_ in (1, 2)]
         r1, r2 = w * w * d1 + rel[0], w * w * d2 - rel[1]
         a11, a22 = inv1 + inv0, inv2 + inv0
@@ -80,7 +87,9 @@ def equilibrium_lengths(model: Model, theta0, omega_ratio, iterations: int = 8) 
     return d1, d2
 
 
-def initial_reduced(model: Model, theta0: Float[ArrayLike, ""], omega_ratio: Float[ArrayLike, ""], prestretch: bool = False) -> Float[Array, "4"]:
+def initial_reduced(
+    model: Model, theta0: Float[ArrayLike, ""], omega_ratio: Float[ArrayLike, ""], prestretch: bool = False
+) -> Float[Array, 4]:
     """Reduced state ``xi0 = (a, a', b, b')`` in the L0 unit (docs/model.md §4)."""
     theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)
     d = equilibrium_length(model, theta0, w) if prestretch else jnp.ones_like(theta0)
@@ -88,7 +97,9 @@ def initial_reduced(model: Model, theta0: Float[ArrayLike, ""], omega_ratio: Flo
     return jnp.stack([d * s, w * d * c, d * c, -w * d * s])
 
 
-def initial_full(model: Model, theta0: Float[ArrayLike, ""], omega_ratio: Float[ArrayLike, ""], prestretch: bool = False) -> Float[Array, "2 3 3"]:
+def initial_full(
+    model: Model, theta0: Float[ArrayLike, ""], omega_ratio: Float[ArrayLike, ""], prestretch: bool = False
+) -> Float[Array, "2 3 3"]:
     """Full state ``(2, 3, 3)`` in the L0 unit (docs/model.md §4; §9.2 for an asymmetric
     formation: each tether at its own length, the centre of mass at O at rest when the
     mother is free)."""
@@ -97,7 +108,11 @@ def initial_full(model: Model, theta0: Float[ArrayLike, ""], omega_ratio: Float[
     theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)
     u = embed_in_plane(jnp.sin(theta0), jnp.cos(theta0), model.situation)
     t = embed_in_plane(jnp.cos(theta0), -jnp.sin(theta0), model.situation)
-    d = equilibrium_lengths(model, theta0, w) if prestretch else [model.bodies.rest[i] * jnp.ones_like(theta0) for i in range(2)]
+    d = (
+        equilibrium_lengths(model, theta0, w)
+        if prestretch
+        else [model.bodies.rest[i] * jnp.ones_like(theta0) for i in range(2)]
+    )
     zero = jnp.zeros_like(theta0)
     r = [[zero] * 3, [d[0] * u[k] for k in range(3)], [-d[1] * u[k] for k in range(3)]]
     v = [[zero] * 3, [w * d[0] * t[k] for k in range(3)], [-w * d[1] * t[k] for k in range(3)]]

@@ -39,7 +39,9 @@ def wrap_angle(angle):
     return angle - 2.0 * math.pi * jnp.round(angle / (2.0 * math.pi))
 
 
-def eccentric_anomaly(mean_anomaly: Float[ArrayLike, "..."], e: Float[ArrayLike, "..."], iterations: int | None = None) -> Float[Array, "..."]:
+def eccentric_anomaly(
+    mean_anomaly: Float[ArrayLike, ...], e: Float[ArrayLike, ...], iterations: int | None = None
+) -> Float[Array, ...]:
     """``E`` solving Kepler's equation ``E - e sin E = M`` (``M`` wrapped to ``[-pi, pi]``), rad.
 
     ``iterations``: Newton steps from ``E = M + e sin M``; default: enough for any ``e < 0.9``
@@ -56,14 +58,14 @@ def true_of_eccentric(E, e):
     return 2.0 * jnp.arctan2(jnp.sqrt(1.0 + e) * jnp.sin(0.5 * E), jnp.sqrt(1.0 - e) * jnp.cos(0.5 * E))
 
 
-def mean_of_true(nu: Float[ArrayLike, "..."], e: Float[ArrayLike, "..."]) -> Float[Array, "..."]:
+def mean_of_true(nu: Float[ArrayLike, ...], e: Float[ArrayLike, ...]) -> Float[Array, ...]:
     """Mean anomaly ``M = E - e sin E`` of the true anomaly ``nu`` (inverse of `true_anomaly`), rad."""
     nu = jnp.asarray(nu, float)
     E = 2.0 * jnp.arctan2(jnp.sqrt(1.0 - e) * jnp.sin(0.5 * nu), jnp.sqrt(1.0 + e) * jnp.cos(0.5 * nu))
     return E - e * jnp.sin(E)
 
 
-def true_anomaly(tau: Float[ArrayLike, "..."], e, mean_anomaly0=0.0) -> Float[Array, "..."]:
+def true_anomaly(tau: Float[ArrayLike, ...], e, mean_anomaly0=0.0) -> Float[Array, ...]:
     """True anomaly of O at ``tau`` (``M = mean_anomaly0 + tau``), in ``[-pi, pi]``, rad."""
     return true_of_eccentric(eccentric_anomaly(mean_anomaly0 + jnp.asarray(tau, float), e), e)
 
@@ -95,15 +97,23 @@ def frame_motion(tau, e, mean_anomaly0, rho, iterations: int | None = None) -> F
     r_O = rho * g
     r_O_dot = rho * e * sE / g  # rho e sin(nu) / sqrt(p)
     nu_dot = w * w / (p * sqrt_p)
-    return FrameMotion(true_of_eccentric(E, e), r_O, r_O_dot, nu_dot, -2.0 * r_O_dot * nu_dot / r_O, 1.0 / (g * g * g))
+    return FrameMotion(
+        true_of_eccentric(E, e), r_O, r_O_dot, nu_dot, -2.0 * r_O_dot * nu_dot / r_O, 1.0 / (g * g * g)
+    )
 
 
-SECTION_NEEDS_CIRCULAR = ("on an eccentric orbit the flow depends on time and a section point does not fix its image; "
-                          "use ltsf_jax.stroboscopic_map or stroboscopic_orbit (one orbital period, docs/model.md §9)")
+SECTION_NEEDS_CIRCULAR = (
+    "on an eccentric orbit the flow depends on time and a section point does not fix its image; "
+    "use ltsf_jax.stroboscopic_map or stroboscopic_orbit (one orbital period, docs/model.md §9)"
+)
 """Why the Poincaré-section analyses refuse an eccentric orbit (`require_circular`)."""
 
 
 def require_circular(params, entry: str, why: str = SECTION_NEEDS_CIRCULAR) -> None:
-    """Refuse an eccentric orbit (``params.eccentricity > 0``): ``entry`` needs a circular one, because ``why``."""
+    """Refuse an eccentric orbit (``params.eccentricity > 0``): ``entry`` needs a circular one,
+    because ``why``."""
     if params.eccentricity != 0.0:
-        raise ValueError(f"{entry} needs a circular orbit (eccentricity 0), got eccentricity={params.eccentricity!r}: {why}")
+        raise ValueError(
+            f"{entry} needs a circular orbit (eccentricity 0), got eccentricity={params.eccentricity!r}: "
+            f"{why}"
+        )

@@ -42,7 +42,11 @@ from ..core.display import fields_repr
 from ..core.validation import check_eccentricity, check_per_entry, check_positive
 from . import paper
 
-PER_ENTRY = {"mass_kg": (3, "body S0, S1, S2"), "rest_length_m": (2, "tether S0-S1, S0-S2"), "axial_stiffness_N": (2, "tether S0-S1, S0-S2")}
+PER_ENTRY = {
+    "mass_kg": (3, "body S0, S1, S2"),
+    "rest_length_m": (2, "tether S0-S1, S0-S2"),
+    "axial_stiffness_N": (2, "tether S0-S1, S0-S2"),
+}
 """The fields that take one value per body or per tether: (count, what each entry is)."""
 RATIOS = ("m0_over_m1", "m2_over_m1", "L2_over_L1", "EA2_over_EA1")
 """The dimensionless ratios of an asymmetric formation (docs/model.md §9.2), in this order."""
@@ -61,14 +65,21 @@ class FormationParams(eqx.Module):
     in ``[0, 0.9)`` (docs/model.md §9); a ``ValueError`` naming the field (and the entry)
     is raised otherwise. ``mass_kg`` takes one number (every body) or ``(m0, m1, m2)``;
     ``rest_length_m`` and ``axial_stiffness_N`` one number or one per tether
-    ``(S0-S1, S0-S2)`` (docs/model.md §9.2). Fields are Python floats (static for ``jit``): a new parameter set
-    compiles a new solve. Differentiable studies (sensitivities) pass the
-    dimensionless groups as arrays instead (see `ltsf_jax.analyses.sensitivity`).
+    ``(S0-S1, S0-S2)`` (docs/model.md §9.2). Fields are Python floats; the model of a run
+    (`ltsf_jax.physics.dynamics.Model`) carries its numbers as arrays, so one compiled solve
+    serves every parameter set, and derivatives with respect to them exist (see
+    `ltsf_jax.analyses.sensitivity`).
     """
 
-    mass_kg: float | tuple[float, float, float] = eqx.field(default=paper.MASS_KG, converter=per_entry("mass_kg"))
-    rest_length_m: float | tuple[float, float] = eqx.field(default=paper.REST_LENGTH_M, converter=per_entry("rest_length_m"))
-    axial_stiffness_N: float | tuple[float, float] = eqx.field(default=paper.AXIAL_STIFFNESS_N, converter=per_entry("axial_stiffness_N"))
+    mass_kg: float | tuple[float, float, float] = eqx.field(
+        default=paper.MASS_KG, converter=per_entry("mass_kg")
+    )
+    rest_length_m: float | tuple[float, float] = eqx.field(
+        default=paper.REST_LENGTH_M, converter=per_entry("rest_length_m")
+    )
+    axial_stiffness_N: float | tuple[float, float] = eqx.field(
+        default=paper.AXIAL_STIFFNESS_N, converter=per_entry("axial_stiffness_N")
+    )
     orbit_rate_rad_s: float = paper.ORBIT_RATE_RAD_S
     mu_m3_s2: float = paper.MU_M3_S2
     eccentricity: float = 0.0
@@ -95,7 +106,11 @@ class FormationParams(eqx.Module):
     @property
     def axial_stiffnesses_N(self) -> tuple[float, float]:
         """``(EA1, EA2)``, N."""
-        return self.axial_stiffness_N if isinstance(self.axial_stiffness_N, tuple) else (self.axial_stiffness_N,) * 2
+        return (
+            self.axial_stiffness_N
+            if isinstance(self.axial_stiffness_N, tuple)
+            else (self.axial_stiffness_N,) * 2
+        )
 
     @property
     def ratios(self) -> tuple[float, float, float, float] | None:
@@ -152,10 +167,12 @@ class FormationParams(eqx.Module):
         return self.rest_lengths_m[0] / self.reference_length_m
 
     @property
-    def groups(self) -> "DimensionlessGroups":
+    def groups(self) -> DimensionlessGroups:
         """The dimensionless groups of this parameter set."""
         ratios = dict(zip(RATIOS, self.ratios or (1.0,) * 4))
-        return DimensionlessGroups(r_bar=self.r_bar, K_bar=self.K_bar, L0_bar=self.L0_bar, eccentricity=self.eccentricity, **ratios)
+        return DimensionlessGroups(
+            r_bar=self.r_bar, K_bar=self.K_bar, L0_bar=self.L0_bar, eccentricity=self.eccentricity, **ratios
+        )
 
     # --- internal L0 unit ---------------------------------------------------------------
     @property
@@ -166,7 +183,9 @@ class FormationParams(eqx.Module):
     @property
     def kappa(self) -> float:
         """``kappa = EA / (m Omega^2 L0)``: stiffness in the internal L0 unit (``EA1``, ``m1``, ``L1``)."""
-        return self.axial_stiffnesses_N[0] / (self.masses_kg[1] * self.orbit_rate_rad_s**2 * self.rest_lengths_m[0])
+        return self.axial_stiffnesses_N[0] / (
+            self.masses_kg[1] * self.orbit_rate_rad_s**2 * self.rest_lengths_m[0]
+        )
 
     @property
     def length_unit_m(self) -> float:

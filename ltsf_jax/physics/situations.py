@@ -34,8 +34,12 @@ class Situation:
 
 
 SITUATIONS: dict[int, Situation] = {
-    1: Situation(1, "orbit normal (y)", "x-z", (1.0, 0.0, 0.0), (0.0, 0.0, 1.0), "theta", None, "free", "(x', z, z')"),
-    2: Situation(2, "along-track (x)", "y-z", (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), "varphi", 0, "held", "(z, z', y')"),
+    1: Situation(
+        1, "orbit normal (y)", "x-z", (1.0, 0.0, 0.0), (0.0, 0.0, 1.0), "theta", None, "free", "(x', z, z')"
+    ),
+    2: Situation(
+        2, "along-track (x)", "y-z", (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), "varphi", 0, "held", "(z, z', y')"
+    ),
     3: Situation(3, "radial (z)", "x-y", (1.0, 0.0, 0.0), (0.0, -1.0, 0.0), "phi", 2, "held", "(x', y, y')"),
 }
 

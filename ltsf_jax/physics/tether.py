@@ -36,7 +36,7 @@ def in_dtype_of(rest, *components):
     return rest if like is None else rest.astype(like.dtype)
 
 
-def positive_part(e: Float[Array, "..."], smoothing: float = 0.0) -> Float[Array, "..."]:
+def positive_part(e: Float[Array, ...], smoothing: float = 0.0) -> Float[Array, ...]:
     """``max(e, 0)``, or ``smoothing * softplus(e/smoothing)`` when ``smoothing > 0``."""
     if smoothing == 0.0:
         return jnp.maximum(e, 0.0)

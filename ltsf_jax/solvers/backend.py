@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import functools
 import threading
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -69,7 +70,7 @@ class OwnBuffer(NamedTuple):
     one: Array | float
 
     @classmethod
-    def from_traced(cls, x: Array) -> "OwnBuffer":
+    def from_traced(cls, x: Array) -> OwnBuffer:
         """The hint built from a traced nonzero scalar ``x`` (``one = x / x``, exactly 1.0)."""
         return cls(x / x)
 
@@ -77,7 +78,7 @@ class OwnBuffer(NamedTuple):
         """``x``, in its own buffer."""
         return x / self.one
 
-    def mask(self, mask: Bool[Array, "..."]) -> Bool[Array, "..."]:
+    def mask(self, mask: Bool[Array, ...]) -> Bool[Array, ...]:
         """A boolean ``mask`` in its own buffer (as 0/1 divided by ``one``), so that the
         many select kernels that use it read it instead of recomputing it."""
         return jnp.where(mask, 1.0, 0.0) / self.one > 0.5

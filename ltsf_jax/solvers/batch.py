@@ -44,12 +44,16 @@ def host_threads(devices, runs: int) -> int:
     1 on an accelerator (one slice fills it)."""
     if jax.default_backend() != "cpu":
         return 1
-    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)  # (macOS: no affinity)
+    usable = (
+        len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    )  # (macOS: no affinity)
     cores = max(1, usable // len(devices))
     return max(1, min(cores, runs // (2 * len(devices))))
 
 
-def dispatch_chunk(record: RunRecord, lanes, devices=None, threads: int = 1, tau1: float | None = None) -> dict[str, np.ndarray]:
+def dispatch_chunk(
+    record: RunRecord, lanes, devices=None, threads: int = 1, tau1: float | None = None
+) -> dict[str, np.ndarray]:
     """Run one chunk of ``record``'s runs on ``devices``, ``threads`` slices per device (see
     `host_threads`).
 
@@ -75,14 +79,18 @@ def dispatch_chunk(record: RunRecord, lanes, devices=None, threads: int = 1, tau
         else:
             put = lambda a: jax.device_put(jnp.asarray(a), dev)
         lane_model = eqx.combine(jax.tree.map(put, dyn), static)
-        out = run_chunk(lane_model, *(put(a[i::k]) for a in lanes), put(tau1), record.options.prestretch, record.loop)
+        out = run_chunk(
+            lane_model, *(put(a[i::k]) for a in lanes), put(tau1), record.options.prestretch, record.loop
+        )
         return {f.name: np.asarray(getattr(out, f.name)) for f in dataclasses.fields(Diagnostics)}
 
     if k == 1:
         return run(0)
     with ThreadPoolExecutor(k) as pool:
         parts = list(pool.map(run, range(k)))
-    return {f: np.stack([p[f] for p in parts], axis=1).reshape((-1,) + parts[0][f].shape[1:]) for f in parts[0]}
+    return {
+        f: np.stack([p[f] for p in parts], axis=1).reshape((-1,) + parts[0][f].shape[1:]) for f in parts[0]
+    }
 
 
 _BARS: list = []  # the progress bars open (`ProgressBar`), the innermost last
@@ -105,7 +113,7 @@ class ProgressBar:
     def __init__(self, total: int, desc: str, enabled: bool = True):
         self.bar = tqdm(total=total, desc=desc, unit="run", unit_scale=True, disable=not enabled)
 
-    def __enter__(self) -> "ProgressBar":
+    def __enter__(self) -> ProgressBar:
         with _BARS_LOCK:
             _BARS.append(self.bar)
         return self
@@ -125,6 +133,7 @@ class ProgressBar:
 def run_chunk(model, theta0, omega_ratio, rho, kappa, tau1, prestretch, settings):
     """The compiled chunk: initial states of docs/model.md §4 (per-lane ``rho``, ``kappa``) and
     `ltsf_jax.solvers.loop.run_queue` over them (one device, one slice)."""
+
     def initial(t, w, r, k):
         return initial_full(eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k)), t, w, prestretch)
 
@@ -160,10 +169,18 @@ def run_points(
     chunk_size = default_chunk_size() if chunk_size is None else check_int("chunk_size", chunk_size)
     params = record.params
     n = np.size(theta0)
-    lanes = [theta0, omega_ratio, np.full(n, params.rho) if rho is None else rho, np.full(n, params.kappa) if kappa is None else kappa]
+    lanes = [
+        theta0,
+        omega_ratio,
+        np.full(n, params.rho) if rho is None else rho,
+        np.full(n, params.kappa) if kappa is None else kappa,
+    ]
     lanes = [np.asarray(a, dtype=float) for a in lanes]
     if any(a.shape != (n,) for a in lanes):
-        raise ValueError(f"theta0, omega_ratio, rho and kappa must be 1-D of one length, got shapes {[a.shape for a in lanes]}")
+        raise ValueError(
+            "theta0, omega_ratio, rho and kappa must be 1-D of one length, got shapes "
+            f"{[a.shape for a in lanes]}"
+        )
     devices = tuple(jax.local_devices()) if devices is None else tuple(devices)
     threads = host_threads(devices, min(int(chunk_size), n))
     n_slices = len(devices) * threads

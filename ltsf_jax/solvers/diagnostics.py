@@ -28,12 +28,12 @@ class SolveStatus(enum.IntEnum):
 class Diagnostics(eqx.Module):
     """Per-run diagnostics accumulated on every accepted step of the solve.
 
-    Distances are in units of ``L0`` (``d/L0``; of an asymmetric formation, each
-    tether's over its own rest length, ``d01/L1`` and ``d02/L2``, docs/model.md §9.2), angles in rad, ``jacobi_drift`` is
-    ``max_t |J(t) - J(0)|`` over ``Omega^2 L0^2`` (per unit mass); ``slack_fraction`` is the
-    share of the horizon with at least one tether slack (``d < L0``); ``num_steps`` and
-    ``num_rejected_steps`` count the solver's accepted and rejected step tries; ``status``
-    is a `SolveStatus` code.
+    Distances are in units of ``L0`` (``d/L0``; of an asymmetric formation, each tether's
+    over its own rest length, ``d01/L1`` and ``d02/L2``, docs/model.md §9.2), angles in rad,
+    ``jacobi_drift`` is ``max_t |J(t) - J(0)|`` over ``Omega^2 L0^2`` (per unit mass);
+    ``slack_fraction`` is the share of the horizon with at least one tether slack (``d < L0``);
+    ``num_steps`` and ``num_rejected_steps`` count the solver's accepted and rejected step
+    tries; ``status`` is a `SolveStatus` code.
 
     Where the run ended (set by the batched loop; ``None`` where unknown, as for a
     sampled record): ``final_position`` (units of ``L0``) and ``final_velocity`` (units of

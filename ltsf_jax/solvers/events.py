@@ -105,9 +105,21 @@ def segment(system: EventSystem, tau0, state0, tau1, args, config: SolveConfig):
         return jnp.where(t == kw["t0"], start, value)
 
     # Step floor (module docstring): an event fires only on an accepted step.
-    dtmin = DT_FLOOR_ULPS * jnp.finfo(jnp.result_type(float)).eps * jnp.maximum(jnp.maximum(jnp.abs(tau0), jnp.abs(tau1)), 1.0)
-    return config.diffeqsolve(system.field, state0, tau0, tau1, args=args, saveat=diffrax.SaveAt(t1=True), dtmin=dtmin,
-                              event=diffrax.Event(cond, root_finder=ROOT_FINDER, direction=False))
+    dtmin = (
+        DT_FLOOR_ULPS
+        * jnp.finfo(jnp.result_type(float)).eps
+        * jnp.maximum(jnp.maximum(jnp.abs(tau0), jnp.abs(tau1)), 1.0)
+    )
+    return config.diffeqsolve(
+        system.field,
+        state0,
+        tau0,
+        tau1,
+        args=args,
+        saveat=diffrax.SaveAt(t1=True),
+        dtmin=dtmin,
+        event=diffrax.Event(cond, root_finder=ROOT_FINDER, direction=False),
+    )
 
 
 def event_ok(result):
@@ -152,8 +164,19 @@ class RestartState(eqx.Module):
     dir_buf: Array
 
 
-def restart_loop(system: EventSystem, tau0, state0, tau_end, config: SolveConfig, *, direction, both, max_points, max_segments,
-                 skip_start=False):
+def restart_loop(
+    system: EventSystem,
+    tau0,
+    state0,
+    tau_end,
+    config: SolveConfig,
+    *,
+    direction,
+    both,
+    max_points,
+    max_segments,
+    skip_start=False,
+):
     """Crossings of ``a = 0, b > 0`` in ``(tau0, tau_end]`` by restarting at each event.
 
     ``direction`` (traced, ``+-1``) is used when ``both`` is false. Returns the loop state
@@ -204,17 +227,30 @@ def restart_loop(system: EventSystem, tau0, state0, tau_end, config: SolveConfig
         running = ok & any_event & (count < max_points) & (n_seg < max_segments)
         keep = lambda new, old: jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), new, old)
         return RestartState(
-            tau=jnp.where(ok, tf, c.tau), state=keep(yf, c.state),
-            sec_root=ev_sec, kink_root=ev_kink, count=count, n_segments=n_seg,
-            running=running, failed=c.failed | ~ok, reached_end=c.reached_end | reached_end,
-            t_buf=t_buf, state_buf=state_buf, dir_buf=dir_buf,
+            tau=jnp.where(ok, tf, c.tau),
+            state=keep(yf, c.state),
+            sec_root=ev_sec,
+            kink_root=ev_kink,
+            count=count,
+            n_segments=n_seg,
+            running=running,
+            failed=c.failed | ~ok,
+            reached_end=c.reached_end | reached_end,
+            t_buf=t_buf,
+            state_buf=state_buf,
+            dir_buf=dir_buf,
         )
 
     init = RestartState(
-        tau=jnp.asarray(tau0, float), state=state0,
-        sec_root=jnp.asarray(skip_start), kink_root=jnp.asarray(False),
-        count=jnp.asarray(0), n_segments=jnp.asarray(0), running=jnp.asarray(True),
-        failed=jnp.asarray(False), reached_end=jnp.asarray(False),
+        tau=jnp.asarray(tau0, float),
+        state=state0,
+        sec_root=jnp.asarray(skip_start),
+        kink_root=jnp.asarray(False),
+        count=jnp.asarray(0),
+        n_segments=jnp.asarray(0),
+        running=jnp.asarray(True),
+        failed=jnp.asarray(False),
+        reached_end=jnp.asarray(False),
         t_buf=jnp.full((max_points,), jnp.nan),
         state_buf=jax.tree_util.tree_map(lambda u: jnp.full((max_points,) + u.shape, jnp.nan), state0),
         dir_buf=jnp.zeros((max_points,), int),

@@ -17,10 +17,9 @@ import math
 import diffrax
 import equinox as eqx
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array, Bool, Float
 
-from ..core.validation import check_finite, check_int, check_positive
+from ..core.validation import check_finite, check_int
 from ..physics.dynamics import (
     Model,
     angle_and_rate,
@@ -34,7 +33,7 @@ from ..physics.dynamics import (
 from ..physics.initial import initial_full, initial_reduced
 from ..physics.orbit import mean_of_true, true_anomaly
 from ..physics.params import DimensionlessGroups, FormationParams
-from ..physics.situations import Situation, get_situation
+from ..physics.situations import Situation
 from .options import RunOptions
 from .record import RunRecord, resolve_diffrax
 from .solve import SolveConfig
@@ -42,7 +41,6 @@ from .solve import SolveConfig
 SAVES_PER_ORBIT = 400
 DEFAULTS = dict(model="full", solver="tsit5", rtol=1e-8, atol=1e-9)
 """The diffrax path's defaults for the `RunOptions` fields left ``None``."""
-
 
 
 class Trajectory(eqx.Module):
@@ -105,7 +103,9 @@ class Trajectory(eqx.Module):
     def jacobi_m2_s2(self, params: FormationParams) -> Float[Array, " n"]:
         """Jacobi integral per unit mass (docs/model.md §6), m^2/s^2; NaN on an eccentric
         orbit, which has none (§9)."""
-        model = make_model(params.rho, params.kappa, self.situation, eccentricity=params.eccentricity, ratios=params.ratios)
+        model = make_model(
+            params.rho, params.kappa, self.situation, eccentricity=params.eccentricity, ratios=params.ratios
+        )
         L0, W = params.length_unit_m, params.orbit_rate_rad_s
         y = jnp.stack([self.positions_m / L0, self.velocities_m_s / (L0 * W)], axis=1)
         return jacobi_integral(y, model) * (W * L0) ** 2
@@ -135,7 +135,9 @@ def _run(record: RunRecord, theta0, omega_ratio, n_save):
     """Validate the start, solve in the L0 unit and return ``(solution, full states)``."""
     theta0 = check_finite("theta0", theta0)
     omega_ratio = check_finite("omega_ratio", omega_ratio)
-    n_save = int(SAVES_PER_ORBIT * record.options.orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
+    n_save = (
+        int(SAVES_PER_ORBIT * record.options.orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
+    )
     init = initial_reduced if record.reduced else initial_full
     y0 = init(record.model, theta0, omega_ratio, record.options.prestretch)
     sol = solve(record.model, y0, jnp.asarray(record.tau1), n_save, record.solve, reduced=record.reduced)

@@ -16,7 +16,8 @@ Coriolis flights of `ltsf_jax.solvers.stepper.splitting_step` for a layout.
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax.numpy as jnp
 
@@ -84,16 +85,30 @@ def full_layout(model: Model) -> StateLayout:
 
     def observe(c):
         rel = [[c[9 * p + 3 + k] - c[9 * p + k] for k in range(3)] for p in range(2)]  # S1 - S0, pos/vel
-        alpha, omega = angle_rate_components(*(component_along(rel[p], e) for e in (sit.e_a, sit.e_b) for p in range(2)), arctan2=arctan2)
+        alpha, omega = angle_rate_components(
+            *(component_along(rel[p], e) for e in (sit.e_a, sit.e_b) for p in range(2)), arctan2=arctan2
+        )
         dist = [jnp.sqrt(sum((c[3 * b + k] - c[k]) ** 2 for k in range(3))) for b in (1, 2)]
-        return alpha, omega, dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)]
+        return (
+            alpha,
+            omega,
+            dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)],
+        )
 
     jacobi = lambda c: jacobi_components(c, model)
     # with the ideal constraint on x or z, the constrained velocity stays 0 and so does its turn
     turns = model.control == "none" or sit.suppressed_axis is None
     coriolis = tuple((9 + 3 * b, 11 + 3 * b) for b in range(3)) if turns else ()
-    return StateLayout(full_field_components, observe, jacobi, full_components, tuple(range(9, 18)), {i: i + 9 for i in range(9)},
-                       coriolis=coriolis, full=stack_full)
+    return StateLayout(
+        full_field_components,
+        observe,
+        jacobi,
+        full_components,
+        tuple(range(9, 18)),
+        {i: i + 9 for i in range(9)},
+        coriolis=coriolis,
+        full=stack_full,
+    )
 
 
 def in_plane_layout(model: Model) -> StateLayout:
@@ -135,17 +150,25 @@ def held_pair_layout(model: Model) -> StateLayout:
 
     def state(y):
         rel = y[:, 1:, :] - y[:, :1, :]  # (pos/vel, S1/S2, xyz)
-        return tuple(component_along(rel[p, i], e) for i in range(2) for e in (sit.e_a, sit.e_b) for p in range(2))
+        return tuple(
+            component_along(rel[p, i], e) for i in range(2) for e in (sit.e_a, sit.e_b) for p in range(2)
+        )
 
     rest = rest_lengths(model)
 
     def field(tau, xi, model):
-        return reduced_field_components(tau, xi[:4], model) + reduced_field_components(tau, xi[4:], model, tether=1)
+        return reduced_field_components(tau, xi[:4], model) + reduced_field_components(
+            tau, xi[4:], model, tether=1
+        )
 
     def observe(xi):
         alpha, omega = angle_rate_components(*xi[:4], arctan2=arctan2)
         dist = [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
-        return alpha, omega, dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)]
+        return (
+            alpha,
+            omega,
+            dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)],
+        )
 
     def full(xi):  # S0 at rest at the origin (`ltsf_jax.physics.initial`), as in `reduced_to_full`
         r = [plane_to_3d(xi[4 * i], xi[4 * i + 2], sit) for i in range(2)]
@@ -153,9 +176,15 @@ def held_pair_layout(model: Model) -> StateLayout:
         at_rest = jnp.zeros_like(r[0])
         return jnp.stack([jnp.stack([at_rest, *r]), jnp.stack([at_rest, *v])])
 
-    jacobi = lambda xi: reduced_jacobi_components(xi[:4], model) + reduced_jacobi_components(xi[4:], model, tether=1)
-    coriolis = ((1, 3), (5, 7)) if (sit.e_a, sit.e_b) == ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)) else ()  # the x-z plane
-    return StateLayout(field, observe, jacobi, state, (1, 3, 5, 7), {0: 1, 2: 3, 4: 5, 6: 7}, coriolis=coriolis, full=full)
+    jacobi = lambda xi: (
+        reduced_jacobi_components(xi[:4], model) + reduced_jacobi_components(xi[4:], model, tether=1)
+    )
+    coriolis = (
+        ((1, 3), (5, 7)) if (sit.e_a, sit.e_b) == ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)) else ()
+    )  # the x-z plane
+    return StateLayout(
+        field, observe, jacobi, state, (1, 3, 5, 7), {0: 1, 2: 3, 4: 5, 6: 7}, coriolis=coriolis, full=full
+    )
 
 
 def layout_for(model: Model, *, reduce_held: bool, reduce_plane: bool, stacked: bool) -> StateLayout:
@@ -186,6 +215,7 @@ def buffered_field(layout: StateLayout, own: OwnBuffer) -> Callable:
     """The layout's field with each acceleration in its own buffer (`OwnBuffer`), so
     that a Runge–Kutta stage reads the earlier stages' accelerations instead of
     recomputing them."""
+
     def field(tau, y, model):
         k = layout.field(tau, y, model)
         if not isinstance(k, tuple):
@@ -224,7 +254,9 @@ def splitting_parts(layout: StateLayout, model: Model, dt, scheme, own: OwnBuffe
 
     def kick_field(tau, y):
         g = layout.field(tau, tuple(0.0 if i in velocities else u for i, u in enumerate(y)), model)
-        return tuple(g[i] for i in layout.accelerations)  # unbuffered: only the next kick's velocities read them
+        return tuple(
+            g[i] for i in layout.accelerations
+        )  # unbuffered: only the next kick's velocities read them
 
     def kick(y, g, w):
         acc = dict(zip(layout.accelerations, g))
@@ -234,13 +266,23 @@ def splitting_parts(layout: StateLayout, model: Model, dt, scheme, own: OwnBuffe
         out = list(y)
         for j in position_of:  # the new velocities, each in its own buffer
             p, q = turned.get(j, (j, None))
-            out[j] = own(y[j] if q is None else y[p] * cos2[k] + y[q] * sin2[k] if j == p else -y[p] * sin2[k] + y[q] * cos2[k])
+            out[j] = own(
+                y[j]
+                if q is None
+                else y[p] * cos2[k] + y[q] * sin2[k]
+                if j == p
+                else -y[p] * sin2[k] + y[q] * cos2[k]
+            )
         for j, i in position_of.items():  # the positions, from the new velocities
             p, q = turned.get(j, (j, None))
             if q is None:
                 out[i] = y[i] + h[k] * out[j]
             else:
-                out[i] = y[i] + (out[p] * half_sin2[k] - out[q] * sin_sq[k] if j == p else out[q] * half_sin2[k] + out[p] * sin_sq[k])
+                out[i] = y[i] + (
+                    out[p] * half_sin2[k] - out[q] * sin_sq[k]
+                    if j == p
+                    else out[q] * half_sin2[k] + out[p] * sin_sq[k]
+                )
         return tuple(out)
 
     return SplittingParts(kick_field, kick, flight)

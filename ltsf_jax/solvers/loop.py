@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -39,7 +40,10 @@ _SAFETY, _FACTOR_MIN, _FACTOR_MAX = 0.9, 0.2, 10.0
 CPU_LANES = 256  # at most this many concurrent lanes of `run_queue` on a CPU by default
 CPU_LANES_FIXED_STEP = 1024  # the same for a splitting solver, whose runs all take the same steps
 # name -> (tableau, order used by the controller: that of the error estimate + 1)
-TABLEAUS = {name: (ADAPTIVE_SOLVERS[name].tableau, order) for name, order in (("tsit5", 5), ("dopri5", 5), ("dopri8", 8))}
+TABLEAUS = {
+    name: (ADAPTIVE_SOLVERS[name].tableau, order)
+    for name, order in (("tsit5", 5), ("dopri5", 5), ("dopri8", 8))
+}
 # name -> (kick weights, flight weights) of a fixed-step splitting (`ltsf_jax.solvers.stepper`)
 SPLITTINGS = {"blanes_moan4": BLANES_MOAN_6B}
 ACCUMULATOR = jnp.float64  # the dtype of the loop's time and unwrapped angle, whatever the state's
@@ -108,11 +112,25 @@ def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
     )
     dt0 = 0.02 * 2.0 * math.pi / jnp.sqrt(model.kappa)  # 1/50 of the tether period 2 pi/sqrt(kappa)
     if settings.fixed_step:  # carries the kicks' acceleration instead of the field
-        g = splitting_parts(settings.layout(model, False), model, dt0, SPLITTINGS[settings.solver], OwnBuffer(1.0)).kick_field(zero, tuple(y))
+        g = splitting_parts(
+            settings.layout(model, False), model, dt0, SPLITTINGS[settings.solver], OwnBuffer(1.0)
+        ).kick_field(zero, tuple(y))
         f0 = jnp.stack(g) if stacked else g
     else:
         f0 = layout.pack(layout.field(zero, y, model))
-    return _Lane(wide(zero), dt0, y, f0, diag, alpha0, layout.jacobi(y), alpha0, jnp.sign(omega0), jnp.array(0), jnp.array(True))
+    return _Lane(
+        wide(zero),
+        dt0,
+        y,
+        f0,
+        diag,
+        alpha0,
+        layout.jacobi(y),
+        alpha0,
+        jnp.sign(omega0),
+        jnp.array(0),
+        jnp.array(True),
+    )
 
 
 def _running(lane: _Lane, tau1, settings: LoopSettings):
@@ -129,12 +147,18 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
     layout = settings.layout(model, stacked)
     tau, y, diag = lane.tau, lane.y, lane.diag
     wide = lambda u: u.astype(ACCUMULATOR)
-    tau_state = tau.astype(settings.dtype)  # the time the field sees (float32: circular orbits only, `check_solver`)
+    tau_state = tau.astype(
+        settings.dtype
+    )  # the time the field sees (float32: circular orbits only, `check_solver`)
     own = OwnBuffer.from_traced(jnp.asarray(tau1, settings.dtype))
-    own_wide = own if settings.dtype == "float64" else OwnBuffer.from_traced(tau1)  # for the float64 accumulators
+    own_wide = (
+        own if settings.dtype == "float64" else OwnBuffer.from_traced(tau1)
+    )  # for the float64 accumulators
     if settings.fixed_step:
         scheme = SPLITTINGS[settings.solver]
-        n = jnp.maximum(jnp.ceil(settings.steps_per_orbit * tau1 / (2.0 * math.pi) * (1.0 - 1e-12)), 1.0)  # round-off: no extra step
+        n = jnp.maximum(
+            jnp.ceil(settings.steps_per_orbit * tau1 / (2.0 * math.pi) * (1.0 - 1e-12)), 1.0
+        )  # round-off: no extra step
         dt = (tau1 / n).astype(settings.dtype)
         parts = splitting_parts(settings.layout(model, False), model, dt, scheme, own)
         y1, f1 = splitting_step(*parts, tau_state, tuple(y), tuple(lane.f0), dt, scheme)
@@ -147,8 +171,12 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
     else:
         tableau, order = TABLEAUS[settings.solver]
         dt = jnp.minimum(lane.dt, (tau1 - tau).astype(settings.dtype))
-        y1, y_err, f1 = erk_step(buffered_field(layout, own), tau_state, y, layout.unpack(lane.f0, y), dt, model, tableau)
-        err = rms_error_ratio(y, y1, y_err, settings.rtol, settings.atol, layout.count)  # NaN if y1 is not finite
+        y1, y_err, f1 = erk_step(
+            buffered_field(layout, own), tau_state, y, layout.unpack(lane.f0, y), dt, model, tableau
+        )
+        err = rms_error_ratio(
+            y, y1, y_err, settings.rtol, settings.atol, layout.count
+        )  # NaN if y1 is not finite
         finite = jnp.isfinite(err)
         accept = own.mask(finite & (err <= 1.0) & active)
         factor = jnp.where(err > 0, _SAFETY * err ** (-1.0 / order), _FACTOR_MAX)
@@ -158,7 +186,9 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
         jacobi1 = layout.jacobi(y1)
     alpha1, omega1, d1 = layout.observe(y1)
     alpha1 = own(alpha1)  # or each kernel that reads it recomputes it
-    rotation = own_wide(diag.total_rotation + wide(wrap_angle(alpha1 - lane.alpha_prev)))  # a float64 sum of float32 turns
+    rotation = own_wide(
+        diag.total_rotation + wide(wrap_angle(alpha1 - lane.alpha_prev))
+    )  # a float64 sum of float32 turns
     angle = wide(lane.alpha0) + rotation  # unwrapped alpha
     sign1 = jnp.sign(omega1)
     flip = (sign1 != 0) & (lane.sign_prev != 0) & (sign1 != lane.sign_prev)
@@ -184,21 +214,43 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
         y, f0 = keep((y1, f1), (y, lane.f0))
     sign_prev = jnp.where(accept & (sign1 != 0), sign1, lane.sign_prev)
     alive = jnp.where(active, alive_next, lane.alive)
-    return lane._replace(tau=tau, dt=jnp.where(active, dt_next, lane.dt), y=y, f0=f0, diag=diag, alpha_prev=alpha_prev,
-                         sign_prev=sign_prev, tries=lane.tries + jnp.asarray(active, int), alive=alive)
+    return lane._replace(
+        tau=tau,
+        dt=jnp.where(active, dt_next, lane.dt),
+        y=y,
+        f0=f0,
+        diag=diag,
+        alpha_prev=alpha_prev,
+        sign_prev=sign_prev,
+        tries=lane.tries + jnp.asarray(active, int),
+        alive=alive,
+    )
 
 
 def _finish(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: bool) -> Diagnostics:
     """The lane's diagnostics with what is set once, when its run ends: status, rejected
     steps and where it ended (for a splitting whose state turned non-finite, that state)."""
-    status = jnp.where(lane.tau >= tau1, int(SolveStatus.SUCCESSFUL),
-                       jnp.where(lane.alive, int(SolveStatus.MAX_STEPS_REACHED), int(SolveStatus.STEP_SIZE_UNDERFLOW_OR_NONFINITE)))
+    status = jnp.where(
+        lane.tau >= tau1,
+        int(SolveStatus.SUCCESSFUL),
+        jnp.where(
+            lane.alive, int(SolveStatus.MAX_STEPS_REACHED), int(SolveStatus.STEP_SIZE_UNDERFLOW_OR_NONFINITE)
+        ),
+    )
     y = settings.layout(model, stacked).full(lane.y)
-    return dataclasses.replace(lane.diag, num_rejected_steps=lane.tries - lane.diag.num_steps, status=status,
-                               final_position=y[0], final_velocity=y[1], final_time=lane.tau)
+    return dataclasses.replace(
+        lane.diag,
+        num_rejected_steps=lane.tries - lane.diag.num_steps,
+        status=status,
+        final_position=y[0],
+        final_velocity=y[1],
+        final_time=lane.tau,
+    )
 
 
-def run_diagnostics(model: Model, y0: Float[Array, "2 3 3"], tau1: Float[Array, ""], settings: LoopSettings) -> Diagnostics:
+def run_diagnostics(
+    model: Model, y0: Float[Array, "2 3 3"], tau1: Float[Array, ""], settings: LoopSettings
+) -> Diagnostics:
     """Integrate from the full state ``y0`` over ``[0, tau1]`` and return its diagnostics.
 
     One sample, pure; ``jax.vmap`` it over ``y0`` (and ``model``/``tau1`` if batched), or
@@ -239,7 +291,11 @@ def run_queue(
     lanes = min(settings.lanes or default_lanes(n, settings.fixed_step), n)
     lane_model = lambda r, k: eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k))
     start = jax.vmap(lambda i: _start(lane_model(rho[i], kappa[i]), y0[i], settings, stacked=False))
-    advance = jax.vmap(lambda r, k, lane, active: _advance(lane_model(r, k), lane, tau1, settings, stacked=False, active=active))
+    advance = jax.vmap(
+        lambda r, k, lane, active: _advance(
+            lane_model(r, k), lane, tau1, settings, stacked=False, active=active
+        )
+    )
     finish = jax.vmap(lambda lane: _finish(model, lane, tau1, settings, stacked=False))
     running = jax.vmap(lambda lane: _running(lane, tau1, settings))
 
@@ -255,13 +311,19 @@ def run_queue(
         slots = jnp.nonzero(ended(ids, lane), size=per_refill, fill_value=lanes)[0]
         valid = slots < lanes
         at = jnp.minimum(slots, lanes - 1)
-        out = jax.tree.map(lambda o, v: o.at[jnp.where(valid, ids[at], n)].set(v, mode="drop"), out,
-                           finish(jax.tree.map(lambda u: u[at], lane)))
+        out = jax.tree.map(
+            lambda o, v: o.at[jnp.where(valid, ids[at], n)].set(v, mode="drop"),
+            out,
+            finish(jax.tree.map(lambda u: u[at], lane)),
+        )
         new_ids = next_id + jnp.arange(per_refill)
         take = valid & (new_ids < n)
         ids = ids.at[jnp.where(valid, slots, lanes)].set(jnp.where(take, new_ids, n), mode="drop")
-        lane = jax.tree.map(lambda u, v: u.at[jnp.where(take, slots, lanes)].set(v, mode="drop"), lane,
-                            start(jnp.minimum(new_ids, n - 1)))
+        lane = jax.tree.map(
+            lambda u, v: u.at[jnp.where(take, slots, lanes)].set(v, mode="drop"),
+            lane,
+            start(jnp.minimum(new_ids, n - 1)),
+        )
         finished = next_id + jnp.sum(valid)  # (next_id - lanes runs have finished)
         if report is not None:
             crossed = finished // step - next_id // step
@@ -303,5 +365,11 @@ def diagnose(
     """
     record = resolve_loop(params, situation, options, settings)
     theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
-    return _diagnose_one(record.model, jnp.asarray(theta0), jnp.asarray(omega_ratio), jnp.asarray(record.tau1),
-                         record.options.prestretch, record.loop)
+    return _diagnose_one(
+        record.model,
+        jnp.asarray(theta0),
+        jnp.asarray(omega_ratio),
+        jnp.asarray(record.tau1),
+        record.options.prestretch,
+        record.loop,
+    )

@@ -26,7 +26,14 @@ import equinox as eqx
 import numpy as np
 
 from ..core.display import fields_repr
-from ..core.validation import check_choice, check_finite, check_int, check_non_negative, check_orbits, check_positive
+from ..core.validation import (
+    check_choice,
+    check_finite,
+    check_int,
+    check_non_negative,
+    check_orbits,
+    check_positive,
+)
 from ..physics.dynamics import CONTROLS, MOTHER_MODES
 from ..physics.situations import get_situation
 
@@ -119,7 +126,10 @@ class RunOptions(eqx.Module):
         if self.model is not None:
             check_choice("model", self.model, MODELS)
         if self.model == "reduced" and self.mother == "free":
-            raise ValueError("model='reduced' assumes the mother held at the origin (docs/model.md §5); use mother='held' or None")
+            raise ValueError(
+                "model='reduced' assumes the mother held at the origin (docs/model.md §5); use "
+                "mother='held' or None"
+            )
         if isinstance(self.solver, str):
             check_choice("solver", self.solver, SOLVERS)
         for name in ("rtol", "atol"):
@@ -133,15 +143,18 @@ class RunOptions(eqx.Module):
 
     __repr__ = fields_repr
 
-    def replace(self, **changes) -> "RunOptions":
+    def replace(self, **changes) -> RunOptions:
         """A copy with ``changes`` (field names of `RunOptions`) applied and validated."""
         unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
         if unknown:
             known = ", ".join(f.name for f in dataclasses.fields(self))
-            raise ValueError(f"unknown run setting(s) {', '.join(map(repr, unknown))}; the settings of RunOptions are: {known}")
+            raise ValueError(
+                f"unknown run setting(s) {', '.join(map(repr, unknown))}; the settings of RunOptions are: "
+                f"{known}"
+            )
         return dataclasses.replace(self, **changes) if changes else self
 
-    def with_defaults(self, **defaults) -> "RunOptions":
+    def with_defaults(self, **defaults) -> RunOptions:
         """A copy whose ``None`` fields among ``defaults`` take those values."""
         return self.replace(**{k: v for k, v in defaults.items() if getattr(self, k) is None})
 

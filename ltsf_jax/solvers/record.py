@@ -118,7 +118,9 @@ class LoopSettings(eqx.Module):
 
     def layout(self, model: Model, stacked: bool) -> StateLayout:
         """The state layout of `ltsf_jax.solvers.layouts.layout_for` for ``model``."""
-        return layout_for(model, reduce_held=self.reduce_held, reduce_plane=self.reduce_plane, stacked=stacked)
+        return layout_for(
+            model, reduce_held=self.reduce_held, reduce_plane=self.reduce_plane, stacked=stacked
+        )
 
 
 def check_solver(model: Model, settings: LoopSettings) -> None:
@@ -127,18 +129,26 @@ def check_solver(model: Model, settings: LoopSettings) -> None:
     refuse float32 where it is not measured (an eccentric orbit) or cannot hold the
     tolerances (an adaptive solver's rtol below `FLOAT32_MIN_RTOL`)."""
     if settings.dtype == "float32" and model.eccentric:
-        raise ValueError("dtype 'float32' is measured on circular orbits only; an eccentric orbit's frame needs the "
-                         "time in the vector field to float64 accuracy: use dtype='float64'")
+        raise ValueError(
+            "dtype 'float32' is measured on circular orbits only; an eccentric orbit's frame needs the "
+            "time in the vector field to float64 accuracy: use dtype='float64'"
+        )
     if settings.dtype == "float32" and not settings.fixed_step and settings.rtol < FLOAT32_MIN_RTOL:
-        raise ValueError(f"rtol must be >= {FLOAT32_MIN_RTOL:g} with dtype 'float32' (float32 resolves 1.2e-7 of a "
-                         f"state), got {settings.rtol:g}")
+        raise ValueError(
+            f"rtol must be >= {FLOAT32_MIN_RTOL:g} with dtype 'float32' (float32 resolves 1.2e-7 of a "
+            f"state), got {settings.rtol:g}"
+        )
     if settings.fixed_step and model.eccentric:
-        raise ValueError(f"solver {settings.solver!r} needs a circular orbit: its exact Coriolis flights assume the "
-                         "frame's constant rate, which varies on an eccentric orbit (docs/model.md §9); "
-                         f"use an adaptive solver, one of {tuple(ADAPTIVE_SOLVERS)}")
+        raise ValueError(
+            f"solver {settings.solver!r} needs a circular orbit: its exact Coriolis flights assume the "
+            "frame's constant rate, which varies on an eccentric orbit (docs/model.md §9); "
+            f"use an adaptive solver, one of {tuple(ADAPTIVE_SOLVERS)}"
+        )
     if settings.fixed_step and model.control == "pd" and model.situation.suppressed_axis is not None:
-        raise ValueError(f"solver {settings.solver!r} needs control 'ideal' or 'none' in situation "
-                         f"{model.situation.number} (its kicks must not depend on velocities), got control 'pd'")
+        raise ValueError(
+            f"solver {settings.solver!r} needs control 'ideal' or 'none' in situation "
+            f"{model.situation.number} (its kicks must not depend on velocities), got control 'pd'"
+        )
 
 
 # ----------------------------------------------------------------------------------------
@@ -185,19 +195,37 @@ def merge_options(options: RunOptions | None, settings: dict | None = None, **de
     return options.replace(**(settings or {})).with_defaults(**defaults)
 
 
-def run_model(params: FormationParams | DimensionlessGroups, situation: Situation, options: RunOptions) -> Model:
+def run_model(
+    params: FormationParams | DimensionlessGroups, situation: Situation, options: RunOptions
+) -> Model:
     """The `Model` of ``params`` under ``options`` (mother ``None``: the situation's default;
     ``model="reduced"`` holds the mother and needs equal bodies)."""
-    model = make_model(params.rho, params.kappa, situation, mother=options.mother_for(situation), control=options.control,
-                       gains=options.gains, smoothing=options.smoothing, eccentricity=params.eccentricity,
-                       true_anomaly0=options.true_anomaly0_rad, ratios=params.ratios)
+    model = make_model(
+        params.rho,
+        params.kappa,
+        situation,
+        mother=options.mother_for(situation),
+        control=options.control,
+        gains=options.gains,
+        smoothing=options.smoothing,
+        eccentricity=params.eccentricity,
+        true_anomaly0=options.true_anomaly0_rad,
+        ratios=params.ratios,
+    )
     if options.model == "reduced":
         require_symmetric(model, "model='reduced'", "its 4 states are S1's, with S2 its mirror image")
     return model
 
 
-def resolve_loop(params, situation, options: RunOptions | None = None, settings: dict | None = None, *,
-                 force: dict | None = None, kappa=None) -> RunRecord:
+def resolve_loop(
+    params,
+    situation,
+    options: RunOptions | None = None,
+    settings: dict | None = None,
+    *,
+    force: dict | None = None,
+    kappa=None,
+) -> RunRecord:
     """The `RunRecord` of runs of the batched loop: the loop's defaults for its dtype
     (`LOOP_DEFAULTS`, `FLOAT32_DEFAULTS`), the model, and `LoopSettings` whose step budget
     (``max_steps=None``) is `default_max_steps` grown for the fastest tether over the runs'
@@ -209,17 +237,28 @@ def resolve_loop(params, situation, options: RunOptions | None = None, settings:
     options = merge_options(options, settings).replace(**(force or {}))
     options = options.with_defaults(**(FLOAT32_DEFAULTS if options.dtype == "float32" else LOOP_DEFAULTS))
     if not isinstance(options.solver, str):
-        raise ValueError(f"the batched loop takes its solver by name, one of {SOLVERS}; got {options.solver!r}")
+        raise ValueError(
+            f"the batched loop takes its solver by name, one of {SOLVERS}; got {options.solver!r}"
+        )
     sit = get_situation(situation)
     model = run_model(params, sit, options)
     fixed = options.solver in SPLITTING_SOLVERS
     if options.max_steps is None:
-        budget = (math.ceil(options.orbits * options.steps_per_orbit) + 2 if fixed else
-                  default_max_steps(options.orbits, options.rtol, stiffness_factor(model, kappa)))
+        budget = (
+            math.ceil(options.orbits * options.steps_per_orbit) + 2
+            if fixed
+            else default_max_steps(options.orbits, options.rtol, stiffness_factor(model, kappa))
+        )
         options = options.replace(max_steps=int(budget))
     options = options.replace(mother=options.mother_for(sit), model=options.model or "full")
-    loop = LoopSettings(rtol=float(options.rtol), atol=float(options.atol), max_steps=int(options.max_steps),
-                        solver=options.solver, steps_per_orbit=int(options.steps_per_orbit), dtype=options.dtype)
+    loop = LoopSettings(
+        rtol=float(options.rtol),
+        atol=float(options.atol),
+        max_steps=int(options.max_steps),
+        solver=options.solver,
+        steps_per_orbit=int(options.steps_per_orbit),
+        dtype=options.dtype,
+    )
     check_solver(model, loop)
     return RunRecord(params, sit, options, model, loop=loop)
 
@@ -228,21 +267,34 @@ def solve_config(options: RunOptions) -> SolveConfig:
     """The `SolveConfig` of resolved ``options`` (a solver name of the diffrax path, or a
     diffrax solver instance); refuses float32 and the loop's splittings."""
     if options.dtype != "float64":
-        raise ValueError(f"dtype {options.dtype!r} is an arithmetic of the batched loop (sweep, diagnose, critical values, "
-                         "stores); this entry point integrates with diffrax in float64: use dtype='float64'")
+        raise ValueError(
+            f"dtype {options.dtype!r} is an arithmetic of the batched loop (sweep, diagnose, critical "
+            "values, "
+            "stores); this entry point integrates with diffrax in float64: use dtype='float64'"
+        )
     if isinstance(options.solver, diffrax.AbstractSolver):
         solver = options.solver
     elif options.solver in SPLITTING_SOLVERS:
-        raise ValueError(f"solver {options.solver!r} is a fixed-step splitting of the batched loop (sweep, diagnose); "
-                         f"this entry point integrates with diffrax: use one of {tuple(ADAPTIVE_SOLVERS)}")
+        raise ValueError(
+            f"solver {options.solver!r} is a fixed-step splitting of the batched loop (sweep, diagnose); "
+            f"this entry point integrates with diffrax: use one of {tuple(ADAPTIVE_SOLVERS)}"
+        )
     else:
         solver = ADAPTIVE_SOLVERS[options.solver]()
     return SolveConfig(solver, float(options.rtol), float(options.atol), int(options.max_steps))
 
 
-def resolve_diffrax(params, situation, options: RunOptions | None = None, settings: dict | None = None, *,
-                    defaults: dict, force: dict | None = None, horizon_orbits: float | None = None,
-                    budget: int = 1) -> RunRecord:
+def resolve_diffrax(
+    params,
+    situation,
+    options: RunOptions | None = None,
+    settings: dict | None = None,
+    *,
+    defaults: dict,
+    force: dict | None = None,
+    horizon_orbits: float | None = None,
+    budget: int = 1,
+) -> RunRecord:
     """The `RunRecord` of diffrax solves: the entry point's ``defaults`` for the fields left
     ``None``, the model, and the `SolveConfig` whose step budget (``max_steps=None``) is
     ``budget`` times `default_max_steps` of ``horizon_orbits`` (default the run's
@@ -253,7 +305,9 @@ def resolve_diffrax(params, situation, options: RunOptions | None = None, settin
     model = run_model(params, sit, options)
     if options.max_steps is None:
         horizon = options.orbits if horizon_orbits is None else horizon_orbits
-        options = options.replace(max_steps=int(budget) * default_max_steps(horizon, options.rtol, stiffness_factor(model)))
+        options = options.replace(
+            max_steps=int(budget) * default_max_steps(horizon, options.rtol, stiffness_factor(model))
+        )
     options = options.replace(mother=options.mother_for(sit))
     return RunRecord(params, sit, options, model, solve=solve_config(options))
 

@@ -10,7 +10,7 @@ failure returned as a result code (``throw=False``), never raised from inside JA
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import diffrax
 import equinox as eqx

@@ -16,7 +16,7 @@ time-symmetric, and the Jacobi integral stays bounded. Coefficients: `BLANES_MOA
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import diffrax
 import jax
@@ -62,7 +62,9 @@ def erk_step(
     return y1, err, ks[-1]
 
 
-def rms_error_ratio(y0: PyTree, y1: PyTree, err: PyTree, rtol: float, atol: float, count: int | None = None) -> Float[Array, ""]:
+def rms_error_ratio(
+    y0: PyTree, y1: PyTree, err: PyTree, rtol: float, atol: float, count: int | None = None
+) -> Float[Array, ""]:
     """diffrax's RMS norm of ``err / (atol + rtol max(|y0|, |y1|))`` over every element.
 
     NaN when an element of ``y1`` is not finite, so that one check of the ratio covers

@@ -57,11 +57,16 @@ def resolve_devices(devices=None) -> tuple:
         return tuple(local)
     if isinstance(devices, (int, np.integer)) and not isinstance(devices, bool):
         if not 1 <= int(devices) <= len(local):
-            raise ValueError(f"devices must be in [1, {len(local)}] (jax.local_devices() has {len(local)}), got {devices!r}")
+            raise ValueError(
+                f"devices must be in [1, {len(local)}] (jax.local_devices() has {len(local)}), got "
+                f"{devices!r}"
+            )
         return tuple(local[: int(devices)])
     out = tuple(devices)
     if not out or not all(isinstance(d, jax.Device) for d in out):
-        raise ValueError(f"devices must be None, an int or a non-empty sequence of jax.Device, got {devices!r}")
+        raise ValueError(
+            f"devices must be None, an int or a non-empty sequence of jax.Device, got {devices!r}"
+        )
     return out
 
 
@@ -90,7 +95,9 @@ class ChunkKernel:
         lanes = [np.asarray(a, dtype=float) for a in (theta0, omega_ratio, rho, kappa)]
         n = lanes[0].size
         if not 1 <= n <= self.lanes or any(a.shape != (n,) for a in lanes):
-            raise ValueError(f"a chunk takes 1 to {self.lanes} lanes of equal 1-D shape, got {[a.shape for a in lanes]}")
+            raise ValueError(
+                f"a chunk takes 1 to {self.lanes} lanes of equal 1-D shape, got {[a.shape for a in lanes]}"
+            )
         lanes = [np.concatenate([a, np.full(self.lanes - n, a[-1])]) for a in lanes]
         res = {f: v[:n] for f, v in self._launch(lanes).items()}
         res["motion"] = np.asarray(classify(Diagnostics(**res), self.spec.collapse_threshold))
@@ -135,15 +142,20 @@ class RunReport:
     @property
     def runs_per_s(self) -> float:
         """Throughput of the chunk loop: computed lanes (initial conditions) per second."""
-        return len(self.computed) * self.lanes_per_chunk / self.compute_s if self.compute_s > 0 else float("nan")
+        return (
+            len(self.computed) * self.lanes_per_chunk / self.compute_s if self.compute_s > 0 else float("nan")
+        )
 
     def summary(self) -> str:
         if not self.computed:
-            return f"{self.executor}: nothing to compute, all {len(self.skipped)} of {self.total_chunks} chunk(s) skipped (already in the store)"
+            return (
+                f"{self.executor}: nothing to compute, all {len(self.skipped)} of {self.total_chunks} "
+                "chunk(s) skipped (already in the store)"
+            )
         return (
-            f"{self.executor} ({self.workers} worker(s) x {self.devices} device(s)): {len(self.computed)} chunk(s) computed, "
-            f"{len(self.skipped)} skipped (already in the store), of {self.total_chunks}; startup {self.startup_s:.1f} s, "
-            f"compute {self.compute_s:.1f} s ({self.runs_per_s:.1f} runs/s)"
+            f"{self.executor} ({self.workers} worker(s) x {self.devices} device(s)): {len(self.computed)} "
+            f"chunk(s) computed, {len(self.skipped)} skipped (already in the store), of {self.total_chunks}; "
+            f"startup {self.startup_s:.1f} s, compute {self.compute_s:.1f} s ({self.runs_per_s:.1f} runs/s)"
         )
 
 
@@ -198,8 +210,18 @@ def sweep_to_store(
         raise ValueError("address and workers apply to executor='ray' only")
     if chunk_size is None:
         chunk_size = stored_chunk_size(store) or 2048
-    spec = SweepSpec.make(params, situation, theta0, omega_ratio, options, param_axes=param_axes, paired=paired,
-                          collapse_threshold=collapse_threshold, chunk_size=chunk_size, **settings)
+    spec = SweepSpec.make(
+        params,
+        situation,
+        theta0,
+        omega_ratio,
+        options,
+        param_axes=param_axes,
+        paired=paired,
+        collapse_threshold=collapse_threshold,
+        chunk_size=chunk_size,
+        **settings,
+    )
     cstore = ChunkStore.open(store, spec)
     pending = cstore.pending()
     todo = set(pending)
@@ -208,8 +230,18 @@ def sweep_to_store(
         report = RunReport(str(cstore.path), executor, 0, 0, spec.n_chunks, spec.batch, (), skipped, 0.0, 0.0)
         return open_store(cstore.path), report
     run = _run_serial if executor == "serial" else _run_ray
-    report = run(spec, cstore, pending, skipped, devices=devices, address=address, workers=workers,
-                 worker_options=worker_options, progress=progress, on_chunk=on_chunk)
+    report = run(
+        spec,
+        cstore,
+        pending,
+        skipped,
+        devices=devices,
+        address=address,
+        workers=workers,
+        worker_options=worker_options,
+        progress=progress,
+        on_chunk=on_chunk,
+    )
     return open_store(cstore.path), report
 
 
@@ -236,8 +268,19 @@ def _run_serial(spec, cstore, pending, skipped, *, devices, progress, on_chunk, 
             bar.done(runs)
             if on_chunk is not None:
                 on_chunk(k)
-    return RunReport(str(cstore.path), "serial", 1, len(kernel.devices), spec.n_chunks, spec.batch, tuple(pending), skipped,
-                     startup, time.perf_counter() - t0, (os.getpid(),) * len(pending))
+    return RunReport(
+        str(cstore.path),
+        "serial",
+        1,
+        len(kernel.devices),
+        spec.n_chunks,
+        spec.batch,
+        tuple(pending),
+        skipped,
+        startup,
+        time.perf_counter() - t0,
+        (os.getpid(),) * len(pending),
+    )
 
 
 class _Worker:
@@ -264,20 +307,30 @@ class _Worker:
         return os.getpid(), len(self.kernel.devices)
 
 
-def _run_ray(spec, cstore, pending, skipped, *, devices, address, workers, worker_options, progress, on_chunk):
+def _run_ray(
+    spec, cstore, pending, skipped, *, devices, address, workers, worker_options, progress, on_chunk
+):
     try:
         # Ray is an optional dependency (the "cluster" extra)
         import ray
         from ray.util import ActorPool
     except ImportError:
-        raise ValueError('executor="ray" needs Ray: pip install "ray>=2.40" (or the extra ltsf_jax[cluster])') from None
+        raise ValueError(
+            'executor="ray" needs Ray: pip install "ray>=2.40" (or the extra ltsf_jax[cluster])'
+        ) from None
     if isinstance(devices, (list, tuple)):
         raise ValueError("with executor='ray', devices must be None or an int (per worker)")
     t0 = time.perf_counter()
     started = False
     if not ray.is_initialized():
         if address is None:
-            ray.init(address="local", num_cpus=workers or os.cpu_count(), include_dashboard=False, logging_level="ERROR", log_to_driver=False)
+            ray.init(
+                address="local",
+                num_cpus=workers or os.cpu_count(),
+                include_dashboard=False,
+                logging_level="ERROR",
+                log_to_driver=False,
+            )
             started = True
         else:
             ray.init(address=address, logging_level="ERROR", log_to_driver=False)
@@ -287,7 +340,10 @@ def _run_ray(spec, cstore, pending, skipped, *, devices, address, workers, worke
         opts = {"num_cpus": 1} | dict(worker_options or {})
         cls = ray.remote(**opts)(_Worker)
         n = min(n, len(pending))
-        actors = [cls.remote(spec, str(cstore.path.resolve()), bool(jax.config.jax_enable_x64), devices) for _ in range(n)]
+        actors = [
+            cls.remote(spec, str(cstore.path.resolve()), bool(jax.config.jax_enable_x64), devices)
+            for _ in range(n)
+        ]
         n_dev = ray.get(actors[0].info.remote())[1]
         ray.get([a.warm_up.remote() for a in actors])
         startup = time.perf_counter() - t0
@@ -308,5 +364,16 @@ def _run_ray(spec, cstore, pending, skipped, *, devices, address, workers, worke
         if started:
             ray.shutdown()
     order = {k: pid for k, pid in pids}
-    return RunReport(str(cstore.path), "ray", n, n_dev, spec.n_chunks, spec.batch, tuple(sorted(order)), skipped, startup,
-                     compute, tuple(order[k] for k in sorted(order)))
+    return RunReport(
+        str(cstore.path),
+        "ray",
+        n,
+        n_dev,
+        spec.n_chunks,
+        spec.batch,
+        tuple(sorted(order)),
+        skipped,
+        startup,
+        compute,
+        tuple(order[k] for k in sorted(order)),
+    )

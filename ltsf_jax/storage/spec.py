@@ -79,7 +79,7 @@ class SweepSpec:
         collapse_threshold: float = 0.95,
         chunk_size: int = 2048,
         **settings,
-    ) -> "SweepSpec":
+    ) -> SweepSpec:
         """Validate the arguments of `ltsf_jax.storage.executors.sweep_to_store` into a spec.
 
         ``param_axes``: ``{name: values}`` with ``name`` a `FormationParams` field or an
@@ -93,20 +93,29 @@ class SweepSpec:
         th = check_grid("theta0", theta0, open_bound=0.5 * math.pi)
         om = check_grid("omega_ratio", omega_ratio)
         if paired and th.size != om.size:
-            raise ValueError(f"paired=True needs theta0 and omega_ratio of equal length, got {th.size} and {om.size}")
+            raise ValueError(
+                f"paired=True needs theta0 and omega_ratio of equal length, got {th.size} and {om.size}"
+            )
         check_fraction("collapse_threshold", collapse_threshold)
         cs = check_int("chunk_size", chunk_size)
         axes = []
         if param_axes and params.ratios is not None:
-            raise ValueError("parameter axes need equal bodies and tethers (each lane carries one rho and kappa); for an "
-                             "asymmetric formation sweep a ratio with ltsf_jax.ratio_sweep, one sweep per value")
+            raise ValueError(
+                "parameter axes need equal bodies and tethers (each lane carries one rho and kappa); for an "
+                "asymmetric formation sweep a ratio with ltsf_jax.ratio_sweep, one sweep per value"
+            )
         for name, values in (param_axes or {}).items():
             field = PARAM_ALIASES.get(name, name)
             if field not in PARAM_FIELDS:
-                raise ValueError(f"unknown parameter axis {name!r}; use one of {sorted(PARAM_ALIASES)} or a FormationParams field {PARAM_FIELDS}")
+                raise ValueError(
+                    f"unknown parameter axis {name!r}; use one of {sorted(PARAM_ALIASES)} or a "
+                    f"FormationParams field {PARAM_FIELDS}"
+                )
             if field == "eccentricity":
-                raise ValueError("eccentricity cannot be a parameter axis (a sweep's runs share one orbit of O); "
-                                 "run one sweep per eccentricity")
+                raise ValueError(
+                    "eccentricity cannot be a parameter axis (a sweep's runs share one orbit of O); "
+                    "run one sweep per eccentricity"
+                )
             if field in dict(axes):
                 raise ValueError(f"parameter axis {field!r} given twice")
             vals = check_grid(field, values)
@@ -121,11 +130,21 @@ class SweepSpec:
             cw = min(cs, om.size)
             tile = (min(th.size, max(1, cs // cw)), cw)
         names = [name for name, _ in axes]
-        kappas = [dataclasses.replace(params, **dict(zip(names, combo))).kappa for combo in itertools.product(*(v for _, v in axes))]
+        kappas = [
+            dataclasses.replace(params, **dict(zip(names, combo))).kappa
+            for combo in itertools.product(*(v for _, v in axes))
+        ]
         record = on_host(resolve_loop(params, sit, options, settings, kappa=kappas))
         return cls(
-            params=params, situation=sit.number, theta0=tuple(float(v) for v in th), omega_ratio=tuple(float(v) for v in om),
-            paired=bool(paired), param_axes=tuple(axes), record=record, collapse_threshold=float(collapse_threshold), tile=tile,
+            params=params,
+            situation=sit.number,
+            theta0=tuple(float(v) for v in th),
+            omega_ratio=tuple(float(v) for v in om),
+            paired=bool(paired),
+            param_axes=tuple(axes),
+            record=record,
+            collapse_threshold=float(collapse_threshold),
+            tile=tile,
         )
 
     # --- layout ---------------------------------------------------------------------
@@ -172,7 +191,10 @@ class SweepSpec:
 
     def chunk_region(self, k: int) -> tuple[slice, ...]:
         """The slices of chunk ``k`` in the full variables."""
-        return tuple(slice(i * c, min((i + 1) * c, n)) for i, c, n in zip(self.chunk_index(k), self.chunk_shape, self.shape))
+        return tuple(
+            slice(i * c, min((i + 1) * c, n))
+            for i, c, n in zip(self.chunk_index(k), self.chunk_shape, self.shape)
+        )
 
     def chunk_lanes(self, k: int):
         """``(theta0, omega_ratio, rho, kappa, shape)`` of chunk ``k``: 1-D lanes in C order
@@ -194,8 +216,12 @@ class SweepSpec:
     # --- metadata -------------------------------------------------------------------
     def attrs(self) -> dict:
         """Dataset attributes: those of `ltsf_jax.sweep` (`ltsf_jax.analyses.schema.attributes`)."""
-        return schema.attributes(self.record, collapse_threshold=self.collapse_threshold, paired=self.paired,
-                                 param_axes=self.param_axes)
+        return schema.attributes(
+            self.record,
+            collapse_threshold=self.collapse_threshold,
+            paired=self.paired,
+            param_axes=self.param_axes,
+        )
 
     def coords(self) -> dict[str, xr.Variable]:
         """The dataset's coordinates (`ltsf_jax.analyses.schema.grid_coords`)."""

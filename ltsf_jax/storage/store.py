@@ -13,7 +13,8 @@ The dataset's attributes are the sweep's, so a finished store opens equal to the
 in-memory `ltsf_jax.sweep` of the same grid (`open_store`, then ``drop_vars("done")``);
 the store's own bookkeeping (format, chunk tile) sits in the attributes of ``done``.
 Unfinished cells read as NaN (floats) and -1 (integer variables, ``motion``). The store
-is a plain zarr v3 group readable by ``xarray.open_zarr(path, consolidated=False)``. Only
+is a plain zarr v3 group with consolidated metadata (written once, when it is created: the
+chunks only fill its arrays), readable by ``xarray.open_zarr(path)``. Only
 local (or shared-filesystem) paths are supported: the template is created in a
 temporary directory and renamed into place, so a store is either complete metadata or
 absent.
@@ -38,7 +39,9 @@ from ..analyses import schema
 from ..core.resources import format_bytes, free_disk_bytes
 from .spec import SweepSpec
 
-STORE_FORMAT = 5  # 2: num_rejected_steps; 3: solver, steps_per_orbit; 4: the final state; 5: the sweep's attributes, bookkeeping on `done`
+# 2: num_rejected_steps; 3: solver, steps_per_orbit; 4: the final state;
+# 5: the sweep's attributes, bookkeeping on `done`
+STORE_FORMAT = 5
 DATA_VARS = tuple(schema.VARIABLES)
 _NOT_COMPARED = {"ltsf_jax_version", "note"}  # recorded, not part of the settings
 
@@ -59,8 +62,10 @@ class StoreMismatch(ValueError):
     def __init__(self, path, differences: list[tuple[str, object, object]]):
         self.path, self.differences = path, differences
         said = "; ".join(f"{k} = {a!r} in the store, {b!r} in this run" for k, a, b in differences)
-        super().__init__(f"store {path} was written with different settings: {said}; "
-                         "rerun with the store's settings or use another store path")
+        super().__init__(
+            f"store {path} was written with different settings: {said}; "
+            "rerun with the store's settings or use another store path"
+        )
 
 
 def metadata(spec: SweepSpec) -> xr.Dataset:
@@ -68,12 +73,16 @@ def metadata(spec: SweepSpec) -> xr.Dataset:
     variables, which `_create` makes empty (unfinished cells read NaN / -1) without
     allocating them."""
     ds = xr.Dataset(coords=spec.coords(), attrs=spec.attrs())
-    ds["done"] = (spec.chunk_dims, np.zeros(spec.chunk_grid, dtype=np.int8), {
-        "long_name": "chunk finished (1) or missing (0)",
-        "chunk_tile": list(spec.tile),
-        "ltsf_store_format": STORE_FORMAT,
-        "missing_value_note": "cells of chunks not done read NaN (floats) or -1 (integers, motion)",
-    })
+    ds["done"] = (
+        spec.chunk_dims,
+        np.zeros(spec.chunk_grid, dtype=np.int8),
+        {
+            "long_name": "chunk finished (1) or missing (0)",
+            "chunk_tile": list(spec.tile),
+            "ltsf_store_format": STORE_FORMAT,
+            "missing_value_note": "cells of chunks not done read NaN (floats) or -1 (integers, motion)",
+        },
+    )
     return ds
 
 
@@ -92,7 +101,7 @@ class ChunkStore:
         self._arrays = {name: self._group[name] for name in DATA_VARS + ("done",)}
 
     @classmethod
-    def open(cls, path, spec: SweepSpec, *, create: bool = True) -> "ChunkStore":
+    def open(cls, path, spec: SweepSpec, *, create: bool = True) -> ChunkStore:
         """Open the store at ``path`` for ``spec``, creating it when absent (``create``).
 
         Raises ``ValueError`` when the store was written with other settings, or is not a
@@ -130,7 +139,9 @@ class ChunkStore:
         region = self.spec.chunk_region(k)
         shape = tuple(s.stop - s.start for s in region)
         for name in DATA_VARS:
-            self._arrays[name][region] = np.asarray(results[name], dtype=schema.VARIABLES[name].dtype).reshape(shape + schema.per_run_shape(name))
+            self._arrays[name][region] = np.asarray(
+                results[name], dtype=schema.VARIABLES[name].dtype
+            ).reshape(shape + schema.per_run_shape(name))
         self._arrays["done"][self.spec.chunk_index(k)] = 1
 
     def dataset(self) -> xr.Dataset:
@@ -150,13 +161,20 @@ def _create(path: Path, spec: SweepSpec) -> None:
     need, free = runs * schema.bytes_per_run(), free_disk_bytes(tmp)
     if free is not None and need > free:
         os.rmdir(tmp)
-        raise ValueError(f"store {path}: {runs:.3g} runs need up to {format_bytes(need)} on disk (uncompressed), "
-                         f"{format_bytes(free)} are free there; take a smaller grid or another disk")
+        raise ValueError(
+            f"store {path}: {runs:.3g} runs need up to {format_bytes(need)} on disk (uncompressed), "
+            f"{format_bytes(free)} are free there; take a smaller grid or another disk"
+        )
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
-            metadata(spec).to_zarr(str(tmp), mode="w", encoding={"done": {"chunks": (1,) * len(spec.chunk_grid), "fill_value": 0}},
-                                   consolidated=False, zarr_format=3)
+            metadata(spec).to_zarr(
+                str(tmp),
+                mode="w",
+                encoding={"done": {"chunks": (1,) * len(spec.chunk_grid), "fill_value": 0}},
+                consolidated=False,
+                zarr_format=3,
+            )
         group = zarr.open_group(str(tmp), mode="r+")
         # xarray files coordinates that are not a dim's own (paired points' theta0, omega_ratio)
         # under the group while it has no variable; they belong to each variable, as xarray writes them
@@ -166,10 +184,21 @@ def _create(path: Path, spec: SweepSpec) -> None:
         for name, var in schema.VARIABLES.items():
             trailing = schema.per_run_shape(name)
             group.create_array(
-                name, shape=spec.shape + trailing, chunks=spec.chunk_shape + trailing, dtype=var.dtype,
-                fill_value=schema.fill_value(name), dimension_names=schema.variable_dims(name, spec.dims),
+                name,
+                shape=spec.shape + trailing,
+                chunks=spec.chunk_shape + trailing,
+                dtype=var.dtype,
+                fill_value=schema.fill_value(name),
+                dimension_names=schema.variable_dims(name, spec.dims),
                 attributes=schema.variable_attrs(name) | ({"coordinates": shared} if shared else {}),
             )
+        with (
+            warnings.catch_warnings()
+        ):  # zarr 3 notes that consolidated metadata is an extension of its format
+            warnings.simplefilter("ignore", UserWarning)
+            zarr.consolidate_metadata(
+                str(tmp)
+            )  # the metadata is final: chunks fill the arrays, flags the done array
         try:
             os.rename(tmp, path)
         except OSError:
@@ -190,15 +219,23 @@ def check_compatible(path, spec: SweepSpec) -> None:
     """Raise ``ValueError`` naming the first setting in which the store at ``path`` differs
     from ``spec`` (settings, parameters, grid and parameter-axis values, chunk tiles)."""
     try:
-        group = zarr.open_group(str(path), mode="r")
+        group = zarr.open_group(
+            str(path), mode="r", use_consolidated=False
+        )  # each array's own metadata, as it is
         attrs = dict(group.attrs)
         done_attrs = dict(group["done"].attrs) if "done" in group else {}
     except Exception as err:
-        raise ValueError(f"{path} exists but is not a readable zarr store ({err}); remove it or choose another --store path") from None
+        raise ValueError(
+            f"{path} exists but is not a readable zarr store ({err}); remove it or choose another --store "
+            "path"
+        ) from None
     found = done_attrs.get("ltsf_store_format", attrs.get("ltsf_store_format"))
     if found != STORE_FORMAT:
         what = "is not an ltsf sweep store" if found is None else f"is an ltsf sweep store of format {found}"
-        raise ValueError(f"{path} exists but {what}; this version writes format {STORE_FORMAT}: remove it or choose another path")
+        raise ValueError(
+            f"{path} exists but {what}; this version writes format {STORE_FORMAT}: remove it or choose "
+            "another path"
+        )
     want = _jsonable(spec.attrs())
     differences = [
         (key, attrs.get(key, "<absent>"), want.get(key, "<absent>"))
@@ -214,7 +251,9 @@ def check_compatible(path, spec: SweepSpec) -> None:
         values = var.values
         stored = np.asarray(group[name][...]) if name in group else None
         if stored is None or stored.shape != values.shape or not np.array_equal(stored, values):
-            differences.append((f"{name} grid", "absent" if stored is None else _describe(stored), _describe(values)))
+            differences.append(
+                (f"{name} grid", "absent" if stored is None else _describe(stored), _describe(values))
+            )
     if differences:
         raise StoreMismatch(path, differences)
 
@@ -222,7 +261,7 @@ def check_compatible(path, spec: SweepSpec) -> None:
 def stored_chunk_size(path) -> int | None:
     """The runs per chunk of the sweep store at ``path`` (``None`` if there is none)."""
     try:
-        tile = zarr.open_group(str(path), mode="r")["done"].attrs.get("chunk_tile")
+        tile = zarr.open_group(str(path), mode="r", use_consolidated=False)["done"].attrs.get("chunk_tile")
     except Exception:  # noqa: BLE001 - no store, or not a sweep store: the caller decides
         return None
     return math.prod(tile) if tile else None
@@ -237,7 +276,10 @@ def open_store(path) -> xr.Dataset:
     path = Path(os.fspath(path))
     if not path.exists():
         raise ValueError(f"no sweep store at {path}")
-    ds = xr.open_dataset(str(path), engine="zarr", chunks=None, consolidated=False)
+    try:
+        ds = xr.open_dataset(str(path), engine="zarr", chunks=None, consolidated=True)
+    except (KeyError, ValueError):  # a store written before its metadata was consolidated
+        ds = xr.open_dataset(str(path), engine="zarr", chunks=None, consolidated=False)
     return ds[[v for v in DATA_VARS + ("done",) if v in ds.data_vars]]
 
 

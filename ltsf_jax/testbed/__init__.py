@@ -10,3 +10,21 @@ from .experiment import classify_record, classify_trajectory, run_experiment
 from .plant import equivalent_force_N, initial_table_state, simulate_testbed
 from .rig import SAMPLING, THRUSTERS, ExperimentRecord, Testbed
 from .studies import deviation_budget, pwpf_tracking_error, tune_pwpf
+
+__all__ = [
+    "ExperimentRecord",
+    "SAMPLING",
+    "THRUSTERS",
+    "Testbed",
+    "classify_record",
+    "classify_trajectory",
+    "deviation_budget",
+    "equivalent_force_N",
+    "initial_table_state",
+    "pwpf",
+    "pwpf_tracking_error",
+    "run_experiment",
+    "similarity",
+    "simulate_testbed",
+    "tune_pwpf",
+]

@@ -31,7 +31,9 @@ def central_rate(x, dt, w):
     return (x[hi] - x[lo]) / ((hi - lo).astype(x.dtype) * dt)
 
 
-def classify_record(angle_rad, spin_ratio, distance_ratio, *, collapse_threshold: float = 0.95) -> tuple[str, dict]:
+def classify_record(
+    angle_rad, spin_ratio, distance_ratio, *, collapse_threshold: float = 0.95
+) -> tuple[str, dict]:
     """docs/model.md §7 motion class of a sampled record, and its diagnostics.
 
     ``angle_rad`` (n,) unwrapped angle of S1 about S0, ``spin_ratio`` (n,) its rate over
@@ -51,7 +53,10 @@ def classify_record(angle_rad, spin_ratio, distance_ratio, *, collapse_threshold
 def classify_trajectory(traj: Trajectory, *, collapse_threshold: float = 0.95) -> tuple[str, dict]:
     """`classify_record` of a `Trajectory` (orbital or testbed), from its exact states."""
     return classify_record(
-        traj.angle_rad, traj.spin_ratio, traj.tether_distances_m / traj.rest_length_m, collapse_threshold=collapse_threshold
+        traj.angle_rad,
+        traj.spin_ratio,
+        traj.tether_distances_m / traj.rest_length_m,
+        collapse_threshold=collapse_threshold,
     )
 
 
@@ -103,18 +108,35 @@ def run_experiment(
     key = as_key(key)
     if check_thrust:
         ref, _ = simulate_rig(
-            testbed, situation, theta0, omega_ratio, duration_s=duration_s, key=key,
-            thrusters="continuous", sampling="exact", mass_loss=False, mother=mother,
+            testbed,
+            situation,
+            theta0,
+            omega_ratio,
+            duration_s=duration_s,
+            key=key,
+            thrusters="continuous",
+            sampling="exact",
+            mass_loss=False,
+            mother=mother,
         )
         peak = float(jnp.max(jnp.abs(ref[4])))
         if peak > testbed.thrust_N:
             raise ValueError(
-                f"thrust_N={testbed.thrust_N!r} N is below the peak equivalent force {peak:.4g} N this run needs "
+                f"thrust_N={testbed.thrust_N!r} N is below the peak equivalent force {peak:.4g} N this run "
+                "needs "
                 f"(P8–P11, ideal trajectory); allowed range thrust_N >= {peak:.4g} N"
             )
     outs, sit = simulate_rig(
-        testbed, situation, theta0, omega_ratio, duration_s=duration_s, key=key,
-        thrusters=thrusters, sampling=sampling, mass_loss=mass_loss, mother=mother,
+        testbed,
+        situation,
+        theta0,
+        omega_ratio,
+        duration_s=duration_s,
+        key=key,
+        thrusters=thrusters,
+        sampling=sampling,
+        mass_loss=mass_loss,
+        mother=mother,
     )
     t, meas, true_r, true_v, cmd, thrust, open_, mass = outs
     W, L = testbed.params.orbit_rate_rad_s, testbed.params.rest_length_m

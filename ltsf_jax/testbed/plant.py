@@ -1,4 +1,5 @@
-"""The testbed plant: air-bearing simulators on an inertial table, thrusters applying the orbit (docs/model.md §8).
+"""The testbed plant: air-bearing simulators on an inertial table, thrusters applying the orbit
+(docs/model.md §8).
 
 Three simulators of mass ``m_g`` float on a flat table joined by real tethers
 (``L_g0``, ``EA_g``). The table is an inertial lab frame; it carries the plane of the
@@ -64,8 +65,13 @@ def table_plant(tb: TestbedParams, situation: Situation, held: bool) -> TablePla
     f = lambda v: jnp.asarray(v, dtype=float)
     unit = tb.formation.length_unit_m
     return TablePlant(
-        f(tb.rest_length_m), f(tb.axial_stiffness_N), f(tb.orbit_rate_rad_s),
-        f(tb.orbit_radius_m / unit), f(situation.basis), held, f(unit),
+        f(tb.rest_length_m),
+        f(tb.axial_stiffness_N),
+        f(tb.orbit_rate_rad_s),
+        f(tb.orbit_radius_m / unit),
+        f(situation.basis),
+        held,
+        f(unit),
     )
 
 
@@ -115,7 +121,9 @@ def equivalent_force_N(
     sit = get_situation(situation)
     plant = table_plant(testbed, sit, False)
     m = jnp.asarray(testbed.mass_kg if mass_kg is None else mass_kg, float)
-    return per_body(m) * equivalent_acceleration(plant, jnp.asarray(positions_m, float), jnp.asarray(velocities_m_s, float))
+    return per_body(m) * equivalent_acceleration(
+        plant, jnp.asarray(positions_m, float), jnp.asarray(velocities_m_s, float)
+    )
 
 
 def _continuous_field(t, y, args):
@@ -126,7 +134,12 @@ def _continuous_field(t, y, args):
 
 
 def initial_table_state(
-    testbed: TestbedParams, situation, theta0: float, omega_ratio: float, prestretch: bool = False, held: bool = False
+    testbed: TestbedParams,
+    situation,
+    theta0: float,
+    omega_ratio: float,
+    prestretch: bool = False,
+    held: bool = False,
 ) -> Float[Array, "2 3 2"]:
     """Table state ``[pos/vel, S0/S1/S2, a/b]`` of docs/model.md §4 in testbed SI units.
 
@@ -141,8 +154,16 @@ def initial_table_state(
     sit = get_situation(situation)
     ratios = testbed.formation.ratios
     if ratios is not None:
-        model = make_model(testbed.formation.rho, testbed.formation.kappa, sit, mother="held" if held else "free", ratios=ratios)
-        y = initial_full(model, theta0, omega_ratio, prestretch) @ jnp.asarray(sit.basis).T  # (2, 3, 2) in L_g0, Omega_g L_g0
+        model = make_model(
+            testbed.formation.rho,
+            testbed.formation.kappa,
+            sit,
+            mother="held" if held else "free",
+            ratios=ratios,
+        )
+        y = (
+            initial_full(model, theta0, omega_ratio, prestretch) @ jnp.asarray(sit.basis).T
+        )  # (2, 3, 2) in L_g0, Omega_g L_g0
         L = testbed.formation.length_unit_m
         return y * jnp.asarray([L, L * testbed.orbit_rate_rad_s])[:, None, None]
     d0 = 1.0
@@ -159,13 +180,17 @@ def initial_table_state(
 
 def mother_held(situation: Situation, mother) -> bool:
     """Whether the mother is anchored: ``mother`` (``"free"``, ``"held"``) or the situation's default."""
-    return (situation.default_mother if mother is None else check_choice("mother", mother, MOTHER_MODES)) == "held"
+    return (
+        situation.default_mother if mother is None else check_choice("mother", mother, MOTHER_MODES)
+    ) == "held"
 
 
 @eqx.filter_jit
 def _solve_continuous(plant, y0, t1, n_save, m_nominal, m0, m_rate, config: SolveConfig):
     saveat = diffrax.SaveAt(ts=jnp.linspace(0.0, t1, n_save))
-    return config.diffeqsolve(_continuous_field, y0, 0.0, t1, args=(plant, m_nominal, m0, m_rate), saveat=saveat)
+    return config.diffeqsolve(
+        _continuous_field, y0, 0.0, t1, args=(plant, m_nominal, m0, m_rate), saveat=saveat
+    )
 
 
 DEFAULTS = dict(solver="tsit5", rtol=1e-10)
@@ -206,16 +231,21 @@ def simulate_testbed(
     require_circular(testbed.formation, "simulate_testbed", "its plant emulates a circular orbit")
     options = merge_options(options, settings, **DEFAULTS)
     if (options.control, options.smoothing, options.model) != ("ideal", 0.0, None):
-        raise ValueError("simulate_testbed's plant is the table (its reaction is the ideal suppression, its tethers the exact "
-                         f"law): control, smoothing and model are not its settings, got control={options.control!r}, "
-                         f"smoothing={options.smoothing!r}, model={options.model!r}")
+        raise ValueError(
+            "simulate_testbed's plant is the table (its reaction is the ideal suppression, its tethers the "
+            "exact "
+            f"law): control, smoothing and model are not its settings, got control={options.control!r}, "
+            f"smoothing={options.smoothing!r}, model={options.model!r}"
+        )
     sit = get_situation(situation)
     theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
     orbits, held = options.orbits, options.mother_for(sit) == "held"
     m = testbed.mass_kg
     if isinstance(m, tuple) and (mass_start_kg is not None or mass_end_kg is not None):
-        raise ValueError("mass_start_kg and mass_end_kg drift the mass of equal simulators; a testbed of unequal "
-                         "simulators (one mass_kg per body) runs at its nominal masses: leave them None")
+        raise ValueError(
+            "mass_start_kg and mass_end_kg drift the mass of equal simulators; a testbed of unequal "
+            "simulators (one mass_kg per body) runs at its nominal masses: leave them None"
+        )
     m0 = m if mass_start_kg is None else mass_start_kg
     m1 = m if mass_end_kg is None else mass_end_kg
     if not isinstance(m, tuple):
@@ -223,12 +253,16 @@ def simulate_testbed(
         check_positive("mass_end_kg", m1)
     n_save = int(400 * orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
     t1 = orbits * testbed.orbital_period_s
-    options = options.with_defaults(atol=options.rtol * testbed.formation.length_unit_m * min(1.0, testbed.orbit_rate_rad_s),
-                                    max_steps=int(16384 * math.ceil(orbits)) + 4096).replace(mother="held" if held else "free")
+    options = options.with_defaults(
+        atol=options.rtol * testbed.formation.length_unit_m * min(1.0, testbed.orbit_rate_rad_s),
+        max_steps=int(16384 * math.ceil(orbits)) + 4096,
+    ).replace(mother="held" if held else "free")
     plant = table_plant(testbed, sit, held)
     y0 = initial_table_state(testbed, sit, theta0, omega_ratio, options.prestretch, held)
     f = lambda v: jnp.asarray(v, dtype=float)
-    sol = _solve_continuous(plant, y0, f(t1), n_save, f(m), f(m0), (f(m1) - f(m0)) / t1, solve_config(options))
+    sol = _solve_continuous(
+        plant, y0, f(t1), n_save, f(m), f(m0), (f(m1) - f(m0)) / t1, solve_config(options)
+    )
     ys = sol.ys
     return Trajectory(
         t_s=sol.ts,

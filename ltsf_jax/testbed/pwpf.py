@@ -114,18 +114,25 @@ class PWPF(eqx.Module):
         for name in ("gain", "time_constant_s"):
             v = vals[name]
             if v is not None and not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"{name} must be finite and > 0 (allowed range (0, inf)), got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"{name} must be finite and > 0 (allowed range (0, inf)), got {getattr(self, name)!r}"
+                )
         on, off = vals["u_on"], vals["u_off"]
         if off is not None and not (math.isfinite(off) and off >= 0.0):
             raise ValueError(f"u_off must be finite and >= 0 (allowed range [0, u_on)), got {self.u_off!r}")
         if on is not None and not (math.isfinite(on) and on > 0.0):
             raise ValueError(f"u_on must be finite and > 0 (allowed range (u_off, inf)), got {self.u_on!r}")
         if on is not None and off is not None and not on > off:
-            raise ValueError(f"u_on must exceed u_off (allowed range u_on > u_off >= 0), got u_on={on!r}, u_off={off!r}")
+            raise ValueError(
+                f"u_on must exceed u_off (allowed range u_on > u_off >= 0), got u_on={on!r}, u_off={off!r}"
+            )
         for name in ("min_pulse_s", "temperature"):
             v = _concrete_float(getattr(self, name))
             if not (v is not None and math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"{name} must be a finite float >= 0 (allowed range [0, inf)), got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"{name} must be a finite float >= 0 (allowed range [0, inf)), got "
+                    f"{getattr(self, name)!r}"
+                )
 
     # --- derived quantities ---------------------------------------------------------
     @property
@@ -141,18 +148,22 @@ class PWPF(eqx.Module):
     @property
     def min_on_time_s(self) -> Float[ArrayLike, ""]:
         """Shortest pulse ``max(-tau_m ln(1 - h/K_m), min_pulse_s)``, s."""
-        return jnp.maximum(-self.time_constant_s * jnp.log1p(-(self.u_on - self.u_off) / self.gain), self.min_pulse_s)
+        return jnp.maximum(
+            -self.time_constant_s * jnp.log1p(-(self.u_on - self.u_off) / self.gain), self.min_pulse_s
+        )
 
-    def smooth(self, temperature: float, straight_through: bool = False) -> "PWPF":
+    def smooth(self, temperature: float, straight_through: bool = False) -> PWPF:
         """The same modulator with the surrogate trigger of this ``temperature`` (0 = hard).
 
         ``straight_through=True``: outputs and states are the hard modulator's, gradients
         those of the surrogate evaluated along the hard trajectory (straight-through
         estimator); this avoids the surrogate's sliding regime when tuning.
         """
-        return dataclasses.replace(self, temperature=float(temperature), straight_through=bool(straight_through))
+        return dataclasses.replace(
+            self, temperature=float(temperature), straight_through=bool(straight_through)
+        )
 
-    def hard(self) -> "PWPF":
+    def hard(self) -> PWPF:
         """The same modulator with the hard trigger."""
         return self.smooth(0.0)
 
@@ -162,7 +173,9 @@ class PWPF(eqx.Module):
         z = jnp.zeros(shape, dtype=float)
         return PWPFState(filter=z, latch=z, pulse_time_s=z)
 
-    def step(self, state: PWPFState, command: Float[ArrayLike, "*axes"], dt_s: Float[ArrayLike, ""]) -> tuple[PWPFState, Float[Array, "*axes"]]:
+    def step(
+        self, state: PWPFState, command: Float[ArrayLike, "*axes"], dt_s: Float[ArrayLike, ""]
+    ) -> tuple[PWPFState, Float[Array, "*axes"]]:
         """Advance one sample: trigger on ``f_k``, emit ``u_k``, filter exactly over ``dt_s``.
 
         ``command`` is the normalised command ``r = F/F_on`` per nozzle axis (broadcast
@@ -211,8 +224,8 @@ class PWPF(eqx.Module):
 
 @eqx.filter_jit
 def simulate_pwpf(
-    pwpf: PWPF, commands: Float[ArrayLike, "n *axes"], dt_s: float, state: PWPFState | None = None
-) -> tuple[PWPFState, Float[Array, "n *axes"]]:
+    pwpf: PWPF, commands: Float[ArrayLike, " n *axes"], dt_s: float, state: PWPFState | None = None
+) -> tuple[PWPFState, Float[Array, " n *axes"]]:
     """Run the modulator over a command sequence (time on the leading axis).
 
     Returns ``(final_state, outputs)`` with ``outputs[k] = u_k``.
@@ -259,7 +272,7 @@ def static_characteristics(pwpf: PWPF, command: Float[ArrayLike, "*n"]) -> PWPFC
     )
 
 
-def characteristics_from_pulses(outputs: Float[ArrayLike, "n *axes"], dt_s: float) -> PWPFCharacteristics:
+def characteristics_from_pulses(outputs: Float[ArrayLike, " n *axes"], dt_s: float) -> PWPFCharacteristics:
     """Measure on-time, off-time, frequency and duty cycle from an output record.
 
     Uses the whole cycles between the first and the last rising edge of ``|u|`` (so the
@@ -287,7 +300,9 @@ def characteristics_from_pulses(outputs: Float[ArrayLike, "n *axes"], dt_s: floa
     return PWPFCharacteristics(*(jnp.asarray(r.reshape(shape)) for r in res))
 
 
-def measure_characteristics(pwpf: PWPF, command: Float[ArrayLike, "*n"], *, dt_s: float, duration_s: float) -> PWPFCharacteristics:
+def measure_characteristics(
+    pwpf: PWPF, command: Float[ArrayLike, "*n"], *, dt_s: float, duration_s: float
+) -> PWPFCharacteristics:
     """Static characteristics measured by running the (discrete) modulator.
 
     Holds each ``command`` constant for ``duration_s`` with sample time ``dt_s`` and reads

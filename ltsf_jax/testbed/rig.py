@@ -29,7 +29,7 @@ from ..physics.dynamics import require_symmetric
 from ..physics.orbit import require_circular
 from ..physics.situations import Situation, get_situation
 from ..solvers.integrate import Trajectory
-from .plant import initial_table_state, equivalent_acceleration, mother_held, table_acceleration, table_plant
+from .plant import equivalent_acceleration, initial_table_state, mother_held, table_acceleration, table_plant
 from .pwpf import PWPF
 from .similarity import TestbedParams
 
@@ -78,10 +78,22 @@ class Testbed(eqx.Module):
 
     def __check_init__(self):
         if not isinstance(self.params, TestbedParams):
-            raise ValueError(f"params must be a TestbedParams (see testbed_for), got {type(self.params).__name__}")
+            raise ValueError(
+                f"params must be a TestbedParams (see testbed_for), got {type(self.params).__name__}"
+            )
         require_circular(self.params.formation, "Testbed", "its plant emulates a circular orbit")
-        require_symmetric(self.params.formation, "Testbed", "its plant and thrusters are those of three equal simulators")
-        for name in ("thrust_N", "control_rate_hz", "camera_rate_hz", "mass_start_kg", "mass_end_kg", "gas_duration_s", "field_of_view_m"):
+        require_symmetric(
+            self.params.formation, "Testbed", "its plant and thrusters are those of three equal simulators"
+        )
+        for name in (
+            "thrust_N",
+            "control_rate_hz",
+            "camera_rate_hz",
+            "mass_start_kg",
+            "mass_end_kg",
+            "gas_duration_s",
+            "field_of_view_m",
+        ):
             check_positive(name, getattr(self, name))
         for name in ("camera_noise_m", "camera_latency_s"):
             check_non_negative(name, getattr(self, name))
@@ -95,7 +107,8 @@ class Testbed(eqx.Module):
         span = 2.0 * self.params.rest_length_m
         if span >= self.field_of_view_m:
             raise ValueError(
-                f"field_of_view_m={self.field_of_view_m!r} m is too small for the tethers: the formation spans "
+                f"field_of_view_m={self.field_of_view_m!r} m is too small for the tethers: the formation "
+                "spans "
                 f"2 L_g0 = {span!r} m (plus stretch); allowed range field_of_view_m > {span!r}"
             )
 
@@ -111,10 +124,12 @@ class Testbed(eqx.Module):
     def latency_ticks(self) -> int:
         return int(round(self.camera_latency_s * self.control_rate_hz))
 
-    def ideal(self) -> "Testbed":
+    def ideal(self) -> Testbed:
         """The same rig without noise, latency or mass loss (sampling and PWPF remain)."""
         m = self.params.mass_kg
-        return dataclasses.replace(self, camera_noise_m=0.0, camera_latency_s=0.0, mass_start_kg=m, mass_end_kg=m)
+        return dataclasses.replace(
+            self, camera_noise_m=0.0, camera_latency_s=0.0, mass_start_kg=m, mass_end_kg=m
+        )
 
 
 class ExperimentRecord(eqx.Module):
@@ -190,7 +205,20 @@ def rk4_step(plant, y, thrust, mass, dt):
     return y + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def sampled_loop(plant, pwpf, nums, y0, key, *, n_frames, ticks_per_frame, latency_ticks, velocity_frames, thrusters, sampling):
+def sampled_loop(
+    plant,
+    pwpf,
+    nums,
+    y0,
+    key,
+    *,
+    n_frames,
+    ticks_per_frame,
+    latency_ticks,
+    velocity_frames,
+    thrusters,
+    sampling,
+):
     """The sampled-data experiment (no jit here; `run_sampled_loop` is the jitted entry)."""
     dt = nums["dt_s"]
     frame_dt = dt * ticks_per_frame
@@ -243,7 +271,9 @@ def sampled_loop(plant, pwpf, nums, y0, key, *, n_frames, ticks_per_frame, laten
             cmd = command(y[0], y[1])
         hist = jnp.concatenate([hist[1:], meas[None]], axis=0)
         y_frame, t_frame = y, i.astype(dt.dtype) * dt
-        (y, ps, queue, cmd_last, i), (thrust, open_) = jax.lax.scan(tick, (y, ps, queue, cmd, i), None, length=ticks_per_frame)
+        (y, ps, queue, cmd_last, i), (thrust, open_) = jax.lax.scan(
+            tick, (y, ps, queue, cmd, i), None, length=ticks_per_frame
+        )
         mass = nums["mass0_kg"] + nums["mass_rate_kg_s"] * t_frame
         out = (t_frame, meas, y_frame[0], y_frame[1], cmd, thrust.mean(0), open_.mean(0), mass)
         return (y, ps, queue, hist, cmd, i, key), out
@@ -262,12 +292,14 @@ def check_duration(testbed: Testbed, duration_s) -> float:
     period = testbed.params.orbital_period_s
     if duration_s < period:
         raise ValueError(
-            f"duration_s={duration_s!r} s is shorter than one emulated orbit (2 pi/Omega_g = {period:.2f} s); "
+            f"duration_s={duration_s!r} s is shorter than one emulated orbit (2 pi/Omega_g = {period:.2f} "
+            "s); "
             f"allowed range [{period:.2f}, {testbed.gas_duration_s!r}] s"
         )
     if duration_s > testbed.gas_duration_s * (1.0 + 1e-12):
         raise ValueError(
-            f"duration_s={duration_s!r} s exceeds the gas supply (gas_duration_s = {testbed.gas_duration_s!r} s); "
+            f"duration_s={duration_s!r} s exceeds the gas supply (gas_duration_s = "
+            f"{testbed.gas_duration_s!r} s); "
             f"allowed range [{period:.2f}, {testbed.gas_duration_s!r}] s"
         )
     return duration_s
@@ -288,7 +320,20 @@ def loop_numbers(testbed: Testbed, mass_loss: bool) -> dict:
     )
 
 
-def simulate_rig(testbed, situation, theta0, omega_ratio, *, duration_s, key, thrusters, sampling, mass_loss, mother, pwpf=None):
+def simulate_rig(
+    testbed,
+    situation,
+    theta0,
+    omega_ratio,
+    *,
+    duration_s,
+    key,
+    thrusters,
+    sampling,
+    mass_loss,
+    mother,
+    pwpf=None,
+):
     """Run `sampled_loop` for a rig from the unstretched start; returns ``(outputs, situation)``."""
     sit = get_situation(situation)
     held = mother_held(sit, mother)
@@ -296,10 +341,17 @@ def simulate_rig(testbed, situation, theta0, omega_ratio, *, duration_s, key, th
     y0 = initial_table_state(testbed.params, sit, theta0, omega_ratio)
     n_frames = int(round(duration_s * testbed.camera_rate_hz)) + 1
     return run_sampled_loop(
-        plant, testbed.pwpf if pwpf is None else pwpf, loop_numbers(testbed, mass_loss), y0, key,
-        n_frames=n_frames, ticks_per_frame=testbed.ticks_per_frame,
+        plant,
+        testbed.pwpf if pwpf is None else pwpf,
+        loop_numbers(testbed, mass_loss),
+        y0,
+        key,
+        n_frames=n_frames,
+        ticks_per_frame=testbed.ticks_per_frame,
         latency_ticks=testbed.latency_ticks if sampling == "camera" else 0,
-        velocity_frames=int(testbed.velocity_frames), thrusters=thrusters, sampling=sampling,
+        velocity_frames=int(testbed.velocity_frames),
+        thrusters=thrusters,
+        sampling=sampling,
     ), sit
 
 

@@ -309,15 +309,24 @@ def testbed_for(
     **Example:** ``testbed_for(FormationParams(), **PAPER_TESTBED).axial_stiffness_N`` is
     89.95 N; ``geometric_axial_stiffness_N`` would give 90 N, i.e. (P16) off by 5.05e-4.
     """
-    for name, value in (("mass_kg", mass_kg), ("orbit_rate_rad_s", orbit_rate_rad_s), ("rest_length_m", rest_length_m)):
+    for name, value in (
+        ("mass_kg", mass_kg),
+        ("orbit_rate_rad_s", orbit_rate_rad_s),
+        ("rest_length_m", rest_length_m),
+    ):
         check_positive(name, value)
     l_rg = rest_length_m / params.L0_bar
     mu_g = orbit_rate_rad_s**2 * l_rg**3
     if axial_stiffness_N is None:
         axial_stiffness_N = params.K_bar * mass_kg * orbit_rate_rad_s**2 * l_rg
-    if params.ratios is not None:  # every body and tether scaled with S1's and its tether's: the ratios kept (§9.2)
+    if (
+        params.ratios is not None
+    ):  # every body and tether scaled with S1's and its tether's: the ratios kept (§9.2)
         m0, m2, l2, s2 = params.ratios
-        mass_kg, rest_length_m = (m0 * mass_kg, float(mass_kg), m2 * mass_kg), (float(rest_length_m), l2 * rest_length_m)
+        mass_kg, rest_length_m = (
+            (m0 * mass_kg, float(mass_kg), m2 * mass_kg),
+            (float(rest_length_m), l2 * rest_length_m),
+        )
         axial_stiffness_N = (float(axial_stiffness_N), s2 * axial_stiffness_N)
     scalar = lambda v: v if isinstance(v, tuple) else float(v)
     return TestbedParams(

@@ -66,7 +66,9 @@ def deviation_budget(
     full = run(testbed, thrusters="pwpf", sampling="camera", mass_loss=True)
     n = ref.shape[0]
     orbits = (n - 1) / testbed.camera_rate_hz / testbed.params.orbital_period_s
-    accurate = simulate_testbed(testbed.params, situation, theta0, omega_ratio, orbits=orbits, n_save=n, mother=mother)
+    accurate = simulate_testbed(
+        testbed.params, situation, theta0, omega_ratio, orbits=orbits, n_save=n, mother=mother
+    )
     basis = jnp.asarray(get_situation(situation).basis)
     return dict(
         integration=_deviation(ref, accurate.positions_m @ basis.T, L),
@@ -81,17 +83,40 @@ def deviation_budget(
 def _pwpf_from_theta(theta, template: PWPF) -> PWPF:
     gain, tau, u_on = jnp.exp(theta[0]), jnp.exp(theta[1]), jnp.exp(theta[2])
     u_off = u_on * jax.nn.sigmoid(theta[3])
-    return PWPF(gain, tau, u_on, u_off, min_pulse_s=template.min_pulse_s, temperature=template.temperature,
-                straight_through=template.straight_through)
+    return PWPF(
+        gain,
+        tau,
+        u_on,
+        u_off,
+        min_pulse_s=template.min_pulse_s,
+        temperature=template.temperature,
+        straight_through=template.straight_through,
+    )
 
 
 def _theta_from_pwpf(p: PWPF):
     ratio = float(p.u_off) / float(p.u_on)
     ratio = min(max(ratio, 1e-6), 1 - 1e-6)
-    return jnp.array([math.log(float(p.gain)), math.log(float(p.time_constant_s)), math.log(float(p.u_on)), math.log(ratio / (1 - ratio))])
+    return jnp.array(
+        [
+            math.log(float(p.gain)),
+            math.log(float(p.time_constant_s)),
+            math.log(float(p.u_on)),
+            math.log(ratio / (1 - ratio)),
+        ]
+    )
 
 
-def pwpf_tracking_error(testbed: Testbed, pwpf: PWPF, situation, theta0: float, omega_ratio: float, *, duration_s: float, mother: str | None = None) -> Float[Array, ""]:
+def pwpf_tracking_error(
+    testbed: Testbed,
+    pwpf: PWPF,
+    situation,
+    theta0: float,
+    omega_ratio: float,
+    *,
+    duration_s: float,
+    mother: str | None = None,
+) -> Float[Array, ""]:
     """Mean square deviation (over ``L_g0^2``) of S1 about S0 from the ideal-thrust run.
 
     Valves modulated by ``pwpf`` (hard or surrogate) from the exact state, constant mass,
@@ -144,15 +169,22 @@ def tune_pwpf(
     y0 = initial_table_state(testbed.params, sit, theta0, omega_ratio)
     nums = loop_numbers(testbed, False)
     n_frames = int(round(duration_s * testbed.camera_rate_hz)) + 1
-    static = dict(n_frames=n_frames, ticks_per_frame=testbed.ticks_per_frame, latency_ticks=0,
-                  velocity_frames=int(testbed.velocity_frames), sampling="exact")
+    static = dict(
+        n_frames=n_frames,
+        ticks_per_frame=testbed.ticks_per_frame,
+        latency_ticks=0,
+        velocity_frames=int(testbed.velocity_frames),
+        sampling="exact",
+    )
     key = jax.random.PRNGKey(0)
     ref = run_sampled_loop(plant, template, nums, y0, key, thrusters="continuous", **static)[2]
     ref_rel = ref[:, 1] - ref[:, 0]
-    L2 = testbed.params.rest_length_m ** 2
+    L2 = testbed.params.rest_length_m**2
 
     def loss(theta):
-        outs = sampled_loop(plant, _pwpf_from_theta(theta, template), nums, y0, key, thrusters="pwpf", **static)
+        outs = sampled_loop(
+            plant, _pwpf_from_theta(theta, template), nums, y0, key, thrusters="pwpf", **static
+        )
         d = (outs[2][:, 1] - outs[2][:, 0]) - ref_rel
         return jnp.mean(jnp.sum(d * d, axis=-1)) / L2
 
@@ -176,4 +208,10 @@ def tune_pwpf(
                 best = (float(value), theta)
             theta = new_theta
     tuned = _pwpf_from_theta(best[1], template)
-    return PWPF(float(tuned.gain), float(tuned.time_constant_s), float(tuned.u_on), float(tuned.u_off), min_pulse_s=template.min_pulse_s), history
+    return PWPF(
+        float(tuned.gain),
+        float(tuned.time_constant_s),
+        float(tuned.u_on),
+        float(tuned.u_off),
+        min_pulse_s=template.min_pulse_s,
+    ), history
