@@ -9,8 +9,10 @@ each value of
   heavy mother should approach;
 - ``L2/L1`` (equal masses, EA2 = EA1), free mother.
 
-Prints two markdown tables; ``--plot FILE`` also draws the domain maps of
-``ltsf_jax.ratio_sweep`` at the extreme values (``--n`` x ``--n`` cells).
+each from the paper's (unstretched) start and from the pre-stretched one (both tethers and
+the mother's recoil balanced, docs/model.md §9.2). Prints two markdown tables; ``--plot
+FILE`` also draws the domain maps of ``ltsf_jax.ratio_sweep`` at the extreme values
+(``--n`` x ``--n`` cells, unstretched starts).
 
     python benchmarks/asymmetry_study.py [--orbits 10] [--tol 0.01] [--plot docs/figures/asymmetric_maps.png]
 """
@@ -34,9 +36,12 @@ MASS_RATIOS = (1.0, 2.0, 5.0, 20.0, 100.0, 1000.0)
 LENGTH_RATIOS = (0.5, 0.8, 1.0, 1.25, 1.5)
 
 
-def row(label, result: lj.CriticalResult, seconds: float) -> str:
+STARTS = {"unstretched": False, "pre-stretched": True}
+
+
+def row(label, start, result: lj.CriticalResult, seconds: float) -> str:
     (pv, pi), (sv, si) = shown(result.pendulum, 3), shown(result.spinning, 3)
-    return f"| {label} | {pv} | {pi} | {sv} | {si} | {seconds:.0f} |"
+    return f"| {label} | {start} | {pv} | {pi} | {sv} | {si} | {seconds:.0f} |"
 
 
 def main(argv=None):
@@ -52,20 +57,23 @@ def main(argv=None):
         args.orbits, args.n = 2.0, 8
     p = lj.FormationParams()
     kw = dict(orbits=args.orbits, tol=args.tol, mother="free")
-    head = ("| {} | pendulum limit | its class change | spinning onset | its class change | s |\n"
-            "|---|---|---|---|---|---|")
+    head = ("| {} | start | pendulum limit | its class change | spinning onset | its class change | s |\n"
+            "|---|---|---|---|---|---|---|")
     print(f"# asymmetric formations — {time.strftime('%Y-%m-%d %H:%M')}\n")
     print(f"situation 1, theta0 = 0, omega0 < 0, {args.orbits:g} orbits, bracket width {args.tol:g}; "
           "fragmented boundaries as intervals (docs/model.md §7.2)\n")
     for ratio, values in (("m0_over_m1", masses), ("L2_over_L1", lengths)):
         print(head.format(RATIO_LABELS[ratio]))
         for v in values:
-            t = time.perf_counter()
-            r = lj.critical_values(lj.ratio_params(p, ratio, v), 1, **kw)
-            print(row(f"{v:g}", r, time.perf_counter() - t), flush=True)
+            for start, prestretch in STARTS.items():
+                t = time.perf_counter()
+                r = lj.critical_values(lj.ratio_params(p, ratio, v), 1, prestretch=prestretch, **kw)
+                print(row(f"{v:g}", start, r, time.perf_counter() - t), flush=True)
         if ratio == "m0_over_m1" and not args.smoke:
-            t = time.perf_counter()
-            print(row("mother held", lj.critical_values(p, 1, **(kw | dict(mother="held"))), time.perf_counter() - t))
+            for start, prestretch in STARTS.items():
+                t = time.perf_counter()
+                r = lj.critical_values(p, 1, prestretch=prestretch, **(kw | dict(mother="held")))
+                print(row("mother held", start, r, time.perf_counter() - t), flush=True)
         print()
     if args.plot:
         import matplotlib

@@ -114,6 +114,7 @@ def test_map_work_precision_smoke():
     assert "| tsit5 rtol 1e-06 |" in p.stdout and "| blanes_moan4 512 / orbit |" in p.stdout, p.stdout
 
 
+@pytest.mark.slow  # 9 s: two exported packages; the other benchmark smokes run in the default set
 def test_loop_ab_smoke():
     """Two copies of one revision, imported side by side in one process, give the same results."""
     if subprocess.run(["git", "-C", BENCH, "rev-parse", "HEAD"], capture_output=True).returncode != 0:

@@ -71,6 +71,7 @@ def test_argument_errors_are_one_line(args, match):
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
+@pytest.mark.slow  # 10 s; the eccentric flags are parsed in test_cli's fast checks, the physics in test_eccentric
 def test_an_eccentric_orbit_from_the_command_line(tmp_path, capsys):
     """``--eccentricity`` and ``--true-anomaly0`` reach the runs and the stored attributes;
     the splitting refuses them in one line."""

@@ -81,6 +81,7 @@ def test_clean_pendulum_limit_is_a_number_near_the_published_one(params):
     assert "not searched" in r.spinning.note and math.isnan(r.spinning_onset)
 
 
+@pytest.mark.slow  # 18 s; the clean boundary and the gradient's acceptance run in the default set
 def test_fragmented_spinning_onset_is_an_interval_holding_every_change(params):
     """Situation 1, omega0 > 0 (4 orbits): the classes alternate between irregular and
     spinning, so the onset is an interval, not a number, and every class change on a grid
@@ -117,6 +118,7 @@ def test_gradient_accepted_where_the_classes_straddle_the_root(params):
         assert s.interval[0] <= ref.interval[0] and ref.interval[1] <= s.interval[1], (s.interval, ref.interval)
 
 
+@pytest.mark.slow  # 10 s
 def test_gradient_falls_back_where_the_taut_boundary_is_not_the_class_change(params):
     """Situation 1 (mother free), 2 orbits, pendulum limit: the taut boundary (1.498) is
     where a tether first grazes slack, but that slack does not collapse, and the classes

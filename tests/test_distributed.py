@@ -91,6 +91,7 @@ def test_kill_and_resume_loses_and_repeats_nothing(reference, tmp_path):
     xr.testing.assert_identical(ds.load(), reference)
 
 
+@pytest.mark.slow  # 9 s, a process of its own; kill and resume runs in the default set
 def test_multi_device_equals_serial(reference, tmp_path):
     """2 forced host devices: each chunk is split over both and the store is identical."""
     path = tmp_path / "two.zarr"
@@ -119,6 +120,7 @@ def test_multi_device_equals_serial(reference, tmp_path):
     xr.testing.assert_identical(_load(path), reference)
 
 
+@pytest.mark.slow  # 13 s: a Ray cluster's start
 @pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")  # Ray spawns its processes (fork + exec)
 def test_ray_cluster_equals_serial(reference, tmp_path):
     """A real local Ray cluster with 2 workers writes the same store; both workers work."""

@@ -103,6 +103,7 @@ def test_restart_and_refine_agree(params):
     assert bool(a.success) and bool(b.success)
 
 
+@pytest.mark.slow  # 9 s
 def test_vmap_equals_loop(params):
     th = np.array([0.3, -0.2, 0.0])
     w = np.array([-0.8, -2.5, -4.0])
