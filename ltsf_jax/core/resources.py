@@ -37,3 +37,4 @@ def format_bytes(n: float) -> str:
         if abs(n) < 1024 or unit == "PiB":
             return f"{n:.3g} {unit}" if unit != "B" else f"{int(n)} B"
         n /= 1024
+    raise AssertionError("unreachable: the loop returns at its last unit")

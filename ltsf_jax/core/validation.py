@@ -20,7 +20,8 @@ def require_float64(entry: str) -> None:
     and in float32 the solves fail or lose the tether strain's digits without a word."""
     import jax  # imported here: the scalar checks serve the command line before JAX loads
 
-    if not jax.config.jax_enable_x64:
+    # jax's Config declares no attribute per flag (they are set at runtime): hence the ignore
+    if not jax.config.jax_enable_x64:  # pyright: ignore[reportAttributeAccessIssue]
         raise ValueError(
             f"{entry} computes in float64, and JAX's float64 is off: call "
             "jax.config.update('jax_enable_x64', True) before using ltsf_jax (or start Python with "
@@ -142,7 +143,7 @@ def check_angle(name: str, value) -> float:
 
 def check_angles(name: str, value):
     """`check_array_finite`, every value in `ANGLE_RANGE` (tracers pass unchecked)."""
-    import jax  # imported here: the scalar checks serve the command line before JAX loads
+    import jax.core  # imported here: the scalar checks serve the command line before JAX loads
     import jax.numpy as jnp
 
     arr = check_array_finite(name, value)
@@ -175,7 +176,7 @@ def check_grid(name: str, values, *, open_bound: float | None = None) -> np.ndar
 
 def check_array_finite(name: str, value):
     """A JAX array of finite values; tracers (under a user's ``vmap``/``jit``) pass unchecked."""
-    import jax  # imported here: the scalar checks serve the command line before JAX loads
+    import jax.core  # imported here: the scalar checks serve the command line before JAX loads
     import jax.numpy as jnp
 
     if isinstance(value, jax.core.Tracer):

@@ -31,6 +31,8 @@ force ``-(kp q + kd q')`` per unit mass (gains in units of ``Omega^2`` and ``Ome
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
@@ -108,8 +110,8 @@ class Model(eqx.Module):
     mother_held: bool = eqx.field(static=True)
     control: str = eqx.field(static=True)
     smoothing: float = eqx.field(static=True)
-    eccentricity: Float[Array, ""] = 0.0
-    mean_anomaly0: Float[Array, ""] = 0.0
+    eccentricity: Float[Array, ""] | float = 0.0
+    mean_anomaly0: Float[Array, ""] | float = 0.0
     eccentric: bool = eqx.field(static=True, default=False)
     kepler_iterations: int = eqx.field(static=True, default=0)
     bodies: Bodies | None = None
@@ -164,7 +166,7 @@ def make_model(
     )
 
 
-def frame_components(tau, r: tuple, v: tuple, model: Model) -> list:
+def frame_components(tau, r: Sequence, v: Sequence, model: Model) -> list:
     """Gravity and the frame's inertial accelerations of a point at ``r`` moving at ``v``
     (components, any equal shapes): all but the tethers and the control.
 
@@ -173,11 +175,11 @@ def frame_components(tau, r: tuple, v: tuple, model: Model) -> list:
     """
     x, _, z = r
     if not model.eccentric:
-        acc = list(tidal_components(*r, model.rho))
+        acc = list(tidal_components(*r, rho=model.rho))
         acc[0], acc[2] = acc[0] + 2.0 * v[2], acc[2] - 2.0 * v[0]  # Coriolis (2 z', 0, -2 x'), P7
         return acc
     o = frame_motion(tau, model.eccentricity, model.mean_anomaly0, model.rho, model.kepler_iterations)
-    t = tidal_components(*r, o.r_O)
+    t = tidal_components(*r, rho=o.r_O)
     c = o.nu_dot * o.nu_dot - o.k
     return [
         o.k * t[0] + c * x + o.nu_ddot * z + 2.0 * o.nu_dot * v[2],
@@ -288,7 +290,7 @@ def reduced_to_full(xi: Float[Array, "... 4"], situation) -> Float[Array, "... 2
     return jnp.stack([jnp.stack([zero, r1, -r1], -2), jnp.stack([zero, v1, -v1], -2)], -3)
 
 
-def not_conserved(value, model: Model):
+def not_conserved(value, model: Model) -> Array:
     """``value``, or NaN (not available) where the frame's orbit is eccentric: the system is
     then time-periodic and has no Jacobi integral (docs/model.md §9)."""
     return value * jnp.nan if model.eccentric else value
@@ -300,12 +302,12 @@ def jacobi_components(c: tuple, model: Model):
     sep = [tuple(r[b][k] - r[0][k] for k in range(3)) for b in (1, 2)]
     if model.bodies is None:
         kinetic = 0.5 * sum(u * u for u in c[9:])
-        potential = sum(tidal_potential_components(*r[b], model.rho) for b in range(3))
-        elastic = sum(elastic_energy_components(*sep[i], model.kappa) for i in range(2))
+        potential = sum(tidal_potential_components(*r[b], rho=model.rho) for b in range(3))
+        elastic = sum(elastic_energy_components(*sep[i], kappa=model.kappa) for i in range(2))
         return not_conserved(kinetic + potential + elastic, model)
     m = model.bodies.mass  # per unit mass of S1 (§9.2)
     kinetic = sum(0.5 * m[b] * sum(u * u for u in c[9 + 3 * b : 12 + 3 * b]) for b in range(3))
-    potential = sum(m[b] * tidal_potential_components(*r[b], model.rho) for b in range(3))
+    potential = sum(m[b] * tidal_potential_components(*r[b], rho=model.rho) for b in range(3))
     elastic = sum(elastic_energy_components(*sep[i], *tether_constants(model, i)) for i in range(2))
     return not_conserved(kinetic + potential + elastic, model)
 
@@ -330,12 +332,12 @@ def reduced_jacobi_components(xi: tuple, model: Model, tether: int = 0):
     if model.bodies is None:
         J = (
             0.5 * (xi[1] ** 2 + xi[3] ** 2)
-            + tidal_potential_components(*r, model.rho)
-            + elastic_energy_components(*r, model.kappa)
+            + tidal_potential_components(*r, rho=model.rho)
+            + elastic_energy_components(*r, kappa=model.kappa)
         )
         return not_conserved(J, model)
     J = model.bodies.mass[tether + 1] * (
-        0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, model.rho)
+        0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, rho=model.rho)
     ) + elastic_energy_components(*r, *tether_constants(model, tether))
     return not_conserved(J, model)
 

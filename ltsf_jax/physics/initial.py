@@ -62,6 +62,7 @@ def equilibrium_lengths(model: Model, theta0, omega_ratio, iterations: int = 8) 
     contracts by ``O(w^2/kappa)``.
     """
     b = model.bodies
+    assert b is not None, "equilibrium_lengths is for an asymmetric formation (model.bodies)"
     theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)
     u = embed_in_plane(jnp.sin(theta0), jnp.cos(theta0), model.situation)
     t = embed_in_plane(jnp.cos(theta0), -jnp.sin(theta0), model.situation)

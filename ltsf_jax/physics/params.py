@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
+from typing import Any, cast
 
 import equinox as eqx
 
@@ -52,7 +54,7 @@ RATIOS = ("m0_over_m1", "m2_over_m1", "L2_over_L1", "EA2_over_EA1")
 """The dimensionless ratios of an asymmetric formation (docs/model.md §9.2), in this order."""
 
 
-def per_entry(name: str):
+def per_entry(name: str) -> Callable[[Any], Any]:
     """The converter of a `PER_ENTRY` field: one number, or one per body or tether."""
     count, what = PER_ENTRY[name]
     return lambda value: check_per_entry(name, value, count, what)
@@ -96,21 +98,20 @@ class FormationParams(eqx.Module):
     @property
     def masses_kg(self) -> tuple[float, float, float]:
         """``(m0, m1, m2)``, kg."""
-        return self.mass_kg if isinstance(self.mass_kg, tuple) else (self.mass_kg,) * 3
+        m = self.mass_kg
+        return m if isinstance(m, tuple) else (m, m, m)
 
     @property
     def rest_lengths_m(self) -> tuple[float, float]:
         """``(L1, L2)`` of the tethers S0-S1, S0-S2, m."""
-        return self.rest_length_m if isinstance(self.rest_length_m, tuple) else (self.rest_length_m,) * 2
+        L = self.rest_length_m
+        return L if isinstance(L, tuple) else (L, L)
 
     @property
     def axial_stiffnesses_N(self) -> tuple[float, float]:
         """``(EA1, EA2)``, N."""
-        return (
-            self.axial_stiffness_N
-            if isinstance(self.axial_stiffness_N, tuple)
-            else (self.axial_stiffness_N,) * 2
-        )
+        EA = self.axial_stiffness_N
+        return EA if isinstance(EA, tuple) else (EA, EA)
 
     @property
     def ratios(self) -> tuple[float, float, float, float] | None:
@@ -224,7 +225,7 @@ class DimensionlessGroups(eqx.Module):
     @property
     def ratios(self) -> tuple[float, float, float, float] | None:
         """`FormationParams.ratios` of these groups: ``None`` when all four are 1."""
-        values = tuple(float(getattr(self, name)) for name in RATIOS)
+        values = cast(tuple[float, float, float, float], tuple(float(getattr(self, name)) for name in RATIOS))
         return None if values == (1.0,) * 4 else values
 
     @property

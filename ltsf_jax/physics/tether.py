@@ -18,6 +18,8 @@ strain, e.g. 1e-6); ``delta = 0`` (the default) is the exact tension-only law.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
@@ -64,7 +66,7 @@ def separation_and_strain(far: tuple, near: tuple | None = None, rest=1.0) -> tu
     return tuple(map(narrow, sep)), narrow(d), narrow((d2 - ell * ell) / (ell * (d + ell)))
 
 
-def pull_components(far: tuple, near: tuple | None = None, kappa=1.0, smoothing: float = 0.0, rest=1.0):
+def pull_components(far: Sequence, near: Sequence | None = None, kappa=1.0, smoothing: float = 0.0, rest=1.0):
     """Acceleration ``-kappa max(d/rest - 1, 0) sep/d`` of a tether's far end (P3, P4), per
     component.
 
@@ -78,7 +80,7 @@ def pull_components(far: tuple, near: tuple | None = None, kappa=1.0, smoothing:
     return t * sep[0], t * sep[1], t * sep[2]
 
 
-def elastic_energy_components(dx, dy, dz, kappa, rest=1.0):
+def elastic_energy_components(dx, dy, dz, kappa, rest=1.0) -> Array:
     """Stored energy per unit mass ``kappa rest max(d/rest - 1, 0)^2 / 2`` (units
     ``Omega^2 L0^2``) of a tether with separation ``(dx, dy, dz)`` and rest length ``rest``
     in units of ``L0``.

@@ -48,7 +48,8 @@ def cpu_tuned_jit(fun: Callable) -> Callable:
         key = tuple(sorted(options.items()))
         with lock:
             if key not in compiled:
-                compiled[key] = eqx.filter_jit(fun, compiler_options=dict(options) or None)
+                # equinox's overloads of filter_jit omit its **jitkwargs (compiler_options): the ignore
+                compiled[key] = eqx.filter_jit(fun, compiler_options=dict(options) or None)  # pyright: ignore[reportCallIssue]
         return compiled[key](*args, **kwargs)
 
     return call

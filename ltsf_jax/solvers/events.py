@@ -26,7 +26,7 @@ import optimistix as optx
 from jaxtyping import Array
 
 from ..physics.dynamics import Model, full_vector_field, in_plane, reduced_vector_field
-from .solve import SolveConfig
+from .solve import SolveConfig, saved
 
 # Root finder of every event: the event functions below are arranged to go from > 0 to
 # <= 0 at the event (diffrax `direction=False`), so bisection needs no sign detection.
@@ -206,9 +206,11 @@ def restart_loop(
         t1 = jnp.where(c.running, tau_end, c.tau)
         sol = segment(system, c.tau, c.state, t1, (sec_sign, sec_start, k_sign), config)
         ok = event_ok(sol.result) & c.running
-        tf = sol.ts[-1]
-        yf = jax.tree_util.tree_map(lambda u: u[-1], sol.ys)
+        ts, ys = saved(sol)
+        tf = ts[-1]
+        yf = jax.tree_util.tree_map(lambda u: u[-1], ys)
         any_event = sol.event_mask
+        assert any_event is not None  # the segment's solve has an event
         if system.kink_events:  # which surface ended the segment: the one at zero
             on_sec = jnp.abs(section_value(system, yf)) <= jnp.abs(tether_strain(system, yf))
             ev_sec, ev_kink = any_event & on_sec, any_event & ~on_sec

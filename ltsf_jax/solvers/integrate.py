@@ -35,8 +35,8 @@ from ..physics.orbit import mean_of_true, true_anomaly
 from ..physics.params import DimensionlessGroups, FormationParams
 from ..physics.situations import Situation
 from .options import RunOptions
-from .record import RunRecord, resolve_diffrax
-from .solve import SolveConfig
+from .record import RunRecord, resolve_diffrax, resolved
+from .solve import SolveConfig, saved
 
 SAVES_PER_ORBIT = 400
 DEFAULTS = dict(model="full", solver="tsit5", rtol=1e-8, atol=1e-9)
@@ -140,8 +140,10 @@ def _run(record: RunRecord, theta0, omega_ratio, n_save):
     )
     init = initial_reduced if record.reduced else initial_full
     y0 = init(record.model, theta0, omega_ratio, record.options.prestretch)
+    assert record.solve is not None  # a record of resolve_diffrax
     sol = solve(record.model, y0, jnp.asarray(record.tau1), n_save, record.solve, reduced=record.reduced)
-    ys = reduced_to_full(sol.ys, record.situation) if record.reduced else sol.ys
+    _, ys = saved(sol)
+    ys = reduced_to_full(ys, record.situation) if record.reduced else ys
     return sol, ys
 
 
@@ -176,7 +178,7 @@ def simulate(
     sol, ys = _run(record, theta0, omega_ratio, n_save)
     L0, W = params.length_unit_m, params.orbit_rate_rad_s
     return Trajectory(
-        t_s=sol.ts / W,
+        t_s=saved(sol)[0] / W,
         positions_m=ys[:, 0] * L0,
         velocities_m_s=ys[:, 1] * (L0 * W),
         result=sol.result,
@@ -185,7 +187,7 @@ def simulate(
         orbit_rate_rad_s=W,
         rest_length_m=L0,
         situation=record.situation,
-        model=record.options.model,
+        model=resolved(record.options.model, "model"),
         eccentricity=params.eccentricity,
         true_anomaly0_rad=record.options.true_anomaly0_rad,
         options=record.options,
@@ -220,7 +222,7 @@ def simulate_dimensionless(
     record = resolve_diffrax(groups, situation, options, settings, defaults=DEFAULTS)
     sol, ys = _run(record, theta0, omega_ratio, n_save)
     return DimensionlessTrajectory(
-        tau=sol.ts,
+        tau=saved(sol)[0],
         positions=ys[:, 0] * groups.L0_bar,
         velocities=ys[:, 1] * groups.L0_bar,
         result=sol.result,

@@ -202,12 +202,14 @@ def layout_for(model: Model, *, reduce_held: bool, reduce_plane: bool, stacked: 
         layout = full_layout(model)
     if not stacked:
         return layout
+    full = layout.full
+    assert full is not None  # every layout above maps back to the full state
     return layout._replace(
         field=lambda tau, y, model: jnp.stack(layout.field(tau, tuple(y), model)),
         observe=lambda y: layout.observe(tuple(y)),
         jacobi=lambda y: layout.jacobi(tuple(y)),
         state=lambda y0: jnp.stack(layout.state(y0)),
-        full=lambda y: layout.full(tuple(y)),
+        full=lambda y: full(tuple(y)),
     )
 
 

@@ -237,7 +237,9 @@ def _finish(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: bo
             lane.alive, int(SolveStatus.MAX_STEPS_REACHED), int(SolveStatus.STEP_SIZE_UNDERFLOW_OR_NONFINITE)
         ),
     )
-    y = settings.layout(model, stacked).full(lane.y)
+    full = settings.layout(model, stacked).full
+    assert full is not None  # every layout maps back to the full state
+    y = full(lane.y)
     return dataclasses.replace(
         lane.diag,
         num_rejected_steps=lane.tries - lane.diag.num_steps,
@@ -327,7 +329,10 @@ def run_queue(
         finished = next_id + jnp.sum(valid)  # (next_id - lanes runs have finished)
         if report is not None:
             crossed = finished // step - next_id // step
-            jax.lax.cond(crossed > 0, lambda c: jax.debug.callback(report, c * step), lambda c: None, crossed)
+            on_host = report
+            jax.lax.cond(
+                crossed > 0, lambda c: jax.debug.callback(on_host, c * step), lambda c: None, crossed
+            )
         return ids, lane, out, finished
 
     def body(state):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import cast
 
 import diffrax
 import equinox as eqx
@@ -61,6 +62,11 @@ def solver_name(solver):
     raise ValueError(f"solver must be one of {SOLVERS} or a diffrax solver, got {solver!r}")
 
 
+def gains_tuple(gains) -> tuple[float, float]:
+    """``gains`` as a tuple (`RunOptions.__check_init__` then checks it is a pair)."""
+    return cast(tuple[float, float], tuple(gains))
+
+
 def dtype_name(dtype):
     """A dtype's name (``"float32"`` for ``"float32"``, ``np.float32`` or ``jnp.float32``);
     anything that names no dtype as it is (validation then names the choices)."""
@@ -99,7 +105,7 @@ class RunOptions(eqx.Module):
     orbits: float = 10.0
     mother: str | None = None
     control: str = "ideal"
-    gains: tuple[float, float] = eqx.field(default=(100.0, 20.0), converter=tuple)
+    gains: tuple[float, float] = eqx.field(default=(100.0, 20.0), converter=gains_tuple)
     prestretch: bool = False
     smoothing: float = 0.0
     model: str | None = None

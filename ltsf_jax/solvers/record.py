@@ -22,6 +22,7 @@ tolerances and with the fastest tether (`stiffness_factor`).
 from __future__ import annotations
 
 import math
+from typing import TypeVar
 
 import diffrax
 import equinox as eqx
@@ -43,6 +44,15 @@ FLOAT32_DEFAULTS = dict(solver="tsit5", rtol=1e-6, atol=1e-7)
 the step control (`benchmarks/README.md`, "Single precision")."""
 FLOAT32_MIN_RTOL = 1e-6
 PAPER_KAPPA = FormationParams().kappa  # the paper's kappa, ~8417: the step budgets are sized for its tether
+T = TypeVar("T")
+
+
+def resolved(value: T | None, name: str) -> T:
+    """``value``, a `RunOptions` field that a record has resolved (``name`` for the error):
+    a ``ValueError`` if it is still ``None``."""
+    if value is None:
+        raise ValueError(f"the run setting {name} is not resolved (None): make a RunRecord first")
+    return value
 
 
 # ----------------------------------------------------------------------------------------
@@ -236,10 +246,9 @@ def resolve_loop(
     """
     options = merge_options(options, settings).replace(**(force or {}))
     options = options.with_defaults(**(FLOAT32_DEFAULTS if options.dtype == "float32" else LOOP_DEFAULTS))
-    if not isinstance(options.solver, str):
-        raise ValueError(
-            f"the batched loop takes its solver by name, one of {SOLVERS}; got {options.solver!r}"
-        )
+    solver = options.solver
+    if not isinstance(solver, str):
+        raise ValueError(f"the batched loop takes its solver by name, one of {SOLVERS}; got {solver!r}")
     sit = get_situation(situation)
     model = run_model(params, sit, options)
     fixed = options.solver in SPLITTING_SOLVERS
@@ -247,15 +256,17 @@ def resolve_loop(
         budget = (
             math.ceil(options.orbits * options.steps_per_orbit) + 2
             if fixed
-            else default_max_steps(options.orbits, options.rtol, stiffness_factor(model, kappa))
+            else default_max_steps(
+                options.orbits, resolved(options.rtol, "rtol"), stiffness_factor(model, kappa)
+            )
         )
         options = options.replace(max_steps=int(budget))
     options = options.replace(mother=options.mother_for(sit), model=options.model or "full")
     loop = LoopSettings(
-        rtol=float(options.rtol),
-        atol=float(options.atol),
-        max_steps=int(options.max_steps),
-        solver=options.solver,
+        rtol=float(resolved(options.rtol, "rtol")),
+        atol=float(resolved(options.atol, "atol")),
+        max_steps=int(resolved(options.max_steps, "max_steps")),
+        solver=solver,
         steps_per_orbit=int(options.steps_per_orbit),
         dtype=options.dtype,
     )
@@ -272,16 +283,22 @@ def solve_config(options: RunOptions) -> SolveConfig:
             "values, "
             "stores); this entry point integrates with diffrax in float64: use dtype='float64'"
         )
-    if isinstance(options.solver, diffrax.AbstractSolver):
-        solver = options.solver
-    elif options.solver in SPLITTING_SOLVERS:
+    name = resolved(options.solver, "solver")
+    if isinstance(name, diffrax.AbstractSolver):
+        solver = name
+    elif name in SPLITTING_SOLVERS:
         raise ValueError(
-            f"solver {options.solver!r} is a fixed-step splitting of the batched loop (sweep, diagnose); "
+            f"solver {name!r} is a fixed-step splitting of the batched loop (sweep, diagnose); "
             f"this entry point integrates with diffrax: use one of {tuple(ADAPTIVE_SOLVERS)}"
         )
     else:
-        solver = ADAPTIVE_SOLVERS[options.solver]()
-    return SolveConfig(solver, float(options.rtol), float(options.atol), int(options.max_steps))
+        solver = ADAPTIVE_SOLVERS[name]()
+    return SolveConfig(
+        solver,
+        float(resolved(options.rtol, "rtol")),
+        float(resolved(options.atol, "atol")),
+        int(resolved(options.max_steps, "max_steps")),
+    )
 
 
 def resolve_diffrax(
@@ -306,7 +323,8 @@ def resolve_diffrax(
     if options.max_steps is None:
         horizon = options.orbits if horizon_orbits is None else horizon_orbits
         options = options.replace(
-            max_steps=int(budget) * default_max_steps(horizon, options.rtol, stiffness_factor(model))
+            max_steps=int(budget)
+            * default_max_steps(horizon, resolved(options.rtol, "rtol"), stiffness_factor(model))
         )
     options = options.replace(mother=options.mother_for(sit))
     return RunRecord(params, sit, options, model, solve=solve_config(options))

@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 import diffrax
 import equinox as eqx
+from jaxtyping import Array, PyTree
 
 
 class SolveConfig(eqx.Module):
@@ -63,3 +64,10 @@ class SolveConfig(eqx.Module):
             adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,
             throw=False,
         )
+
+
+def saved(sol: diffrax.Solution) -> tuple[Array, PyTree]:
+    """``(sol.ts, sol.ys)`` of a solve of `SolveConfig.diffeqsolve`: every ``SaveAt`` of the
+    package saves both (diffrax types them ``Optional``)."""
+    assert sol.ts is not None and sol.ys is not None, "the solve saved no times or states"
+    return sol.ts, sol.ys
