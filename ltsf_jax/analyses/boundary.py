@@ -45,8 +45,8 @@ from ..physics.dynamics import Model, angle_and_rate, frame_components, in_plane
 from ..physics.initial import initial_full
 from ..solvers.integrate import solve
 from ..solvers.options import RunOptions
-from ..solvers.record import LOOP_DEFAULTS, RunRecord
-from ..solvers.solve import SolveConfig
+from ..solvers.record import LOOP_DEFAULTS, RunRecord, resolved_field
+from ..solvers.solve import SolveConfig, saved
 
 BOUNDARIES = ("pendulum", "spinning")
 
@@ -104,17 +104,16 @@ def indicator(
     `IndicatorSettings` (`IndicatorSettings.for_run`).
     """
     y0 = initial_full(model, theta0, omega_ratio, True)
-    sol = solve(
-        model, y0, tau1, settings.n_save, settings.config(), reduced=False, adjoint=diffrax.ForwardMode()
-    )
+    n_save = resolved_field(settings.n_save, "n_save")
+    sol = solve(model, y0, tau1, n_save, settings.config(), reduced=False, adjoint=diffrax.ForwardMode())
     check_choice("boundary", boundary, BOUNDARIES)
-    ys = sol.ys
+    ts, ys = saved(sol)
     alpha, rate = angle_and_rate(in_plane(ys, model.situation))
     if boundary == "pendulum":
         other = 0.5 * math.pi - jnp.abs(jnp.unwrap(alpha))
     else:
         other = jnp.sign(omega_ratio) * rate
-    g = softmin(jnp.concatenate([tension_margin(sol.ts, ys, model).ravel(), other]), settings.temperature)
+    g = softmin(jnp.concatenate([tension_margin(ts, ys, model).ravel(), other]), settings.temperature)
     return jnp.where(sol.result == diffrax.RESULTS.successful, g, jnp.nan)
 
 
@@ -201,11 +200,12 @@ class IndicatorSettings(eqx.Module):
         return IndicatorSettings(
             n_save=int(400 * o.orbits) + 1 if self.n_save is None else self.n_save,
             temperature=self.temperature,
-            rtol=o.rtol / 10 if self.rtol is None else self.rtol,
-            atol=o.atol / 10 if self.atol is None else self.atol,
+            rtol=resolved_field(o.rtol, "rtol") / 10 if self.rtol is None else self.rtol,
+            atol=resolved_field(o.atol, "atol") / 10 if self.atol is None else self.atol,
             max_steps=self.max_steps,
         )
 
     def config(self) -> SolveConfig:
         """The indicator solve's `SolveConfig` (Tsit5), of resolved settings."""
-        return SolveConfig(diffrax.Tsit5(), float(self.rtol), float(self.atol), int(self.max_steps))
+        rtol, atol = resolved_field(self.rtol, "rtol"), resolved_field(self.atol, "atol")
+        return SolveConfig(diffrax.Tsit5(), float(rtol), float(atol), int(self.max_steps))

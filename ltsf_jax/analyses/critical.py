@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import numpy as np
 
@@ -202,6 +203,12 @@ class ClassLine:
         last_b = (x[last], x[last + 1]) if last < x.size - 1 else None
         return first_b, last_b
 
+    def brackets(self, boundary):
+        """`extremes` of a boundary the scans have found: both brackets exist."""
+        first, last = self.extremes(boundary)
+        assert first is not None and last is not None, f"the {boundary} boundary has lost a bracket"
+        return first, last
+
 
 def class_boundaries(line: ClassLine, search: SearchOptions) -> dict[str, BoundarySearch]:
     """The class boundaries on ``line`` (see module docstring; ``search``: `SearchOptions`)."""
@@ -244,7 +251,7 @@ def class_boundaries(line: ClassLine, search: SearchOptions) -> dict[str, Bounda
         line.add(np.concatenate([scan_grid(a, z) for a, z in scans.values()] or [np.empty(0)]))
         grown = False
         for b, span in scans.items():
-            first, last = line.extremes(b)
+            first, last = line.brackets(b)
             if first[1] - span[0] < 0.5 * margin and span[0] > lo:
                 span[0], grown = max(lo, span[0] - margin), True
             if span[1] - last[0] < 0.5 * margin and span[1] < hi:
@@ -253,17 +260,17 @@ def class_boundaries(line: ClassLine, search: SearchOptions) -> dict[str, Bounda
             break
     # nested grids on the brackets of the first new and the last old value
     for _ in range(64):
-        todo = {br for b in scans for br in line.extremes(b) if br[1] - br[0] > tol}
+        todo = {br for b in scans for br in line.brackets(b) if br[1] - br[0] > tol}
         if not todo:
             break
         line.add(np.concatenate([np.linspace(a, z, points + 2)[1:-1] for a, z in todo]))
     for b, (s0, s1) in scans.items():
-        first, last = line.extremes(b)
+        first, last = line.brackets(b)
         ok = max(first[1] - first[0], last[1] - last[0]) <= tol * (1 + 1e-9)
         x, new = line.labelled(b)
         fine = scan_grid(s0, s1)
         changes = int(np.count_nonzero(np.diff(new[np.isin(x, fine)].astype(int))))
-        common = dict(
+        common: dict[str, Any] = dict(
             method="bisection",
             converged=ok,
             converged_by="width" if ok else "",

@@ -31,7 +31,7 @@ import math
 
 import diffrax
 import equinox as eqx
-import jax
+import jax.core
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Complex, Float, Int
@@ -44,7 +44,7 @@ from ..physics.params import FormationParams
 from ..physics.situations import get_situation
 from ..solvers.events import EventSystem, over_starts, restart_loop, sequential_on_cpu
 from ..solvers.options import RunOptions
-from ..solvers.solve import SolveConfig
+from ..solvers.solve import SolveConfig, saved
 from .poincare import KINKS, reduced_map_record, return_map
 from .section import check_direction, embed_section_point, section_matrix
 
@@ -146,7 +146,8 @@ def _min_strain(model: Model, x, tau, config: SolveConfig, n=1024):
     sol = config.diffeqsolve(
         reduced_vector_field, embed_section_point(x), 0.0, ts[-1], args=model, saveat=diffrax.SaveAt(ts=ts)
     )
-    return jnp.min(jnp.sqrt(sol.ys[:, 0] ** 2 + sol.ys[:, 2] ** 2)) - 1.0
+    ys = saved(sol)[1]
+    return jnp.min(jnp.sqrt(ys[:, 0] ** 2 + ys[:, 2] ** 2)) - 1.0
 
 
 def _periodic_internal(
@@ -194,6 +195,7 @@ def _periodic_internal(
         x, it, stopped, _, _, _, _, _ = c
         # under vmap the body also runs for finished lanes: give them an empty horizon
         Px, DP, tau, ok = evaluate(x, jnp.where(stopped, 0.0, horizon))
+        assert DP is not None  # return_map with its Jacobian
         r = Px - x
         res = jnp.max(jnp.abs(r))
         conv = ok & (res < tolerance)

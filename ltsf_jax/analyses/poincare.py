@@ -44,7 +44,7 @@ from ..physics.params import FormationParams
 from ..solvers.events import EventSystem, over_starts, restart_loop, sequential_on_cpu
 from ..solvers.options import RunOptions
 from ..solvers.record import RunRecord, resolve_diffrax
-from ..solvers.solve import SolveConfig
+from ..solvers.solve import SolveConfig, saved
 from .section import SECTION_EMBEDDING, check_direction, embed_section_point, section_matrix
 
 KINKS = ("events", "step")
@@ -118,7 +118,7 @@ def return_map(
                 saveat=diffrax.SaveAt(t1=True),
                 adjoint=diffrax.ForwardMode(),
             )
-            return sol.ys[-1]
+            return saved(sol)[1][-1]
 
         PhiE = jax.jacfwd(flow)(x)
     f = reduced_vector_field(tau_s, xif, model)

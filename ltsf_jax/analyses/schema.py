@@ -18,7 +18,7 @@ import xarray as xr
 
 from ..core.version import __version__
 from ..solvers.diagnostics import SolveStatus
-from ..solvers.record import RunRecord
+from ..solvers.record import RunRecord, resolved_field
 from .classify import Motion
 
 
@@ -157,9 +157,9 @@ def attributes(record: RunRecord, *, collapse_threshold: float, paired: bool, pa
         "prestretch": int(o.prestretch),
         "smoothing": float(o.smoothing),
         "solver": o.solver,
-        "rtol": float(o.rtol),
-        "atol": float(o.atol),
-        "max_steps": int(o.max_steps),
+        "rtol": float(resolved_field(o.rtol, "rtol")),
+        "atol": float(resolved_field(o.atol, "atol")),
+        "max_steps": int(resolved_field(o.max_steps, "max_steps")),
         "steps_per_orbit": int(o.steps_per_orbit),
         "true_anomaly0_rad": float(o.true_anomaly0_rad),
         "dtype": o.dtype,

@@ -48,7 +48,7 @@ from ..physics.situations import get_situation
 from ..solvers.events import EventSystem, event_ok, over_starts, restart_loop, segment, sequential_on_cpu
 from ..solvers.options import RunOptions
 from ..solvers.record import resolve_diffrax
-from ..solvers.solve import SolveConfig
+from ..solvers.solve import SolveConfig, saved
 
 DIRECTIONS = (-1, 0, 1)
 METHODS = ("refine", "restart")
@@ -143,8 +143,10 @@ def _refine_crossings(
         t_hi = ts[jnp.minimum(k + 2, n_samples - 1)]
         s = jnp.sign(a[k])
         seg = segment(system, t_lo, start, t_hi, (s, s * a[k], jnp.asarray(1.0)), config)
-        yf = jax.tree_util.tree_map(lambda u: u[-1], seg.ys)
-        return seg.ts[-1], yf, event_ok(seg.result) & seg.event_mask
+        ts_seg, ys_seg = saved(seg)
+        yf = jax.tree_util.tree_map(lambda u: u[-1], ys_seg)
+        assert seg.event_mask is not None  # the segment's solve has an event
+        return ts_seg[-1], yf, event_ok(seg.result) & seg.event_mask
 
     t_c, y_c, found = jax.vmap(refine)(idx)
     xi_c = jax.vmap(system.xi)(y_c)

@@ -10,6 +10,7 @@ theorem gives ``d omega_c / dp`` from two forward derivatives, and continuation 
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import jax.numpy as jnp
 import numpy as np
@@ -31,10 +32,12 @@ SENSITIVITY_PARAMETERS = ("axial_stiffness_N", "rest_length_m", "mass_kg", "orbi
 def _internal_derivatives(params: FormationParams) -> dict[str, tuple[float, float]]:
     """``(d rho/dp, d kappa/dp)`` for ``rho = (mu/Omega^2)^(1/3)/L0``, ``kappa = EA/(m Omega^2 L0)``."""
     rho, kappa = params.rho, params.kappa
+    # one number each: the caller has refused an asymmetric formation (require_symmetric)
+    EA, L0, m = (cast(float, v) for v in (params.axial_stiffness_N, params.rest_length_m, params.mass_kg))
     return {
-        "axial_stiffness_N": (0.0, kappa / params.axial_stiffness_N),
-        "rest_length_m": (-rho / params.rest_length_m, -kappa / params.rest_length_m),
-        "mass_kg": (0.0, -kappa / params.mass_kg),
+        "axial_stiffness_N": (0.0, kappa / EA),
+        "rest_length_m": (-rho / L0, -kappa / L0),
+        "mass_kg": (0.0, -kappa / m),
         "orbit_rate_rad_s": (
             -2.0 / 3.0 * rho / params.orbit_rate_rad_s,
             -2.0 * kappa / params.orbit_rate_rad_s,
@@ -135,7 +138,7 @@ def boundary_curve(
                 f"no {boundary} class change for |omega0/Omega| in [0, 6] at theta0 = {th[center]:.4f}: "
                 "give start"
             )
-        start = 0.5 * (bracket[0] + bracket[1])
+        start = cast(float, 0.5 * (bracket[0] + bracket[1]))  # a NumPy float64 (a float)
     values = np.full(th.size, np.nan)
     residuals = np.full(th.size, np.nan)
     converged_by = np.full(th.size, "", dtype=object)

@@ -40,7 +40,7 @@ from ..physics.params import FormationParams
 from ..solvers.events import EventSystem
 from ..solvers.options import RunOptions
 from ..solvers.record import RunRecord
-from ..solvers.solve import SolveConfig
+from ..solvers.solve import SolveConfig, saved
 from .periodic import verdict
 from .poincare import reduced_map_record
 
@@ -64,7 +64,7 @@ def _map_and_jacobian(model: Model, xi, tau1, n_save, config: SolveConfig):
     sol = config.diffeqsolve(
         system.field, (xi, jnp.eye(4)), 0.0, tau1, saveat=diffrax.SaveAt(ts=jnp.linspace(0.0, tau1, n_save))
     )
-    ys, Phi = sol.ys
+    ys, Phi = saved(sol)[1]
     return ys[-1], Phi[-1], ys, sol.result == diffrax.RESULTS.successful
 
 

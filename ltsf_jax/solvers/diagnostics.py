@@ -10,6 +10,7 @@ from __future__ import annotations
 import enum
 
 import equinox as eqx
+import numpy as np
 from jaxtyping import Array, Float, Int
 
 
@@ -42,20 +43,23 @@ class Diagnostics(eqx.Module):
     the horizon, or for a failed solve (``status != 0``) the last accepted step (a
     splitting solver's run that failed because its state turned non-finite keeps that
     state).
+
+    The arrays are JAX arrays out of the loop, NumPy arrays once gathered on the host
+    (`ltsf_jax.sweep`, the critical values).
     """
 
-    min_distance_01: Float[Array, "*batch"]
-    min_distance_02: Float[Array, "*batch"]
-    max_abs_angle: Float[Array, "*batch"]
-    angle_min: Float[Array, "*batch"]
-    angle_max: Float[Array, "*batch"]
-    total_rotation: Float[Array, "*batch"]
-    spin_sign_changes: Int[Array, "*batch"]
-    slack_fraction: Float[Array, "*batch"]
-    jacobi_drift: Float[Array, "*batch"]
-    num_steps: Int[Array, "*batch"]
-    num_rejected_steps: Int[Array, "*batch"]
-    status: Int[Array, "*batch"]
-    final_position: Float[Array, "*batch 3 3"] | None = None
-    final_velocity: Float[Array, "*batch 3 3"] | None = None
-    final_time: Float[Array, "*batch"] | None = None
+    min_distance_01: Float[Array | np.ndarray, "*batch"]
+    min_distance_02: Float[Array | np.ndarray, "*batch"]
+    max_abs_angle: Float[Array | np.ndarray, "*batch"]
+    angle_min: Float[Array | np.ndarray, "*batch"]
+    angle_max: Float[Array | np.ndarray, "*batch"]
+    total_rotation: Float[Array | np.ndarray, "*batch"]
+    spin_sign_changes: Int[Array | np.ndarray, "*batch"]
+    slack_fraction: Float[Array | np.ndarray, "*batch"]
+    jacobi_drift: Float[Array | np.ndarray, "*batch"]
+    num_steps: Int[Array | np.ndarray, "*batch"]
+    num_rejected_steps: Int[Array | np.ndarray, "*batch"]
+    status: Int[Array | np.ndarray, "*batch"]
+    final_position: Float[Array | np.ndarray, "*batch 3 3"] | None = None
+    final_velocity: Float[Array | np.ndarray, "*batch 3 3"] | None = None
+    final_time: Float[Array | np.ndarray, "*batch"] | None = None

@@ -23,7 +23,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import optimistix as optx
-from jaxtyping import Array
+from jaxtyping import Array, PyTree
 
 from ..physics.dynamics import Model, full_vector_field, in_plane, reduced_vector_field
 from .solve import SolveConfig, saved
@@ -151,7 +151,7 @@ class RestartState(eqx.Module):
     """The carry of `restart_loop`: where the run is, and the crossings recorded so far."""
 
     tau: Array
-    state: object
+    state: PyTree
     sec_root: Array
     kink_root: Array
     count: Array
@@ -160,7 +160,7 @@ class RestartState(eqx.Module):
     failed: Array
     reached_end: Array
     t_buf: Array
-    state_buf: object
+    state_buf: PyTree
     dir_buf: Array
 
 
@@ -175,7 +175,7 @@ def restart_loop(
     both,
     max_points,
     max_segments,
-    skip_start=False,
+    skip_start: bool | Array = False,
 ):
     """Crossings of ``a = 0, b > 0`` in ``(tau0, tau_end]`` by restarting at each event.
 

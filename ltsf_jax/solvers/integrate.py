@@ -35,7 +35,7 @@ from ..physics.orbit import mean_of_true, true_anomaly
 from ..physics.params import DimensionlessGroups, FormationParams
 from ..physics.situations import Situation
 from .options import RunOptions
-from .record import RunRecord, resolve_diffrax, resolved
+from .record import RunRecord, resolve_diffrax, resolved_field
 from .solve import SolveConfig, saved
 
 SAVES_PER_ORBIT = 400
@@ -187,7 +187,7 @@ def simulate(
         orbit_rate_rad_s=W,
         rest_length_m=L0,
         situation=record.situation,
-        model=resolved(record.options.model, "model"),
+        model=resolved_field(record.options.model, "model"),
         eccentricity=params.eccentricity,
         true_anomaly0_rad=record.options.true_anomaly0_rad,
         options=record.options,

@@ -47,11 +47,11 @@ PAPER_KAPPA = FormationParams().kappa  # the paper's kappa, ~8417: the step budg
 T = TypeVar("T")
 
 
-def resolved(value: T | None, name: str) -> T:
-    """``value``, a `RunOptions` field that a record has resolved (``name`` for the error):
-    a ``ValueError`` if it is still ``None``."""
+def resolved_field(value: T | None, name: str) -> T:
+    """``value``, a settings field that has been resolved (a `RunOptions` field of a
+    `RunRecord`, say; ``name`` for the error): a ``ValueError`` if it is still ``None``."""
     if value is None:
-        raise ValueError(f"the run setting {name} is not resolved (None): make a RunRecord first")
+        raise ValueError(f"the setting {name} is not resolved (None): resolve the settings first")
     return value
 
 
@@ -257,15 +257,15 @@ def resolve_loop(
             math.ceil(options.orbits * options.steps_per_orbit) + 2
             if fixed
             else default_max_steps(
-                options.orbits, resolved(options.rtol, "rtol"), stiffness_factor(model, kappa)
+                options.orbits, resolved_field(options.rtol, "rtol"), stiffness_factor(model, kappa)
             )
         )
         options = options.replace(max_steps=int(budget))
     options = options.replace(mother=options.mother_for(sit), model=options.model or "full")
     loop = LoopSettings(
-        rtol=float(resolved(options.rtol, "rtol")),
-        atol=float(resolved(options.atol, "atol")),
-        max_steps=int(resolved(options.max_steps, "max_steps")),
+        rtol=float(resolved_field(options.rtol, "rtol")),
+        atol=float(resolved_field(options.atol, "atol")),
+        max_steps=int(resolved_field(options.max_steps, "max_steps")),
         solver=solver,
         steps_per_orbit=int(options.steps_per_orbit),
         dtype=options.dtype,
@@ -283,7 +283,7 @@ def solve_config(options: RunOptions) -> SolveConfig:
             "values, "
             "stores); this entry point integrates with diffrax in float64: use dtype='float64'"
         )
-    name = resolved(options.solver, "solver")
+    name = resolved_field(options.solver, "solver")
     if isinstance(name, diffrax.AbstractSolver):
         solver = name
     elif name in SPLITTING_SOLVERS:
@@ -295,9 +295,9 @@ def solve_config(options: RunOptions) -> SolveConfig:
         solver = ADAPTIVE_SOLVERS[name]()
     return SolveConfig(
         solver,
-        float(resolved(options.rtol, "rtol")),
-        float(resolved(options.atol, "atol")),
-        int(resolved(options.max_steps, "max_steps")),
+        float(resolved_field(options.rtol, "rtol")),
+        float(resolved_field(options.atol, "atol")),
+        int(resolved_field(options.max_steps, "max_steps")),
     )
 
 
@@ -324,7 +324,7 @@ def resolve_diffrax(
         horizon = options.orbits if horizon_orbits is None else horizon_orbits
         options = options.replace(
             max_steps=int(budget)
-            * default_max_steps(horizon, resolved(options.rtol, "rtol"), stiffness_factor(model))
+            * default_max_steps(horizon, resolved_field(options.rtol, "rtol"), stiffness_factor(model))
         )
     options = options.replace(mother=options.mother_for(sit))
     return RunRecord(params, sit, options, model, solve=solve_config(options))
