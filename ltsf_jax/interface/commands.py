@@ -10,11 +10,15 @@ from __future__ import annotations
 import time
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from . import outputs
 from .flags import options_of, params_of
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 # a stored sweep's settings (`ltsf_jax.analyses.schema.attributes`) -> the flag that sets them
 SETTING_FLAGS = {
@@ -70,7 +74,7 @@ def domain(args):
     matplotlib.use("Agg")
     t = time.perf_counter()
     options = options_of(args, solver=args.solver, steps_per_orbit=args.steps_per_orbit, dtype=args.dtype)
-    kw = dict(collapse_threshold=args.threshold, progress=not args.quiet)
+    kw: dict[str, Any] = dict(collapse_threshold=args.threshold, progress=not args.quiet)
     if args.store is not None:  # resumable: computes only the chunks not yet in the store
         # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
         from ..storage.executors import sweep_to_store
@@ -115,9 +119,9 @@ def domain(args):
         print(f"wrote {where}")
         problems += [problem] if problem else []
     if args.plot:
-        ax = domain_map(ds)
+        fig = cast("Figure", domain_map(ds).figure)  # a figure of its own, not a subfigure
         where, problem = outputs.write_or_rescue(
-            lambda path: ax.figure.savefig(path, dpi=130), Path(args.plot), "--plot"
+            lambda path: fig.savefig(path, dpi=130), Path(args.plot), "--plot"
         )
         print(f"wrote {where}")
         problems += [problem] if problem else []

@@ -34,6 +34,8 @@ import dataclasses
 import math
 import os
 import time
+from collections.abc import Iterable
+from typing import Any, cast
 
 import jax
 import numpy as np
@@ -62,7 +64,7 @@ def resolve_devices(devices=None) -> tuple:
                 f"{devices!r}"
             )
         return tuple(local[: int(devices)])
-    out = tuple(devices)
+    out = tuple(cast(Iterable, devices))  # a sequence of jax.Device, or refused below
     if not out or not all(isinstance(d, jax.Device) for d in out):
         raise ValueError(
             f"devices must be None, an int or a non-empty sequence of jax.Device, got {devices!r}"
@@ -322,26 +324,28 @@ def _run_ray(
         raise ValueError("with executor='ray', devices must be None or an int (per worker)")
     t0 = time.perf_counter()
     started = False
+    # ray.init annotates logging_level as an int, though its default is the name "info": the ignores
     if not ray.is_initialized():
         if address is None:
             ray.init(
                 address="local",
                 num_cpus=workers or os.cpu_count(),
                 include_dashboard=False,
-                logging_level="ERROR",
+                logging_level="ERROR",  # pyright: ignore[reportArgumentType]
                 log_to_driver=False,
             )
             started = True
         else:
-            ray.init(address=address, logging_level="ERROR", log_to_driver=False)
-    actors = []
+            ray.init(address=address, logging_level="ERROR", log_to_driver=False)  # pyright: ignore[reportArgumentType]
+    actors: list[Any] = []  # handles of the workers (Ray types them ActorProxy, ray.kill ActorHandle)
     try:
         n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
-        opts = {"num_cpus": 1} | dict(worker_options or {})
+        opts: dict[str, Any] = {"num_cpus": 1} | dict(worker_options or {})
         cls = ray.remote(**opts)(_Worker)
         n = min(n, len(pending))
         actors = [
-            cls.remote(spec, str(cstore.path.resolve()), bool(jax.config.jax_enable_x64), devices)
+            # jax's Config declares no attribute per flag (they are set at runtime): the ignore
+            cls.remote(spec, str(cstore.path.resolve()), bool(jax.config.jax_enable_x64), devices)  # pyright: ignore[reportAttributeAccessIssue]
             for _ in range(n)
         ]
         n_dev = ray.get(actors[0].info.remote())[1]

@@ -30,6 +30,7 @@ import shutil
 import uuid
 import warnings
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import xarray as xr
@@ -98,7 +99,7 @@ class ChunkStore:
         self.path = Path(path)
         self.spec = spec
         self._group = zarr.open_group(str(self.path), mode="r+")
-        self._arrays = {name: self._group[name] for name in DATA_VARS + ("done",)}
+        self._arrays = {name: cast(zarr.Array, self._group[name]) for name in DATA_VARS + ("done",)}
 
     @classmethod
     def open(cls, path, spec: SweepSpec, *, create: bool = True) -> ChunkStore:
@@ -124,7 +125,7 @@ class ChunkStore:
             out = np.zeros(self.spec.chunk_grid, dtype=bool)
             for idx in itertools.product(*(range(n) for n in self.spec.chunk_grid)):
                 try:
-                    out[idx] = int(arr[idx]) == 1
+                    out[idx] = int(cast(np.integer, arr[idx])) == 1  # one flag
                 except Exception:
                     pass
             return out
@@ -237,19 +238,19 @@ def check_compatible(path, spec: SweepSpec) -> None:
             "another path"
         )
     want = _jsonable(spec.attrs())
-    differences = [
+    differences: list[tuple[str, object, object]] = [
         (key, attrs.get(key, "<absent>"), want.get(key, "<absent>"))
         for key in sorted(set(want) | set(attrs))
         if key not in _NOT_COMPARED and (key not in attrs or key not in want or attrs[key] != want[key])
     ]
-    tile = done_attrs.get("chunk_tile")
+    tile = cast("list[int] | None", done_attrs.get("chunk_tile"))  # as _create wrote it
     if tile != list(spec.tile):
         differences.append(("chunk_size", math.prod(tile or [0]), spec.batch))
     for name, var in spec.coords().items():
         if name in schema.STATE_COORDS:
             continue
         values = var.values
-        stored = np.asarray(group[name][...]) if name in group else None
+        stored = np.asarray(cast(zarr.Array, group[name])[...]) if name in group else None
         if stored is None or stored.shape != values.shape or not np.array_equal(stored, values):
             differences.append(
                 (f"{name} grid", "absent" if stored is None else _describe(stored), _describe(values))
@@ -261,7 +262,8 @@ def check_compatible(path, spec: SweepSpec) -> None:
 def stored_chunk_size(path) -> int | None:
     """The runs per chunk of the sweep store at ``path`` (``None`` if there is none)."""
     try:
-        tile = zarr.open_group(str(path), mode="r", use_consolidated=False)["done"].attrs.get("chunk_tile")
+        done = zarr.open_group(str(path), mode="r", use_consolidated=False)["done"]
+        tile = cast("list[int] | None", done.attrs.get("chunk_tile"))
     except Exception:  # noqa: BLE001 - no store, or not a sweep store: the caller decides
         return None
     return math.prod(tile) if tile else None
