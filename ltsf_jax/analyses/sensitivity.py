@@ -18,7 +18,7 @@ import xarray as xr
 
 from ..core.validation import check_choice, check_grid
 from ..physics.dynamics import require_symmetric
-from ..physics.params import FormationParams
+from ..physics.params import FormationParams, one_value
 from ..solvers.options import RunOptions
 from ..solvers.record import resolve_loop
 from .boundary import BOUNDARIES, indicator_jvp, omega_indicator
@@ -32,8 +32,7 @@ SENSITIVITY_PARAMETERS = ("axial_stiffness_N", "rest_length_m", "mass_kg", "orbi
 def _internal_derivatives(params: FormationParams) -> dict[str, tuple[float, float]]:
     """``(d rho/dp, d kappa/dp)`` for ``rho = (mu/Omega^2)^(1/3)/L0``, ``kappa = EA/(m Omega^2 L0)``."""
     rho, kappa = params.rho, params.kappa
-    # one number each: the caller has refused an asymmetric formation (require_symmetric)
-    EA, L0, m = (cast(float, v) for v in (params.axial_stiffness_N, params.rest_length_m, params.mass_kg))
+    EA, L0, m = (one_value(v) for v in (params.axial_stiffness_N, params.rest_length_m, params.mass_kg))
     return {
         "axial_stiffness_N": (0.0, kappa / EA),
         "rest_length_m": (-rho / L0, -kappa / L0),

@@ -60,6 +60,13 @@ def per_entry(name: str) -> Callable[[Any], Any]:
     return lambda value: check_per_entry(name, value, count, what)
 
 
+def one_value(value: float | tuple[float, ...]) -> float:
+    """A `PER_ENTRY` field of a formation with one number for it (equal bodies and tethers,
+    which the caller assumes, or has required: ``require_symmetric``), as it is; typed as
+    that number."""
+    return cast(float, value)
+
+
 class FormationParams(eqx.Module):
     """SI parameters of the linear tethered formation; defaults are the paper's values.
 

@@ -14,6 +14,7 @@ from jaxtyping import PRNGKeyArray
 
 from ..analyses.classify import Motion, classify, diagnostics_from_samples
 from ..core.validation import check_choice, check_finite, check_fraction, check_int, require_float64
+from ..physics.params import one_value
 from ..solvers.integrate import Trajectory
 from .rig import SAMPLING, THRUSTERS, ExperimentRecord, Testbed, as_key, check_duration, simulate_rig
 
@@ -139,7 +140,7 @@ def run_experiment(
         mother=mother,
     )
     t, meas, true_r, true_v, cmd, thrust, open_, mass = outs
-    W, L = testbed.params.orbit_rate_rad_s, testbed.params.rest_length_m
+    W, L = testbed.params.orbit_rate_rad_s, one_value(testbed.params.rest_length_m)
     rel = meas[:, 1:, :] - meas[:, :1, :]
     dist = jnp.linalg.norm(rel, axis=-1)
     angle = angle_series(rel[:, 0])

@@ -36,11 +36,12 @@ from ..physics.dynamics import MOTHER_MODES, coriolis, make_model
 from ..physics.gravity import tidal_acceleration
 from ..physics.initial import equilibrium_length, initial_full
 from ..physics.orbit import require_circular
+from ..physics.params import one_value
 from ..physics.situations import Situation, get_situation
 from ..solvers.integrate import Trajectory
 from ..solvers.options import RunOptions
-from ..solvers.record import merge_options, solve_config
-from ..solvers.solve import SolveConfig
+from ..solvers.record import merge_options, resolved_field, solve_config
+from ..solvers.solve import SolveConfig, saved
 from .similarity import TestbedParams
 
 
@@ -78,6 +79,7 @@ def table_plant(tb: TestbedParams, situation: Situation, held: bool) -> TablePla
 def equivalent_acceleration(plant: TablePlant, r_m, v_m_s):
     """In-plane equivalent acceleration (P8–P11) at table positions/velocities ``(..., 2)``."""
     L, W = plant.length_unit_m, plant.orbit_rate_rad_s
+    assert L is not None  # a plant of table_plant
     r3 = r_m @ plant.basis
     v3 = v_m_s @ plant.basis
     tidal = tidal_acceleration(r3 / L, plant.rho) * (W * W * L)
@@ -170,7 +172,7 @@ def initial_table_state(
     if prestretch:
         model = make_model(testbed.formation.rho, testbed.formation.kappa, sit)
         d0 = equilibrium_length(model, theta0, omega_ratio)
-    L, w = testbed.rest_length_m * d0, omega_ratio * testbed.orbit_rate_rad_s
+    L, w = one_value(testbed.rest_length_m) * d0, omega_ratio * testbed.orbit_rate_rad_s  # equal tethers here
     s, c = jnp.sin(jnp.asarray(theta0, float)), jnp.cos(jnp.asarray(theta0, float))
     r1 = L * jnp.stack([s, c])
     v1 = w * L * jnp.stack([c, -s])
@@ -254,7 +256,9 @@ def simulate_testbed(
     n_save = int(400 * orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
     t1 = orbits * testbed.orbital_period_s
     options = options.with_defaults(
-        atol=options.rtol * testbed.formation.length_unit_m * min(1.0, testbed.orbit_rate_rad_s),
+        atol=resolved_field(options.rtol, "rtol")
+        * testbed.formation.length_unit_m
+        * min(1.0, testbed.orbit_rate_rad_s),
         max_steps=int(16384 * math.ceil(orbits)) + 4096,
     ).replace(mother="held" if held else "free")
     plant = table_plant(testbed, sit, held)
@@ -263,9 +267,9 @@ def simulate_testbed(
     sol = _solve_continuous(
         plant, y0, f(t1), n_save, f(m), f(m0), (f(m1) - f(m0)) / t1, solve_config(options)
     )
-    ys = sol.ys
+    ts, ys = saved(sol)
     return Trajectory(
-        t_s=sol.ts,
+        t_s=ts,
         positions_m=ys[:, 0] @ plant.basis,
         velocities_m_s=ys[:, 1] @ plant.basis,
         result=sol.result,

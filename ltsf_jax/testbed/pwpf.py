@@ -45,6 +45,7 @@ from typing import NamedTuple
 
 import equinox as eqx
 import jax
+import jax.core
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
@@ -101,10 +102,10 @@ class PWPF(eqx.Module):
     validated when concrete. Use ``init(shape)`` and ``step(state, command, dt_s)``.
     """
 
-    gain: Float[ArrayLike, ""] = 4.5
-    time_constant_s: Float[ArrayLike, ""] = 0.15
-    u_on: Float[ArrayLike, ""] = 0.45
-    u_off: Float[ArrayLike, ""] = 0.15
+    gain: Float[Array, ""] | float = 4.5
+    time_constant_s: Float[Array, ""] | float = 0.15
+    u_on: Float[Array, ""] | float = 0.45
+    u_off: Float[Array, ""] | float = 0.15
     min_pulse_s: float = eqx.field(default=0.0, static=True)
     temperature: float = eqx.field(default=0.0, static=True)
     straight_through: bool = eqx.field(default=False, static=True)
@@ -174,7 +175,10 @@ class PWPF(eqx.Module):
         return PWPFState(filter=z, latch=z, pulse_time_s=z)
 
     def step(
-        self, state: PWPFState, command: Float[ArrayLike, "*axes"], dt_s: Float[ArrayLike, ""]
+        self,
+        state: PWPFState,
+        command: Float[ArrayLike, "*axes"],
+        dt_s: Float[Array | np.ndarray, ""] | float,
     ) -> tuple[PWPFState, Float[Array, "*axes"]]:
         """Advance one sample: trigger on ``f_k``, emit ``u_k``, filter exactly over ``dt_s``.
 

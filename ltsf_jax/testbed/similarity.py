@@ -57,7 +57,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ..core.validation import check_positive
-from ..physics.params import RATIOS, FormationParams, per_entry
+from ..physics.params import RATIOS, FormationParams, one_value, per_entry
 from ..solvers.integrate import Trajectory
 
 PAPER_TESTBED = dict(mass_kg=9.5, orbit_rate_rad_s=0.05, rest_length_m=0.45)
@@ -86,13 +86,13 @@ def p16_residual(orbit: FormationParams, *, mass_kg: float, orbit_rate_rad_s: fl
     """
     check_positive("mass_kg", mass_kg)
     check_positive("orbit_rate_rad_s", orbit_rate_rad_s)
-    return mass_kg * orbit_rate_rad_s**2 / (orbit.mass_kg * orbit.orbit_rate_rad_s**2) - 1.0
+    return mass_kg * orbit_rate_rad_s**2 / (one_value(orbit.mass_kg) * orbit.orbit_rate_rad_s**2) - 1.0
 
 
 def geometric_axial_stiffness_N(orbit: FormationParams, *, rest_length_m: float) -> float:
     """Geometrically scaled tether ``EA_g = EA L_g0/L0`` (the assumption behind P16), N."""
     check_positive("rest_length_m", rest_length_m)
-    return orbit.axial_stiffness_N * rest_length_m / orbit.rest_length_m
+    return one_value(orbit.axial_stiffness_N) * rest_length_m / one_value(orbit.rest_length_m)
 
 
 def p10_axial_stiffness_N(orbit: FormationParams, *, mass_kg: float, rest_length_m: float) -> float:
@@ -103,7 +103,8 @@ def p10_axial_stiffness_N(orbit: FormationParams, *, mass_kg: float, rest_length
     """
     check_positive("mass_kg", mass_kg)
     check_positive("rest_length_m", rest_length_m)
-    return orbit.axial_stiffness_N * (mass_kg / orbit.mass_kg) * (rest_length_m / orbit.rest_length_m)
+    EA, m, L0 = (one_value(v) for v in (orbit.axial_stiffness_N, orbit.mass_kg, orbit.rest_length_m))
+    return EA * (mass_kg / m) * (rest_length_m / L0)
 
 
 def p10_stiffness_factor(orbit: FormationParams, *, orbit_rate_rad_s: float) -> float:
@@ -319,20 +320,23 @@ def testbed_for(
     mu_g = orbit_rate_rad_s**2 * l_rg**3
     if axial_stiffness_N is None:
         axial_stiffness_N = params.K_bar * mass_kg * orbit_rate_rad_s**2 * l_rg
+    masses: float | tuple[float, float, float] = mass_kg
+    lengths: float | tuple[float, float] = rest_length_m
+    stiffnesses: float | tuple[float, float] = axial_stiffness_N
     if (
         params.ratios is not None
     ):  # every body and tether scaled with S1's and its tether's: the ratios kept (§9.2)
         m0, m2, l2, s2 = params.ratios
-        mass_kg, rest_length_m = (
+        masses, lengths = (
             (m0 * mass_kg, float(mass_kg), m2 * mass_kg),
             (float(rest_length_m), l2 * rest_length_m),
         )
-        axial_stiffness_N = (float(axial_stiffness_N), s2 * axial_stiffness_N)
+        stiffnesses = (float(axial_stiffness_N), s2 * axial_stiffness_N)
     scalar = lambda v: v if isinstance(v, tuple) else float(v)
     return TestbedParams(
-        mass_kg=scalar(mass_kg),
-        rest_length_m=scalar(rest_length_m),
-        axial_stiffness_N=scalar(axial_stiffness_N),
+        mass_kg=scalar(masses),
+        rest_length_m=scalar(lengths),
+        axial_stiffness_N=scalar(stiffnesses),
         orbit_rate_rad_s=float(orbit_rate_rad_s),
         mu_m3_s2=float(mu_g),
         orbit=params,
