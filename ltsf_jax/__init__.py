@@ -30,10 +30,10 @@ _PUBLIC = {  # name -> the module (below this package) that defines it
     "CriticalResult": "analyses.critical",
     "critical_values": "analyses.critical",
     "critical_omega": "analyses.taut",
-    "LambdaMaxCurve": "analyses.periodic",
+    "LambdaMaxCurve": "analyses.lambda_max",
     "PeriodicOrbit": "analyses.periodic",
     "Stability": "analyses.periodic",
-    "lambda_max_curve": "analyses.periodic",
+    "lambda_max_curve": "analyses.lambda_max",
     "periodic_orbit": "analyses.periodic",
     "PoincareMap": "analyses.poincare",
     "poincare_jacobian": "analyses.poincare",
@@ -119,7 +119,8 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .analyses.chaos import ChaosIndicators, chaos_indicators, chaos_map
     from .analyses.classify import Motion, classify
     from .analyses.critical import BoundarySearch, CriticalResult, critical_values
-    from .analyses.periodic import LambdaMaxCurve, PeriodicOrbit, Stability, lambda_max_curve, periodic_orbit
+    from .analyses.lambda_max import LambdaMaxCurve, lambda_max_curve
+    from .analyses.periodic import PeriodicOrbit, Stability, periodic_orbit
     from .analyses.poincare import PoincareMap, poincare_jacobian, poincare_map
     from .analyses.ratios import ratio_critical_values, ratio_params, ratio_sweep
     from .analyses.search import SearchOptions

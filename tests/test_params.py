@@ -107,3 +107,19 @@ def test_repr_shows_every_value():
 def test_a_non_number_is_refused_at_construction(value):
     with pytest.raises(ValueError, match="mass_kg must be (a number|one number or 3 numbers)"):
         lj.FormationParams(mass_kg=value)
+
+
+def test_equal_entries_are_one_number(params):
+    """A mass, rest length or stiffness given once per body or tether, all equal, is the
+    paper's formation: stored as one number, so the equal-body analyses take it (the
+    similarity layer's P16 residual below); unequal entries stay one per entry and an
+    analysis that needs one number names the field."""
+    from ltsf_jax.testbed.similarity import p16_residual
+
+    equal = lj.FormationParams(mass_kg=(2e4, 2e4, 2e4), rest_length_m=[1e4, 1e4], axial_stiffness_N=(2e6, 2e6))
+    assert equal == params and equal.mass_kg == 2e4 and equal.ratios is None
+    assert p16_residual(equal, mass_kg=9.5, orbit_rate_rad_s=0.05) == p16_residual(params, mass_kg=9.5, orbit_rate_rad_s=0.05)
+    unequal = lj.FormationParams(mass_kg=(2e4, 1e3, 1e3))
+    assert unequal.mass_kg == (2e4, 1e3, 1e3)
+    with pytest.raises(ValueError, match=r"mass_kg must be one number here \(equal bodies and tethers\)"):
+        p16_residual(unequal, mass_kg=9.5, orbit_rate_rad_s=0.05)

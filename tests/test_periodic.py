@@ -58,9 +58,9 @@ def test_bad_inputs(params):
     with pytest.raises(ValueError, match="max_iterations"):
         po.periodic_orbit(params, 1, 0.0, -1.0, max_iterations=0)
     with pytest.raises(ValueError, match="at"):
-        po.lambda_max_curve(params, 1, np.array([-1.0]), at="end")
+        lj.lambda_max_curve(params, 1, np.array([-1.0]), at="end")
     with pytest.raises(ValueError, match="omega_ratios"):
-        po.lambda_max_curve(params, 1, np.ones((2, 2)))
+        lj.lambda_max_curve(params, 1, np.ones((2, 2)))
 
 
 def test_verdict_and_structure_helpers():
@@ -75,7 +75,7 @@ def test_verdict_and_structure_helpers():
 @pytest.mark.slow
 def test_lambda_max_curve_batch_equals_loop_and_situation2(params):
     w = np.array([-3.0, -0.5])
-    curve = po.lambda_max_curve(params, 2, w, **ORBIT)
+    curve = lj.lambda_max_curve(params, 2, w, **ORBIT)
     assert curve.lambda_max.shape == (2,)
     for i in range(2):
         one = po.periodic_orbit(params, 2, 0.0, w[i], **ORBIT)

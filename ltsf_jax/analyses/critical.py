@@ -87,6 +87,25 @@ class BoundarySearch:
     history: tuple = ()
     grid_step: float = math.nan
 
+    @classmethod
+    def none(cls, boundary: str, runs: int, note: str) -> BoundarySearch:
+        """No class change found (or none searched, as ``note`` says)."""
+        return cls(
+            boundary,
+            CLASS_BOUNDARY,
+            math.nan,
+            NAN2,
+            False,
+            math.nan,
+            0,
+            "bisection",
+            False,
+            "",
+            math.nan,
+            runs,
+            note=note,
+        )
+
     @property
     def width(self) -> float:
         """``interval[1] - interval[0]`` (negative never: a fragmented interval runs upward too)."""
@@ -226,20 +245,8 @@ def class_boundaries(line: ClassLine, search: SearchOptions) -> dict[str, Bounda
     for b in boundaries:
         first, last = line.extremes(b)
         if first is None or last is None:
-            out[b] = BoundarySearch(
-                b,
-                CLASS_BOUNDARY,
-                math.nan,
-                NAN2,
-                False,
-                math.nan,
-                0,
-                "bisection",
-                False,
-                "",
-                math.nan,
-                line.runs,
-                note=f"no change from the old to the new class in [{lo:g}, {hi:g}]",
+            out[b] = BoundarySearch.none(
+                b, line.runs, f"no change from the old to the new class in [{lo:g}, {hi:g}]"
             )
         else:
             scans[b] = [max(lo, min(first[1], last[0]) - margin), min(hi, max(first[1], last[0]) + margin)]
@@ -331,21 +338,7 @@ def class_search(record: RunRecord, search: SearchOptions) -> CriticalResult:
 
 def assemble(record: RunRecord, search: SearchOptions, found: dict, runs: int) -> CriticalResult:
     """A `CriticalResult`; a boundary not searched is marked so."""
-    skipped = lambda b: BoundarySearch(
-        b,
-        CLASS_BOUNDARY,
-        math.nan,
-        NAN2,
-        False,
-        math.nan,
-        0,
-        "bisection",
-        False,
-        "",
-        math.nan,
-        0,
-        note="not searched",
-    )
+    skipped = lambda b: BoundarySearch.none(b, 0, "not searched")
     return CriticalResult(
         record.situation.number,
         float(search.theta0),

@@ -32,7 +32,7 @@ SENSITIVITY_PARAMETERS = ("axial_stiffness_N", "rest_length_m", "mass_kg", "orbi
 def _internal_derivatives(params: FormationParams) -> dict[str, tuple[float, float]]:
     """``(d rho/dp, d kappa/dp)`` for ``rho = (mu/Omega^2)^(1/3)/L0``, ``kappa = EA/(m Omega^2 L0)``."""
     rho, kappa = params.rho, params.kappa
-    EA, L0, m = (one_value(v) for v in (params.axial_stiffness_N, params.rest_length_m, params.mass_kg))
+    EA, L0, m = (one_value(getattr(params, n), n) for n in ("axial_stiffness_N", "rest_length_m", "mass_kg"))
     return {
         "axial_stiffness_N": (0.0, kappa / EA),
         "rest_length_m": (-rho / L0, -kappa / L0),

@@ -13,7 +13,7 @@ from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.patches import Patch
 
 from ..analyses.classify import Motion
-from ..analyses.periodic import LambdaMaxCurve
+from ..analyses.lambda_max import LambdaMaxCurve
 
 COLOURS = {
     Motion.PENDULUM: "#4c72b0",

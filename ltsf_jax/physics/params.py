@@ -55,16 +55,25 @@ RATIOS = ("m0_over_m1", "m2_over_m1", "L2_over_L1", "EA2_over_EA1")
 
 
 def per_entry(name: str) -> Callable[[Any], Any]:
-    """The converter of a `PER_ENTRY` field: one number, or one per body or tether."""
+    """The converter of a `PER_ENTRY` field: one number, or one per body or tether; entries
+    that are all equal are kept as one number (the paper's formation, computed as it always is)."""
     count, what = PER_ENTRY[name]
-    return lambda value: check_per_entry(name, value, count, what)
+
+    def convert(value):
+        checked = check_per_entry(name, value, count, what)
+        return checked[0] if isinstance(checked, tuple) and len(set(checked)) == 1 else checked
+
+    return convert
 
 
-def one_value(value: float | tuple[float, ...]) -> float:
-    """A `PER_ENTRY` field of a formation with one number for it (equal bodies and tethers,
-    which the caller assumes, or has required: ``require_symmetric``), as it is; typed as
-    that number."""
-    return cast(float, value)
+def one_value(value: float | tuple[float, ...], name: str) -> float:
+    """A `PER_ENTRY` field as its one number, where the caller needs equal bodies and tethers;
+    a ``ValueError`` naming the field for one value per body or tether."""
+    if isinstance(value, tuple):
+        raise ValueError(
+            f"{name} must be one number here (equal bodies and tethers), got one per entry: {value!r}"
+        )
+    return value
 
 
 class FormationParams(eqx.Module):

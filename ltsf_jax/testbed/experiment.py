@@ -140,7 +140,7 @@ def run_experiment(
         mother=mother,
     )
     t, meas, true_r, true_v, cmd, thrust, open_, mass = outs
-    W, L = testbed.params.orbit_rate_rad_s, one_value(testbed.params.rest_length_m)
+    W, L = testbed.params.orbit_rate_rad_s, one_value(testbed.params.rest_length_m, "rest_length_m")
     rel = meas[:, 1:, :] - meas[:, :1, :]
     dist = jnp.linalg.norm(rel, axis=-1)
     angle = angle_series(rel[:, 0])

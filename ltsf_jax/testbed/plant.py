@@ -172,7 +172,10 @@ def initial_table_state(
     if prestretch:
         model = make_model(testbed.formation.rho, testbed.formation.kappa, sit)
         d0 = equilibrium_length(model, theta0, omega_ratio)
-    L, w = one_value(testbed.rest_length_m) * d0, omega_ratio * testbed.orbit_rate_rad_s  # equal tethers here
+    L, w = (
+        one_value(testbed.rest_length_m, "rest_length_m") * d0,
+        omega_ratio * testbed.orbit_rate_rad_s,
+    )  # equal tethers here
     s, c = jnp.sin(jnp.asarray(theta0, float)), jnp.cos(jnp.asarray(theta0, float))
     r1 = L * jnp.stack([s, c])
     v1 = w * L * jnp.stack([c, -s])

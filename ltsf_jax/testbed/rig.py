@@ -105,7 +105,7 @@ class Testbed(eqx.Module):
                 f"control_rate_hz must be an integer multiple of camera_rate_hz (>= 1x), got "
                 f"{self.control_rate_hz!r} Hz for a {self.camera_rate_hz!r} Hz camera"
             )
-        span = 2.0 * one_value(self.params.rest_length_m)
+        span = 2.0 * one_value(self.params.rest_length_m, "rest_length_m")
         if span >= self.field_of_view_m:
             raise ValueError(
                 f"field_of_view_m={self.field_of_view_m!r} m is too small for the tethers: the formation "
@@ -309,7 +309,7 @@ def check_duration(testbed: Testbed, duration_s) -> float:
 def loop_numbers(testbed: Testbed, mass_loss: bool) -> dict:
     """The rig's numbers as arrays for `sampled_loop` (one compile serves every rig)."""
     f = lambda v: jnp.asarray(v, dtype=float)
-    m = one_value(testbed.params.mass_kg)  # equal simulators (the Testbed requires them)
+    m = one_value(testbed.params.mass_kg, "mass_kg")  # equal simulators (the Testbed requires them)
     m0, m1 = (testbed.mass_start_kg, testbed.mass_end_kg) if mass_loss else (m, m)
     return dict(
         dt_s=f(testbed.control_period_s),

@@ -86,13 +86,20 @@ def p16_residual(orbit: FormationParams, *, mass_kg: float, orbit_rate_rad_s: fl
     """
     check_positive("mass_kg", mass_kg)
     check_positive("orbit_rate_rad_s", orbit_rate_rad_s)
-    return mass_kg * orbit_rate_rad_s**2 / (one_value(orbit.mass_kg) * orbit.orbit_rate_rad_s**2) - 1.0
+    return (
+        mass_kg * orbit_rate_rad_s**2 / (one_value(orbit.mass_kg, "mass_kg") * orbit.orbit_rate_rad_s**2)
+        - 1.0
+    )
 
 
 def geometric_axial_stiffness_N(orbit: FormationParams, *, rest_length_m: float) -> float:
     """Geometrically scaled tether ``EA_g = EA L_g0/L0`` (the assumption behind P16), N."""
     check_positive("rest_length_m", rest_length_m)
-    return one_value(orbit.axial_stiffness_N) * rest_length_m / one_value(orbit.rest_length_m)
+    return (
+        one_value(orbit.axial_stiffness_N, "axial_stiffness_N")
+        * rest_length_m
+        / one_value(orbit.rest_length_m, "rest_length_m")
+    )
 
 
 def p10_axial_stiffness_N(orbit: FormationParams, *, mass_kg: float, rest_length_m: float) -> float:
@@ -103,7 +110,7 @@ def p10_axial_stiffness_N(orbit: FormationParams, *, mass_kg: float, rest_length
     """
     check_positive("mass_kg", mass_kg)
     check_positive("rest_length_m", rest_length_m)
-    EA, m, L0 = (one_value(v) for v in (orbit.axial_stiffness_N, orbit.mass_kg, orbit.rest_length_m))
+    EA, m, L0 = (one_value(getattr(orbit, n), n) for n in ("axial_stiffness_N", "mass_kg", "rest_length_m"))
     return EA * (mass_kg / m) * (rest_length_m / L0)
 
 

@@ -128,7 +128,7 @@ def pwpf_tracking_error(
     ref = simulate_rig(testbed, situation, theta0, omega_ratio, thrusters="continuous", **kw)[0][2]
     got = simulate_rig(testbed, situation, theta0, omega_ratio, thrusters="pwpf", pwpf=pwpf, **kw)[0][2]
     d = (got[:, 1] - got[:, 0]) - (ref[:, 1] - ref[:, 0])
-    return jnp.mean(jnp.sum(d * d, axis=-1)) / one_value(testbed.params.rest_length_m) ** 2
+    return jnp.mean(jnp.sum(d * d, axis=-1)) / one_value(testbed.params.rest_length_m, "rest_length_m") ** 2
 
 
 def tune_pwpf(
@@ -180,7 +180,7 @@ def tune_pwpf(
     key = jax.random.PRNGKey(0)
     ref = run_sampled_loop(plant, template, nums, y0, key, thrusters="continuous", **static)[2]
     ref_rel = ref[:, 1] - ref[:, 0]
-    L2 = one_value(testbed.params.rest_length_m) ** 2
+    L2 = one_value(testbed.params.rest_length_m, "rest_length_m") ** 2
 
     def loss(theta):
         outs = sampled_loop(
