@@ -280,8 +280,7 @@ def solve_config(options: RunOptions) -> SolveConfig:
     if options.dtype != "float64":
         raise ValueError(
             f"dtype {options.dtype!r} is an arithmetic of the batched loop (sweep, diagnose, critical "
-            "values, "
-            "stores); this entry point integrates with diffrax in float64: use dtype='float64'"
+            "values, stores); this entry point integrates with diffrax in float64: use dtype='float64'"
         )
     name = resolved_field(options.solver, "solver")
     if isinstance(name, diffrax.AbstractSolver):
