@@ -237,5 +237,6 @@ def test_critical_scripts_run(tmp_path):
 @pytest.mark.slow  # eight short critical-value searches and four small maps
 def test_asymmetry_study_smoke(tmp_path):
     out = _run_smoke("asymmetry_study.py", "--plot", str(tmp_path / "maps.png"))
-    assert "| m0/m1 | pendulum limit |" in out and "| L2/L1 | pendulum limit |" in out
+    assert "| m0/m1 | start | pendulum limit |" in out and "| L2/L1 | start | pendulum limit |" in out
+    assert "| 1 | pre-stretched |" in out
     assert (tmp_path / "maps.png").stat().st_size > 10_000
