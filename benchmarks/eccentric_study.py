@@ -2,7 +2,8 @@
 
 The paper does not evaluate elliptical orbits, claiming that the changing gravity
 "results in irregular motions only". For each eccentricity (default 0, 0.01, 0.02, 0.05,
-0.1) and each start (perigee, apogee) this script
+0.065: at 0.068 the paper's orbit has its perigee 100 km up, the lowest `FormationParams`
+takes) and each start (perigee, apogee) this script
 
 - maps situation 1 on an ``N x N`` grid of ``theta0 in [-1.5, 1.5]``,
   ``omega0/Omega in [-6, 6]`` (10 orbits, Tsit5 at rtol 1e-8) and counts the
@@ -53,7 +54,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=48, help="grid points per axis (default 48)")
     ap.add_argument("--orbits", type=float, default=10.0)
-    ap.add_argument("--eccentricities", default="0,0.01,0.02,0.05,0.1")
+    ap.add_argument("--eccentricities", default="0,0.01,0.02,0.05,0.065")  # 0.068 puts the perigee 100 km up
     ap.add_argument("--plot", help="draw the maps into this figure file")
     ap.add_argument("--smoke", action="store_true", help="the smallest run: 4 x 4 cells, 0.3 orbits, e = 0 and 0.05")
     args = ap.parse_args(argv)

@@ -6,6 +6,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 from pathlib import Path
@@ -20,6 +21,13 @@ from ltsf_jax.interface import cli, outputs
 ROOT = Path(__file__).resolve().parents[1]
 ENV = os.environ | {"PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
 TINY = ["--orbits", "0.01", "--theta0=-1:1:3", "--omega=-3:3:3", "--quiet"]
+
+
+@pytest.fixture(autouse=True)
+def scratch_tempdir(tmp_path_factory, monkeypatch):
+    """What the CLI saves in the temporary folder (a rescued result) goes to pytest's own
+    folders, which pytest prunes, instead of the machine's."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path_factory.mktemp("tempdir")))
 
 
 def _ltsf(*args, timeout=300, **kwargs):
@@ -88,7 +96,7 @@ def test_an_eccentric_orbit_from_the_command_line(tmp_path, capsys):
 def test_an_unwritable_out_fails_before_any_solve(tmp_path):
     plain = tmp_path / "plain.txt"
     plain.write_text("x")
-    cases = [(["--out", "/proc/x.zarr"], "--out /proc/x.zarr: the folder /proc is not writable"),
+    cases = [(["--out", "/proc/x.zarr"], "--out /proc/x.zarr: the folder /proc does not take new files"),
              (["--out", str(plain)], "exists and is a file"),
              (["--plot", "/nonexistent_dir/x.png"], "the folder /nonexistent_dir does not exist"),
              (["--plot", str(tmp_path / "x.xyz")], "unknown figure format '.xyz'"),
@@ -139,7 +147,7 @@ def test_ctrl_c_stops_at_once_and_says_what_was_kept(tmp_path):
         assert time.perf_counter() - t < 5.0
         assert proc.returncode == 130, err[-2000:]
         assert "Traceback" not in err and "interrupted" in err
-    assert "chunks are in the store" in err and "rerun the same command to resume" in err
+    assert "chunks (" in err and "runs, " in err and "are in the store" in err and "rerun the same command to resume" in err
     r = _ltsf(*args, "--quiet", timeout=600)
     assert r.returncode == 0 and "skipped (already in the store)" in r.stdout and "0 skipped" not in r.stdout, r.stdout
 

@@ -2,7 +2,7 @@
 
 - Kepler's equation and O's orbit against scipy: a root finder, and the two-body problem
   integrated in an inertial frame.
-- `simulate` at e = 0.1 against the three bodies and their tethers integrated in an
+- `simulate` at e = 0.06 against the three bodies and their tethers integrated in an
   inertial frame (scipy DOP853 at rtol 1e-12, as positions relative to O on its Kepler
   orbit, in inertial axes), transformed to the local frame: a taut run (free mother), a
   run with slack (held mother).
@@ -170,7 +170,7 @@ def _compare_with_inertial(traj, e, held, nu0=0.0, rtol=1e-12):
 
 
 def test_taut_free_mother_against_inertial_frame():
-    e = 0.1
+    e = 0.06  # 0.068: the paper's orbit's perigee 100 km up, the lowest FormationParams takes
     p = lj.FormationParams(eccentricity=e)
     traj = lj.simulate(p, 1, 0.3, -1.0, orbits=0.2, prestretch=True, rtol=1e-11, atol=1e-11, n_save=41)
     err_r, err_v, dmin = _compare_with_inertial(traj, e, held=False)
@@ -181,7 +181,7 @@ def test_taut_free_mother_against_inertial_frame():
 def test_slack_held_mother_against_inertial_frame():
     """S1 and S2 thrown inwards at 0.3 Omega L0 from apogee: the tethers go slack and snap
     taut again, several times within the horizon."""
-    e, nu0 = 0.1, math.pi
+    e, nu0 = 0.06, math.pi
     p = lj.FormationParams(eccentricity=e)
     opts = lj.RunOptions(mother="held", true_anomaly0_rad=nu0, solver="dopri8", rtol=1e-12, atol=1e-12, max_steps=200000)
     model = run_model(p, 1, opts)
@@ -201,7 +201,7 @@ def test_slack_held_mother_against_inertial_frame():
 
 
 def test_batched_loop_matches_diffrax_path_on_an_eccentric_orbit():
-    p = lj.FormationParams(eccentricity=0.1)
+    p = lj.FormationParams(eccentricity=0.06)
     opts = dict(orbits=0.25, rtol=1e-10, atol=1e-10, true_anomaly0_rad=1.0)
     traj = lj.simulate(p, 1, 0.3, -1.0, **opts)
     diag = lj.diagnose(p, 1, 0.3, -1.0, **opts)

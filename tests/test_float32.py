@@ -21,7 +21,7 @@ def test_dtype_is_validated_and_the_paths_without_it_refuse_it(params):
     with pytest.raises(ValueError, match="dtype 'float32' is an arithmetic of the batched loop.*diffrax in float64"):
         lj.simulate(params, 1, 0.0, -1.0, dtype="float32", orbits=0.1)
     with pytest.raises(ValueError, match="dtype 'float32' is measured on circular orbits only"):
-        lj.diagnose(lj.FormationParams(eccentricity=0.1), 1, 0.0, -1.0, dtype="float32", orbits=0.1)
+        lj.diagnose(lj.FormationParams(eccentricity=0.05), 1, 0.0, -1.0, dtype="float32", orbits=0.1)
     with pytest.raises(ValueError, match="rtol must be >= 1e-06 with dtype 'float32'"):
         lj.sweep(params, 1, [0.0], [-1.0], dtype="float32", rtol=1e-8, orbits=0.1, progress=False)
     with pytest.raises(SystemExit) as exit_:

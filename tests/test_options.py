@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import ltsf_jax as lj
+from ltsf_jax.core.resources import RESULT_BYTES_PER_RUN
 from ltsf_jax.analyses import critical, sensitivity, taut
 from ltsf_jax.interface import cli
 
@@ -119,6 +120,7 @@ def test_sweep_dataset_and_store_share_one_schema(params, tmp_path):
 
     fields = {f.name for f in dataclasses.fields(lj.Diagnostics)}
     assert set(schema.VARIABLES) == fields | {"motion"}
+    assert schema.bytes_per_run() == RESULT_BYTES_PER_RUN  # the command line's estimate before JAX loads
     ds = lj.sweep(params, 1, [0.0], [1.0], orbits=0.01, progress=False)
     assert set(ds.data_vars) == set(schema.VARIABLES)
     assert np.all(ds["final_time"].values > 0)

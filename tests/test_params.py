@@ -89,7 +89,7 @@ def test_bad_groups_raise_valueerror_naming_field(field, bad):
 
 
 def test_small_positive_values_are_accepted():
-    p = lj.FormationParams(mass_kg=9.5, rest_length_m=0.45, axial_stiffness_N=1e-3, orbit_rate_rad_s=0.05, mu_m3_s2=1.0)
+    p = lj.FormationParams(mass_kg=9.5, rest_length_m=0.45, axial_stiffness_N=1e-3, orbit_rate_rad_s=0.05, mu_m3_s2=1e3)
     assert p.mass_kg == 9.5
 
 

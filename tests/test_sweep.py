@@ -363,5 +363,5 @@ def test_splitting_refuses_velocity_dependent_control(params):
     # ceil(orbits x steps_per_orbit) steps to the horizon (100 x 0.3 is 29.999999999999996)
     d = lj.diagnose(params, 1, 0.0, 1.0, orbits=0.3, steps_per_orbit=100, control="pd", **SPLIT)
     assert (int(d.status), int(d.num_steps)) == (0, 30)
-    d = lj.diagnose(params, 1, 0.0, 1.0, orbits=0.0049, steps_per_orbit=100, **SPLIT)
+    d = lj.diagnose(params, 1, 0.0, 1.0, orbits=0.049, steps_per_orbit=10, **SPLIT)
     assert (int(d.status), int(d.num_steps)) == (0, 1)

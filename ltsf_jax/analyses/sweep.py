@@ -17,8 +17,8 @@ import math
 import numpy as np
 import xarray as xr
 
-from ..core.resources import available_memory_bytes, format_bytes
-from ..core.validation import check_fraction, check_grid
+from ..core.resources import check_fits_in_memory
+from ..core.validation import MAX_SPIN_RATIO, check_fraction, check_grid
 from ..physics.params import FormationParams
 from ..solvers.batch import run_points
 from ..solvers.diagnostics import Diagnostics
@@ -26,22 +26,6 @@ from ..solvers.options import RunOptions
 from ..solvers.record import resolve_loop
 from . import schema
 from .classify import classify
-
-MEMORY_PER_RUN = 5 * schema.bytes_per_run() + 64
-"""Bytes a sweep holds per run at its peak, about: the results and their copies on the way
-out (chunks, their concatenation, the input order, the dataset) and the inputs."""
-
-
-def check_fits_in_memory(runs: int, what: str) -> None:
-    """Refuse a sweep whose results would not fit in the memory available now."""
-    need, available = runs * MEMORY_PER_RUN, available_memory_bytes()
-    if available is not None and need > 0.8 * available:
-        raise ValueError(
-            f"{what} is {runs:.3g} runs: their results need ~{format_bytes(need)} of memory, more than the "
-            f"{format_bytes(available)} available; write them chunk by chunk to disk with "
-            "ltsf_jax.sweep_to_store "
-            "(ltsf domain --store FILE.zarr), or take a smaller grid"
-        )
 
 
 def sweep(
@@ -80,7 +64,7 @@ def sweep(
     """
     record = resolve_loop(params, situation, options, settings)
     th = check_grid("theta0", theta0, open_bound=0.5 * math.pi)
-    om = check_grid("omega_ratio", omega_ratio)
+    om = check_grid("omega_ratio", omega_ratio, open_bound=MAX_SPIN_RATIO * (1 + 1e-15))
     check_fraction("collapse_threshold", collapse_threshold)
     check_fits_in_memory(
         th.size if paired else th.size * om.size,

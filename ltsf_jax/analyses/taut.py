@@ -260,6 +260,7 @@ def critical_table(
     search: SearchOptions | None = None,
     *,
     gradient: bool = True,
+    on_row=None,
     **settings,
 ) -> list[tuple]:
     """The critical values of both signs of ``omega0`` as `ltsf table` shows them.
@@ -269,7 +270,8 @@ def critical_table(
     search and the class boundary from the pre-stretched start; every column with the same
     ``options`` (`RunOptions`) and ``search`` (`SearchOptions`: ``theta0``, ``tol``,
     ``collapse_threshold``, ...; its ``sign`` and ``method`` are the table's).
-    ``gradient=False`` skips the gradient column.
+    ``gradient=False`` skips the gradient column; ``on_row``: called with each row as soon as
+    it is computed (the command line prints it then).
     """
     search, run = split_settings(search, settings)
     records = {
@@ -289,6 +291,8 @@ def critical_table(
                 else taut_search(records[start], line)
             )
             rows.append((sign, start, method, r, time.perf_counter() - t))
+            if on_row is not None:
+                on_row(rows[-1])
     return rows
 
 

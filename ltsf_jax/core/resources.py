@@ -38,3 +38,32 @@ def format_bytes(n: float) -> str:
             return f"{n:.3g} {unit}" if unit != "B" else f"{int(n)} B"
         n /= 1024
     raise AssertionError("unreachable: the loop returns at its last unit")
+
+
+RESULT_BYTES_PER_RUN = 249
+"""Bytes of one run's results in a sweep: every variable of the dataset's schema, the final
+state most of them (`ltsf_jax.analyses.schema.bytes_per_run`, which a test holds it to)."""
+SWEEP_MEMORY_PER_RUN = 5 * RESULT_BYTES_PER_RUN + 64
+"""Bytes a sweep holds per run at its peak, about: the results and their copies on the way
+out (chunks, their concatenation, the input order, the dataset) and the inputs."""
+
+
+def check_fits_in_memory(runs: int, what: str) -> None:
+    """Refuse a sweep of ``runs`` whose results would not fit in the memory available now."""
+    need, available = runs * SWEEP_MEMORY_PER_RUN, available_memory_bytes()
+    if available is not None and need > 0.8 * available:
+        raise ValueError(
+            f"{what} is {runs:.3g} runs: their results need ~{format_bytes(need)} of memory, more than the "
+            f"{format_bytes(available)} available; write them chunk by chunk to disk with "
+            "ltsf_jax.sweep_to_store (ltsf domain --store FILE.zarr), or take a smaller grid"
+        )
+
+
+def check_fits_on_disk(runs: int, folder, what: str) -> None:
+    """Refuse a store of ``runs`` whose results would not fit on the disk of ``folder``."""
+    need, free = runs * RESULT_BYTES_PER_RUN, free_disk_bytes(folder)
+    if free is not None and need > free:
+        raise ValueError(
+            f"{what} is {runs:.3g} runs: a store of them needs up to {format_bytes(need)} on disk "
+            f"(uncompressed), {format_bytes(free)} are free in {folder}; take a smaller grid or another disk"
+        )

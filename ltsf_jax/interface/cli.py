@@ -20,9 +20,17 @@ import sys
 import threading
 
 from ..core import validation
-from . import outputs
-from .commands import Saved, domain, simulate, store_mismatch_line, table
-from .flags import add_class_flags, add_run_flags, angle_grid, checked, join_negative_ranges, number_range
+from .commands import Saved, domain, simulate, table
+from .flags import (
+    add_class_flags,
+    add_run_flags,
+    angle_grid,
+    checked,
+    join_negative_ranges,
+    number_range,
+    spin_grid,
+)
+from .precheck import SettingsMismatch, check_request
 
 
 class _Parser(argparse.ArgumentParser):
@@ -54,8 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--omega",
-        type=number_range,
-        default=number_range("-6:6:49"),
+        type=spin_grid,
+        default=spin_grid("-6:6:49"),
         help="omega0/Omega grid START:STOP:N (default -6:6:49)",
     )
     add_class_flags(p)
@@ -63,7 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--chunk-size",
         type=checked(validation.check_int, "chunk_size"),
         default=None,
-        help="runs per compiled batch (default: sized so that a map shows its progress; with --store 2048, "
+        help="runs per compiled batch (default: sized so that a map shows its progress; with --store about "
+        "a tenth of the map, "
         "or the store's own)",
     )
     p.add_argument(
@@ -94,7 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulate one initial condition",
         description="Simulate one initial condition; print a summary, optionally plot it.",
     )
-    add_run_flags(p)
+    add_run_flags(p, batched=False)
     p.add_argument(
         "--theta0",
         type=checked(validation.check_finite, "theta0"),
@@ -103,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--omega",
-        type=checked(validation.check_finite, "omega_ratio"),
+        type=checked(validation.check_spin, "omega_ratio"),
         default=-1.0,
         help="initial spin rate omega0/Omega (default -1)",
     )
@@ -147,20 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
         default="both",
         help="'bisection' skips the gradient search",
     )
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=table)
     return parser
-
-
-def _check_outputs(args) -> None:
-    """Every path the command will write, checked before anything is computed."""
-    if getattr(args, "out", None):
-        outputs.check_zarr_output(args.out)
-    if getattr(args, "store", None):
-        outputs.check_store_output(args.store)
-    elif getattr(args, "executor", "serial") != "serial" or getattr(args, "address", None) is not None:
-        raise ValueError("--executor ray and --address need --store (the workers write into it)")
-    if getattr(args, "plot", None):
-        outputs.check_plot_output(args.plot)
 
 
 def _stop_at_once_on_interrupt(command: str) -> None:
@@ -198,7 +196,7 @@ def main(argv=None, *, interrupts: bool = False) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(join_negative_ranges(argv))
     try:
-        _check_outputs(args)
+        check_request(args)  # everything that can be refused before JAX loads
     except ValueError as err:
         print(f"ltsf {args.command}: error: {err}", file=sys.stderr)
         return 2
@@ -214,7 +212,7 @@ def main(argv=None, *, interrupts: bool = False) -> int:
     try:
         args.func(args)
     except StoreMismatch as err:
-        print(f"ltsf {args.command}: error: {store_mismatch_line(err)}", file=sys.stderr)
+        print(f"ltsf {args.command}: error: {SettingsMismatch(err.path, err.differences)}", file=sys.stderr)
         return 2
     except ValueError as err:  # a user's mistake the library found: one line
         print(f"ltsf {args.command}: error: {err}", file=sys.stderr)

@@ -7,6 +7,7 @@ every output path is checked (`ltsf_jax.interface.cli`).
 
 from __future__ import annotations
 
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -20,30 +21,8 @@ from .flags import options_of, params_of
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-# a stored sweep's settings (`ltsf_jax.analyses.schema.attributes`) -> the flag that sets them
-SETTING_FLAGS = {
-    "situation": "--situation",
-    "orbits": "--orbits",
-    "mother": "--mother",
-    "rtol": "--rtol",
-    "atol": "--atol",
-    "solver": "--solver",
-    "steps_per_orbit": "--steps-per-orbit",
-    "collapse_threshold": "--threshold",
-    "chunk_size": "--chunk-size",
-    "theta0": "--theta0",
-    "omega_ratio": "--omega",
-    "param_mass_kg": "--mass-kg",
-    "param_rest_length_m": "--rest-length-m",
-    "param_axial_stiffness_N": "--axial-stiffness-N",
-    "param_orbit_rate_rad_s": "--orbit-rate-rad-s",
-    "param_eccentricity": "--eccentricity",
-    "true_anomaly0_rad": "--true-anomaly0",
-    "dtype": "--dtype",
-    "max_steps": "the step budget (set by --orbits and --rtol)",
-    "theta0 grid": "--theta0",
-    "omega_ratio grid": "--omega",
-}
+
+WHERE_WIDTH = 52  # the widest class change: "[1.3555, 1.3572] fragmented, 81% not pendulum-like"
 
 
 class Saved:
@@ -58,10 +37,14 @@ class Saved:
                 "nothing was written (with --store FILE.zarr, finished chunks are kept and a rerun resumes)"
             )
         # imported at interrupt time only: reading the store's flags needs zarr
-        from ..storage.store import store_progress
+        from ..storage.store import store_progress, store_runs
 
-        done, total = store_progress(cls.store)
-        return f"{done} of {total} chunks are in the store {cls.store}; rerun the same command to resume"
+        (done, total), (runs, all_runs) = store_progress(cls.store), store_runs(cls.store)
+        return (
+            f"{done} of {total} chunks ({runs} of {all_runs} runs, {runs / max(all_runs, 1):.0%}) are in "
+            "the store "
+            f"{cls.store}; rerun the same command to resume"
+        )
 
 
 def domain(args):
@@ -107,6 +90,12 @@ def domain(args):
         f"situation {args.situation}: {ds['motion'].size} runs of {args.orbits:g} orbits in {elapsed:.1f} s; "
         + ", ".join(f"{k}: {v}" for k, v in counts.items())
     )
+    if args.orbits < 1.0:
+        print(
+            f"note: over {args.orbits:g} orbit a swing and a spin are not told apart yet: the classes are "
+            "provisional "
+            "(docs/model.md §7; the paper's horizon is 10 orbits)"
+        )
     problems = []
     if args.out:
 
@@ -207,15 +196,15 @@ def table(args):
     )
     head = (
         f"{'sign':>4} | {'start':<13} | {'method':<15} | {'boundary':<14} | {'quantity':<14} | "
-        f"{'value':>7} | "
-        f"{'class change in':<40} | {'s':>4}"
+        f"{'value':>7} | {'class change in':<{WHERE_WIDTH}} | {'s':>4}"
     )
     print(head)
-    print("-" * len(head))
+    print("-" * len(head), flush=True)
     notes = []
-    search = SearchOptions(theta0=args.theta0, tol=args.tol, collapse_threshold=args.threshold)
-    rows = critical_table(params, args.situation, options, search, gradient=args.method != "bisection")
-    for sign, start, method, r, seconds in rows:
+    columns = 3 if args.method != "bisection" else 2
+
+    def print_row(row):
+        sign, start, method, r, seconds = row
         for s in (r.pendulum, r.spinning):
             name = "pendulum limit" if s.boundary == "pendulum" else "spinning onset"
             used = method + ("*" if method == "gradient" and s.method != "gradient" else "")
@@ -223,10 +212,24 @@ def table(args):
             quantity = s.quantity if value != "-" or s.fragmented else "-"
             print(
                 f"{'-' if sign < 0 else '+':>4} | {start:<13} | {used:<15} | {name:<14} | {quantity:<14} | "
-                f"{value:>7} | {where:<40} | {seconds:4.0f}"
+                f"{value:>7} | {where:<{WHERE_WIDTH}} | {seconds:4.0f}"
             )
             if s.note and method == "gradient":
                 notes.append(f"  * {'-' if sign < 0 else '+'} {name}: {s.note}")
+        done = len(rows_seen) + 1
+        rows_seen.append(row)
+        if done < 2 * columns and not args.quiet:
+            print(f"  ... {done} of {2 * columns} searches done", file=sys.stderr, flush=True)
+
+    rows_seen: list = []
+    if not args.quiet:
+        print(
+            f"  ({2 * columns} searches; each row appears when its search ends)", file=sys.stderr, flush=True
+        )
+    search = SearchOptions(theta0=args.theta0, tol=args.tol, collapse_threshold=args.threshold)
+    critical_table(
+        params, args.situation, options, search, gradient=args.method != "bisection", on_row=print_row
+    )
     if notes:
         print("gradient* fell back to the class boundary:")
         print("\n".join(notes))
@@ -235,23 +238,3 @@ def table(args):
             "published (docs/model.md §7, omega0 < 0, unstretched start): pendulum-like below 1.33, "
             "spinning above 1.83"
         )
-
-
-def store_mismatch_line(err) -> str:
-    """A store's refusal in the flags to change (`ltsf_jax.storage.store.StoreMismatch`)."""
-    named = {name for name, _, _ in err.differences}
-    budget_follows = named & {
-        "orbits",
-        "rtol",
-        "solver",
-        "steps_per_orbit",
-    }  # then the step budget's difference says nothing new
-    parts = [
-        f"{SETTING_FLAGS.get(name, name)} {stored} (this run: {wanted})"
-        for name, stored, wanted in err.differences
-        if not (name == "max_steps" and budget_follows)
-    ]
-    return (
-        f"the store {err.path} was written with other settings: {'; '.join(parts)}; "
-        "rerun with the store's values, or give another --store path"
-    )

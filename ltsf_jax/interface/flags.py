@@ -24,16 +24,13 @@ SOLVER_CHOICES = (
 
 
 def checked(check, name: str, *args):
-    """An argparse ``type``: parse a number and judge it as the library will, so that a
-    bad value is refused at once, before JAX loads (`ltsf_jax.core.validation`)."""
+    """An argparse ``type``: parse a number (`ltsf_jax.core.validation.parse_number`: a
+    decimal literal or a multiple of pi, never an expression) and judge it as the library
+    will, so that a bad value is refused at once, before JAX loads."""
 
     def parse(text: str):
         try:
-            number = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        try:
-            return check(name, number, *args)
+            return check(name, validation.parse_number(name, text), *args)
         except ValueError as err:
             raise argparse.ArgumentTypeError(str(err)) from None
 
@@ -47,12 +44,7 @@ def per_entry(name: str, count: int, what: str):
     def parse(text: str):
         parts = text.split(",")
         try:
-            numbers = [float(p) for p in parts]
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name} must be a number or {count} comma-separated numbers, got {text!r}"
-            ) from None
-        try:
+            numbers = [validation.parse_number(name, p) for p in parts]
             return validation.check_per_entry(name, numbers[0] if len(numbers) == 1 else numbers, count, what)
         except ValueError as err:
             raise argparse.ArgumentTypeError(str(err)) from None
@@ -60,19 +52,30 @@ def per_entry(name: str, count: int, what: str):
     return parse
 
 
+MAX_GRID_POINTS = 1_000_000
+"""The most values of one range ``START:STOP:N`` (a million: 8 MB; the grid's product is
+judged against the memory, `ltsf_jax.core.resources.check_fits_in_memory`)."""
+
+
 def number_range(text: str) -> np.ndarray:
-    """``START:STOP:N`` -> ``numpy.linspace(START, STOP, N)`` (``pi`` allowed in START/STOP)."""
+    """``START:STOP:N`` -> ``numpy.linspace(START, STOP, N)``: START and STOP finite numbers or
+    multiples of pi (`ltsf_jax.core.validation.parse_number`, never evaluated), N an
+    integer in ``[1, MAX_GRID_POINTS]``."""
     parts = text.split(":")
     if len(parts) != 3:
         raise argparse.ArgumentTypeError(f"expected START:STOP:N, got {text!r}")
     try:
-        start, stop = (float(eval(p, {"__builtins__": {}}, {"pi": math.pi})) for p in parts[:2])
-        n = int(parts[2])
-    except Exception:
-        raise argparse.ArgumentTypeError(f"expected numbers in START:STOP:N, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"N must be >= 1 in START:STOP:N, got {text!r}")
-    return np.linspace(start, stop, n)
+        start, stop = (
+            validation.check_finite(what, validation.parse_number(what, p))
+            for what, p in zip(("START", "STOP"), parts[:2])
+        )
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"{err} in START:STOP:N") from None
+    if not parts[2].strip().isdigit() or not 1 <= int(parts[2]) <= MAX_GRID_POINTS:
+        raise argparse.ArgumentTypeError(
+            f"N must be an integer in [1, {MAX_GRID_POINTS}] in START:STOP:N, got {parts[2]!r} in {text!r}"
+        )
+    return np.linspace(start, stop, int(parts[2]))
 
 
 def angle_grid(text: str) -> np.ndarray:
@@ -83,7 +86,20 @@ def angle_grid(text: str) -> np.ndarray:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
-def add_run_flags(p: argparse.ArgumentParser) -> None:
+def spin_grid(text: str) -> np.ndarray:
+    """`number_range` of initial spin rates ``omega0/Omega``, within ``MAX_SPIN_RATIO``."""
+    grid = number_range(text)
+    try:
+        for v in (grid.min(), grid.max()):
+            validation.check_spin("omega_ratio", v)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return grid
+
+
+def add_run_flags(p: argparse.ArgumentParser, batched: bool = True) -> None:
+    """The run and formation flags of every command; ``batched``: the command runs the batched
+    loop (which has ``--dtype``)."""
     p.add_argument(
         "--situation",
         type=int,
@@ -93,9 +109,10 @@ def add_run_flags(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--orbits",
-        type=checked(validation.check_positive, "orbits"),
+        type=checked(lambda name, v: validation.check_orbits(v), "orbits"),
         default=10.0,
-        help="horizon in orbital periods (default 10)",
+        help=f"horizon in orbital periods, in [{validation.MIN_ORBITS:g}, {validation.MAX_ORBITS:g}] "
+        "(default 10)",
     )
     p.add_argument(
         "--mother",
@@ -103,17 +120,20 @@ def add_run_flags(p: argparse.ArgumentParser) -> None:
         default=None,
         help="mother satellite mode (default: situation 1 free, 2 and 3 held)",
     )
+    lo, hi = validation.RTOL_RANGE
+    float32 = "; 1e-6 with --dtype float32" if batched else ""
     p.add_argument(
         "--rtol",
-        type=checked(validation.check_positive, "rtol"),
+        type=checked(lambda name, v: validation.check_rtol(v), "rtol"),
         default=None,
-        help="relative tolerance of the adaptive solvers (default 1e-8; 1e-6 with --dtype float32)",
+        help=f"relative tolerance of the adaptive solvers, in [{lo:g}, {hi:g}] (default 1e-8{float32})",
     )
     p.add_argument(
         "--atol",
-        type=checked(validation.check_positive, "atol"),
+        type=checked(lambda name, v: validation.check_atol(v), "atol"),
         default=None,
-        help="absolute tolerance, units of L0 and Omega L0 (default 1e-9; 1e-7 with --dtype float32)",
+        help=f"absolute tolerance, units of L0 and Omega L0, in (0, {validation.ATOL_MAX:g}] "
+        f"(default 1e-9{float32.replace('1e-6', '1e-7')})",
     )
     g = p.add_argument_group("formation parameters (SI; defaults: the paper's values)")
     positive = lambda name: checked(validation.check_positive, name)

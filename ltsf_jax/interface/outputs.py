@@ -27,7 +27,8 @@ def _writable_folder(path: Path, flag: str) -> None:
             pass
     except OSError as err:
         raise ValueError(
-            f"{flag} {path}: the folder {folder} is not writable ({err.strerror or err})"
+            f"{flag} {path}: the folder {folder} does not take new files (a probe file there failed: "
+            f"{err.strerror or err})"
         ) from None
 
 

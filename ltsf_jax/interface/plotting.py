@@ -23,6 +23,18 @@ COLOURS = {
 }
 
 
+def asymmetry(attrs: dict) -> str:
+    """``", asymmetric: m0/m1 = 20, L2/L1 = 0.8"`` for the ratios of an asymmetric formation in a
+    sweep's attributes (docs/model.md §9.2), ``""`` for equal bodies and tethers."""
+    per = lambda name, n: (lambda v: list(v) if isinstance(v, list) else [v] * n)(
+        attrs.get(f"param_{name}", 1.0)
+    )
+    (m0, m1, m2), (L1, L2), (E1, E2) = per("mass_kg", 3), per("rest_length_m", 2), per("axial_stiffness_N", 2)
+    ratios = [("m0/m1", m0 / m1), ("m2/m1", m2 / m1), ("L2/L1", L2 / L1), ("EA2/EA1", E2 / E1)]
+    shown = [f"{name} = {r:.3g}" for name, r in ratios if r != 1.0]
+    return ", asymmetric: " + ", ".join(shown) if shown else ""
+
+
 def domain_map(ds, ax=None, title: str | None = None):
     """Motion classes of a grid `ltsf_jax.sweep` over ``omega0/Omega`` (x) and ``theta0`` (y)."""
     if ax is None:
@@ -43,7 +55,8 @@ def domain_map(ds, ax=None, title: str | None = None):
     sit, e = ds.attrs.get("situation", "?"), ds.attrs.get("param_eccentricity", 0.0)
     orbit = f", $e$ = {e:g}, $\\nu_0$ = {ds.attrs.get('true_anomaly0_rad', 0.0):.3g}" if e else ""
     horizon, collapse = ds.attrs.get("orbits", "?"), ds.attrs.get("collapse_threshold", 0.95)
-    ax.set_title(title or f"situation {sit}: {horizon:g} orbits, collapse < {collapse:g} $L_0${orbit}")
+    body = asymmetry(ds.attrs)
+    ax.set_title(title or f"situation {sit}{body}: {horizon:g} orbits, collapse < {collapse:g} $L_0${orbit}")
     return ax
 
 

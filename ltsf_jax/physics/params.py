@@ -41,7 +41,14 @@ from typing import Any, cast
 import equinox as eqx
 
 from ..core.display import fields_repr
-from ..core.validation import check_eccentricity, check_per_entry, check_positive
+from ..core.validation import (
+    MAX_TETHER_FREQUENCY,
+    MAX_TETHER_OVER_ORBIT,
+    check_eccentricity,
+    check_formation,
+    check_per_entry,
+    check_positive,
+)
 from . import paper
 
 PER_ENTRY = {
@@ -107,6 +114,14 @@ class FormationParams(eqx.Module):
             if f.name != "eccentricity" and f.name not in PER_ENTRY:
                 check_positive(f.name, getattr(self, f.name))
         check_eccentricity(self.eccentricity)
+        check_formation(
+            self.masses_kg,
+            self.rest_lengths_m,
+            self.axial_stiffnesses_N,
+            self.orbit_rate_rad_s,
+            self.mu_m3_s2,
+            self.eccentricity,
+        )
 
     __repr__ = fields_repr
 
@@ -235,6 +250,20 @@ class DimensionlessGroups(eqx.Module):
             if f.name != "eccentricity":
                 check_positive(f.name, getattr(self, f.name))
         check_eccentricity(self.eccentricity)
+        longest = self.L0_bar * max(1.0, self.L2_over_L1)
+        if longest > MAX_TETHER_OVER_ORBIT * self.r_bar:
+            raise ValueError(
+                f"L0_bar = {self.L0_bar!r} (L2/L1 = {self.L2_over_L1!r}) makes a tether "
+                f"{longest / self.r_bar:.3g} of "
+                f"the orbit's radius; each must be at most {MAX_TETHER_OVER_ORBIT:g} of it"
+            )
+        fastest = max(self.kappa, self.kappa * self.EA2_over_EA1 / self.m2_over_m1) ** 0.5
+        if not fastest <= MAX_TETHER_FREQUENCY:
+            raise ValueError(
+                f"K_bar, L0_bar and the ratios make a tether oscillate at {fastest:.3g} Omega (the paper's: "
+                "92); "
+                f"allowed up to {MAX_TETHER_FREQUENCY:g} Omega"
+            )
 
     __repr__ = fields_repr
 

@@ -19,7 +19,8 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
-from ..core.validation import check_finite, check_int
+from ..core.resources import available_memory_bytes, format_bytes
+from ..core.validation import check_finite, check_int, check_spin
 from ..physics.dynamics import (
     Model,
     angle_and_rate,
@@ -39,6 +40,8 @@ from .record import RunRecord, resolve_diffrax, resolved_field
 from .solve import SolveConfig, saved
 
 SAVES_PER_ORBIT = 400
+BYTES_PER_SAMPLE = 4 * 19 * 8
+"""Bytes of one saved sample, about: its time and 18 states, in the solve and three copies."""
 DEFAULTS = dict(model="full", solver="tsit5", rtol=1e-8, atol=1e-9)
 """The diffrax path's defaults for the `RunOptions` fields left ``None``."""
 
@@ -134,10 +137,16 @@ def solve(
 def _run(record: RunRecord, theta0, omega_ratio, n_save):
     """Validate the start, solve in the L0 unit and return ``(solution, full states)``."""
     theta0 = check_finite("theta0", theta0)
-    omega_ratio = check_finite("omega_ratio", omega_ratio)
+    omega_ratio = check_spin("omega_ratio", omega_ratio)
     n_save = (
         int(SAVES_PER_ORBIT * record.options.orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
     )
+    need, available = n_save * BYTES_PER_SAMPLE, available_memory_bytes()
+    if available is not None and need > 0.5 * available:
+        raise ValueError(
+            f"n_save = {n_save} samples need ~{format_bytes(need)} of memory, more than half the "
+            f"{format_bytes(available)} available; save fewer (n_save) or simulate a shorter horizon"
+        )
     init = initial_reduced if record.reduced else initial_full
     y0 = init(record.model, theta0, omega_ratio, record.options.prestretch)
     assert record.solve is not None  # a record of resolve_diffrax

@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..core.validation import check_finite
+from ..core.validation import check_finite, check_spin
 from ..physics.dynamics import Model
 from ..physics.initial import initial_full
 from ..physics.orbit import wrap_angle
@@ -369,7 +369,7 @@ def diagnose(
     at rtol 1e-8, atol 1e-9.
     """
     record = resolve_loop(params, situation, options, settings)
-    theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
+    theta0, omega_ratio = check_finite("theta0", theta0), check_spin("omega_ratio", omega_ratio)
     return _diagnose_one(
         record.model,
         jnp.asarray(theta0),

@@ -28,12 +28,13 @@ import numpy as np
 
 from ..core.display import fields_repr
 from ..core.validation import (
+    check_atol,
     check_choice,
     check_finite,
     check_int,
     check_non_negative,
     check_orbits,
-    check_positive,
+    check_rtol,
 )
 from ..physics.dynamics import CONTROLS, MOTHER_MODES
 from ..physics.situations import get_situation
@@ -44,6 +45,8 @@ SPLITTING_SOLVERS = ("blanes_moan4",)
 """Fixed-step symplectic splittings of the batched loop (`ltsf_jax.solvers.stepper`)."""
 SOLVERS = tuple(ADAPTIVE_SOLVERS) + SPLITTING_SOLVERS
 MODELS = ("full", "reduced")
+MAX_STEPS_PER_ORBIT = 1_000_000
+"""The most steps per orbit of a splitting solver (the paper's tether needs 1024 for 1e-3 L0)."""
 DTYPES = ("float64", "float32")
 """Arithmetic of the batched loop's state: float64, or float32 with float64 time and angle
 accumulators (`ltsf_jax.solvers.loop`; accuracy in `benchmarks/README.md`)."""
@@ -80,7 +83,8 @@ class RunOptions(eqx.Module):
     """Settings of a run; ``None`` means "the entry point's default" (module docstring).
 
     **Fields:**
-    - ``orbits``: horizon in orbital periods (> 0).
+    - ``orbits``: horizon in orbital periods, in ``[0.01, 1e4]``
+      (`ltsf_jax.core.validation.MIN_ORBITS`, ``MAX_ORBITS``).
     - ``mother``: ``"free"``, ``"held"`` (S0 kept at the origin) or ``None``, the
       situation's default (docs/model.md §3).
     - ``control``: out-of-plane suppression ``"ideal"``, ``"pd"`` or ``"none"``.
@@ -92,7 +96,8 @@ class RunOptions(eqx.Module):
       its name; another diffrax solver serves the diffrax path only). ``"blanes_moan4"``
       is the batched loop's fixed-step splitting.
     - ``rtol``, ``atol``: step-size control on the state in units of ``L0`` and
-      ``Omega L0`` (adaptive solvers).
+      ``Omega L0`` (adaptive solvers): ``rtol`` in ``[1e-14, 1e-3]``, ``atol`` in
+      ``(0, 1e-3]`` (`ltsf_jax.core.validation.RTOL_RANGE`, ``ATOL_MAX``).
     - ``max_steps``: step budget per run (``None``: scaled with the horizon).
     - ``steps_per_orbit``: steps per orbit of a splitting solver.
     - ``true_anomaly0_rad``: where on its orbit O starts, rad (0: perigee; it matters on
@@ -138,12 +143,17 @@ class RunOptions(eqx.Module):
             )
         if isinstance(self.solver, str):
             check_choice("solver", self.solver, SOLVERS)
-        for name in ("rtol", "atol"):
-            if getattr(self, name) is not None:
-                check_positive(name, getattr(self, name))
+        if self.rtol is not None:
+            check_rtol(self.rtol)
+        if self.atol is not None:
+            check_atol(self.atol)
         if self.max_steps is not None:
             check_int("max_steps", self.max_steps)
         check_int("steps_per_orbit", self.steps_per_orbit)
+        if self.steps_per_orbit > MAX_STEPS_PER_ORBIT:
+            raise ValueError(
+                f"steps_per_orbit must be in [1, {MAX_STEPS_PER_ORBIT}], got {self.steps_per_orbit!r}"
+            )
         check_finite("true_anomaly0_rad", self.true_anomaly0_rad)
         check_choice("dtype", self.dtype, DTYPES)
 

@@ -45,7 +45,7 @@ from ..analyses.classify import classify
 from ..solvers.batch import ProgressBar, dispatch_chunk, host_threads
 from ..solvers.diagnostics import Diagnostics
 from ..solvers.options import RunOptions
-from .spec import SweepSpec
+from .spec import SweepSpec, default_store_chunk
 from .store import ChunkStore, open_store, stored_chunk_size
 
 EXECUTORS = ("serial", "ray")
@@ -194,7 +194,8 @@ def sweep_to_store(
     - ``param_axes``: ``{name: SI values}`` extra dims (``"EA"``, ``"L0"``, ``"m"``,
       ``"Omega"`` or `FormationParams` field names), outer to the grid.
     - ``chunk_size``: runs per chunk (tile of the grid, one compiled batch); default: the
-      existing store's, or 2048 for a new one.
+      existing store's, or for a new one `ltsf_jax.storage.spec.default_store_chunk` (about a
+      tenth of the runs, 64 to 2048: Ctrl-C keeps most of a map).
     - ``executor``: ``"serial"`` or ``"ray"``; ``address``: Ray cluster (``None``: start
       a fresh local one with ``workers`` CPUs and stop it afterwards; ``"auto"``: the
       running one); ``workers``: Ray actors (default: the cluster's CPUs);
@@ -211,7 +212,10 @@ def sweep_to_store(
     if executor == "serial" and (address is not None or workers not in (None, 1)):
         raise ValueError("address and workers apply to executor='ray' only")
     if chunk_size is None:
-        chunk_size = stored_chunk_size(store) or 2048
+        runs = math.prod(np.size(v) for v in (param_axes or {}).values()) * (
+            np.size(theta0) if paired else np.size(theta0) * np.size(omega_ratio)
+        )
+        chunk_size = stored_chunk_size(store) or default_store_chunk(runs)
     spec = SweepSpec.make(
         params,
         situation,

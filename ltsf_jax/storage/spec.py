@@ -21,7 +21,7 @@ import numpy as np
 import xarray as xr
 
 from ..analyses import schema
-from ..core.validation import check_fraction, check_grid, check_int
+from ..core.validation import MAX_SPIN_RATIO, check_fraction, check_grid, check_int
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
 from ..solvers.options import RunOptions
@@ -36,6 +36,13 @@ PARAM_ALIASES = {
     "mu": "mu_m3_s2",
 }
 PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(FormationParams))
+
+
+def default_store_chunk(runs: int) -> int:
+    """Runs per chunk of a new store of ``runs``: about a tenth of them, so that an interrupted
+    map keeps most of its work, at least 64 and at most 2048 (the compiled batch's cost per
+    run flattens out by then)."""
+    return int(min(2048, max(64, math.ceil(runs / 10))))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,7 +98,7 @@ class SweepSpec:
             raise ValueError(f"params must be a FormationParams, got {type(params).__name__}")
         sit = get_situation(situation)
         th = check_grid("theta0", theta0, open_bound=0.5 * math.pi)
-        om = check_grid("omega_ratio", omega_ratio)
+        om = check_grid("omega_ratio", omega_ratio, open_bound=MAX_SPIN_RATIO * (1 + 1e-15))
         if paired and th.size != om.size:
             raise ValueError(
                 f"paired=True needs theta0 and omega_ratio of equal length, got {th.size} and {om.size}"

@@ -37,7 +37,7 @@ import xarray as xr
 import zarr
 
 from ..analyses import schema
-from ..core.resources import format_bytes, free_disk_bytes
+from ..core.resources import check_fits_on_disk
 from .spec import SweepSpec
 
 # 2: num_rejected_steps; 3: solver, steps_per_orbit; 4: the final state;
@@ -158,14 +158,11 @@ def _create(path: Path, spec: SweepSpec) -> None:
         os.mkdir(tmp)
     except OSError as err:
         raise ValueError(f"store {path}: cannot be created ({err.strerror or err})") from None
-    runs = math.prod(spec.shape)
-    need, free = runs * schema.bytes_per_run(), free_disk_bytes(tmp)
-    if free is not None and need > free:
+    try:
+        check_fits_on_disk(math.prod(spec.shape), tmp, f"store {path}")
+    except ValueError:
         os.rmdir(tmp)
-        raise ValueError(
-            f"store {path}: {runs:.3g} runs need up to {format_bytes(need)} on disk (uncompressed), "
-            f"{format_bytes(free)} are free there; take a smaller grid or another disk"
-        )
+        raise
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
@@ -290,3 +287,9 @@ def store_progress(path) -> tuple[int, int]:
     ds = open_store(path)
     done = np.asarray(ds["done"].values)
     return int((done == 1).sum()), int(done.size)
+
+
+def store_runs(path) -> tuple[int, int]:
+    """``(finished runs, total runs)`` of the store at ``path``: the cells whose class is written."""
+    motion = np.asarray(open_store(path)["motion"].values)
+    return int((motion >= 0).sum()), int(motion.size)

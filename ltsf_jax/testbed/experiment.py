@@ -13,7 +13,14 @@ import jax.numpy as jnp
 from jaxtyping import PRNGKeyArray
 
 from ..analyses.classify import Motion, classify, diagnostics_from_samples
-from ..core.validation import check_choice, check_finite, check_fraction, check_int, require_float64
+from ..core.validation import (
+    check_choice,
+    check_finite,
+    check_fraction,
+    check_int,
+    check_spin,
+    require_float64,
+)
 from ..physics.params import one_value
 from ..solvers.integrate import Trajectory
 from .rig import SAMPLING, THRUSTERS, ExperimentRecord, Testbed, as_key, check_duration, simulate_rig
@@ -104,7 +111,7 @@ def run_experiment(
     check_choice("thrusters", thrusters, THRUSTERS)
     check_choice("sampling", sampling, SAMPLING)
     spin_window = check_int("spin_window", spin_window)
-    theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
+    theta0, omega_ratio = check_finite("theta0", theta0), check_spin("omega_ratio", omega_ratio)
     duration_s = check_duration(testbed, duration_s)
     key = as_key(key)
     if check_thrust:

@@ -31,7 +31,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ..core.validation import check_choice, check_finite, check_int, check_positive
+from ..core.validation import check_choice, check_finite, check_int, check_positive, check_spin
 from ..physics.dynamics import MOTHER_MODES, coriolis, make_model
 from ..physics.gravity import tidal_acceleration
 from ..physics.initial import equilibrium_length, initial_full
@@ -243,7 +243,7 @@ def simulate_testbed(
             f"smoothing={options.smoothing!r}, model={options.model!r}"
         )
     sit = get_situation(situation)
-    theta0, omega_ratio = check_finite("theta0", theta0), check_finite("omega_ratio", omega_ratio)
+    theta0, omega_ratio = check_finite("theta0", theta0), check_spin("omega_ratio", omega_ratio)
     orbits, held = options.orbits, options.mother_for(sit) == "held"
     m = testbed.mass_kg
     if isinstance(m, tuple) and (mass_start_kg is not None or mass_end_kg is not None):
