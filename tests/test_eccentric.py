@@ -201,15 +201,17 @@ def test_slack_held_mother_against_inertial_frame():
 
 
 def test_batched_loop_matches_diffrax_path_on_an_eccentric_orbit():
+    """The loop and the diffrax path end in the same state on an eccentric orbit (a taut,
+    pre-stretched start: slack bounces would part any two integrators; measured 3e-12 L0)."""
     p = lj.FormationParams(eccentricity=0.06)
-    opts = dict(orbits=0.25, rtol=1e-10, atol=1e-10, true_anomaly0_rad=1.0)
+    opts = dict(orbits=0.25, rtol=1e-10, atol=1e-10, true_anomaly0_rad=1.0, prestretch=True)
     traj = lj.simulate(p, 1, 0.3, -1.0, **opts)
     diag = lj.diagnose(p, 1, 0.3, -1.0, **opts)
-    assert np.max(np.abs(np.asarray(diag.final_position) - np.asarray(traj.positions_m[-1]) / p.rest_length_m)) < 1e-6
+    assert np.max(np.abs(np.asarray(diag.final_position) - np.asarray(traj.positions_m[-1]) / p.rest_length_m)) < 1e-8
     assert np.isnan(float(diag.jacobi_drift))  # no Jacobi integral on an eccentric orbit
     held = lj.diagnose(p, 2, 0.3, -1.0, **opts)  # the held mother's reduced layout
     traj2 = lj.simulate(p, 2, 0.3, -1.0, **opts)
-    assert np.max(np.abs(np.asarray(held.final_position) - np.asarray(traj2.positions_m[-1]) / p.rest_length_m)) < 1e-6
+    assert np.max(np.abs(np.asarray(held.final_position) - np.asarray(traj2.positions_m[-1]) / p.rest_length_m)) < 1e-8
 
 
 # ------------------------------------------------------------------------------------

@@ -24,8 +24,8 @@ from ltsf_jax.testbed.similarity import (
 orbits_st = st.builds(
     FormationParams,
     mass_kg=st.floats(1e2, 1e5),
-    rest_length_m=st.floats(1e2, 1e5),
-    axial_stiffness_N=st.floats(1e4, 1e8),
+    rest_length_m=st.floats(1e2, 6e4),  # at most 1 % of the orbit's radius (docs/model.md §1)
+    axial_stiffness_N=st.floats(1e4, 1e7),  # tethers no faster than 1e5 Omega
     orbit_rate_rad_s=st.floats(5e-4, 1.2e-3),
 )
 choices_st = st.fixed_dictionaries(
