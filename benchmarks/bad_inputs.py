@@ -52,7 +52,7 @@ CASES = [  # (label, arguments); "{tmp}" is a scratch folder, "{store}" a store 
     ("rtol 0.5", ["domain", *TINY, "--rtol", "0.5"]),
     ("rtol 1e-300", ["domain", *TINY, "--rtol", "1e-300", "--atol", "1e-300"]),
     ("float32 rtol 1e-8", ["domain", *TINY, "--dtype", "float32", "--rtol", "1e-8"]),
-    ("splitting on an ellipse", ["domain", *TINY, "--eccentricity", "0.1", "--solver", "blanes_moan4"]),
+    ("splitting on an ellipse", ["domain", *TINY, "--eccentricity", "0.05", "--solver", "blanes_moan4"]),
     ("unknown solver", ["domain", "--solver", "rk4"]),
     ("fractional steps per orbit", ["domain", "--steps-per-orbit", "1.5"]),
     ("unknown mother", ["domain", "--mother", "wrong"]),

@@ -63,3 +63,11 @@ def test_boundary_overlay_draws_signed_rates():
     np.testing.assert_array_equal(ax.lines[0].get_xdata(), [-1.7, -1.8])
     assert ax.lines[0].get_label() == "pendulum boundary"
     plt.close("all")
+
+
+def test_the_map_of_an_asymmetric_formation_says_so():
+    from ltsf_jax.interface.plotting import asymmetry
+
+    assert asymmetry({"param_mass_kg": [2e4, 1e3, 1e3], "param_rest_length_m": [1e4, 8e3]}) == (
+        ", asymmetric: m0/m1 = 20, L2/L1 = 0.8")
+    assert asymmetry({"param_mass_kg": 2e4, "param_rest_length_m": 1e4}) == ""

@@ -459,3 +459,8 @@ def test_adaptive_error_vs_rtol_with_and_without_slack(params):
     assert steps_slope(smooth) < -4.5
     assert slack[-1, 2] > 100 * smooth[-1, 2]
     assert out[False][1] > 1000 * out[True][1]
+
+
+def test_a_trajectory_that_cannot_fit_in_memory_is_refused_at_once(params):
+    with pytest.raises(ValueError, match=r"n_save = 1000000000 samples need ~.* of memory, more than half the"):
+        lj.simulate(params, 1, 0.0, -1.0, orbits=0.01, n_save=10**9)

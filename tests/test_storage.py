@@ -183,3 +183,13 @@ def test_cli_solver_choices_are_the_loops():
     from ltsf_jax.solvers.options import SOLVERS
 
     assert SOLVER_CHOICES == SOLVERS
+
+
+def test_a_new_store_is_cut_into_about_ten_chunks(params, tmp_path):
+    """So that Ctrl-C keeps most of a map: a tenth of the runs per chunk, 64 to 2048."""
+    from ltsf_jax.storage.spec import default_store_chunk
+
+    assert [default_store_chunk(n) for n in (100, 1600, 10**6)] == [64, 160, 2048]
+    _, rep = sweep_to_store(params, 1, np.linspace(-1, 1, 8), np.linspace(-2, 2, 10), tmp_path / "s.zarr", orbits=0.01,
+                            progress=False)
+    assert (rep.lanes_per_chunk, rep.total_chunks) == (60, 2)  # 64 runs: 6 rows of 10
