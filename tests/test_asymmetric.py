@@ -105,7 +105,7 @@ def test_equal_values_through_the_general_path_are_todays_results(params):
     assert float(a.total_rotation) == float(b.total_rotation)
 
 
-@pytest.mark.parametrize("mother", ["free", "held"])
+@pytest.mark.parametrize("mother", ["free", pytest.param("held", marks=pytest.mark.slow)])  # held: 8 s more
 def test_full_model_matches_an_independent_si_reference(mother):
     """`simulate` (diffrax, full model) and the batched loop's final state against DOP853
     on `si_rhs`, from the pre-stretched taut starts of situation 1 over a quarter orbit:

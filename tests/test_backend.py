@@ -8,6 +8,7 @@ import textwrap
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import ltsf_jax.solvers.backend as backend
 from ltsf_jax import FormationParams, RunOptions
@@ -38,6 +39,7 @@ def test_platform_of_the_arguments():
     assert backend.platform_of(((1.0, "a"), {})) == jax.default_backend()  # no array: the default backend
 
 
+@pytest.mark.slow  # 10 s: two compiles of the sweep; the options themselves are checked above
 def test_sweep_results_bit_for_bit_with_xla_defaults(monkeypatch):
     """The documented claim of `CPU_COMPILER_OPTIONS`: wider vectors, same arithmetic."""
     th = np.linspace(-1.2, 1.2, 8)

@@ -307,6 +307,7 @@ def test_analyses_that_need_a_circular_orbit_say_so():
         lj.sweep_to_store(P, 1, [0.0], [-1.0], "/tmp/never.zarr", param_axes={"eccentricity": [0.0, 0.1]})
 
 
+@pytest.mark.slow  # 6 s; the eccentric loop runs in the default set above
 def test_sweep_records_the_orbit():
     p = lj.FormationParams(eccentricity=0.05)
     ds = lj.sweep(p, 1, [0.0, 0.5], [-1.0, -3.0], orbits=0.5, true_anomaly0_rad=math.pi, progress=False)
