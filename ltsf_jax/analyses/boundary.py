@@ -103,7 +103,7 @@ def indicator(
     (forward mode: ``jax.jvp``); from the pre-stretched start; ``settings``: resolved
     `IndicatorSettings` (`IndicatorSettings.for_run`).
     """
-    y0 = initial_full(model, theta0, omega_ratio, True)
+    y0 = initial_full(model, theta0, omega_ratio, True, settings.tilt0, settings.tilt_rate0)
     n_save = resolved_field(settings.n_save, "n_save")
     sol = solve(model, y0, tau1, n_save, settings.config(), reduced=False, adjoint=diffrax.ForwardMode())
     check_choice("boundary", boundary, BOUNDARIES)
@@ -169,7 +169,8 @@ class IndicatorSettings(eqx.Module):
     the margins' units (``Omega^2 L0``, rad, ``Omega``); ``rtol``, ``atol``: ``None``
     takes a tenth of the run's (`for_run`): at the run's own, ``g`` carries noise of
     ~1e-5 from the adaptive step selection (situation 2, ``theta0 = 0.2``, 2 orbits),
-    enough to stall Newton near its root; at a tenth it is below 1e-6.
+    enough to stall Newton near its root; at a tenth it is below 1e-6. ``tilt0``,
+    ``tilt_rate0``: the start's tilt out of the plane, the runs' (`for_run`).
     """
 
     n_save: int | None = eqx.field(static=True, default=None)
@@ -177,6 +178,8 @@ class IndicatorSettings(eqx.Module):
     rtol: float | None = eqx.field(static=True, default=None)
     atol: float | None = eqx.field(static=True, default=None)
     max_steps: int = eqx.field(static=True, default=400000)
+    tilt0: float = eqx.field(static=True, default=0.0)
+    tilt_rate0: float = eqx.field(static=True, default=0.0)
 
     def __check_init__(self):
         check_positive("temperature", self.temperature)
@@ -203,6 +206,8 @@ class IndicatorSettings(eqx.Module):
             rtol=resolved_field(o.rtol, "rtol") / 10 if self.rtol is None else self.rtol,
             atol=resolved_field(o.atol, "atol") / 10 if self.atol is None else self.atol,
             max_steps=self.max_steps,
+            tilt0=float(o.tilt0_rad),
+            tilt_rate0=float(o.tilt_rate0),
         )
 
     def config(self) -> SolveConfig:

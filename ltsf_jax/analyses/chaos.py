@@ -32,7 +32,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..core.validation import check_angles, check_array_finite
 from ..physics.dynamics import full_vector_field, reduced_vector_field, require_symmetric
-from ..physics.initial import initial_full, initial_reduced
+from ..physics.initial import initial_state
 from ..physics.params import FormationParams
 from ..solvers.options import RunOptions
 from ..solvers.record import resolve_diffrax
@@ -62,7 +62,7 @@ class ChaosIndicators(eqx.Module):
 
 
 @eqx.filter_jit
-def _chaos_impl(model, theta0, omega_ratio, tau_end, config, *, reduced, prestretch):
+def _chaos_impl(model, theta0, omega_ratio, tau_end, config, *, reduced, start):
     vector_field = reduced_vector_field if reduced else full_vector_field
 
     def field(t, s, args):
@@ -72,7 +72,7 @@ def _chaos_impl(model, theta0, omega_ratio, tau_end, config, *, reduced, prestre
         return f, Ae - q * e, q, t * q, jnp.where(t > 0, 2.0 * u / jnp.where(t > 0, t, 1.0), 0.0)
 
     def one(th, w):
-        y0 = (initial_reduced if reduced else initial_full)(model, th, w, prestretch)
+        y0 = initial_state(model, th, w, start, reduced)
         e0 = jnp.ones_like(y0) / math.sqrt(y0.size)
         z = jnp.zeros(())
         sol = config.diffeqsolve(field, (y0, e0, z, z, z), 0.0, tau_end, saveat=diffrax.SaveAt(t1=True))
@@ -114,7 +114,7 @@ def chaos_indicators(
         jnp.asarray(record.tau1),
         record.solve,
         reduced=record.reduced,
-        prestretch=record.options.prestretch,
+        start=record.start,
     )
     return ChaosIndicators(
         ftle=ftle.reshape(shape),

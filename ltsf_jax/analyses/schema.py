@@ -162,6 +162,8 @@ def attributes(record: RunRecord, *, collapse_threshold: float, paired: bool, pa
         "max_steps": int(resolved_field(o.max_steps, "max_steps")),
         "steps_per_orbit": int(o.steps_per_orbit),
         "true_anomaly0_rad": float(o.true_anomaly0_rad),
+        "tilt0_rad": float(o.tilt0_rad),
+        "tilt_rate0": float(o.tilt_rate0),
         "dtype": o.dtype,
         "paired": int(paired),
         "param_axes": [name for name, _ in param_axes],

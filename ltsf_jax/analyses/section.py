@@ -41,7 +41,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from ..core.validation import check_array_finite, check_choice, check_int
 from ..physics.dynamics import require_symmetric
-from ..physics.initial import initial_full, initial_reduced
+from ..physics.initial import initial_state
 from ..physics.orbit import require_circular
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
@@ -168,7 +168,7 @@ def _points_impl(
     config,
     *,
     reduced,
-    prestretch,
+    start,
     direction,
     method,
     max_points,
@@ -181,7 +181,7 @@ def _points_impl(
     d = jnp.asarray(-1.0 if direction == 0 else float(direction))
 
     def one(th, w):
-        y0 = (initial_reduced if reduced else initial_full)(model, th, w, prestretch)
+        y0 = initial_state(model, th, w, start, reduced)
         if method == "restart":
             xi0 = system.xi(y0)
             c = restart_loop(
@@ -260,7 +260,7 @@ def poincare_points(
         jnp.asarray(record.tau1),
         record.solve,
         reduced=record.reduced,
-        prestretch=record.options.prestretch,
+        start=record.start,
         direction=direction,
         method=method,
         max_points=max_points,

@@ -184,6 +184,27 @@ def add_run_flags(p: argparse.ArgumentParser, batched: bool = True) -> None:
         metavar="RAD",
         help="true anomaly of the orbit where the run starts, rad (default 0: perigee)",
     )
+    p.add_argument(
+        "--tilt0",
+        type=checked(validation.check_angle, "tilt0_rad"),
+        default=0.0,
+        metavar="RAD",
+        help="the S0-S1 line turned out of the situation's plane at the start, rad, in (-pi/2, pi/2) "
+        "(default 0; situations 2 and 3 need --control none or pd; docs/model.md §4)",
+    )
+    p.add_argument(
+        "--tilt-rate0",
+        type=checked(validation.check_spin, "tilt_rate0"),
+        default=0.0,
+        metavar="RATE",
+        help="the initial out-of-plane rate over Omega (default 0)",
+    )
+    p.add_argument(
+        "--control",
+        choices=("ideal", "pd", "none"),
+        default="ideal",
+        help="out-of-plane suppression of situations 2 and 3: ideal (default), pd or none (docs/model.md §3)",
+    )
 
 
 def add_class_flags(p: argparse.ArgumentParser) -> None:
@@ -243,6 +264,9 @@ def options_of(args, **extra):
         rtol=args.rtol,
         atol=args.atol,
         true_anomaly0_rad=args.true_anomaly0,
+        tilt0_rad=args.tilt0,
+        tilt_rate0=args.tilt_rate0,
+        control=args.control,
         **extra,
     )
 

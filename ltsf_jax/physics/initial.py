@@ -15,6 +15,8 @@ O at rest (the mother held stays at O).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
@@ -98,12 +100,112 @@ def initial_reduced(
     return jnp.stack([d * s, w * d * c, d * c, -w * d * s])
 
 
+class Start(NamedTuple):
+    """How a run starts, beyond ``(theta0, omega_ratio)`` (static; docs/model.md §4):
+    ``prestretch`` (the static stretch instead of the rest length), ``tilt0`` (rad) and
+    ``tilt_rate0`` (units of ``Omega``) out of the situation's plane."""
+
+    prestretch: bool = False
+    tilt0: float = 0.0
+    tilt_rate0: float = 0.0
+
+
+def initial_state(model: Model, theta0, omega_ratio, start: Start, reduced: bool = False):
+    """`initial_reduced` or `initial_full` of ``start``."""
+    if reduced:
+        return initial_reduced(model, theta0, omega_ratio, start.prestretch)
+    return initial_full(model, theta0, omega_ratio, start.prestretch, start.tilt0, start.tilt_rate0)
+
+
+def is_tilted(tilt0, tilt_rate0) -> bool:
+    """Whether a start leaves the situation's plane (a traced tilt counts as tilted)."""
+    plain = isinstance(tilt0, (int, float)) and isinstance(tilt_rate0, (int, float))
+    return not (plain and tilt0 == 0.0 and tilt_rate0 == 0.0)
+
+
+def normal_axis(situation) -> list[float]:
+    """The unit normal of the situation's plane, along the axis it does not contain: +y in
+    situation 1, +x in 2, +z in 3 (docs/model.md §3)."""
+    return [0.0 if (situation.e_a[k] or situation.e_b[k]) else 1.0 for k in range(3)]
+
+
+def tilted_line(model: Model, theta0, omega_ratio, tilt0, tilt_rate0) -> tuple[list, list]:
+    """``(u, q)``: the tether direction of a tilted start and its velocity per unit length.
+
+    The in-plane line at ``theta0`` (``u0 = sin(theta0) e_a + cos(theta0) e_b``) is turned
+    out of the plane by ``tilt0`` about the in-plane axis perpendicular to it
+    (``t = cos(theta0) e_a - sin(theta0) e_b``), towards the plane's normal ``n``
+    (`normal_axis`): ``u = cos(tilt0) u0 + sin(tilt0) n``. It spins in its plane at
+    ``omega_ratio`` about ``t``'s normal and out of it at ``tilt_rate0``:
+    ``q = omega_ratio t + tilt_rate0 (-sin(tilt0) u0 + cos(tilt0) n)`` (units of ``Omega``).
+    """
+    theta0, psi, rate = (jnp.asarray(v, float) for v in (theta0, tilt0, tilt_rate0))
+    w = jnp.asarray(omega_ratio, float)
+    u0 = embed_in_plane(jnp.sin(theta0), jnp.cos(theta0), model.situation)
+    t = embed_in_plane(jnp.cos(theta0), -jnp.sin(theta0), model.situation)
+    n = normal_axis(model.situation)
+    c, s = jnp.cos(psi), jnp.sin(psi)
+    u = [c * u0[k] + s * n[k] for k in range(3)]
+    q = [w * t[k] + rate * (-s * u0[k] + c * n[k]) for k in range(3)]
+    return u, q
+
+
+def line_balance(model: Model, u, q, tether: int = 0, iterations: int = 6):
+    """Static stretch ``d`` of a line of direction ``u`` moving at ``d q`` with S0 at rest at
+    O (units of L0): ``kappa_i (d/l_i - 1)/mu_i = d |q|^2 + u . (gravity and frame)``, the
+    balance of `equilibrium_length` along a tilted line."""
+    stiffness, rest = tether_constants(model, tether)
+    if model.bodies is not None:
+        stiffness = stiffness / model.bodies.mass[tether + 1]
+    speed2 = sum(qk * qk for qk in q)
+    d = rest * jnp.ones_like(speed2)
+    for _ in range(iterations):
+        r, v = tuple(d * u[k] for k in range(3)), tuple(d * q[k] for k in range(3))
+        acc = frame_components(0.0, r, v, model)
+        d = rest * (1.0 + (speed2 * d + sum(u[k] * acc[k] for k in range(3))) / stiffness)
+    return d
+
+
+def tilted_full(model: Model, theta0, omega_ratio, prestretch, tilt0, tilt_rate0) -> Float[Array, "2 3 3"]:
+    """The full state of a tilted start (`tilted_line`): S1 at ``d1 u``, S2 at ``-d2 u``
+    (S2 placed symmetrically), moving at ``+-d_i q``, S0 at rest at O; for a free mother of
+    an asymmetric formation the whole state shifted so that the centre of mass sits at O at
+    rest, as in the plane. ``prestretch``: each tether at its static stretch along the
+    tilted line, with S0 at O (`line_balance`; the mother's recoil of §9.2 enters only the
+    in-plane start's `equilibrium_lengths`)."""
+    u, q = tilted_line(model, theta0, omega_ratio, tilt0, tilt_rate0)
+    rest = [tether_constants(model, i)[1] for i in range(2)]
+    one = jnp.ones_like(jnp.asarray(theta0, float))
+    d = [line_balance(model, u, q, i) if prestretch else rest[i] * one for i in range(2)]
+    if model.bodies is None and prestretch:
+        d[1] = d[0]  # S2 mirrors S1, as the in-plane start's
+    zero = 0.0 * one
+    r = [[zero] * 3, [d[0] * u[k] for k in range(3)], [-d[1] * u[k] for k in range(3)]]
+    v = [[zero] * 3, [d[0] * q[k] for k in range(3)], [-d[1] * q[k] for k in range(3)]]
+    if model.bodies is not None and not model.mother_held:  # the centre of mass at O, at rest
+        m = model.bodies.mass
+        for p in (r, v):
+            centre = [sum(m[b] * p[b][k] for b in range(3)) / jnp.sum(m) for k in range(3)]
+            for b in range(3):
+                p[b] = [p[b][k] - centre[k] for k in range(3)]
+    return stack_full(tuple(x for p in (r, v) for b in range(3) for x in p[b]))
+
+
 def initial_full(
-    model: Model, theta0: Float[ArrayLike, ""], omega_ratio: Float[ArrayLike, ""], prestretch: bool = False
+    model: Model,
+    theta0: Float[ArrayLike, ""],
+    omega_ratio: Float[ArrayLike, ""],
+    prestretch: bool = False,
+    tilt0=0.0,
+    tilt_rate0=0.0,
 ) -> Float[Array, "2 3 3"]:
     """Full state ``(2, 3, 3)`` in the L0 unit (docs/model.md §4; §9.2 for an asymmetric
     formation: each tether at its own length, the centre of mass at O at rest when the
-    mother is free)."""
+    mother is free). ``tilt0`` (rad) and ``tilt_rate0`` (units of ``Omega``): a start turned
+    out of the situation's plane (`tilted_full`, docs/model.md §4); 0 for the in-plane
+    start, computed exactly as it always is."""
+    if is_tilted(tilt0, tilt_rate0):
+        return tilted_full(model, theta0, omega_ratio, prestretch, tilt0, tilt_rate0)
     if model.bodies is None:
         return reduced_to_full(initial_reduced(model, theta0, omega_ratio, prestretch), model.situation)
     theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)

@@ -24,7 +24,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..core.validation import check_int
-from ..physics.initial import initial_full
+from ..physics.initial import initial_state
 from .backend import cpu_tuned_jit
 from .diagnostics import Diagnostics
 from .loop import run_queue
@@ -79,9 +79,7 @@ def dispatch_chunk(
         else:
             put = lambda a: jax.device_put(jnp.asarray(a), dev)
         lane_model = eqx.combine(jax.tree.map(put, dyn), static)
-        out = run_chunk(
-            lane_model, *(put(a[i::k]) for a in lanes), put(tau1), record.options.prestretch, record.loop
-        )
+        out = run_chunk(lane_model, *(put(a[i::k]) for a in lanes), put(tau1), record.start, record.loop)
         return {f.name: np.asarray(getattr(out, f.name)) for f in dataclasses.fields(Diagnostics)}
 
     if k == 1:
@@ -130,12 +128,12 @@ class ProgressBar:
 
 
 @cpu_tuned_jit
-def run_chunk(model, theta0, omega_ratio, rho, kappa, tau1, prestretch, settings):
+def run_chunk(model, theta0, omega_ratio, rho, kappa, tau1, start, settings):
     """The compiled chunk: initial states of docs/model.md §4 (per-lane ``rho``, ``kappa``) and
     `ltsf_jax.solvers.loop.run_queue` over them (one device, one slice)."""
 
     def initial(t, w, r, k):
-        return initial_full(eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k)), t, w, prestretch)
+        return initial_state(eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k)), t, w, start)
 
     y0 = jax.vmap(initial)(theta0, omega_ratio, rho, kappa)
     return run_queue(model, y0, rho, kappa, tau1, settings, report=_count_finished)

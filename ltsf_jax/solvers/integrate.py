@@ -31,7 +31,7 @@ from ..physics.dynamics import (
     reduced_to_full,
     reduced_vector_field,
 )
-from ..physics.initial import initial_full, initial_reduced
+from ..physics.initial import initial_state, normal_axis
 from ..physics.orbit import mean_of_true, true_anomaly
 from ..physics.params import DimensionlessGroups, FormationParams
 from ..physics.situations import Situation
@@ -88,6 +88,15 @@ class Trajectory(eqx.Module):
         """``(d01, d02)``: distances S0–S1 and S0–S2, m."""
         rel = self.positions_m[:, 1:, :] - self.positions_m[:, :1, :]
         return jnp.linalg.norm(rel, axis=-1)
+
+    @property
+    def tilt_rad(self) -> Float[Array, "n 2"]:
+        """Out-of-plane angle of each tether S0-S1, S0-S2 (rad): ``asin(sep . n / |sep|)``
+        with ``n`` the situation's plane normal (`ltsf_jax.physics.initial.normal_axis`;
+        docs/model.md §4)."""
+        rel = self.positions_m[:, 1:, :] - self.positions_m[:, :1, :]
+        n = jnp.asarray(normal_axis(self.situation))
+        return jnp.arcsin(jnp.clip(rel @ n / jnp.linalg.norm(rel, axis=-1), -1.0, 1.0))
 
     def _xi(self):
         y = jnp.stack([self.positions_m, self.velocities_m_s / self.orbit_rate_rad_s], axis=1)
@@ -147,8 +156,7 @@ def _run(record: RunRecord, theta0, omega_ratio, n_save):
             f"n_save = {n_save} samples need ~{format_bytes(need)} of memory, more than half the "
             f"{format_bytes(available)} available; save fewer (n_save) or simulate a shorter horizon"
         )
-    init = initial_reduced if record.reduced else initial_full
-    y0 = init(record.model, theta0, omega_ratio, record.options.prestretch)
+    y0 = initial_state(record.model, theta0, omega_ratio, record.start, record.reduced)
     assert record.solve is not None  # a record of resolve_diffrax
     sol = solve(record.model, y0, jnp.asarray(record.tau1), n_save, record.solve, reduced=record.reduced)
     _, ys = saved(sol)

@@ -26,7 +26,7 @@ from jaxtyping import Array, Float
 
 from ..core.validation import check_finite, check_spin
 from ..physics.dynamics import Model
-from ..physics.initial import initial_full
+from ..physics.initial import initial_state
 from ..physics.orbit import wrap_angle
 from ..physics.params import FormationParams
 from .backend import OwnBuffer
@@ -351,8 +351,8 @@ def run_queue(
 
 
 @eqx.filter_jit
-def _diagnose_one(model, theta0, omega_ratio, tau1, prestretch, settings):
-    return run_diagnostics(model, initial_full(model, theta0, omega_ratio, prestretch), tau1, settings)
+def _diagnose_one(model, theta0, omega_ratio, tau1, start, settings):
+    return run_diagnostics(model, initial_state(model, theta0, omega_ratio, start), tau1, settings)
 
 
 def diagnose(
@@ -375,6 +375,6 @@ def diagnose(
         jnp.asarray(theta0),
         jnp.asarray(omega_ratio),
         jnp.asarray(record.tau1),
-        record.options.prestretch,
+        record.start,
         record.loop,
     )

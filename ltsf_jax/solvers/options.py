@@ -28,6 +28,7 @@ import numpy as np
 
 from ..core.display import fields_repr
 from ..core.validation import (
+    check_angle,
     check_atol,
     check_choice,
     check_finite,
@@ -35,6 +36,7 @@ from ..core.validation import (
     check_non_negative,
     check_orbits,
     check_rtol,
+    check_spin,
 )
 from ..physics.dynamics import CONTROLS, MOTHER_MODES
 from ..physics.situations import get_situation
@@ -100,6 +102,11 @@ class RunOptions(eqx.Module):
       ``(0, 1e-3]`` (`ltsf_jax.core.validation.RTOL_RANGE`, ``ATOL_MAX``).
     - ``max_steps``: step budget per run (``None``: scaled with the horizon).
     - ``steps_per_orbit``: steps per orbit of a splitting solver.
+    - ``tilt0_rad``: the S0-S1 line turned out of the situation's plane at the start, rad,
+      in ``(-pi/2, pi/2)`` (about the in-plane axis perpendicular to it; S2 opposite);
+      ``tilt_rate0``: the initial out-of-plane rate over ``Omega`` (docs/model.md §4). Both
+      0 by default; in situations 2 and 3 a tilt needs ``control="none"`` (the ideal
+      suppression would cancel it) or ``"pd"`` (which pulls it back).
     - ``true_anomaly0_rad``: where on its orbit O starts, rad (0: perigee; it matters on
       an eccentric orbit only, docs/model.md §9).
     - ``dtype``: ``"float64"`` (default) or ``"float32"``, the state's arithmetic in the
@@ -120,6 +127,8 @@ class RunOptions(eqx.Module):
     max_steps: int | None = None
     steps_per_orbit: int = 1024
     true_anomaly0_rad: float = 0.0
+    tilt0_rad: float = 0.0
+    tilt_rate0: float = 0.0
     dtype: str = eqx.field(default="float64", converter=lambda d: dtype_name(d))
 
     def __check_init__(self):
@@ -155,6 +164,13 @@ class RunOptions(eqx.Module):
                 f"steps_per_orbit must be in [1, {MAX_STEPS_PER_ORBIT}], got {self.steps_per_orbit!r}"
             )
         check_finite("true_anomaly0_rad", self.true_anomaly0_rad)
+        check_angle("tilt0_rad", self.tilt0_rad)
+        check_spin("tilt_rate0", self.tilt_rate0)
+        if (self.tilt0_rad, self.tilt_rate0) != (0.0, 0.0) and self.model == "reduced":
+            raise ValueError(
+                "tilt0_rad and tilt_rate0 start the formation out of the plane, which the reduced 4-state "
+                "model does not have (docs/model.md §5): use model='full'"
+            )
         check_choice("dtype", self.dtype, DTYPES)
 
     __repr__ = fields_repr

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..core.validation import check_choice, check_positive, require_float64
 from ..physics.dynamics import Model, make_model, require_symmetric
+from ..physics.initial import Start
 from ..physics.params import DimensionlessGroups, FormationParams
 from ..physics.situations import Situation, get_situation
 from .layouts import StateLayout, layout_for
@@ -186,6 +187,12 @@ class RunRecord(eqx.Module):
         return self.options.tau1
 
     @property
+    def start(self) -> Start:
+        """The runs' `ltsf_jax.physics.initial.Start` (pre-stretch, tilt)."""
+        o = self.options
+        return Start(bool(o.prestretch), float(o.tilt0_rad), float(o.tilt_rate0))
+
+    @property
     def reduced(self) -> bool:
         """The runs integrate the reduced 4-state model (docs/model.md §5)."""
         return self.options.model == "reduced"
@@ -224,7 +231,18 @@ def run_model(
     )
     if options.model == "reduced":
         require_symmetric(model, "model='reduced'", "its 4 states are S1's, with S2 its mirror image")
+    if tilted(options) and situation.suppressed_axis is not None and options.control == "ideal":
+        raise ValueError(
+            f"tilt0_rad/tilt_rate0 start the formation out of situation {situation.number}'s plane, whose "
+            "normal axis the ideal control holds at zero (it would cancel the tilt's acceleration, not its "
+            "position): use control='none' (the tilt moves freely) or 'pd' (the control pulls it back)"
+        )
     return model
+
+
+def tilted(options: RunOptions) -> bool:
+    """The runs start out of the situation's plane (``tilt0_rad`` or ``tilt_rate0`` set)."""
+    return (options.tilt0_rad, options.tilt_rate0) != (0.0, 0.0)
 
 
 def resolve_loop(
@@ -263,6 +281,8 @@ def resolve_loop(
         options = options.replace(max_steps=int(budget))
     options = options.replace(mother=options.mother_for(sit), model=options.model or "full")
     loop = LoopSettings(
+        reduce_held=not tilted(options),  # the reduced layouts keep the plane
+        reduce_plane=not tilted(options),
         rtol=float(resolved_field(options.rtol, "rtol")),
         atol=float(resolved_field(options.atol, "atol")),
         max_steps=int(resolved_field(options.max_steps, "max_steps")),

@@ -242,6 +242,11 @@ def simulate_testbed(
             f"law): control, smoothing and model are not its settings, got control={options.control!r}, "
             f"smoothing={options.smoothing!r}, model={options.model!r}"
         )
+    if (options.tilt0_rad, options.tilt_rate0) != (0.0, 0.0):
+        raise ValueError(
+            "simulate_testbed's formation floats on a flat table: it cannot start out of the plane "
+            "(tilt0_rad, tilt_rate0 must be 0)"
+        )
     sit = get_situation(situation)
     theta0, omega_ratio = check_finite("theta0", theta0), check_spin("omega_ratio", omega_ratio)
     orbits, held = options.orbits, options.mother_for(sit) == "held"
