@@ -26,6 +26,7 @@ _PUBLIC = {  # name -> the module (below this package) that defines it
     "chaos_map": "analyses.chaos",
     "Motion": "analyses.classify",
     "classify": "analyses.classify",
+    "left_the_plane": "analyses.classify",
     "BoundarySearch": "analyses.critical",
     "CriticalResult": "analyses.critical",
     "critical_values": "analyses.critical",
@@ -117,7 +118,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from . import analyses, core, interface, physics, solvers, storage, testbed
     from .analyses.boundary import IndicatorSettings
     from .analyses.chaos import ChaosIndicators, chaos_indicators, chaos_map
-    from .analyses.classify import Motion, classify
+    from .analyses.classify import Motion, classify, left_the_plane
     from .analyses.critical import BoundarySearch, CriticalResult, critical_values
     from .analyses.lambda_max import LambdaMaxCurve, lambda_max_curve
     from .analyses.periodic import PeriodicOrbit, Stability, periodic_orbit

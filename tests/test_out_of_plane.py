@@ -54,3 +54,22 @@ def test_tilts_that_make_no_sense_are_refused():
     with pytest.raises(ValueError, match="cannot start out of the plane"):
         tb = lj.testbed_for(p, mass_kg=9.5, orbit_rate_rad_s=0.05, rest_length_m=0.45)
         lj.testbed.simulate_testbed(tb, 1, 0.0, -1.0, orbits=0.1, tilt0_rad=0.1)
+
+
+def test_a_sweep_records_how_far_each_run_left_the_plane(params):
+    """``max_tilt``: the loop's largest tilt over every step; against the trajectory's tilt
+    sampled densely (a lower bound, within 1e-3 of it), 0 exactly for an in-plane sweep,
+    and the flag of `left_the_plane` at a threshold."""
+    th, om = np.array([0.0, 0.4]), np.array([-0.5, -2.5])
+    kw = dict(orbits=1.0, paired=True, progress=False, prestretch=True)
+    flat = lj.sweep(params, 1, th, om, **kw)
+    assert np.all(flat.max_tilt.values == 0.0) and flat.attrs["tilt0_rad"] == 0.0
+    ds = lj.sweep(params, 1, th, om, tilt0_rad=1e-3, **kw)
+    assert ds.attrs["tilt0_rad"] == 1e-3 and np.all(ds.max_tilt.values >= 1e-3 - 1e-15)
+    for k in range(th.size):
+        tr = lj.simulate(params, 1, th[k], om[k], orbits=1.0, prestretch=True, tilt0_rad=1e-3, n_save=4001)
+        sampled = float(np.abs(np.asarray(tr.tilt_rad)).max())
+        assert sampled <= float(ds.max_tilt[k]) * (1 + 1e-6) and float(ds.max_tilt[k]) < sampled * (1 + 1e-3)
+    assert not np.any(lj.left_the_plane(ds.max_tilt, 0.1)) and np.all(lj.left_the_plane(ds.max_tilt, 1e-4))
+    with pytest.raises(ValueError, match="threshold_rad must lie in"):
+        lj.left_the_plane(ds.max_tilt, 2.0)

@@ -153,12 +153,13 @@ def test_held_mother_pair_reduction_equals_full(params, situation):
 
     from ltsf_jax.solvers.record import LoopSettings
     from ltsf_jax.physics.dynamics import make_model
+    from ltsf_jax.physics.initial import Start
     from ltsf_jax.solvers.batch import run_chunk
 
     model = make_model(params.rho, params.kappa, situation)
     th, om = jnp.array([0.3, -0.8, 0.0, 1.0]), jnp.array([-1.0, 0.5, 3.0, -4.0])
     rho, kappa = jnp.full(4, params.rho), jnp.full(4, params.kappa)
-    args = (model, th, om, rho, kappa, jnp.asarray(2 * math.pi * 1.0), False)
+    args = (model, th, om, rho, kappa, jnp.asarray(2 * math.pi * 1.0), Start())
     full = run_chunk(*args, LoopSettings(rtol=1e-10, atol=1e-11, reduce_held=False))
     pair = run_chunk(*args, LoopSettings(rtol=1e-10, atol=1e-11, reduce_held=True))
     np.testing.assert_array_equal(lj.classify(full), lj.classify(pair))
@@ -183,12 +184,13 @@ def test_in_plane_reduction_equals_full(params, situation, mother):
 
     from ltsf_jax.solvers.record import LoopSettings
     from ltsf_jax.physics.dynamics import make_model
+    from ltsf_jax.physics.initial import Start
     from ltsf_jax.solvers.batch import run_chunk
 
     model = make_model(params.rho, params.kappa, situation, mother=mother)
     th = jnp.array([0.3, -0.8, 0.0])
     om = jnp.array([-3.0, 3.5, -4.0]) if situation == 3 else jnp.array([-0.5, 0.7, 0.2])  # 3: no pendulum domain
-    args = (model, th, om, jnp.full(3, params.rho), jnp.full(3, params.kappa), jnp.asarray(2 * math.pi), True)
+    args = (model, th, om, jnp.full(3, params.rho), jnp.full(3, params.kappa), jnp.asarray(2 * math.pi), Start(prestretch=True))
     full = run_chunk(*args, LoopSettings(reduce_held=False, reduce_plane=False))
     plane = run_chunk(*args, LoopSettings(reduce_held=False, reduce_plane=True))
     assert np.all(np.asarray(full.status) == 0) and np.all(np.asarray(full.min_distance_01) > 1.0)

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
-from ..core.validation import check_fraction
+from ..core.validation import check_angle, check_fraction
 from ..solvers.diagnostics import Diagnostics, SolveStatus
 
 
@@ -51,6 +51,18 @@ def classify(diag: Diagnostics, collapse_threshold: float = 0.95) -> Int[Array, 
         pendulum, int(Motion.PENDULUM), jnp.where(spinning, int(Motion.SPINNING), int(Motion.IRREGULAR))
     )
     return jnp.where(diag.status == int(SolveStatus.SUCCESSFUL), code, int(Motion.FAILED)).astype(jnp.int8)
+
+
+LEFT_THE_PLANE_RAD = 0.1
+"""The default tilt beyond which a run has left its plane (`left_the_plane`), rad."""
+
+
+def left_the_plane(max_tilt, threshold_rad: float = LEFT_THE_PLANE_RAD):
+    """Where a run's tethers left the situation's plane: ``max_tilt > threshold_rad``
+    (``max_tilt``: a sweep's variable or `Diagnostics.max_tilt`, rad). The motion classes
+    of docs/model.md §7 stay as they are; this flags the runs beside them (docs/model.md §4)."""
+    check_angle("threshold_rad", threshold_rad)
+    return max_tilt > threshold_rad
 
 
 def spin_sign_changes(spin_ratio: Float[Array, " n"]) -> Int[Array, ""]:

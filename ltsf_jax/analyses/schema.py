@@ -56,6 +56,7 @@ VARIABLES: dict[str, Variable] = {
     "status": Variable(np.int64, "1", "solver status code", _flags(SolveStatus)),
     "final_position": Variable(np.float64, "1", "position at final_time over L0", state=True),
     "final_velocity": Variable(np.float64, "1", "velocity at final_time over Omega L0", state=True),
+    "max_tilt": Variable(np.float64, "rad", "largest angle of a tether out of the situation's plane"),
     "final_time": Variable(
         np.float64,
         "rad",

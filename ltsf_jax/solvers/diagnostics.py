@@ -42,7 +42,9 @@ class Diagnostics(eqx.Module):
     `ltsf_jax.solvers.integrate.Trajectory`, at ``final_time`` (``tau = Omega t``, rad):
     the horizon, or for a failed solve (``status != 0``) the last accepted step (a
     splitting solver's run that failed because its state turned non-finite keeps that
-    state).
+    state). ``max_tilt``: the largest angle of a tether out of the situation's plane over
+    the run, rad (docs/model.md §4; 0 for a run that keeps the plane; ``None`` where
+    unknown).
 
     The arrays are JAX arrays out of the loop, NumPy arrays once gathered on the host
     (`ltsf_jax.sweep`, the critical values).
@@ -63,3 +65,4 @@ class Diagnostics(eqx.Module):
     final_position: Float[Array | np.ndarray, "*batch 3 3"] | None = None
     final_velocity: Float[Array | np.ndarray, "*batch 3 3"] | None = None
     final_time: Float[Array | np.ndarray, "*batch"] | None = None
+    max_tilt: Float[Array | np.ndarray, "*batch"] | None = None

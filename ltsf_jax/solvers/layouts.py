@@ -56,7 +56,9 @@ class StateLayout(NamedTuple):
     """
 
     field: Callable
-    observe: Callable  # y -> (alpha, alpha', (d01/L1, d02/L2)) in rad, Omega, each tether's rest length
+    # y -> (alpha, alpha', (d01/L1, d02/L2), tilt): rad, Omega, each tether's rest length, and the larger
+    # |sin| of the tethers' angles out of the plane (the Python 0.0 for a layout that keeps the plane)
+    observe: Callable
     jacobi: Callable
     state: Callable  # full (2, 3, 3) state -> the loop's component tuple
     accelerations: tuple
@@ -82,6 +84,7 @@ def full_layout(model: Model) -> StateLayout:
     """The 18 components of the full model, in the order of `full_components`."""
     sit = model.situation
     rest = rest_lengths(model)
+    normal = next(k for k in range(3) if not (sit.e_a[k] or sit.e_b[k]))
 
     def observe(c):
         rel = [[c[9 * p + 3 + k] - c[9 * p + k] for k in range(3)] for p in range(2)]  # S1 - S0, pos/vel
@@ -89,10 +92,12 @@ def full_layout(model: Model) -> StateLayout:
             *(component_along(rel[p], e) for e in (sit.e_a, sit.e_b) for p in range(2)), arctan2=arctan2
         )
         dist = [jnp.sqrt(sum((c[3 * b + k] - c[k]) ** 2 for k in range(3))) for b in (1, 2)]
+        tilt = jnp.maximum(*(jnp.abs(c[3 * b + normal] - c[normal]) / d for b, d in zip((1, 2), dist)))
         return (
             alpha,
             omega,
             dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)],
+            tilt,
         )
 
     jacobi = lambda c: jacobi_components(c, model)
@@ -128,7 +133,7 @@ def in_plane_layout(model: Model) -> StateLayout:
     compress = lambda c: tuple(c[i] for i in kept)
     return StateLayout(
         lambda tau, c, model: compress(full.field(tau, expand(c), model)),
-        lambda c: full.observe(expand(c)),
+        lambda c: full.observe(expand(c))[:3] + (0.0,),  # in the plane: no tilt
         lambda c: full.jacobi(expand(c)),
         lambda y0: compress(full.state(y0)),
         tuple(where[i] for i in full.accelerations if i in where),
@@ -168,6 +173,7 @@ def held_pair_layout(model: Model) -> StateLayout:
             alpha,
             omega,
             dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)],
+            0.0,  # in the plane: no tilt
         )
 
     def full(xi):  # S0 at rest at the origin (`ltsf_jax.physics.initial`), as in `reduced_to_full`

@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import equinox as eqx
 import jax
@@ -93,7 +93,7 @@ class _Lane(NamedTuple):
 def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
     layout = settings.layout(model, stacked)
     y = layout.state(y0.astype(settings.dtype))
-    alpha0, omega0, d0 = layout.observe(y)
+    alpha0, omega0, d0, tilt0 = layout.observe(y)
     zero = jnp.zeros_like(alpha0)
     wide = lambda u: u.astype(ACCUMULATOR)
     diag = Diagnostics(
@@ -109,6 +109,7 @@ def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
         num_steps=jnp.array(0),
         num_rejected_steps=jnp.array(0),  # set by `_finish`
         status=jnp.array(int(SolveStatus.SUCCESSFUL)),
+        max_tilt=zero if isinstance(tilt0, float) else tilt0,  # as the larger |sin| until `_finish`
     )
     dt0 = 0.02 * 2.0 * math.pi / jnp.sqrt(model.kappa)  # 1/50 of the tether period 2 pi/sqrt(kappa)
     if settings.fixed_step:  # carries the kicks' acceleration instead of the field
@@ -184,7 +185,7 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
         tau_next, f1, dt_next = tau + wide(dt), layout.pack(f1), dt * factor
         alive_next = wide(dt_next) > 1e-12 * tau1
         jacobi1 = layout.jacobi(y1)
-    alpha1, omega1, d1 = layout.observe(y1)
+    alpha1, omega1, d1, tilt1 = layout.observe(y1)
     alpha1 = own(alpha1)  # or each kernel that reads it recomputes it
     rotation = own_wide(
         diag.total_rotation + wide(wrap_angle(alpha1 - lane.alpha_prev))
@@ -205,6 +206,10 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
         num_steps=diag.num_steps + 1,
         num_rejected_steps=diag.num_rejected_steps,
         status=diag.status,
+        # a layout that keeps the plane has no tilt to fold: the Python 0.0, and no kernel for it
+        max_tilt=diag.max_tilt
+        if isinstance(tilt1, float)
+        else jnp.maximum(cast(Array, diag.max_tilt), tilt1),
     )
     keep = lambda a, b: jax.tree.map(lambda u, v: jnp.where(accept, u, v), a, b)
     tau, diag, alpha_prev = keep((tau_next, new, alpha1), (tau, diag, lane.alpha_prev))
@@ -240,10 +245,13 @@ def _finish(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: bo
     full = settings.layout(model, stacked).full
     assert full is not None  # every layout maps back to the full state
     y = full(lane.y)
+    max_sin = lane.diag.max_tilt
+    assert max_sin is not None  # set by `_start`
     return dataclasses.replace(
         lane.diag,
         num_rejected_steps=lane.tries - lane.diag.num_steps,
         status=status,
+        max_tilt=jnp.arcsin(jnp.minimum(max_sin, 1.0)),
         final_position=y[0],
         final_velocity=y[1],
         final_time=lane.tau,

@@ -41,8 +41,8 @@ from ..core.resources import check_fits_on_disk
 from .spec import SweepSpec
 
 # 2: num_rejected_steps; 3: solver, steps_per_orbit; 4: the final state;
-# 5: the sweep's attributes, bookkeeping on `done`
-STORE_FORMAT = 5
+# 5: the sweep's attributes, bookkeeping on `done`; 6: max_tilt and the start's tilt
+STORE_FORMAT = 6
 DATA_VARS = tuple(schema.VARIABLES)
 _NOT_COMPARED = {"ltsf_jax_version", "note"}  # recorded, not part of the settings
 
