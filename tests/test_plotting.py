@@ -33,13 +33,19 @@ def test_lambda_max_curve_draws_good_points_filled_and_the_others_hollow():
     w = jnp.array([-3.0, -2.0, -1.0])
     curve = lj.LambdaMaxCurve(omega_ratios=w, lambda_max=jnp.array([1.0, 1.2, 1.0]), multipliers=jnp.ones((3, 3), complex),
                               stability=jnp.zeros(3, jnp.int8), converged=jnp.array([True, True, False]),
-                              taut=jnp.array([True, False, True]), period_s=jnp.ones(3), situation=2, theta0=0.0, at="periodic")
+                              taut=jnp.array([True, False, True]), period_s=jnp.ones(3),
+                              out_of_plane_lambda_max=jnp.array([1.5, 1.0, 1.0]), out_of_plane_multipliers=jnp.ones((3, 2), complex),
+                              situation=2, theta0=0.0, at="periodic")
     ax = plotting.lambda_max_curve(curve)
     filled, hollow = ax.lines[0], ax.lines[1]
     np.testing.assert_array_equal(filled.get_xdata(), [-3.0])
     np.testing.assert_array_equal(hollow.get_xdata(), [-2.0, -1.0])
     assert hollow.get_markerfacecolor() == "none"
     assert ax.lines[2].get_ydata()[0] == 1.0  # the |lambda| = 1 line
+    crosses = plotting.lambda_max_curve(curve, out_of_plane=True).lines[2]
+    np.testing.assert_array_equal(crosses.get_xdata(), [-3.0])
+    np.testing.assert_array_equal(crosses.get_ydata(), [1.5])
+    assert crosses.get_marker() == "x"
     plt.close("all")
 
 

@@ -28,7 +28,10 @@ class LambdaMaxCurve(eqx.Module):
     ``stability`` (P23); ``converged`` (n,) (always true for ``at="initial"`` where the
     map was evaluated); ``taut`` (n,); ``period_s`` (n,); ``situation`` (1, 2 or 3);
     ``theta0`` (rad); ``at`` (``"periodic"``: at the periodic orbit found by Newton;
-    ``"initial"``: ``DP`` at the pre-stretched start's section point, no Newton).
+    ``"initial"``: ``DP`` at the pre-stretched start's section point, no Newton);
+    ``out_of_plane_lambda_max`` (n,) and ``out_of_plane_multipliers`` (n, 2): the
+    out-of-plane stability of the same orbits (docs/model.md §6.2; NaN where not computed,
+    e.g. outside situation 1).
     """
 
     omega_ratios: Float[Array, " n"]
@@ -38,6 +41,8 @@ class LambdaMaxCurve(eqx.Module):
     converged: Bool[Array, " n"]
     taut: Bool[Array, " n"]
     period_s: Float[Array, " n"]
+    out_of_plane_lambda_max: Float[Array, " n"]
+    out_of_plane_multipliers: Complex[Array, "n 2"]
     situation: int = eqx.field(static=True)
     theta0: float = eqx.field(static=True)
     at: str = eqx.field(static=True)
@@ -60,6 +65,8 @@ def lambda_max_curve(
     to which ``options`` and the keyword arguments ``kwargs`` go); ``at="initial"`` evaluates ``DP``
     at the start's section point without Newton (what a single-run study measures).
     ``omega_ratio = 0`` at ``theta0 = 0`` is the static equilibrium and is rejected.
+    In situation 1 the out-of-plane multipliers come along (``out_of_plane=False`` in
+    ``kwargs`` skips them).
     """
     sit = get_situation(situation)
     check_choice("at", at, AT)
@@ -79,6 +86,8 @@ def lambda_max_curve(
         converged=converged,
         taut=orb.taut,
         period_s=orb.period_s,
+        out_of_plane_lambda_max=orb.out_of_plane_lambda_max,
+        out_of_plane_multipliers=orb.out_of_plane_multipliers,
         situation=sit.number,
         theta0=theta0,
         at=at,

@@ -44,6 +44,7 @@ from ..physics.params import FormationParams
 from ..solvers.events import EventSystem, over_starts, restart_loop, sequential_on_cpu
 from ..solvers.options import RunOptions
 from ..solvers.solve import SolveConfig, saved
+from .out_of_plane import out_of_plane_monodromy, out_of_plane_multipliers, require_invariant_plane
 from .poincare import KINKS, reduced_map_record, return_map
 from .section import check_direction, embed_section_point, section_matrix
 
@@ -87,6 +88,14 @@ class PeriodicOrbit(eqx.Module):
     - ``min_strain`` (...): smallest tether strain ``d/L0 - 1`` over one period;
       ``taut`` (...): it is positive (no slack along the orbit).
     - ``jacobi_m2_s2`` (...): Jacobi integral of the orbit per unit mass, m^2/s^2.
+    - ``out_of_plane_jacobian`` (..., 2, 2): the out-of-plane block of the Jacobian of
+      the line model's map at ``point`` (`ltsf_jax.analyses.out_of_plane`), in the
+      coordinates ``(n, n')`` (m, m/s; situation 1: ``(y, y')``); NaN where not computed.
+    - ``out_of_plane_multipliers`` (..., 2): its eigenvalues by decreasing modulus, a pair
+      ``lambda, 1/lambda`` (docs/model.md §6.2).
+    - ``out_of_plane_lambda_max`` (...): their largest modulus; ``> 1`` the orbit leaves
+      the plane under a small out-of-plane perturbation.
+    - ``out_of_plane_stability`` (...): `Stability` code of ``out_of_plane_lambda_max``.
     - ``options``: the `RunOptions` of the maps, every setting resolved.
     """
 
@@ -105,6 +114,10 @@ class PeriodicOrbit(eqx.Module):
     min_strain: Float[Array, ...]
     taut: Bool[Array, ...]
     jacobi_m2_s2: Float[Array, ...]
+    out_of_plane_jacobian: Float[Array, "... 2 2"]
+    out_of_plane_multipliers: Complex[Array, "... 2"]
+    out_of_plane_lambda_max: Float[Array, ...]
+    out_of_plane_stability: Int[Array, ...]
     options: RunOptions | None = eqx.field(static=True, default=None)
 
 
@@ -160,6 +173,7 @@ def _periodic_internal(
     max_iterations,
     tolerance,
     max_step,
+    out_of_plane,
 ):
     """Seed, Gauss–Newton with the Jacobi constraint, multipliers (internal L0 unit)."""
     xi_seed = initial_reduced(model, theta0, omega_ratio, prestretch=True)
@@ -223,7 +237,9 @@ def _periodic_internal(
     g = jax.grad(J)(x)
     energy_res = jnp.linalg.norm(g @ (DP - eye)) / jnp.linalg.norm(g)
     min_strain = _min_strain(model, x, tau, config)
+    M = out_of_plane_monodromy(model, x, tau, config) if out_of_plane else jnp.full((2, 2), jnp.nan)
     return dict(
+        M=M,
         x=x,
         tau=tau,
         DP=DP,
@@ -254,6 +270,7 @@ def _periodic_impl(
     max_iterations,
     tolerance,
     max_step,
+    out_of_plane,
     sequential,
 ):
     fn = lambda th, w, d: _periodic_internal(
@@ -268,6 +285,7 @@ def _periodic_impl(
         max_iterations=max_iterations,
         tolerance=tolerance,
         max_step=max_step,
+        out_of_plane=out_of_plane,
     )
     return over_starts(fn, theta0, omega_ratio, direction, sequential=sequential)
 
@@ -286,6 +304,7 @@ def periodic_orbit(
     unit_tolerance: float = 1e-6,
     max_step: float = 0.05,
     horizon_orbits: float = 4.0,
+    out_of_plane: bool | None = None,
     **settings,
 ) -> PeriodicOrbit:
     """Periodic orbit of the reduced model near ``(theta0, omega0/Omega)`` (docs/model.md §6, P21–P23).
@@ -310,6 +329,9 @@ def periodic_orbit(
     - ``unit_tolerance``: ``|lambda|_max`` within this of 1 counts as 1 (P23).
     - ``horizon_orbits``: longest return time searched, orbital periods (longer returns
       count as not converged).
+    - ``out_of_plane``: also compute the out-of-plane multipliers (docs/model.md §6.2;
+      one more solve over a period). ``None``: in situation 1, the only one whose plane
+      is invariant; ``True`` elsewhere is refused; ``False``: the fields are NaN.
     """
     require_circular(params, "periodic_orbit")
     require_symmetric(
@@ -318,6 +340,10 @@ def periodic_orbit(
     horizon_orbits = check_positive("horizon_orbits", horizon_orbits)
     record = reduced_map_record(params, situation, options, settings, "periodic_orbit", horizon_orbits)
     sit = record.situation
+    if out_of_plane:
+        require_invariant_plane(sit, "periodic_orbit(out_of_plane=True)")
+    elif out_of_plane is None:
+        out_of_plane = sit.number == 1
     check_choice("kink", kink, KINKS)
     tolerance = check_positive("tolerance", tolerance)
     unit_tolerance = check_positive("unit_tolerance", unit_tolerance)
@@ -354,11 +380,14 @@ def periodic_orbit(
         max_iterations=max_iterations,
         tolerance=tolerance,
         max_step=max_step,
+        out_of_plane=bool(out_of_plane),
         sequential=sequential_on_cpu(),
     )
     M = section_matrix(params, sit)
     Ms, Mi = jnp.asarray(M[:, 1:]), jnp.asarray(np.linalg.pinv(M)[1:, :])
     lam_max = jnp.max(jnp.abs(out["lam"]), axis=-1)
+    lam_n = out_of_plane_multipliers(out["M"])
+    lam_n_max = jnp.max(jnp.abs(lam_n), axis=-1)
     W, L0 = params.orbit_rate_rad_s, params.length_unit_m
     r = lambda a, extra=(): a.reshape(shape + extra)
     return PeriodicOrbit(
@@ -377,5 +406,9 @@ def periodic_orbit(
         min_strain=r(out["min_strain"]),
         taut=r(out["min_strain"] > 0.0),
         jacobi_m2_s2=r(out["J"] * (W * L0) ** 2),
+        out_of_plane_jacobian=r(out["M"] * jnp.array([[1.0, 1.0 / W], [W, 1.0]]), (2, 2)),
+        out_of_plane_multipliers=r(lam_n, (2,)),
+        out_of_plane_lambda_max=r(lam_n_max),
+        out_of_plane_stability=r(verdict(lam_n_max, unit_tolerance)),
         options=record.options,
     )

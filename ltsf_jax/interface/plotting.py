@@ -121,11 +121,13 @@ def boundary_overlay(ax, curve, **style):
     return ax
 
 
-def lambda_max_curve(curves, ax=None, *, labels=None):
+def lambda_max_curve(curves, ax=None, *, labels=None, out_of_plane: bool = False):
     """One or more `ltsf_jax.lambda_max_curve` results: ``|lambda|_max`` against
     ``omega0/Omega`` on the paper's linear axis, with the line ``|lambda| = 1``.
 
     Points where Newton did not converge or the orbit goes slack are drawn hollow.
+    ``out_of_plane=True`` draws the out-of-plane ``|lambda|_max`` (docs/model.md §6.2)
+    of each curve as well, with crosses.
     """
     if isinstance(curves, LambdaMaxCurve):
         curves = [curves]
@@ -137,6 +139,9 @@ def lambda_max_curve(curves, ax=None, *, labels=None):
         good = np.asarray(c.converged) & np.asarray(c.taut)
         (line,) = ax.plot(w[good], lam[good], ".", label=label)
         ax.plot(w[~good], lam[~good], "o", mfc="none", color=line.get_color())
+        if out_of_plane:
+            lam_n = np.asarray(c.out_of_plane_lambda_max)
+            ax.plot(w[good], lam_n[good], "x", color=line.get_color(), label=f"{label}, out of plane")
     ax.axhline(1.0, color="k", lw=0.5)
     ax.set_xlabel(r"$\omega_0/\Omega$")
     ax.set_ylabel(r"$|\lambda|_{\max}$")

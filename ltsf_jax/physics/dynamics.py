@@ -258,18 +258,37 @@ def component_along(vec, e) -> Array:
     return vec[k] * e[k]
 
 
-def reduced_field_components(tau, xi: tuple, model: Model, tether: int = 0) -> tuple:
-    """`reduced_vector_field` on the components ``(a, a', b, b')`` (any equal shapes) of the
-    sub-satellite on tether ``tether`` (0: S0-S1, 1: S0-S2; they differ in an asymmetric
-    formation, §9.2), the mother held at the origin."""
-    sit = model.situation
-    r, v = embed_in_plane(xi[0], xi[2], sit), embed_in_plane(xi[1], xi[3], sit)
+def line_field_components(tau, s: tuple, model: Model, tether: int = 0) -> tuple:
+    """`line_vector_field` on the components ``(x, y, z, x', y', z')`` (any equal shapes) of
+    the sub-satellite on tether ``tether`` (0: S0-S1, 1: S0-S2), the mother held at the
+    origin."""
+    r, v = s[:3], s[3:]
     acc = frame_components(tau, r, v, model)
     kappa_i, rest_i = tether_constants(model, tether)
     pull = pull_components(r, None, kappa_i, model.smoothing, rest_i)
     if model.bodies is not None:
         pull = [u / model.bodies.mass[tether + 1] for u in pull]
-    acc = [a + p for a, p in zip(acc, pull)]
+    return (*v, *(a + p for a, p in zip(acc, pull)))
+
+
+def line_vector_field(tau, s: Float[Array, 6], model: Model) -> Float[Array, 6]:
+    """Time derivative of the line model ``s = (r1, r1')`` in the L0 unit (docs/model.md §5.1).
+
+    S0 is held at the origin and S2 mirrors S1 (``r2 = -r1``), so the formation stays a
+    straight line through S0, free to leave the situation's plane: the reduced model
+    with its out-of-plane degree of freedom. No control acts; in situation 1 the orbit
+    plane is invariant and the reduced model is this model's in-plane part.
+    """
+    return jnp.stack(line_field_components(tau, tuple(s[..., k] for k in range(6)), model), axis=-1)
+
+
+def reduced_field_components(tau, xi: tuple, model: Model, tether: int = 0) -> tuple:
+    """`reduced_vector_field` on the components ``(a, a', b, b')`` (any equal shapes) of the
+    sub-satellite on tether ``tether`` (0: S0-S1, 1: S0-S2; they differ in an asymmetric
+    formation, §9.2), the mother held at the origin: the line model's in-plane part."""
+    sit = model.situation
+    r, v = embed_in_plane(xi[0], xi[2], sit), embed_in_plane(xi[1], xi[3], sit)
+    acc = line_field_components(tau, (*r, *v), model, tether)[3:]
     return xi[1], component_along(acc, sit.e_a), xi[3], component_along(acc, sit.e_b)
 
 
@@ -286,6 +305,20 @@ def reduced_to_full(xi: Float[Array, "... 4"], situation) -> Float[Array, "... 2
     """Full-model state of a reduced state: S0 at rest at the origin, S2 = -S1."""
     r1 = plane_to_3d(xi[..., 0], xi[..., 2], situation)
     v1 = plane_to_3d(xi[..., 1], xi[..., 3], situation)
+    return line_to_full(jnp.concatenate([r1, v1], axis=-1))
+
+
+def reduced_to_line(xi: Float[Array, "... 4"], situation) -> Float[Array, "... 6"]:
+    """Line-model state ``(r1, r1')`` of a reduced state (in the situation's plane)."""
+    sit = get_situation(situation)
+    return jnp.stack(
+        embed_in_plane(xi[..., 0], xi[..., 2], sit) + embed_in_plane(xi[..., 1], xi[..., 3], sit), axis=-1
+    )
+
+
+def line_to_full(s: Float[Array, "... 6"]) -> Float[Array, "... 2 3 3"]:
+    """Full-model state of a line-model state: S0 at rest at the origin, S2 = -S1."""
+    r1, v1 = s[..., :3], s[..., 3:]
     zero = jnp.zeros_like(r1)
     return jnp.stack([jnp.stack([zero, r1, -r1], -2), jnp.stack([zero, v1, -v1], -2)], -3)
 
