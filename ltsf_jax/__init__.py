@@ -36,6 +36,7 @@ _PUBLIC = {  # name -> the module (below this package) that defines it
     "Stability": "analyses.periodic",
     "lambda_max_curve": "analyses.lambda_max",
     "periodic_orbit": "analyses.periodic",
+    "rigid_line_multipliers": "analyses.out_of_plane",
     "PoincareMap": "analyses.poincare",
     "poincare_jacobian": "analyses.poincare",
     "poincare_map": "analyses.poincare",
@@ -121,6 +122,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .analyses.classify import Motion, classify, left_the_plane
     from .analyses.critical import BoundarySearch, CriticalResult, critical_values
     from .analyses.lambda_max import LambdaMaxCurve, lambda_max_curve
+    from .analyses.out_of_plane import rigid_line_multipliers
     from .analyses.periodic import PeriodicOrbit, Stability, periodic_orbit
     from .analyses.poincare import PoincareMap, poincare_jacobian, poincare_map
     from .analyses.ratios import ratio_critical_values, ratio_params, ratio_sweep

@@ -240,3 +240,12 @@ def test_asymmetry_study_smoke(tmp_path):
     assert "| m0/m1 | start | pendulum limit |" in out and "| L2/L1 | start | pendulum limit |" in out
     assert "| 1 | pre-stretched |" in out
     assert (tmp_path / "maps.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow  # a small tilted map, a coarse curve of periodic orbits, the rigid line's bands
+def test_out_of_plane_study_smoke(tmp_path):
+    out = _run_smoke("out_of_plane_study.py", "--plot", str(tmp_path / "oop.png"))
+    assert "| class | sign of omega0 | cells | tilt grew > 10x |" in out and "| spinning | < 0 |" in out
+    rigid = [ln for ln in out.splitlines() if ln.startswith("| [") and ln.count("|") == 4]
+    assert len(rigid) >= 2, out  # the libration's band, mirrored in the sign of omega0
+    assert (tmp_path / "oop.png").stat().st_size > 10_000

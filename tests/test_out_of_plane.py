@@ -175,6 +175,17 @@ def rigid_line_trace(w0):
     return y[2] + y[5]
 
 
+def test_the_rigid_line_against_its_equations_integrated_here():
+    """`rigid_line_multipliers` (diffrax, the period from the AGM) against the rigid line's
+    equations integrated here (scipy, the period from scipy's ``ellipk`` or an event)."""
+    w = np.array([-6.0, -2.5, -1.86, -1.5, -1.0, -0.3, 0.0, 0.7, 1.2, 1.8, 4.0])
+    M, lam = lj.rigid_line_multipliers(w)
+    mine = np.asarray(M[:, 0, 0] + M[:, 1, 1])
+    np.testing.assert_allclose(mine, [rigid_line_trace(x) for x in w], atol=1e-8)
+    np.testing.assert_allclose(np.asarray(lam.sum(axis=-1).real), mine, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.det(np.asarray(M)), 1.0, atol=1e-9)
+
+
 def test_out_of_plane_multipliers_approach_the_rigid_line():
     """The paper's tether (tether frequency 92 Omega) against the rigid line in Hill's
     field: the trace ``lambda + 1/lambda`` of the out-of-plane block within 0.02 (the tether's
