@@ -49,7 +49,9 @@ _PUBLIC = {  # name -> the module (below this package) that defines it
     "stroboscopic_orbit": "analyses.stroboscopic",
     "boundary_curve": "analyses.sensitivity",
     "critical_sensitivities": "analyses.sensitivity",
+    "Refinement": "analyses.adaptive",
     "sweep": "analyses.sweep",
+    "reclassify": "analyses.sweep",
     "ratio_critical_values": "analyses.ratios",
     "ratio_params": "analyses.ratios",
     "ratio_sweep": "analyses.ratios",
@@ -117,6 +119,7 @@ def __dir__():
 
 if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from . import analyses, core, interface, physics, solvers, storage, testbed
+    from .analyses.adaptive import Refinement
     from .analyses.boundary import IndicatorSettings
     from .analyses.chaos import ChaosIndicators, chaos_indicators, chaos_map
     from .analyses.classify import Motion, classify, left_the_plane
@@ -135,7 +138,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
         stroboscopic_map,
         stroboscopic_orbit,
     )
-    from .analyses.sweep import sweep
+    from .analyses.sweep import reclassify, sweep
     from .analyses.taut import critical_omega
     from .interface import plotting
     from .physics.dynamics import Model, full_vector_field, jacobi_integral, make_model, reduced_vector_field

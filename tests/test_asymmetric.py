@@ -214,6 +214,7 @@ def test_a_heavy_mother_approaches_the_held_mother():
     assert gap[1e4] < 0.01 * gap[10.0] and gap[1e4] < 10.0  # metres, of 10 km tethers
 
 
+@pytest.mark.slow  # 11 s
 def test_a_testbed_of_unequal_simulators_keeps_every_group():
     """`testbed_for` scales every simulator and tether with S1's: all groups match, the
     ratios included, and the testbed's trajectory is the orbit's in dimensionless form:

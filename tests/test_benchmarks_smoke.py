@@ -249,3 +249,10 @@ def test_out_of_plane_study_smoke(tmp_path):
     rigid = [ln for ln in out.splitlines() if ln.startswith("| [") and ln.count("|") == 4]
     assert len(rigid) >= 2, out  # the libration's band, mirrored in the sign of omega0
     assert (tmp_path / "oop.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow  # small maps of three situations, with and without refinement and early exit
+def test_adaptive_map_smoke():
+    out = _run_smoke("adaptive_map.py")
+    assert out.count("| 33 x 33 |") == 3, out
+    assert "| situation | settings | without s | with s |" in out and "| True |" in out and "| False |" not in out

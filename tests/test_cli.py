@@ -71,6 +71,9 @@ def test_help_and_argument_errors_do_not_load_jax():
     (["domain", "--eccentricity", "0.95"], "eccentricity must be in [0, 0.9)"),
     (["simulate", "--eccentricity", "-0.1"], "eccentricity must be in [0, 0.9)"),
     (["table", "--true-anomaly0", "inf"], "true_anomaly0_rad must be finite"),
+    (["domain", "--theta0=-1:1:4", "--adaptive"], "an adaptive map needs at least 5 cells on each axis to refine, got a grid of 4 x 49"),
+    (["domain", "--coarse", "4"], "--coarse sets the coarse grid of --adaptive: add --adaptive"),
+    (["domain", "--adaptive", "--coarse", "3"], "coarse must be a power of two >= 2"),
 ])
 def test_argument_errors_are_one_line(args, match):
     r = _ltsf(*args)
@@ -131,7 +134,7 @@ def test_ctrl_c_stops_at_once_and_says_what_was_kept(tmp_path):
     """SIGINT while compiling, then while computing into a store: exit status 130 within 5 s,
     one line and no traceback; the rerun resumes from what was kept."""
     store = tmp_path / "s.zarr"
-    args = ["domain", "--theta0=-1:1:16", "--omega=-6:6:97", "--orbits", "3", "--store", str(store), "--chunk-size", "256"]
+    args = ["domain", "--theta0=-1:1:16", "--omega=-6:6:97", "--orbits", "1", "--store", str(store), "--chunk-size", "256"]
     for wait_s in (2.0, None):  # into the compile; then after the first chunk is in the store
         proc = subprocess.Popen([sys.executable, "-m", "ltsf_jax", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 text=True, env=ENV)

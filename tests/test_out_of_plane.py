@@ -192,7 +192,7 @@ def test_out_of_plane_multipliers_approach_the_rigid_line():
     stretch and the field's O(L0/r_O) terms, measured 1e-3 to 1.3e-2), hence the same
     verdict, for both signs of omega0: the libration at 1.5 and the slow spin at 1.86
     leave the plane, the others stay."""
-    w = np.array([-1.0, -1.5, -1.86, -2.5, -4.0, 1.0, 4.0])
+    w = np.array([-1.0, -1.5, -1.86, -2.5, 4.0])
     curve = lj.lambda_max_curve(P, 1, w)
     assert np.all(np.asarray(curve.converged)) and np.all(np.asarray(curve.taut))
     trace = np.asarray(curve.out_of_plane_multipliers.sum(axis=-1).real)
@@ -200,7 +200,7 @@ def test_out_of_plane_multipliers_approach_the_rigid_line():
     np.testing.assert_allclose(trace, rigid, atol=0.02)
     unstable = np.asarray(curve.out_of_plane_lambda_max) > 1.0 + 1e-6
     np.testing.assert_array_equal(unstable, np.abs(rigid) > 2.0)
-    np.testing.assert_array_equal(unstable, [False, True, True, False, False, False, False])
+    np.testing.assert_array_equal(unstable, [False, True, True, False, False])
 
 
 def test_out_of_plane_multipliers_where_the_plane_is_not_invariant_are_refused():

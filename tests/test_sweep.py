@@ -250,6 +250,7 @@ def test_spin_sign_changes_of_a_record_that_starts_at_rest():
         assert int(spin_sign_changes(np.asarray(rate, dtype=float))) == expected, rate
 
 
+@pytest.mark.slow  # 21 s; the batch against the loop and its chunking run in the default set
 def test_queue_runs_every_point_as_the_one_sample_loop(params):
     """`run_queue` (lanes refilled from a queue) against ``vmap(run_diagnostics)``.
 

@@ -50,7 +50,8 @@ def classify(diag: Diagnostics, collapse_threshold: float = 0.95) -> Int[Array, 
     code = jnp.where(
         pendulum, int(Motion.PENDULUM), jnp.where(spinning, int(Motion.SPINNING), int(Motion.IRREGULAR))
     )
-    return jnp.where(diag.status == int(SolveStatus.SUCCESSFUL), code, int(Motion.FAILED)).astype(jnp.int8)
+    solved = (diag.status == int(SolveStatus.SUCCESSFUL)) | (diag.status == int(SolveStatus.DECIDED))
+    return jnp.where(solved, code, int(Motion.FAILED)).astype(jnp.int8)
 
 
 LEFT_THE_PLANE_RAD = 0.1

@@ -327,7 +327,10 @@ def critical_values(
     ``prestretch=True``). ``**settings``: fields of either, as keywords.
     """
     search, run = split_settings(search, settings)
-    return class_search(resolve_loop(params, situation, options, run), search)
+    record = resolve_loop(
+        params, situation, options, run, collapse_threshold=search.collapse_threshold, class_only=True
+    )
+    return class_search(record, search)
 
 
 def class_search(record: RunRecord, search: SearchOptions) -> CriticalResult:

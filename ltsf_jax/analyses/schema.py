@@ -60,7 +60,14 @@ VARIABLES: dict[str, Variable] = {
     "final_time": Variable(
         np.float64,
         "rad",
-        "Omega t at the end of the run: the horizon, or the last accepted step of a failed solve",
+        "Omega t at the end of the run: the horizon, the last accepted step of a failed solve, or "
+        "where an early exit ended it",
+    ),
+    "computed": Variable(
+        np.int8,
+        "1",
+        "1: the cell's run was computed; 0: an adaptive map filled it from the corners of a uniform block "
+        "(docs/model.md §7.3; its diagnostics are missing)",
     ),
 }
 
@@ -134,10 +141,18 @@ def grid_coords(theta0, omega_ratio, paired: bool, param_axes: tuple = ()) -> di
     return coords
 
 
-def attributes(record: RunRecord, *, collapse_threshold: float, paired: bool, param_axes: tuple = ()) -> dict:
+def attributes(
+    record: RunRecord,
+    *,
+    collapse_threshold: float,
+    paired: bool,
+    param_axes: tuple = (),
+    refinement: dict | None = None,
+) -> dict:
     """The dataset attributes, from the runs' `RunRecord`: the parameters not swept, the
-    resolved run settings, the grid's layout, the version. Plain JSON types, so that they
-    read back from zarr unchanged."""
+    resolved run settings, the grid's layout (``refinement``: an adaptive map's,
+    `ltsf_jax.analyses.adaptive.Refinement.attrs`), the version. Plain JSON types, so that
+    they read back from zarr unchanged."""
     swept = {name for name, _ in param_axes}
     params, o = record.params, record.options
     value = lambda v: (
@@ -148,29 +163,34 @@ def attributes(record: RunRecord, *, collapse_threshold: float, paired: bool, pa
         for f in dataclasses.fields(params)
         if f.name not in swept
     }
-    return out | {
-        "situation": record.situation.number,
-        "mother": o.mother,
-        "control": o.control,
-        "gains": [float(g) for g in o.gains],
-        "orbits": float(o.orbits),
-        "collapse_threshold": float(collapse_threshold),
-        "prestretch": int(o.prestretch),
-        "smoothing": float(o.smoothing),
-        "solver": o.solver,
-        "rtol": float(resolved_field(o.rtol, "rtol")),
-        "atol": float(resolved_field(o.atol, "atol")),
-        "max_steps": int(resolved_field(o.max_steps, "max_steps")),
-        "steps_per_orbit": int(o.steps_per_orbit),
-        "true_anomaly0_rad": float(o.true_anomaly0_rad),
-        "tilt0_rad": float(o.tilt0_rad),
-        "tilt_rate0": float(o.tilt_rate0),
-        "dtype": o.dtype,
-        "paired": int(paired),
-        "param_axes": [name for name, _ in param_axes],
-        "ltsf_jax_version": __version__,
-        "note": NOTE,
-    }
+    return (
+        out
+        | {
+            "situation": record.situation.number,
+            "mother": o.mother,
+            "control": o.control,
+            "gains": [float(g) for g in o.gains],
+            "orbits": float(o.orbits),
+            "collapse_threshold": float(collapse_threshold),
+            "prestretch": int(o.prestretch),
+            "smoothing": float(o.smoothing),
+            "solver": o.solver,
+            "rtol": float(resolved_field(o.rtol, "rtol")),
+            "atol": float(resolved_field(o.atol, "atol")),
+            "max_steps": int(resolved_field(o.max_steps, "max_steps")),
+            "steps_per_orbit": int(o.steps_per_orbit),
+            "true_anomaly0_rad": float(o.true_anomaly0_rad),
+            "tilt0_rad": float(o.tilt0_rad),
+            "tilt_rate0": float(o.tilt_rate0),
+            "dtype": o.dtype,
+            "early_exit": int(bool(o.early_exit)),
+            "paired": int(paired),
+            "param_axes": [name for name, _ in param_axes],
+            "ltsf_jax_version": __version__,
+            "note": NOTE,
+        }
+        | (refinement or {"adaptive": 0})
+    )
 
 
 def results_dataset(

@@ -73,7 +73,15 @@ def critical_sensitivities(
         params, "critical_sensitivities", "its derivatives are with respect to one m, L0 and EA"
     )
     search, run = split_settings(search, settings)
-    record = resolve_loop(params, situation, options, run, force=dict(prestretch=True))
+    record = resolve_loop(
+        params,
+        situation,
+        options,
+        run,
+        force=dict(prestretch=True),
+        collapse_threshold=search.collapse_threshold,
+        class_only=True,
+    )
     indicator = search.indicator.for_run(record)
     tau1 = jnp.asarray(record.tau1)
     sign, w = search.sign, search.sign * root.value
@@ -121,7 +129,15 @@ def boundary_curve(
     check_choice("boundary", boundary, BOUNDARIES)
     th = np.sort(check_grid("theta0", theta0, open_bound=0.5 * math.pi))
     search, run = split_settings(search, settings)
-    record = resolve_loop(params, situation, options, run, force=dict(prestretch=True))
+    record = resolve_loop(
+        params,
+        situation,
+        options,
+        run,
+        force=dict(prestretch=True),
+        collapse_threshold=search.collapse_threshold,
+        class_only=True,
+    )
     indicator = search.indicator.for_run(record)
     model, sign, width = record.model, search.sign, search.step
     xtol, gtol, max_iter = search.xtol, search.gtol, search.max_iter

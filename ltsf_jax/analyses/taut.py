@@ -130,7 +130,16 @@ def critical_omega(
     (`RunOptions`) as in `ltsf_jax.sweep`; ``**settings``: fields of either.
     """
     search, run = split_settings(search, settings)
-    return taut_search(resolve_loop(params, situation, options, run, force=dict(prestretch=True)), search)
+    record = resolve_loop(
+        params,
+        situation,
+        options,
+        run,
+        force=dict(prestretch=True),
+        collapse_threshold=search.collapse_threshold,
+        class_only=True,
+    )
+    return taut_search(record, search)
 
 
 def taut_search(record: RunRecord, search: SearchOptions) -> CriticalResult:
@@ -275,7 +284,15 @@ def critical_table(
     """
     search, run = split_settings(search, settings)
     records = {
-        start: resolve_loop(params, situation, options, run, force=dict(prestretch=start == "pre-stretched"))
+        start: resolve_loop(
+            params,
+            situation,
+            options,
+            run,
+            force=dict(prestretch=start == "pre-stretched"),
+            collapse_threshold=search.collapse_threshold,
+            class_only=True,
+        )
         for start in ("unstretched", "pre-stretched")
     }
     rows = []

@@ -40,7 +40,7 @@ def format_bytes(n: float) -> str:
     raise AssertionError("unreachable: the loop returns at its last unit")
 
 
-RESULT_BYTES_PER_RUN = 257
+RESULT_BYTES_PER_RUN = 258
 """Bytes of one run's results in a sweep: every variable of the dataset's schema, the final
 state most of them (`ltsf_jax.analyses.schema.bytes_per_run`, which a test holds it to)."""
 SWEEP_MEMORY_PER_RUN = 5 * RESULT_BYTES_PER_RUN + 64

@@ -94,6 +94,25 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="Ray cluster address ('auto': the running cluster; default: start a local one)",
     )
+    p.add_argument(
+        "--early-exit",
+        action="store_true",
+        help="end each run once its class is decided (a collapse, or a swing over pi/2 and a reversed spin): "
+        "same classes, partial diagnostics (docs/model.md §7.3)",
+    )
+    p.add_argument(
+        "--adaptive",
+        action="store_true",
+        help="adaptive map: a coarse grid refined where neighbouring classes differ, uniform blocks filled "
+        "(docs/model.md §7.3; the variable computed says which cells ran)",
+    )
+    p.add_argument(
+        "--coarse",
+        type=checked(validation.check_int, "coarse"),
+        default=None,
+        metavar="N",
+        help="coarse stride of --adaptive in cells, a power of two (default: about 33 coarse nodes per axis)",
+    )
     p.add_argument("--plot", help="write the domain map to this figure file (.png, .pdf, .svg, ...)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=domain)

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from . import outputs
+from . import outputs, precheck
 from .flags import options_of, params_of
 
 if TYPE_CHECKING:
@@ -56,8 +56,16 @@ def domain(args):
 
     matplotlib.use("Agg")
     t = time.perf_counter()
-    options = options_of(args, solver=args.solver, steps_per_orbit=args.steps_per_orbit, dtype=args.dtype)
+    options = options_of(
+        args,
+        solver=args.solver,
+        steps_per_orbit=args.steps_per_orbit,
+        dtype=args.dtype,
+        early_exit=args.early_exit,
+    )
     kw: dict[str, Any] = dict(collapse_threshold=args.threshold, progress=not args.quiet)
+    if args.adaptive:
+        kw["refine"] = precheck.refinement(args)
     if args.store is not None:  # resumable: computes only the chunks not yet in the store
         # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
         from ..storage.executors import sweep_to_store

@@ -44,6 +44,9 @@ SETTING_FLAGS = {
     "tilt_rate0": "--tilt-rate0",
     "control": "--control",
     "dtype": "--dtype",
+    "early_exit": "--early-exit",
+    "adaptive": "--adaptive",
+    "refine_coarse": "--coarse",
     "max_steps": "the step budget (set by --orbits and --rtol)",
     "theta0 grid": "--theta0",
     "omega_ratio grid": "--omega",
@@ -104,6 +107,10 @@ def check_request(args) -> None:
     if getattr(args, "plot", None):
         outputs.check_plot_output(args.plot)
     if args.command == "domain":
+        if args.coarse is not None and not args.adaptive:
+            raise ValueError("--coarse sets the coarse grid of --adaptive: add --adaptive")
+        if args.adaptive:
+            refinement(args).stride((len(args.theta0), len(args.omega)))
         runs, what = len(args.theta0) * len(args.omega), f"a grid of {len(args.theta0)} x {len(args.omega)}"
         if store:
             resources.check_fits_on_disk(runs, Path(store).resolve().parent, what)
@@ -113,6 +120,14 @@ def check_request(args) -> None:
             resources.check_fits_in_memory(runs, what)
         if getattr(args, "address", None) not in (None, "auto"):
             check_ray_address(args.address)
+
+
+def refinement(args):
+    """The `ltsf_jax.analyses.adaptive.Refinement` of ``--adaptive`` and ``--coarse``."""
+    # imported here: plain NumPy, no JAX
+    from ..analyses.adaptive import Refinement
+
+    return Refinement(coarse=args.coarse)
 
 
 def run_settings(args) -> dict:
@@ -125,6 +140,8 @@ def run_settings(args) -> dict:
         "solver": args.solver,
         "steps_per_orbit": int(args.steps_per_orbit),
         "dtype": args.dtype,
+        "early_exit": int(args.early_exit),
+        "adaptive": int(args.adaptive),
         "true_anomaly0_rad": float(args.true_anomaly0),
         "tilt0_rad": float(args.tilt0),
         "tilt_rate0": float(args.tilt_rate0),

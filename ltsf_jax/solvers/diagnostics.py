@@ -20,6 +20,9 @@ class SolveStatus(enum.IntEnum):
     SUCCESSFUL = 0
     MAX_STEPS_REACHED = 1
     STEP_SIZE_UNDERFLOW_OR_NONFINITE = 2
+    DECIDED = 3
+    """Ended early: its class could no longer change (``early_exit``, docs/model.md §7.3);
+    the diagnostics are those up to ``final_time``."""
 
     @property
     def label(self) -> str:

@@ -134,8 +134,19 @@ def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
     )
 
 
+def decided(diag: Diagnostics, collapse_threshold: float):
+    """The run's class can no longer change (docs/model.md §7.3): a tether collapsed below
+    ``collapse_threshold`` (neither pendulum-like nor spinning from then on), or the angle
+    has passed ``pi/2`` (not pendulum-like) and the spin has reversed (not spinning)."""
+    collapsed = jnp.minimum(diag.min_distance_01, diag.min_distance_02) < collapse_threshold
+    return collapsed | ((diag.max_abs_angle >= 0.5 * math.pi) & (diag.spin_sign_changes > 0))
+
+
 def _running(lane: _Lane, tau1, settings: LoopSettings):
-    return lane.alive & (lane.tau < tau1) & (lane.tries < settings.max_steps)
+    go = lane.alive & (lane.tau < tau1) & (lane.tries < settings.max_steps)
+    if settings.early_exit is None:
+        return go
+    return go & ~decided(lane.diag, settings.early_exit)
 
 
 def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: bool, active=True) -> _Lane:
@@ -235,13 +246,12 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
 def _finish(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: bool) -> Diagnostics:
     """The lane's diagnostics with what is set once, when its run ends: status, rejected
     steps and where it ended (for a splitting whose state turned non-finite, that state)."""
-    status = jnp.where(
-        lane.tau >= tau1,
-        int(SolveStatus.SUCCESSFUL),
-        jnp.where(
-            lane.alive, int(SolveStatus.MAX_STEPS_REACHED), int(SolveStatus.STEP_SIZE_UNDERFLOW_OR_NONFINITE)
-        ),
+    ended = jnp.where(
+        lane.alive, int(SolveStatus.MAX_STEPS_REACHED), int(SolveStatus.STEP_SIZE_UNDERFLOW_OR_NONFINITE)
     )
+    if settings.early_exit is not None:
+        ended = jnp.where(decided(lane.diag, settings.early_exit), int(SolveStatus.DECIDED), ended)
+    status = jnp.where(lane.tau >= tau1, int(SolveStatus.SUCCESSFUL), ended)
     full = settings.layout(model, stacked).full
     assert full is not None  # every layout maps back to the full state
     y = full(lane.y)

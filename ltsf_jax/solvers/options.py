@@ -112,6 +112,12 @@ class RunOptions(eqx.Module):
     - ``dtype``: ``"float64"`` (default) or ``"float32"``, the state's arithmetic in the
       batched loop (`sweep`, `diagnose`, critical values, stores; circular orbits). Time
       and angle accumulate in float64 either way; the diffrax path is float64 only.
+    - ``early_exit``: in the batched loop, end a run as soon as its class can no longer
+      change (docs/model.md §7.3: a tether collapsed below the collapse threshold, or the
+      angle passed ``pi/2`` and the spin reversed); its status is then ``DECIDED`` and its
+      diagnostics stop at ``final_time``. ``None``: the entry point's default, on only where
+      nothing but the class is read (the critical values' class searches), off in sweeps
+      and stores, whose diagnostics are results too.
     """
 
     orbits: float = 10.0
@@ -130,6 +136,7 @@ class RunOptions(eqx.Module):
     tilt0_rad: float = 0.0
     tilt_rate0: float = 0.0
     dtype: str = eqx.field(default="float64", converter=lambda d: dtype_name(d))
+    early_exit: bool | None = None
 
     def __check_init__(self):
         check_orbits(self.orbits)
@@ -172,6 +179,8 @@ class RunOptions(eqx.Module):
                 "model does not have (docs/model.md §5): use model='full'"
             )
         check_choice("dtype", self.dtype, DTYPES)
+        if self.early_exit is not None and self.early_exit not in (True, False):
+            raise ValueError(f"early_exit must be True, False or None, got {self.early_exit!r}")
 
     __repr__ = fields_repr
 

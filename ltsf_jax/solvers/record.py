@@ -104,6 +104,8 @@ class LoopSettings(eqx.Module):
     `ltsf_jax.solvers.loop.default_lanes`.
     ``dtype``: the state's arithmetic, ``"float64"`` or ``"float32"``; the time, the step
     count's arithmetic and the angle's unwrapping accumulate in float64 either way.
+    ``early_exit``: ``None`` (every run to its horizon) or the collapse threshold (fraction
+    of ``L0``) with which a run ends as soon as its class is decided (`RunOptions.early_exit`).
     """
 
     rtol: float = eqx.field(static=True, default=1e-8)
@@ -115,6 +117,7 @@ class LoopSettings(eqx.Module):
     reduce_plane: bool = eqx.field(static=True, default=True)
     lanes: int | None = eqx.field(static=True, default=None)
     dtype: str = eqx.field(static=True, default="float64")
+    early_exit: float | None = eqx.field(static=True, default=None)
 
     def __check_init__(self):
         check_choice("solver", self.solver, SOLVERS)
@@ -253,16 +256,21 @@ def resolve_loop(
     *,
     force: dict | None = None,
     kappa=None,
+    collapse_threshold: float = 0.95,
+    class_only: bool = False,
 ) -> RunRecord:
     """The `RunRecord` of runs of the batched loop: the loop's defaults for its dtype
     (`LOOP_DEFAULTS`, `FLOAT32_DEFAULTS`), the model, and `LoopSettings` whose step budget
     (``max_steps=None``) is `default_max_steps` grown for the fastest tether over the runs'
     ``kappa`` values (default the model's own; `stiffness_factor`), or the horizon's step
     count and a margin of 2 for a splitting. ``force``: settings that override the
-    caller's (a search that always starts pre-stretched). Refuses what the loop cannot run
-    (`check_solver`).
+    caller's (a search that always starts pre-stretched). ``collapse_threshold``: the one
+    the runs are classified with, where ``early_exit`` ends them; ``class_only``: the caller
+    reads nothing but the class, so ``early_exit=None`` means on. Refuses what the loop
+    cannot run (`check_solver`).
     """
     options = merge_options(options, settings).replace(**(force or {}))
+    options = options.with_defaults(early_exit=bool(class_only))
     options = options.with_defaults(**(FLOAT32_DEFAULTS if options.dtype == "float32" else LOOP_DEFAULTS))
     solver = options.solver
     if not isinstance(solver, str):
@@ -289,6 +297,7 @@ def resolve_loop(
         solver=solver,
         steps_per_orbit=int(options.steps_per_orbit),
         dtype=options.dtype,
+        early_exit=float(collapse_threshold) if options.early_exit else None,
     )
     check_solver(model, loop)
     return RunRecord(params, sit, options, model, loop=loop)
@@ -337,6 +346,11 @@ def resolve_diffrax(
     horizon), grown for the fastest tether. ``force``: as in `resolve_loop`.
     """
     options = merge_options(options, settings).replace(**(force or {})).with_defaults(**defaults)
+    if options.early_exit:
+        raise ValueError(
+            "early_exit ends runs of the batched loop (sweep, diagnose, critical values, stores) once their "
+            "class is decided; this entry point integrates whole trajectories with diffrax: leave it unset"
+        )
     sit = get_situation(situation)
     model = run_model(params, sit, options)
     if options.max_steps is None:

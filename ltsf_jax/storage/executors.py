@@ -41,6 +41,8 @@ import jax
 import numpy as np
 import xarray as xr
 
+from ..analyses import schema
+from ..analyses.adaptive import adaptive_map
 from ..analyses.classify import classify
 from ..solvers.batch import ProgressBar, dispatch_chunk, host_threads
 from ..solvers.diagnostics import Diagnostics
@@ -103,6 +105,7 @@ class ChunkKernel:
         lanes = [np.concatenate([a, np.full(self.lanes - n, a[-1])]) for a in lanes]
         res = {f: v[:n] for f, v in self._launch(lanes).items()}
         res["motion"] = np.asarray(classify(Diagnostics(**res), self.spec.collapse_threshold))
+        res["computed"] = np.ones(n, np.int8)
         return res
 
     def warm_up(self) -> float:
@@ -180,6 +183,7 @@ def sweep_to_store(
     worker_options: dict | None = None,
     progress: bool = True,
     on_chunk=None,
+    refine=None,
     **settings,
 ) -> tuple[xr.Dataset, RunReport]:
     """Run a sweep into the resumable zarr ``store`` (a local/shared path); return the
@@ -204,6 +208,10 @@ def sweep_to_store(
     - ``devices``: JAX devices per worker (`resolve_devices`; in Ray workers ``None``
       means the devices that worker sees).
     - ``on_chunk``: called with the chunk id in this process after each chunk is stored.
+    - ``refine``: an adaptive map (`ltsf_jax.sweep`'s ``refine``; a grid without parameter
+      axes). Its levels run in batches of ``chunk_size`` cells (the same batches on every
+      run: a resumed store computes only the batches it lacks and reads the others), each
+      written by this process; ``on_chunk`` gets the batch's running number.
     """
     if executor not in EXECUTORS:
         raise ValueError(f"executor must be one of {EXECUTORS}, got {executor!r}")
@@ -226,9 +234,23 @@ def sweep_to_store(
         paired=paired,
         collapse_threshold=collapse_threshold,
         chunk_size=chunk_size,
+        refine=refine,
         **settings,
     )
     cstore = ChunkStore.open(store, spec)
+    if spec.refinement is not None and cstore.pending():
+        report = _run_adaptive(
+            spec,
+            cstore,
+            executor,
+            devices=devices,
+            address=address,
+            workers=workers,
+            worker_options=worker_options,
+            progress=progress,
+            on_chunk=on_chunk,
+        )
+        return open_store(cstore.path), report
     pending = cstore.pending()
     todo = set(pending)
     skipped = tuple(k for k in range(spec.n_chunks) if k not in todo)
@@ -292,7 +314,7 @@ def _run_serial(spec, cstore, pending, skipped, *, devices, progress, on_chunk, 
 class _Worker:
     """Body of the Ray actor: one compiled `ChunkKernel` writing into the shared store."""
 
-    def __init__(self, spec: SweepSpec, store_path: str, x64: bool, devices):
+    def __init__(self, spec: SweepSpec, store_path: str | None, x64: bool, devices):
         import ray  # optional dependency (the "cluster" extra)
 
         jax.config.update("jax_enable_x64", bool(x64))
@@ -300,22 +322,27 @@ class _Worker:
         devices = resolve_devices(devices)
         threads = min(host_threads(devices, spec.batch), max(1, cpus))  # the actor's share of the cores
         self.kernel = ChunkKernel(spec, devices, threads=threads)
-        self.store = ChunkStore.open(store_path, spec, create=False)
+        # an adaptive map's workers return their results (None): the driver writes them
+        self.store = None if store_path is None else ChunkStore.open(store_path, spec, create=False)
 
     def warm_up(self) -> float:
         return self.kernel.warm_up()
 
     def run(self, k: int) -> tuple[int, int]:
+        assert self.store is not None, "a worker of a chunked store has its store"
         self.store.write_chunk(k, self.kernel.compute(k))
         return k, os.getpid()
+
+    def cells(self, b: int, lanes) -> tuple[int, int, dict[str, np.ndarray]]:
+        """Batch ``b`` of an adaptive map's level: its results, for the driver to write."""
+        return b, os.getpid(), self.kernel(*lanes)
 
     def info(self) -> tuple[int, int]:
         return os.getpid(), len(self.kernel.devices)
 
 
-def _run_ray(
-    spec, cstore, pending, skipped, *, devices, address, workers, worker_options, progress, on_chunk
-):
+def _import_ray():
+    """``(ray, ActorPool)``; a one-line error where Ray is not installed."""
     try:
         # Ray is an optional dependency (the "cluster" extra)
         import ray
@@ -324,23 +351,36 @@ def _run_ray(
         raise ValueError(
             'executor="ray" needs Ray: pip install "ray>=2.40" (or the extra ltsf_jax[cluster])'
         ) from None
+    return ray, ActorPool
+
+
+def _init_ray(ray, address, workers) -> bool:
+    """Connect to Ray (``address=None``: a fresh local cluster of ``workers`` CPUs) unless
+    this process is connected already; whether a cluster was started here."""
+    if ray.is_initialized():
+        return False
+    # ray.init annotates logging_level as an int, though its default is the name "info": the ignores
+    if address is None:
+        ray.init(
+            address="local",
+            num_cpus=workers or os.cpu_count(),
+            include_dashboard=False,
+            logging_level="ERROR",  # pyright: ignore[reportArgumentType]
+            log_to_driver=False,
+        )
+        return True
+    ray.init(address=address, logging_level="ERROR", log_to_driver=False)  # pyright: ignore[reportArgumentType]
+    return False
+
+
+def _run_ray(
+    spec, cstore, pending, skipped, *, devices, address, workers, worker_options, progress, on_chunk
+):
+    ray, ActorPool = _import_ray()
     if isinstance(devices, (list, tuple)):
         raise ValueError("with executor='ray', devices must be None or an int (per worker)")
     t0 = time.perf_counter()
-    started = False
-    # ray.init annotates logging_level as an int, though its default is the name "info": the ignores
-    if not ray.is_initialized():
-        if address is None:
-            ray.init(
-                address="local",
-                num_cpus=workers or os.cpu_count(),
-                include_dashboard=False,
-                logging_level="ERROR",  # pyright: ignore[reportArgumentType]
-                log_to_driver=False,
-            )
-            started = True
-        else:
-            ray.init(address=address, logging_level="ERROR", log_to_driver=False)  # pyright: ignore[reportArgumentType]
+    started = _init_ray(ray, address, workers)
     actors: list[Any] = []  # handles of the workers (Ray types them ActorProxy, ray.kill ActorHandle)
     try:
         n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -385,3 +425,121 @@ def _run_ray(
         compute,
         tuple(order[k] for k in sorted(order)),
     )
+
+
+def _batches(flat: np.ndarray, size: int) -> list[np.ndarray]:
+    return [flat[i : i + size] for i in range(0, flat.size, size)]
+
+
+def _run_adaptive(spec, cstore, executor, *, devices, address, workers, worker_options, progress, on_chunk):
+    """An adaptive map into ``cstore`` (`ltsf_jax.analyses.adaptive.adaptive_map`): each
+    level's cells in batches of ``spec.batch``; a batch the store holds already is read,
+    the others computed (here, or by Ray actors that return their results) and written
+    by this process; at the end the filled cells and the ``done`` flags."""
+    refinement = spec.refinement
+    wanted = ("motion",) + ((refinement.variable,) if refinement.variable else ())
+    counter = {"batch": 0}
+    computed_ids, skipped_ids, pids = [], [], []
+    t0 = time.perf_counter()
+    pool = _BatchPool(spec, executor, devices, address, workers, worker_options)
+    startup = time.perf_counter() - t0
+    try:
+        with ProgressBar(math.prod(spec.shape), f"situation {spec.situation}", progress) as bar:
+            runs = {"n": 0}
+
+            def compute(flat):
+                out = {name: np.empty(flat.size, schema.VARIABLES[name].dtype) for name in wanted}
+                todo, at = [], 0
+                for cells in _batches(flat, spec.batch):
+                    b = counter["batch"]
+                    counter["batch"] += 1
+                    part = slice(at, at + cells.size)
+                    at += cells.size
+                    if cstore.computed_cells(cells).all():
+                        got = cstore.read_cells(cells, wanted)
+                        for name in wanted:
+                            out[name][part] = got[name]
+                        skipped_ids.append(b)
+                    else:
+                        todo.append((b, cells, part))
+                for (b, cells, part), (pid, res) in pool.map(todo):
+                    cstore.write_cells(cells, res)
+                    for name in wanted:
+                        out[name][part] = res[name]
+                    computed_ids.append(b)
+                    pids.append(pid)
+                    if on_chunk is not None:
+                        on_chunk(b)
+                runs["n"] += flat.size
+                bar.done(runs["n"])
+                return out
+
+            motion, computed, _ = adaptive_map(spec.shape, refinement, compute)
+            bar.done(math.prod(spec.shape))  # the rest filled
+        cstore.finish_adaptive(motion, computed)
+    finally:
+        pool.close()
+    order = sorted(range(len(computed_ids)), key=lambda i: computed_ids[i])
+    return RunReport(
+        str(cstore.path),
+        executor,
+        pool.workers,
+        pool.devices,
+        counter["batch"],
+        spec.batch,
+        tuple(computed_ids[i] for i in order),
+        tuple(sorted(skipped_ids)),
+        startup,
+        time.perf_counter() - t0 - startup,
+        tuple(pids[i] for i in order),
+    )
+
+
+class _BatchPool:
+    """Where an adaptive map's batches run: a `ChunkKernel` here, or Ray actors that return
+    their results (`_Worker.cells`). ``map([(b, cells, part), ...])`` yields each item with
+    ``(pid, results)``, in the order given (serial) or as they finish (Ray)."""
+
+    def __init__(self, spec, executor, devices, address, workers, worker_options):
+        self.spec, self.executor = spec, executor
+        self.kernel = None
+        self.actors: list[Any] = []
+        self.started = False
+        if executor == "serial":
+            self.kernel = ChunkKernel(spec, devices)
+            self.kernel.warm_up()
+            self.workers, self.devices = 1, len(self.kernel.devices)
+            return
+        ray, _ = _import_ray()
+        if isinstance(devices, (list, tuple)):
+            raise ValueError("with executor='ray', devices must be None or an int (per worker)")
+        self.started = _init_ray(ray, address, workers)
+        n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+        opts: dict[str, Any] = {"num_cpus": 1} | dict(worker_options or {})
+        cls = ray.remote(**opts)(_Worker)
+        self.actors = [
+            cls.remote(spec, None, bool(jax.config.jax_enable_x64), devices)  # pyright: ignore[reportAttributeAccessIssue]
+            for _ in range(n)
+        ]
+        self.devices = ray.get(self.actors[0].info.remote())[1]
+        ray.get([a.warm_up.remote() for a in self.actors])
+        self.workers = n
+
+    def map(self, todo):
+        if self.kernel is not None:
+            for item in todo:
+                yield item, (os.getpid(), self.kernel(*self.spec.cell_lanes(item[1])))
+            return
+        ray, ActorPool = _import_ray()
+        by_id = {item[0]: item for item in todo}
+        jobs = [(item[0], self.spec.cell_lanes(item[1])) for item in todo]
+        for b, pid, res in ActorPool(self.actors).map_unordered(lambda a, job: a.cells.remote(*job), jobs):
+            yield by_id[b], (pid, res)
+
+    def close(self):
+        if self.actors:
+            ray, _ = _import_ray()
+            for a in self.actors:
+                ray.kill(a)
+            if self.started:
+                ray.shutdown()

@@ -21,6 +21,7 @@ import numpy as np
 import xarray as xr
 
 from ..analyses import schema
+from ..analyses.adaptive import Refinement, as_refinement
 from ..core.validation import MAX_SPIN_RATIO, check_fraction, check_grid, check_int
 from ..physics.params import FormationParams
 from ..physics.situations import get_situation
@@ -60,6 +61,8 @@ class SweepSpec:
       to a Ray worker unpickles as float64); ``collapse_threshold`` (fraction of L0);
     - ``tile``: chunk shape over the grid dims (``(n_theta0, n_omega)`` or ``(n_point,)``);
       parameter dims have tile 1. ``batch`` = runs per chunk = product of ``tile``.
+    - ``refinement``: an adaptive map's `ltsf_jax.analyses.adaptive.Refinement` (``None``:
+      every cell); its levels run in batches of ``batch`` cells.
     """
 
     params: FormationParams
@@ -71,6 +74,7 @@ class SweepSpec:
     record: RunRecord
     collapse_threshold: float
     tile: tuple[int, ...]
+    refinement: Refinement | None = None
 
     @classmethod
     def make(
@@ -85,6 +89,7 @@ class SweepSpec:
         paired: bool = False,
         collapse_threshold: float = 0.95,
         chunk_size: int = 2048,
+        refine=None,
         **settings,
     ) -> SweepSpec:
         """Validate the arguments of `ltsf_jax.storage.executors.sweep_to_store` into a spec.
@@ -93,6 +98,7 @@ class SweepSpec:
         alias of `PARAM_ALIASES` (``"EA"``, ``"L0"``, ``"m"``, ``"Omega"``), values in SI.
         ``chunk_size``: at most this many runs per chunk; the tile is
         ``(max(1, chunk_size // n_omega) theta0 rows, min(chunk_size, n_omega) omegas)``.
+        ``refine``: as in `ltsf_jax.sweep` (a grid without parameter axes).
         """
         if not isinstance(params, FormationParams):
             raise ValueError(f"params must be a FormationParams, got {type(params).__name__}")
@@ -105,6 +111,14 @@ class SweepSpec:
             )
         check_fraction("collapse_threshold", collapse_threshold)
         cs = check_int("chunk_size", chunk_size)
+        refinement = as_refinement(refine)
+        if refinement is not None:
+            if paired or param_axes:
+                raise ValueError(
+                    "refine needs a theta0 x omega_ratio grid without parameter axes (one adaptive map per "
+                    "parameter point)"
+                )
+            refinement.stride((th.size, om.size))
         axes = []
         if param_axes and params.ratios is not None:
             raise ValueError(
@@ -141,7 +155,9 @@ class SweepSpec:
             dataclasses.replace(params, **dict(zip(names, combo))).kappa
             for combo in itertools.product(*(v for _, v in axes))
         ]
-        record = on_host(resolve_loop(params, sit, options, settings, kappa=kappas))
+        record = on_host(
+            resolve_loop(params, sit, options, settings, kappa=kappas, collapse_threshold=collapse_threshold)
+        )
         return cls(
             params=params,
             situation=sit.number,
@@ -152,6 +168,7 @@ class SweepSpec:
             record=record,
             collapse_threshold=float(collapse_threshold),
             tile=tile,
+            refinement=refinement,
         )
 
     # --- layout ---------------------------------------------------------------------
@@ -203,6 +220,14 @@ class SweepSpec:
             for i, c, n in zip(self.chunk_index(k), self.chunk_shape, self.shape)
         )
 
+    def cell_lanes(self, flat: np.ndarray):
+        """``(theta0, omega_ratio, rho, kappa)`` of the grid cells ``flat`` (C order; a grid
+        without parameter axes)."""
+        rows, cols = np.unravel_index(np.asarray(flat), self.shape)
+        n = rows.size
+        t, w = np.asarray(self.theta0)[rows], np.asarray(self.omega_ratio)[cols]
+        return t, w, np.full(n, self.params.rho), np.full(n, self.params.kappa)
+
     def chunk_lanes(self, k: int):
         """``(theta0, omega_ratio, rho, kappa, shape)`` of chunk ``k``: 1-D lanes in C order
         over the chunk's region of ``shape`` (rad, 1, r_O/L0, EA/(m Omega^2 L0))."""
@@ -228,6 +253,7 @@ class SweepSpec:
             collapse_threshold=self.collapse_threshold,
             paired=self.paired,
             param_axes=self.param_axes,
+            refinement=None if self.refinement is None else self.refinement.attrs(),
         )
 
     def coords(self) -> dict[str, xr.Variable]:

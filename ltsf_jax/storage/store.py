@@ -41,8 +41,9 @@ from ..core.resources import check_fits_on_disk
 from .spec import SweepSpec
 
 # 2: num_rejected_steps; 3: solver, steps_per_orbit; 4: the final state;
-# 5: the sweep's attributes, bookkeeping on `done`; 6: max_tilt and the start's tilt
-STORE_FORMAT = 6
+# 5: the sweep's attributes, bookkeeping on `done`; 6: max_tilt and the start's tilt;
+# 7: computed, early_exit, adaptive maps
+STORE_FORMAT = 7
 DATA_VARS = tuple(schema.VARIABLES)
 _NOT_COMPARED = {"ltsf_jax_version", "note"}  # recorded, not part of the settings
 
@@ -144,6 +145,43 @@ class ChunkStore:
                 results[name], dtype=schema.VARIABLES[name].dtype
             ).reshape(shape + schema.per_run_shape(name))
         self._arrays["done"][self.spec.chunk_index(k)] = 1
+
+    # --- cells of an adaptive map (written by one process: the driver) -------------------
+    def _coords(self, flat: np.ndarray, name: str) -> tuple:
+        """zarr coordinates of the grid cells ``flat`` (C order) in variable ``name``."""
+        rows, cols = np.unravel_index(np.asarray(flat), self.spec.shape)
+        trailing = schema.per_run_shape(name)
+        if not trailing:
+            return rows, cols
+        k = (slice(None),) + (None,) * len(trailing)
+        extra = tuple(
+            np.arange(n)[(None,) * (1 + i) + (slice(None),) + (None,) * (len(trailing) - 1 - i)]
+            for i, n in enumerate(trailing)
+        )
+        return (rows[k], cols[k]) + extra
+
+    def computed_cells(self, flat: np.ndarray) -> np.ndarray:
+        """Which of the cells ``flat`` hold a computed run (``computed == 1``)."""
+        return np.asarray(self._arrays["computed"].vindex[self._coords(flat, "computed")]) == 1
+
+    def read_cells(self, flat: np.ndarray, names) -> dict[str, np.ndarray]:
+        """The variables ``names`` of the cells ``flat``."""
+        return {name: np.asarray(self._arrays[name].vindex[self._coords(flat, name)]) for name in names}
+
+    def write_cells(self, flat: np.ndarray, results: dict[str, np.ndarray]) -> None:
+        """Write the runs of the cells ``flat`` (every variable), ``computed`` last: a cell
+        counts as computed only once all its variables are in (a kill in between: recomputed)."""
+        for name in DATA_VARS:
+            if name != "computed":
+                value = np.asarray(results[name], dtype=schema.VARIABLES[name].dtype)
+                self._arrays[name].vindex[self._coords(flat, name)] = value
+        self._arrays["computed"].vindex[self._coords(flat, "computed")] = np.ones(np.size(flat), np.int8)
+
+    def finish_adaptive(self, motion: np.ndarray, computed: np.ndarray) -> None:
+        """The filled cells' classes and ``computed = 0``, then every ``done`` flag."""
+        self._arrays["motion"][...] = motion.astype(np.int8)
+        self._arrays["computed"][...] = computed.astype(np.int8)
+        self._arrays["done"][...] = np.ones(self.spec.chunk_grid, np.int8)
 
     def dataset(self) -> xr.Dataset:
         """The store as a lazily loaded `xarray.Dataset` (see `open_store`)."""
