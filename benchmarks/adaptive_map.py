@@ -10,8 +10,9 @@ setting whose classes agree >= 97 % with the tight reference, `benchmarks/README
 - ``--part agreement``: situations 1-3 at ``--sizes`` cells per axis, full against adaptive
   (``refine=True``) in the fastest setting: cells whose class agrees, share of cells
   computed, wall times.
-- ``--part early-exit``: situations 1-3, 128 x 128, full maps with and without
-  ``early_exit``: wall time, steps, lanes that ended early; classes equal.
+- ``--part early-exit``: situations 1-3, full maps with and without ``early_exit`` (the
+  fastest setting at 128 x 128, Tsit5 at 64 x 64): wall time, steps, lanes that ended
+  early; classes equal.
 - ``--part timing``: situation 1, 512 x 512: full against adaptive for both settings (the
   fastest with early exit), the ratio; a 2048 x 2048 adaptive map in the fastest setting
   (the full one estimated as 16 times the 512 one); and the adaptive 513 x 513 fastest
@@ -64,16 +65,16 @@ def agreement(p, sizes, orbits):
 
 
 def early_exit(p, n, orbits):
-    print("| situation | settings | without s | with s | saving | steps saved | lanes ended early | classes equal |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| situation | settings | cells | without s | with s | saving | steps saved | lanes ended early | classes equal |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for situation in (1, 2, 3):
-        for name, settings in (("tsit5", TSIT5), ("fastest", FASTEST)):
+        for name, settings, n in (("tsit5", TSIT5, n // 2), ("fastest", FASTEST, n)):
             plain, t0 = timed_sweep(p, situation, n, orbits, settings)
             early, t1 = timed_sweep(p, situation, n, orbits, settings, early_exit=True)
             steps = 1.0 - float(early.num_steps.sum()) / float(plain.num_steps.sum())
             ended = float(np.mean(early.status.values == int(lj.SolveStatus.DECIDED)))
             same = bool(np.array_equal(plain.motion.values, early.motion.values))
-            print(f"| {situation} | {name} | {t0:.1f} | {t1:.1f} | {t0 / t1:.2f}x | {100 * steps:.1f} % | "
+            print(f"| {situation} | {name} | {n} x {n} | {t0:.1f} | {t1:.1f} | {t0 / t1:.2f}x | {100 * steps:.1f} % | "
                   f"{100 * ended:.1f} % | {same} |", flush=True)
 
 
@@ -123,8 +124,8 @@ def main(argv=None):
         agreement(p, sizes, args.orbits)
         print()
     if args.part in ("early-exit", "all"):
-        n = 33 if args.smoke else 128
-        print(f"## early exit, {n} x {n}, {args.orbits:g} orbits\n")
+        n = 32 if args.smoke else 128
+        print(f"## early exit, {args.orbits:g} orbits\n")
         early_exit(p, n, args.orbits)
         print()
     if args.part in ("timing", "all") and not args.smoke:

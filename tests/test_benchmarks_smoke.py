@@ -255,4 +255,4 @@ def test_out_of_plane_study_smoke(tmp_path):
 def test_adaptive_map_smoke():
     out = _run_smoke("adaptive_map.py")
     assert out.count("| 33 x 33 |") == 3, out
-    assert "| situation | settings | without s | with s |" in out and "| True |" in out and "| False |" not in out
+    assert "| situation | settings | cells | without s | with s |" in out and "| True |" in out and "| False |" not in out

@@ -33,9 +33,9 @@ from ..physics.params import FormationParams
 from ..solvers.batch import run_points
 from ..solvers.diagnostics import Diagnostics
 from ..solvers.options import RunOptions
-from ..solvers.record import RunRecord, resolve_loop
+from ..solvers.record import RunRecord
 from .classify import Motion, classify
-from .search import SearchOptions, split_settings
+from .search import SearchOptions, search_record, split_settings
 
 CLASS_BOUNDARY = "class boundary"
 TAUT_BOUNDARY = "taut boundary"
@@ -327,10 +327,7 @@ def critical_values(
     ``prestretch=True``). ``**settings``: fields of either, as keywords.
     """
     search, run = split_settings(search, settings)
-    record = resolve_loop(
-        params, situation, options, run, collapse_threshold=search.collapse_threshold, class_only=True
-    )
-    return class_search(record, search)
+    return class_search(search_record(params, situation, options, run, search), search)
 
 
 def class_search(record: RunRecord, search: SearchOptions) -> CriticalResult:

@@ -19,6 +19,7 @@ import equinox as eqx
 
 from ..core.display import fields_repr
 from ..core.validation import check_angle, check_choice, check_fraction, check_int, check_positive
+from ..solvers.record import resolve_loop
 from .boundary import BOUNDARIES, IndicatorSettings
 
 METHODS = ("gradient", "bisection")
@@ -116,3 +117,21 @@ def split_settings(search: SearchOptions | None, settings: dict) -> tuple[Search
     if mine.get("indicator", True) is None:  # None: the default settings
         mine["indicator"] = IndicatorSettings()
     return search.replace(**mine), {k: v for k, v in settings.items() if k not in SEARCH_FIELDS}
+
+
+def search_record(
+    params, situation, options, run: dict, search: SearchOptions, prestretch: bool | None = None
+):
+    """The `RunRecord` of a search's runs (`ltsf_jax.solvers.record.resolve_loop`): classified at
+    the search's collapse threshold, and, since a search reads nothing but classes, with
+    ``early_exit`` on unless the run settings say otherwise. ``prestretch``: a start the search
+    forces (``None``: the run settings')."""
+    return resolve_loop(
+        params,
+        situation,
+        options,
+        run,
+        force=None if prestretch is None else dict(prestretch=prestretch),
+        collapse_threshold=search.collapse_threshold,
+        class_only=True,
+    )

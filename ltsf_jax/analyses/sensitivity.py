@@ -20,10 +20,9 @@ from ..core.validation import check_choice, check_grid
 from ..physics.dynamics import require_symmetric
 from ..physics.params import FormationParams, one_value
 from ..solvers.options import RunOptions
-from ..solvers.record import resolve_loop
 from .boundary import BOUNDARIES, indicator_jvp, omega_indicator
 from .critical import BoundarySearch, ClassLine
-from .search import SearchOptions, split_settings
+from .search import SearchOptions, search_record, split_settings
 from .taut import newton_in_bracket
 
 SENSITIVITY_PARAMETERS = ("axial_stiffness_N", "rest_length_m", "mass_kg", "orbit_rate_rad_s")
@@ -73,15 +72,7 @@ def critical_sensitivities(
         params, "critical_sensitivities", "its derivatives are with respect to one m, L0 and EA"
     )
     search, run = split_settings(search, settings)
-    record = resolve_loop(
-        params,
-        situation,
-        options,
-        run,
-        force=dict(prestretch=True),
-        collapse_threshold=search.collapse_threshold,
-        class_only=True,
-    )
+    record = search_record(params, situation, options, run, search, prestretch=True)
     indicator = search.indicator.for_run(record)
     tau1 = jnp.asarray(record.tau1)
     sign, w = search.sign, search.sign * root.value
@@ -129,15 +120,7 @@ def boundary_curve(
     check_choice("boundary", boundary, BOUNDARIES)
     th = np.sort(check_grid("theta0", theta0, open_bound=0.5 * math.pi))
     search, run = split_settings(search, settings)
-    record = resolve_loop(
-        params,
-        situation,
-        options,
-        run,
-        force=dict(prestretch=True),
-        collapse_threshold=search.collapse_threshold,
-        class_only=True,
-    )
+    record = search_record(params, situation, options, run, search, prestretch=True)
     indicator = search.indicator.for_run(record)
     model, sign, width = record.model, search.sign, search.step
     xtol, gtol, max_iter = search.xtol, search.gtol, search.max_iter

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..physics.params import FormationParams
 from ..solvers.options import RunOptions
-from ..solvers.record import RunRecord, resolve_loop
+from ..solvers.record import RunRecord
 from .boundary import omega_indicator
 from .critical import (
     TAUT_BOUNDARY,
@@ -31,7 +31,7 @@ from .critical import (
     class_boundaries,
     class_search,
 )
-from .search import SearchOptions, split_settings
+from .search import SearchOptions, search_record, split_settings
 
 CLASS_NAMES = {
     "pendulum": {False: "pendulum-like", True: "not pendulum-like"},
@@ -130,15 +130,7 @@ def critical_omega(
     (`RunOptions`) as in `ltsf_jax.sweep`; ``**settings``: fields of either.
     """
     search, run = split_settings(search, settings)
-    record = resolve_loop(
-        params,
-        situation,
-        options,
-        run,
-        force=dict(prestretch=True),
-        collapse_threshold=search.collapse_threshold,
-        class_only=True,
-    )
+    record = search_record(params, situation, options, run, search, prestretch=True)
     return taut_search(record, search)
 
 
@@ -284,15 +276,7 @@ def critical_table(
     """
     search, run = split_settings(search, settings)
     records = {
-        start: resolve_loop(
-            params,
-            situation,
-            options,
-            run,
-            force=dict(prestretch=start == "pre-stretched"),
-            collapse_threshold=search.collapse_threshold,
-            class_only=True,
-        )
+        start: search_record(params, situation, options, run, search, prestretch=start == "pre-stretched")
         for start in ("unstretched", "pre-stretched")
     }
     rows = []

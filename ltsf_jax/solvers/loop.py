@@ -361,7 +361,17 @@ def run_queue(
         # XLA copied 15-27 lane arrays through the `cond`'s idle branch on every trip (a
         # loop of no trips copies 5), and a refill's scatters cost per lane it covers
         # (`benchmarks/README.md`: the final state's cost, 3-5 % with the `cond`, is gone).
-        return jax.lax.while_loop(lambda s: jnp.any(ended(s[0], s[1])), refill, (ids, lane, out, next_id))
+        return jax.lax.while_loop(due, refill, (ids, lane, out, next_id))
+
+    def due(state):
+        # Refill once `per_refill` lanes have ended, or when no lane runs any more: lanes that
+        # end at scattered trips (adaptive steps, early exit) then wait a few trips instead of
+        # paying a refill's fixed cost on nearly every trip.
+        ids, lane = state[0], state[1]
+        live = ids < n
+        go = running(lane)
+        waiting = jnp.sum(live & ~go)
+        return (waiting >= per_refill) | ((waiting > 0) & ~jnp.any(live & go))
 
     state = ids0, start(ids0), out0, jnp.asarray(lanes)
     _, _, out, _ = jax.lax.while_loop(lambda s: jnp.any(s[0] < n), body, state)

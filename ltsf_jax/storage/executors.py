@@ -238,31 +238,7 @@ def sweep_to_store(
         **settings,
     )
     cstore = ChunkStore.open(store, spec)
-    if spec.refinement is not None and cstore.pending():
-        report = _run_adaptive(
-            spec,
-            cstore,
-            executor,
-            devices=devices,
-            address=address,
-            workers=workers,
-            worker_options=worker_options,
-            progress=progress,
-            on_chunk=on_chunk,
-        )
-        return open_store(cstore.path), report
-    pending = cstore.pending()
-    todo = set(pending)
-    skipped = tuple(k for k in range(spec.n_chunks) if k not in todo)
-    if not pending:  # nothing to do: no compile, no cluster
-        report = RunReport(str(cstore.path), executor, 0, 0, spec.n_chunks, spec.batch, (), skipped, 0.0, 0.0)
-        return open_store(cstore.path), report
-    run = _run_serial if executor == "serial" else _run_ray
-    report = run(
-        spec,
-        cstore,
-        pending,
-        skipped,
+    how = dict(
         devices=devices,
         address=address,
         workers=workers,
@@ -270,7 +246,16 @@ def sweep_to_store(
         progress=progress,
         on_chunk=on_chunk,
     )
-    return open_store(cstore.path), report
+    pending = cstore.pending()
+    if spec.refinement is not None and pending:
+        return open_store(cstore.path), _run_adaptive(spec, cstore, executor, **how)
+    todo = set(pending)
+    skipped = tuple(k for k in range(spec.n_chunks) if k not in todo)
+    if not pending:  # nothing to do: no compile, no cluster
+        report = RunReport(str(cstore.path), executor, 0, 0, spec.n_chunks, spec.batch, (), skipped, 0.0, 0.0)
+        return open_store(cstore.path), report
+    run = _run_serial if executor == "serial" else _run_ray
+    return open_store(cstore.path), run(spec, cstore, pending, skipped, **how)
 
 
 def _runs(spec: SweepSpec, k: int) -> int:
