@@ -1,7 +1,8 @@
 """Time to a map (docs/model.md §7.3): adaptive maps and early exit against full maps.
 
-All in one process, same machine, wall seconds of `ltsf_jax.sweep` after a warm-up
-(compile) call on a small grid of the same settings; the paper's domain
+All in one process, same machine: wall seconds of one `ltsf_jax.sweep` call after a
+warm-up call that compiles the same programs (the first call of a process adds about 10 s
+of compile); the paper's domain
 (``theta0 in [-1.5, 1.5]``, ``omega0/Omega in [-6, 6]``), 10 orbits, the default mother
 of each situation. Settings: *tsit5* (float64, rtol 1e-8, the sweep's default) and
 *fastest* (the splitting ``blanes_moan4`` at 1024 steps per orbit, float32: the fastest
@@ -44,8 +45,10 @@ def grid(n):
 
 
 def timed_sweep(p, situation, n, orbits, settings, **kw):
-    """The sweep of an n x n map after a warm-up call (compile) on 8 x 8 cells."""
-    lj.sweep(p, situation, *grid(8), orbits=orbits, progress=False, **settings, **kw)
+    """The sweep of an n x n map and its wall seconds, after a warm-up call that compiles
+    the same programs (the same grid over 0.01 orbit, with the real run's step budget)."""
+    budget = lj.resolve_loop(p, situation, None, dict(orbits=orbits, **settings)).options.max_steps
+    lj.sweep(p, situation, *grid(n), orbits=0.01, max_steps=budget, progress=False, **settings, **kw)
     t = time.perf_counter()
     ds = lj.sweep(p, situation, *grid(n), orbits=orbits, progress=False, **settings, **kw)
     return ds, time.perf_counter() - t
@@ -68,7 +71,7 @@ def early_exit(p, n, orbits):
     print("| situation | settings | cells | without s | with s | saving | steps saved | lanes ended early | classes equal |")
     print("|---|---|---|---|---|---|---|---|---|")
     for situation in (1, 2, 3):
-        for name, settings, n in (("tsit5", TSIT5, n // 2), ("fastest", FASTEST, n)):
+        for name, settings, n in (("tsit5", TSIT5, n // 4), ("fastest", FASTEST, n)):
             plain, t0 = timed_sweep(p, situation, n, orbits, settings)
             early, t1 = timed_sweep(p, situation, n, orbits, settings, early_exit=True)
             steps = 1.0 - float(early.num_steps.sum()) / float(plain.num_steps.sum())
@@ -78,32 +81,35 @@ def early_exit(p, n, orbits):
                   f"{100 * ended:.1f} % | {same} |", flush=True)
 
 
-def timing(p, orbits, n=512, big=2048):
-    print(f"| map (situation 1, {orbits:g} orbits) | full s | adaptive s | ratio | computed |")
-    print("|---|---|---|---|---|")
-    times = {}
-    for name, settings, extra in (("tsit5, float64", TSIT5, {}), ("fastest + early exit", FASTEST, dict(early_exit=True))):
-        full, t_full = timed_sweep(p, 1, n, orbits, settings, **extra)
-        adaptive, t_ad = timed_sweep(p, 1, n, orbits, settings, refine=True, **extra)
-        times[name] = t_full
+def timing(p, orbits, n=512, big=2048, n_tsit5=128):
+    print(f"| map (situation 1, {orbits:g} orbits) | full s | adaptive s | ratio | computed | classes agree |")
+    print("|---|---|---|---|---|---|")
+    full_s = {}
+    for name, settings, m in (
+        ("tsit5, float64", TSIT5, n_tsit5),
+        ("fastest + early exit", FASTEST | dict(early_exit=True), n),
+    ):
+        full, t_full = timed_sweep(p, 1, m, orbits, settings)
+        adaptive, t_ad = timed_sweep(p, 1, m, orbits, settings, refine=True)
+        full_s[name] = t_full
         computed = float(np.mean(adaptive.computed.values == 1))
         agree = float(np.mean(full.motion.values == adaptive.motion.values))
-        print(f"| {name}, {n} x {n} | {t_full:.1f} | {t_ad:.1f} | {t_full / t_ad:.2f}x | {100 * computed:.1f} % "
-              f"(classes agree {100 * agree:.2f} %) |", flush=True)
-    adaptive, t_big = timed_sweep(p, 1, big, orbits, FASTEST, refine=True, early_exit=True)
+        print(f"| {name}, {m} x {m} | {t_full:.1f} | {t_ad:.1f} | {t_full / t_ad:.2f}x | {100 * computed:.1f} % "
+              f"| {100 * agree:.2f} % |", flush=True)
+    adaptive, t_big = timed_sweep(p, 1, big, orbits, FASTEST | dict(early_exit=True), refine=True)
     computed = float(np.mean(adaptive.computed.values == 1))
-    est = times["fastest + early exit"] * (big / n) ** 2
-    print(f"| fastest + early exit, {big} x {big} | ~{est:.0f} (16 x the {n} x {n}) | {t_big:.1f} | "
-          f"~{est / t_big:.1f}x | {100 * computed:.1f} % |", flush=True)
-    # the tight reference on the 65 x 65 cells shared with a 513 x 513 map
-    nested = 8 * 64 + 1
-    ad, t_nested = timed_sweep(p, 1, nested, orbits, FASTEST, refine=True, early_exit=True)
+    est = full_s["fastest + early exit"] * (big / n) ** 2
+    print(f"| fastest + early exit, {big} x {big} | ~{est:.0f} ({(big // n) ** 2} x the {n} x {n}) | {t_big:.1f} | "
+          f"~{est / t_big:.1f}x | {100 * computed:.1f} % | – |", flush=True)
+    # the tight reference on the 33 x 33 cells shared with a 513 x 513 map
+    nested = 16 * 32 + 1
+    ad, t_nested = timed_sweep(p, 1, nested, orbits, FASTEST | dict(early_exit=True), refine=True)
     t = time.perf_counter()
-    ref = lj.sweep(p, 1, *grid(65), orbits=orbits, rtol=1e-10, atol=1e-11, progress=False)
+    ref = lj.sweep(p, 1, *grid(33), orbits=orbits, rtol=1e-10, atol=1e-11, progress=False)
     t_ref = time.perf_counter() - t
-    mine = ad.motion.values[::8, ::8]
+    mine = ad.motion.values[::16, ::16]
     print(f"\nfastest adaptive + early exit, {nested} x {nested} ({t_nested:.1f} s) against Tsit5 at rtol 1e-10 on the "
-          f"65 x 65 cells they share ({t_ref:.0f} s): classes agree on "
+          f"33 x 33 cells they share ({t_ref:.0f} s): classes agree on "
           f"{100 * float(np.mean(mine == ref.motion.values)):.2f} %")
 
 

@@ -66,6 +66,10 @@ CASES = [  # (label, arguments); "{tmp}" is a scratch folder, "{store}" a store 
     ("Ray at a bad address", ["domain", *TINY, "--store", "{tmp}/ray.zarr", "--executor", "ray", "--address", "127.0.0.1:1"]),
     ("Ray without a store", ["domain", *TINY, "--executor", "ray"]),
     ("simulate --dtype", ["simulate", "--dtype", "float32"]),
+    ("adaptive map too small to refine", ["domain", *TINY, "--adaptive"]),
+    ("coarse stride not a power of two", ["domain", "--adaptive", "--coarse", "3"]),
+    ("coarse without --adaptive", ["domain", "--coarse", "4"]),
+    ("tilt in situation 2, ideal control", ["simulate", "--situation", "2", "--tilt0", "0.1"]),
 ]
 
 
