@@ -113,13 +113,14 @@ def test_ltsf_table_passes_its_flags_to_every_column(monkeypatch, capsys):
 
 
 def test_sweep_dataset_and_store_share_one_schema(params, tmp_path):
-    """Every `Diagnostics` field is a variable of the schema, and nothing else but ``motion``."""
+    """Every `Diagnostics` field is a variable of the schema, and nothing else but ``motion`` and
+    ``computed`` (an adaptive map's filled cells)."""
     import dataclasses
 
     from ltsf_jax.analyses import schema
 
     fields = {f.name for f in dataclasses.fields(lj.Diagnostics)}
-    assert set(schema.VARIABLES) == fields | {"motion"}
+    assert set(schema.VARIABLES) == fields | {"motion", "computed"}
     assert schema.bytes_per_run() == RESULT_BYTES_PER_RUN  # the command line's estimate before JAX loads
     ds = lj.sweep(params, 1, [0.0], [1.0], orbits=0.01, progress=False)
     assert set(ds.data_vars) == set(schema.VARIABLES)

@@ -96,11 +96,11 @@ def domain(args):
         for code, label in zip(ds["motion"].attrs["flag_values"], ds["motion"].attrs["flag_meanings"].split())
     }
     computed = int((ds["computed"] == 1).sum())
-    adaptive = f" ({computed} computed, the rest filled)" if args.adaptive else ""
+    adaptive = f" (an adaptive map: {computed} computed, the rest filled)" if args.adaptive else ""
     ended = int((ds["status"] == int(SolveStatus.DECIDED)).sum())
     early = f"; {ended} ended early, their class decided" if args.early_exit else ""
     print(
-        f"situation {args.situation}: {ds['motion'].size} cells{adaptive}, {args.orbits:g} orbits, in "
+        f"situation {args.situation}: {ds['motion'].size} runs{adaptive} of {args.orbits:g} orbits in "
         f"{elapsed:.1f} s; " + ", ".join(f"{k}: {v}" for k, v in counts.items()) + early
     )
     if args.orbits < 1.0:

@@ -30,138 +30,25 @@ independent).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import time
-from collections.abc import Iterable
-from typing import Any, cast
+from typing import Any
 
 import jax
 import numpy as np
 import xarray as xr
 
-from ..analyses import schema
-from ..analyses.adaptive import adaptive_map
-from ..analyses.classify import classify
-from ..solvers.batch import ProgressBar, dispatch_chunk, host_threads
-from ..solvers.diagnostics import Diagnostics
+from ..solvers.batch import ProgressBar
 from ..solvers.options import RunOptions
+from .kernels import ChunkKernel, ChunkWorker, RunReport, import_ray, init_ray, resolve_devices
+from .levels import run_adaptive
 from .spec import SweepSpec, default_store_chunk
 from .store import ChunkStore, open_store, stored_chunk_size
 
+__all__ = ["EXECUTORS", "ChunkKernel", "RunReport", "resolve_devices", "sweep_to_store"]
+
 EXECUTORS = ("serial", "ray")
-
-
-def resolve_devices(devices=None) -> tuple:
-    """``None``: all of ``jax.local_devices()``; an int ``n``: the first ``n``; or a
-    sequence of ``jax.Device``."""
-    local = jax.local_devices()
-    if devices is None:
-        return tuple(local)
-    if isinstance(devices, (int, np.integer)) and not isinstance(devices, bool):
-        if not 1 <= int(devices) <= len(local):
-            raise ValueError(
-                f"devices must be in [1, {len(local)}] (jax.local_devices() has {len(local)}), got "
-                f"{devices!r}"
-            )
-        return tuple(local[: int(devices)])
-    out = tuple(cast(Iterable, devices))  # a sequence of jax.Device, or refused below
-    if not out or not all(isinstance(d, jax.Device) for d in out):
-        raise ValueError(
-            f"devices must be None, an int or a non-empty sequence of jax.Device, got {devices!r}"
-        )
-    return out
-
-
-class ChunkKernel:
-    """The compiled chunk function of one `SweepSpec` on a set of devices.
-
-    Calling it with 1-D lanes (``theta0`` rad, ``omega_ratio``, ``rho``, ``kappa``, at most
-    ``spec.batch`` of them) pads them to ``lanes`` (``spec.batch`` rounded up to a multiple
-    of the slice count, repeating the last lane), runs the one-device chunk executable on
-    each slice (`ltsf_jax.solvers.batch.dispatch_chunk`: ``threads`` per device, default
-    `ltsf_jax.solvers.batch.host_threads`), and returns the diagnostics and ``motion`` of
-    the given lanes as NumPy.
-    """
-
-    def __init__(self, spec: SweepSpec, devices=None, threads=None):
-        self.spec = spec
-        self.devices = resolve_devices(devices)
-        self.threads = host_threads(self.devices, spec.batch) if threads is None else int(threads)
-        n = len(self.devices) * self.threads
-        self.lanes = math.ceil(spec.batch / n) * n
-
-    def _launch(self, lanes: list[np.ndarray], tau1: float | None = None):
-        return dispatch_chunk(self.spec.record, lanes, self.devices, self.threads, tau1=tau1)
-
-    def __call__(self, theta0, omega_ratio, rho, kappa) -> dict[str, np.ndarray]:
-        lanes = [np.asarray(a, dtype=float) for a in (theta0, omega_ratio, rho, kappa)]
-        n = lanes[0].size
-        if not 1 <= n <= self.lanes or any(a.shape != (n,) for a in lanes):
-            raise ValueError(
-                f"a chunk takes 1 to {self.lanes} lanes of equal 1-D shape, got {[a.shape for a in lanes]}"
-            )
-        lanes = [np.concatenate([a, np.full(self.lanes - n, a[-1])]) for a in lanes]
-        res = {f: v[:n] for f, v in self._launch(lanes).items()}
-        res["motion"] = np.asarray(classify(Diagnostics(**res), self.spec.collapse_threshold))
-        res["computed"] = np.ones(n, np.int8)
-        return res
-
-    def warm_up(self) -> float:
-        """Compile (and run over a horizon of 1e-6 orbits); returns the seconds taken."""
-        t = time.perf_counter()
-        lanes = self.spec.chunk_lanes(0)[:4]
-        lanes = [np.concatenate([a, np.full(self.lanes - a.size, a[-1])]) for a in lanes]
-        self._launch(lanes, 2e-6 * math.pi)
-        return time.perf_counter() - t
-
-    def compute(self, k: int) -> dict[str, np.ndarray]:
-        """Diagnostics and ``motion`` of chunk ``k`` of the spec (flat lanes)."""
-        t, w, r, kap, _ = self.spec.chunk_lanes(k)
-        return self(t, w, r, kap)
-
-
-@dataclasses.dataclass(frozen=True)
-class RunReport:
-    """What one `sweep_to_store` call did.
-
-    ``computed``/``skipped``: chunk ids computed now / found done in the store;
-    ``workers``: processes (1 for ``"serial"``); ``devices``: JAX devices per worker;
-    ``startup_s``: cluster start and compile (s); ``compute_s``: the chunk loop (s);
-    ``chunk_workers``: for each computed chunk, the pid of the process that computed it.
-    """
-
-    store: str
-    executor: str
-    workers: int
-    devices: int
-    total_chunks: int
-    lanes_per_chunk: int
-    computed: tuple[int, ...]
-    skipped: tuple[int, ...]
-    startup_s: float
-    compute_s: float
-    chunk_workers: tuple[int, ...] = ()
-
-    @property
-    def runs_per_s(self) -> float:
-        """Throughput of the chunk loop: computed lanes (initial conditions) per second."""
-        return (
-            len(self.computed) * self.lanes_per_chunk / self.compute_s if self.compute_s > 0 else float("nan")
-        )
-
-    def summary(self) -> str:
-        if not self.computed:
-            return (
-                f"{self.executor}: nothing to compute, all {len(self.skipped)} of {self.total_chunks} "
-                "chunk(s) skipped (already in the store)"
-            )
-        return (
-            f"{self.executor} ({self.workers} worker(s) x {self.devices} device(s)): {len(self.computed)} "
-            f"chunk(s) computed, {len(self.skipped)} skipped (already in the store), of {self.total_chunks}; "
-            f"startup {self.startup_s:.1f} s, compute {self.compute_s:.1f} s ({self.runs_per_s:.1f} runs/s)"
-        )
 
 
 def sweep_to_store(
@@ -248,7 +135,7 @@ def sweep_to_store(
     )
     pending = cstore.pending()
     if spec.refinement is not None and pending:
-        return open_store(cstore.path), _run_adaptive(spec, cstore, executor, **how)
+        return open_store(cstore.path), run_adaptive(spec, cstore, executor, **how)
     todo = set(pending)
     skipped = tuple(k for k in range(spec.n_chunks) if k not in todo)
     if not pending:  # nothing to do: no compile, no cluster
@@ -296,81 +183,19 @@ def _run_serial(spec, cstore, pending, skipped, *, devices, progress, on_chunk, 
     )
 
 
-class _Worker:
-    """Body of the Ray actor: one compiled `ChunkKernel` writing into the shared store."""
-
-    def __init__(self, spec: SweepSpec, store_path: str | None, x64: bool, devices):
-        import ray  # optional dependency (the "cluster" extra)
-
-        jax.config.update("jax_enable_x64", bool(x64))
-        cpus = int(ray.get_runtime_context().get_assigned_resources().get("CPU", 1))
-        devices = resolve_devices(devices)
-        threads = min(host_threads(devices, spec.batch), max(1, cpus))  # the actor's share of the cores
-        self.kernel = ChunkKernel(spec, devices, threads=threads)
-        # an adaptive map's workers return their results (None): the driver writes them
-        self.store = None if store_path is None else ChunkStore.open(store_path, spec, create=False)
-
-    def warm_up(self) -> float:
-        return self.kernel.warm_up()
-
-    def run(self, k: int) -> tuple[int, int]:
-        assert self.store is not None, "a worker of a chunked store has its store"
-        self.store.write_chunk(k, self.kernel.compute(k))
-        return k, os.getpid()
-
-    def cells(self, b: int, lanes) -> tuple[int, int, dict[str, np.ndarray]]:
-        """Batch ``b`` of an adaptive map's level: its results, for the driver to write."""
-        return b, os.getpid(), self.kernel(*lanes)
-
-    def info(self) -> tuple[int, int]:
-        return os.getpid(), len(self.kernel.devices)
-
-
-def _import_ray():
-    """``(ray, ActorPool)``; a one-line error where Ray is not installed."""
-    try:
-        # Ray is an optional dependency (the "cluster" extra)
-        import ray
-        from ray.util import ActorPool
-    except ImportError:
-        raise ValueError(
-            'executor="ray" needs Ray: pip install "ray>=2.40" (or the extra ltsf_jax[cluster])'
-        ) from None
-    return ray, ActorPool
-
-
-def _init_ray(ray, address, workers) -> bool:
-    """Connect to Ray (``address=None``: a fresh local cluster of ``workers`` CPUs) unless
-    this process is connected already; whether a cluster was started here."""
-    if ray.is_initialized():
-        return False
-    # ray.init annotates logging_level as an int, though its default is the name "info": the ignores
-    if address is None:
-        ray.init(
-            address="local",
-            num_cpus=workers or os.cpu_count(),
-            include_dashboard=False,
-            logging_level="ERROR",  # pyright: ignore[reportArgumentType]
-            log_to_driver=False,
-        )
-        return True
-    ray.init(address=address, logging_level="ERROR", log_to_driver=False)  # pyright: ignore[reportArgumentType]
-    return False
-
-
 def _run_ray(
     spec, cstore, pending, skipped, *, devices, address, workers, worker_options, progress, on_chunk
 ):
-    ray, ActorPool = _import_ray()
+    ray, ActorPool = import_ray()
     if isinstance(devices, (list, tuple)):
         raise ValueError("with executor='ray', devices must be None or an int (per worker)")
     t0 = time.perf_counter()
-    started = _init_ray(ray, address, workers)
+    started = init_ray(ray, address, workers)
     actors: list[Any] = []  # handles of the workers (Ray types them ActorProxy, ray.kill ActorHandle)
     try:
         n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
         opts: dict[str, Any] = {"num_cpus": 1} | dict(worker_options or {})
-        cls = ray.remote(**opts)(_Worker)
+        cls = ray.remote(**opts)(ChunkWorker)
         n = min(n, len(pending))
         actors = [
             # jax's Config declares no attribute per flag (they are set at runtime): the ignore
@@ -410,121 +235,3 @@ def _run_ray(
         compute,
         tuple(order[k] for k in sorted(order)),
     )
-
-
-def _batches(flat: np.ndarray, size: int) -> list[np.ndarray]:
-    return [flat[i : i + size] for i in range(0, flat.size, size)]
-
-
-def _run_adaptive(spec, cstore, executor, *, devices, address, workers, worker_options, progress, on_chunk):
-    """An adaptive map into ``cstore`` (`ltsf_jax.analyses.adaptive.adaptive_map`): each
-    level's cells in batches of ``spec.batch``; a batch the store holds already is read,
-    the others computed (here, or by Ray actors that return their results) and written
-    by this process; at the end the filled cells and the ``done`` flags."""
-    refinement = spec.refinement
-    wanted = ("motion",) + ((refinement.variable,) if refinement.variable else ())
-    counter = {"batch": 0}
-    computed_ids, skipped_ids, pids = [], [], []
-    t0 = time.perf_counter()
-    pool = _BatchPool(spec, executor, devices, address, workers, worker_options)
-    startup = time.perf_counter() - t0
-    try:
-        with ProgressBar(math.prod(spec.shape), f"situation {spec.situation}", progress) as bar:
-            runs = {"n": 0}
-
-            def compute(flat):
-                out = {name: np.empty(flat.size, schema.VARIABLES[name].dtype) for name in wanted}
-                todo, at = [], 0
-                for cells in _batches(flat, spec.batch):
-                    b = counter["batch"]
-                    counter["batch"] += 1
-                    part = slice(at, at + cells.size)
-                    at += cells.size
-                    if cstore.computed_cells(cells).all():
-                        got = cstore.read_cells(cells, wanted)
-                        for name in wanted:
-                            out[name][part] = got[name]
-                        skipped_ids.append(b)
-                    else:
-                        todo.append((b, cells, part))
-                for (b, cells, part), (pid, res) in pool.map(todo):
-                    cstore.write_cells(cells, res)
-                    for name in wanted:
-                        out[name][part] = res[name]
-                    computed_ids.append(b)
-                    pids.append(pid)
-                    if on_chunk is not None:
-                        on_chunk(b)
-                runs["n"] += flat.size
-                bar.done(runs["n"])
-                return out
-
-            motion, computed, _ = adaptive_map(spec.shape, refinement, compute)
-            bar.done(math.prod(spec.shape))  # the rest filled
-        cstore.finish_adaptive(motion, computed)
-    finally:
-        pool.close()
-    order = sorted(range(len(computed_ids)), key=lambda i: computed_ids[i])
-    return RunReport(
-        str(cstore.path),
-        executor,
-        pool.workers,
-        pool.devices,
-        counter["batch"],
-        spec.batch,
-        tuple(computed_ids[i] for i in order),
-        tuple(sorted(skipped_ids)),
-        startup,
-        time.perf_counter() - t0 - startup,
-        tuple(pids[i] for i in order),
-    )
-
-
-class _BatchPool:
-    """Where an adaptive map's batches run: a `ChunkKernel` here, or Ray actors that return
-    their results (`_Worker.cells`). ``map([(b, cells, part), ...])`` yields each item with
-    ``(pid, results)``, in the order given (serial) or as they finish (Ray)."""
-
-    def __init__(self, spec, executor, devices, address, workers, worker_options):
-        self.spec, self.executor = spec, executor
-        self.kernel = None
-        self.actors: list[Any] = []
-        self.started = False
-        if executor == "serial":
-            self.kernel = ChunkKernel(spec, devices)
-            self.kernel.warm_up()
-            self.workers, self.devices = 1, len(self.kernel.devices)
-            return
-        ray, _ = _import_ray()
-        if isinstance(devices, (list, tuple)):
-            raise ValueError("with executor='ray', devices must be None or an int (per worker)")
-        self.started = _init_ray(ray, address, workers)
-        n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
-        opts: dict[str, Any] = {"num_cpus": 1} | dict(worker_options or {})
-        cls = ray.remote(**opts)(_Worker)
-        self.actors = [
-            cls.remote(spec, None, bool(jax.config.jax_enable_x64), devices)  # pyright: ignore[reportAttributeAccessIssue]
-            for _ in range(n)
-        ]
-        self.devices = ray.get(self.actors[0].info.remote())[1]
-        ray.get([a.warm_up.remote() for a in self.actors])
-        self.workers = n
-
-    def map(self, todo):
-        if self.kernel is not None:
-            for item in todo:
-                yield item, (os.getpid(), self.kernel(*self.spec.cell_lanes(item[1])))
-            return
-        ray, ActorPool = _import_ray()
-        by_id = {item[0]: item for item in todo}
-        jobs = [(item[0], self.spec.cell_lanes(item[1])) for item in todo]
-        for b, pid, res in ActorPool(self.actors).map_unordered(lambda a, job: a.cells.remote(*job), jobs):
-            yield by_id[b], (pid, res)
-
-    def close(self):
-        if self.actors:
-            ray, _ = _import_ray()
-            for a in self.actors:
-                ray.kill(a)
-            if self.started:
-                ray.shutdown()
