@@ -33,15 +33,13 @@ from __future__ import annotations
 import math
 import os
 import time
-from typing import Any
 
-import jax
 import numpy as np
 import xarray as xr
 
 from ..solvers.batch import ProgressBar
 from ..solvers.options import RunOptions
-from .kernels import ChunkKernel, ChunkWorker, RunReport, import_ray, init_ray, resolve_devices
+from .kernels import ChunkKernel, RayWorkers, RunReport, resolve_devices
 from .levels import run_adaptive
 from .spec import SweepSpec, default_store_chunk
 from .store import ChunkStore, open_store, stored_chunk_size
@@ -186,30 +184,24 @@ def _run_serial(spec, cstore, pending, skipped, *, devices, progress, on_chunk, 
 def _run_ray(
     spec, cstore, pending, skipped, *, devices, address, workers, worker_options, progress, on_chunk
 ):
-    ray, ActorPool = import_ray()
-    if isinstance(devices, (list, tuple)):
-        raise ValueError("with executor='ray', devices must be None or an int (per worker)")
     t0 = time.perf_counter()
-    started = init_ray(ray, address, workers)
-    actors: list[Any] = []  # handles of the workers (Ray types them ActorProxy, ray.kill ActorHandle)
+    pool = RayWorkers(
+        spec,
+        str(cstore.path.resolve()),
+        devices=devices,
+        address=address,
+        workers=workers,
+        worker_options=worker_options,
+        most=len(pending),
+    )
     try:
-        n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
-        opts: dict[str, Any] = {"num_cpus": 1} | dict(worker_options or {})
-        cls = ray.remote(**opts)(ChunkWorker)
-        n = min(n, len(pending))
-        actors = [
-            # jax's Config declares no attribute per flag (they are set at runtime): the ignore
-            cls.remote(spec, str(cstore.path.resolve()), bool(jax.config.jax_enable_x64), devices)  # pyright: ignore[reportAttributeAccessIssue]
-            for _ in range(n)
-        ]
-        n_dev = ray.get(actors[0].info.remote())[1]
-        ray.get([a.warm_up.remote() for a in actors])
+        n, n_dev = pool.workers, pool.devices
         startup = time.perf_counter() - t0
         t0 = time.perf_counter()
         pids = []
         with _bar(spec, pending, progress) as bar:
             runs = 0
-            for k, pid in ActorPool(actors).map_unordered(lambda a, k: a.run.remote(k), pending):
+            for k, pid in pool.map_unordered(lambda a, k: a.run.remote(k), pending):
                 pids.append((k, pid))
                 runs += _runs(spec, k)
                 bar.done(runs)
@@ -217,10 +209,7 @@ def _run_ray(
                     on_chunk(k)
         compute = time.perf_counter() - t0
     finally:
-        for a in actors:
-            ray.kill(a)
-        if started:
-            ray.shutdown()
+        pool.close()
     order = {k: pid for k, pid in pids}
     return RunReport(
         str(cstore.path),

@@ -12,7 +12,7 @@ import math
 import os
 import time
 from collections.abc import Iterable
-from typing import cast
+from typing import Any, cast
 
 import jax
 import numpy as np
@@ -195,3 +195,51 @@ def init_ray(ray, address, workers) -> bool:
         return True
     ray.init(address=address, logging_level="ERROR", log_to_driver=False)  # pyright: ignore[reportArgumentType]
     return False
+
+
+class RayWorkers:
+    """`ChunkWorker` actors on a Ray cluster, compiled and warmed up (``address``,
+    ``workers``, ``worker_options`` as in `ltsf_jax.storage.executors.sweep_to_store`; at
+    most ``most`` of them). ``store_path``: the store they write into, or ``None`` (they
+    return their batches). `map_unordered` hands out work; `close` ends the actors, and the
+    cluster if it was started here."""
+
+    def __init__(
+        self, spec: SweepSpec, store_path: str | None, *, devices, address, workers, worker_options, most=None
+    ):
+        self.ray, self.pool_class = import_ray()
+        if isinstance(devices, (list, tuple)):
+            raise ValueError("with executor='ray', devices must be None or an int (per worker)")
+        self.started = init_ray(self.ray, address, workers)
+        self.actors: list[Any] = []  # handles (Ray types them ActorProxy, ray.kill ActorHandle)
+        try:
+            n = workers or max(1, int(self.ray.cluster_resources().get("CPU", 1)))
+            n = n if most is None else min(n, most)
+            opts: dict[str, Any] = {"num_cpus": 1} | dict(worker_options or {})
+            cls = self.ray.remote(**opts)(ChunkWorker)
+            self.actors = [
+                # jax's Config declares no attribute per flag (they are set at runtime): the ignore
+                cls.remote(spec, store_path, bool(jax.config.jax_enable_x64), devices)  # pyright: ignore[reportAttributeAccessIssue]
+                for _ in range(n)
+            ]
+            self.devices = self.ray.get(self.actors[0].info.remote())[1]
+            self.ray.get([a.warm_up.remote() for a in self.actors])
+        except BaseException:
+            self.close()
+            raise
+
+    @property
+    def workers(self) -> int:
+        return len(self.actors)
+
+    def map_unordered(self, fn, items):
+        """``fn(actor, item)`` (a remote call) for every item, results as they finish."""
+        return self.pool_class(self.actors).map_unordered(fn, items)
+
+    def close(self) -> None:
+        for a in self.actors:
+            self.ray.kill(a)
+        self.actors = []
+        if self.started:
+            self.ray.shutdown()
+            self.started = False

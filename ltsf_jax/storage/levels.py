@@ -12,15 +12,13 @@ from __future__ import annotations
 import math
 import os
 import time
-from typing import Any
 
-import jax
 import numpy as np
 
 from ..analyses import schema
 from ..analyses.adaptive import adaptive_map
 from ..solvers.batch import ProgressBar
-from .kernels import ChunkKernel, ChunkWorker, RunReport, import_ray, init_ray
+from .kernels import ChunkKernel, RayWorkers, RunReport
 
 
 def batches(flat: np.ndarray, size: int) -> list[np.ndarray]:
@@ -92,50 +90,34 @@ def run_adaptive(spec, cstore, executor, *, devices, address, workers, worker_op
 
 
 class BatchPool:
-    """Where an adaptive map's batches run: a `ChunkKernel` here, or Ray actors that return
+    """Where an adaptive map's batches run: a `ChunkKernel` here, or `RayWorkers` that return
     their results (`ChunkWorker.cells`). ``map([(b, cells, part), ...])`` yields each item with
     ``(pid, results)``, in the order given (serial) or as they finish (Ray)."""
 
     def __init__(self, spec, executor, devices, address, workers, worker_options):
-        self.spec, self.executor = spec, executor
-        self.kernel = None
-        self.actors: list[Any] = []
-        self.started = False
+        self.spec = spec
+        self.kernel, self.ray = None, None
         if executor == "serial":
             self.kernel = ChunkKernel(spec, devices)
             self.kernel.warm_up()
             self.workers, self.devices = 1, len(self.kernel.devices)
-            return
-        ray, _ = import_ray()
-        if isinstance(devices, (list, tuple)):
-            raise ValueError("with executor='ray', devices must be None or an int (per worker)")
-        self.started = init_ray(ray, address, workers)
-        n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
-        opts: dict[str, Any] = {"num_cpus": 1} | dict(worker_options or {})
-        cls = ray.remote(**opts)(ChunkWorker)
-        self.actors = [
-            cls.remote(spec, None, bool(jax.config.jax_enable_x64), devices)  # pyright: ignore[reportAttributeAccessIssue]
-            for _ in range(n)
-        ]
-        self.devices = ray.get(self.actors[0].info.remote())[1]
-        ray.get([a.warm_up.remote() for a in self.actors])
-        self.workers = n
+        else:
+            self.ray = RayWorkers(
+                spec, None, devices=devices, address=address, workers=workers, worker_options=worker_options
+            )
+            self.workers, self.devices = self.ray.workers, self.ray.devices
 
     def map(self, todo):
-        if self.kernel is not None:
+        if self.ray is None:
+            assert self.kernel is not None
             for item in todo:
                 yield item, (os.getpid(), self.kernel(*self.spec.cell_lanes(item[1])))
             return
-        ray, ActorPool = import_ray()
         by_id = {item[0]: item for item in todo}
         jobs = [(item[0], self.spec.cell_lanes(item[1])) for item in todo]
-        for b, pid, res in ActorPool(self.actors).map_unordered(lambda a, job: a.cells.remote(*job), jobs):
+        for b, pid, res in self.ray.map_unordered(lambda a, job: a.cells.remote(*job), jobs):
             yield by_id[b], (pid, res)
 
     def close(self):
-        if self.actors:
-            ray, _ = import_ray()
-            for a in self.actors:
-                ray.kill(a)
-            if self.started:
-                ray.shutdown()
+        if self.ray is not None:
+            self.ray.close()
