@@ -98,18 +98,26 @@ class Refinement:
 
 def as_refinement(refine) -> Refinement | None:
     """``refine`` of `ltsf_jax.sweep`: ``None``/``False`` (a full map), ``True`` (the
-    default `Refinement`), an int (the coarse stride) or a `Refinement`."""
+    default `Refinement`), an int (the coarse stride) or a `Refinement`, whose ``variable``
+    must be a scalar float diagnostic of the sweep's schema."""
     if refine is None or refine is False:
         return None
     if refine is True:
         return Refinement()
-    if isinstance(refine, Refinement):
-        return refine
     if isinstance(refine, (int, np.integer)):
         return Refinement(coarse=int(refine))
-    raise ValueError(
-        f"refine must be None, True, a coarse stride (a power of two) or a Refinement, got {refine!r}"
-    )
+    if not isinstance(refine, Refinement):
+        raise ValueError(
+            f"refine must be None, True, a coarse stride (a power of two) or a Refinement, got {refine!r}"
+        )
+    from . import schema  # here: the command line builds a Refinement before JAX loads
+
+    names = [n for n, v in schema.VARIABLES.items() if v.dtype is np.float64 and not v.state]
+    if refine.variable is not None and refine.variable not in names:
+        raise ValueError(
+            f"refine's variable must be a scalar float diagnostic, one of {names}; got {refine.variable!r}"
+        )
+    return refine
 
 
 def axis_nodes(n: int, stride: int) -> np.ndarray:
@@ -203,7 +211,6 @@ def adaptive_map(
         grid = np.zeros(shape, dtype=bool)
         grid[np.ix_(ht, hw)] = True
         run(grid & covered(refine, nt, nw, shape))
-        pt, pw = block_of(nt, shape[0])[ht[:-1]], block_of(nw, shape[1])[hw[:-1]]
-        active = refine[pt[:, None], pw[None, :]]
+        active = refine[bt[ht[:-1], None], bw[None, hw[:-1]]]  # each child block's parent
         nt, nw, stride = ht, hw, half
     return motion, computed, per_level

@@ -27,6 +27,7 @@ from ..core.validation import MAX_SPIN_RATIO, check_fraction, check_grid
 from ..physics.params import FormationParams
 from ..solvers.batch import run_points
 from ..solvers.diagnostics import Diagnostics, SolveStatus
+from ..solvers.loop import decided
 from ..solvers.options import RunOptions
 from ..solvers.record import resolve_loop
 from . import schema
@@ -99,25 +100,20 @@ def sweep(
         T, W = np.meshgrid(th, om, indexing="ij")
         th_flat, om_flat, shape = T.ravel(), W.ravel(), T.shape
 
-    # an adaptive map's levels, padded to whole chunks of one size: one compile for all of them
-    level_chunk = chunk_size or ADAPTIVE_CHUNK
-    if refinement is not None and chunk_size is None:  # no more than the coarse level, in steps of 64
+    chunk = chunk_size
+    if refinement is not None and chunk is None:
+        # an adaptive map's levels padded to whole chunks of one size (one compile for all of
+        # them), no larger than the coarse level, in steps of 64
         coarse = math.prod(
             axis_nodes(n, refinement.stride((th.size, om.size))).size for n in (th.size, om.size)
         )
-        level_chunk = min(ADAPTIVE_CHUNK, 64 * math.ceil(coarse / 64))
+        chunk = min(ADAPTIVE_CHUNK, 64 * math.ceil(coarse / 64))
 
     def compute(flat):
         n = flat.size
         if refinement is not None:
-            flat = np.concatenate([flat, np.full(-n % level_chunk, flat[-1])])
-        out = run_points(
-            record,
-            th_flat[flat],
-            om_flat[flat],
-            chunk_size=chunk_size if refinement is None else level_chunk,
-            progress=progress,
-        )
+            flat = np.concatenate([flat, np.full(-n % chunk, flat[-1])])
+        out = run_points(record, th_flat[flat], om_flat[flat], chunk_size=chunk, progress=progress)
         out = {name: value[:n] for name, value in out.items()}
         out["motion"] = np.asarray(classify(Diagnostics(**out), collapse_threshold))
         out["computed"] = np.ones(n, np.int8)
@@ -142,16 +138,6 @@ def refined(shape: tuple[int, int], refinement: Refinement, compute) -> dict[str
     """The flat results of an adaptive map (`ltsf_jax.analyses.adaptive.adaptive_map`):
     computed cells from ``compute(flat)``, filled cells with their class and missing
     diagnostics (`ltsf_jax.analyses.schema.fill_value`), ``computed`` 1 or 0."""
-    if refinement.variable is not None and (
-        refinement.variable not in schema.VARIABLES
-        or schema.VARIABLES[refinement.variable].dtype is not np.float64
-        or schema.VARIABLES[refinement.variable].state
-    ):
-        names = [n for n, v in schema.VARIABLES.items() if v.dtype is np.float64 and not v.state]
-        raise ValueError(
-            f"refine's variable must be a scalar float diagnostic, one of {names}; "
-            f"got {refinement.variable!r}"
-        )
     n = math.prod(shape)
     results = {
         name: np.full((n,) + schema.per_run_shape(name), schema.fill_value(name), dtype=var.dtype)
@@ -189,9 +175,8 @@ def reclassify(ds: xr.Dataset, collapse_threshold: float) -> xr.DataArray:
     diag = Diagnostics(**{f.name: np.asarray(ds[f.name].values) for f in dataclasses.fields(Diagnostics)})
     if ds.attrs.get("early_exit", 0) and threshold < own:
         ended = np.asarray(ds["status"].values) == int(SolveStatus.DECIDED)
-        by_angle = (diag.max_abs_angle >= 0.5 * math.pi) & (diag.spin_sign_changes > 0)
-        near = np.minimum(diag.min_distance_01, diag.min_distance_02) >= threshold
-        unknown = int(np.sum(ended & ~by_angle & near))
+        # ended early, but not decided at the new threshold: its class there is unknown
+        unknown = int(np.sum(ended & ~np.asarray(decided(diag, threshold))))
         if unknown:
             raise ValueError(
                 f"collapse_threshold={threshold:g} is below the {own:g} at which an early exit ended "
