@@ -127,6 +127,7 @@ def held_mother_flow(r1, v1, T, *, rtol=1e-12):
 P = lj.FormationParams()
 
 
+@pytest.mark.slow  # 12 s; the multipliers against the rigid line run in the default set
 def test_out_of_plane_jacobian_against_finite_differences_of_an_inertial_flow():
     """At the periodic orbits of omega0/Omega = -1.5 (out-of-plane unstable) and -2.5
     (elliptic), `out_of_plane_jacobian` against central differences (1 m, 1 mm/s) of
