@@ -17,7 +17,9 @@ import numpy as np
 import xarray as xr
 
 from ..core.version import __version__
+from ..physics.params import FormationParams
 from ..solvers.diagnostics import SolveStatus
+from ..solvers.options import RunOptions
 from ..solvers.record import RunRecord, resolved_field
 from .classify import Motion
 
@@ -204,3 +206,63 @@ def results_dataset(
         ds[name] = (variable_dims(name, dims), data, variable_attrs(name))
     ds.attrs.update(attrs)
     return ds
+
+
+OPTION_ATTRS = (
+    "mother",
+    "control",
+    "gains",
+    "orbits",
+    "prestretch",
+    "smoothing",
+    "solver",
+    "rtol",
+    "atol",
+    "max_steps",
+    "steps_per_orbit",
+    "true_anomaly0_rad",
+    "tilt0_rad",
+    "tilt_rate0",
+    "dtype",
+    "early_exit",
+)
+"""The `RunOptions` fields that `attributes` records, by the same names."""
+
+
+class MapSettings(NamedTuple):
+    """What a grid map was computed with, read back from its attributes (`map_settings`)."""
+
+    params: FormationParams
+    situation: int
+    options: RunOptions
+    collapse_threshold: float
+
+
+def map_settings(ds, who: str) -> MapSettings:
+    """The parameters and run settings of a ``(theta0, omega_ratio)`` map made by
+    `ltsf_jax.sweep` or a store (`attributes` read back), so that any of its cells can be
+    run again as it was. ``who`` names the caller in the one-line `TypeError` or
+    `ValueError` raised for anything else (a paired or parameter sweep included)."""
+    if not isinstance(ds, xr.Dataset) or "motion" not in ds or "situation" not in ds.attrs:
+        raise TypeError(
+            f"{who}: expects a sweep dataset (ltsf_jax.sweep, or a store read by ltsf_jax.open_store), "
+            f"got {type(ds).__name__}"
+            + (" without the variable 'motion'" if isinstance(ds, xr.Dataset) else "")
+        )
+    if ds["motion"].dims != ("theta0", "omega_ratio"):
+        raise ValueError(
+            f"{who}: expects a (theta0, omega_ratio) grid map; this dataset's motion has dims "
+            f"{ds['motion'].dims} (a paired or parameter sweep)"
+        )
+    attrs = ds.attrs
+    per = lambda v: tuple(float(u) for u in v) if isinstance(v, (list, tuple, np.ndarray)) else float(v)
+    fields = {f.name for f in dataclasses.fields(FormationParams)}
+    params = FormationParams(
+        **{k[6:]: per(v) for k, v in attrs.items() if k.startswith("param_") and k[6:] in fields}
+    )
+    kw = {name: attrs[name] for name in OPTION_ATTRS if name in attrs}
+    kw |= {"gains": tuple(kw.get("gains", (100.0, 20.0))), "prestretch": bool(kw.get("prestretch", 0))}
+    kw["early_exit"] = bool(kw.get("early_exit", 0))
+    return MapSettings(
+        params, int(attrs["situation"]), RunOptions(**kw), float(attrs.get("collapse_threshold", 0.95))
+    )
