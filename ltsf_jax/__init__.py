@@ -78,6 +78,8 @@ _PUBLIC = {  # name -> the module (below this package) that defines it
     "RunOptions": "solvers.options",
     "RunRecord": "solvers.record",
     "resolve_diffrax": "solvers.record",
+    "Explorer": "interface.explorer",
+    "explore": "interface.explorer",
     "resolve_loop": "solvers.record",
     "RunReport": "storage.executors",
     "sweep_to_store": "storage.executors",
@@ -141,6 +143,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .analyses.sweep import reclassify, sweep
     from .analyses.taut import critical_omega
     from .interface import plotting
+    from .interface.explorer import Explorer, explore
     from .physics.dynamics import Model, full_vector_field, jacobi_integral, make_model, reduced_vector_field
     from .physics.initial import initial_full, initial_reduced
     from .physics.orbit import true_anomaly

@@ -11,7 +11,7 @@ Variables (`VARIABLES`): ``motion`` (`Motion` codes with CF flags) and every fie
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import xarray as xr
@@ -257,9 +257,10 @@ def map_settings(ds, who: str) -> MapSettings:
     attrs = ds.attrs
     per = lambda v: tuple(float(u) for u in v) if isinstance(v, (list, tuple, np.ndarray)) else float(v)
     fields = {f.name for f in dataclasses.fields(FormationParams)}
-    params = FormationParams(
-        **{k[6:]: per(v) for k, v in attrs.items() if k.startswith("param_") and k[6:] in fields}
-    )
+    stored: dict[str, Any] = {
+        k[6:]: per(v) for k, v in attrs.items() if k.startswith("param_") and k[6:] in fields
+    }
+    params = FormationParams(**stored)
     kw = {name: attrs[name] for name in OPTION_ATTRS if name in attrs}
     kw |= {"gains": tuple(kw.get("gains", (100.0, 20.0))), "prestretch": bool(kw.get("prestretch", 0))}
     kw["early_exit"] = bool(kw.get("early_exit", 0))

@@ -11,36 +11,24 @@ import tempfile
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import matplotlib as mpl
 import numpy as np
 from matplotlib.animation import FuncAnimation
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from PIL import Image
 
 from ..solvers.integrate import Trajectory
+from .outputs import EXPLORE_EXTRA, check_animation_output
 
-ANIMATION_FORMATS = ("gif", "mp4")
-"""File formats of `animate` (and ``ltsf simulate --animate``), by the file's extension."""
 TILT_FOR_3D_RAD = 0.05
 """A trajectory whose tethers leave the situation's plane by more than this is drawn in 3-D."""
 BODY_COLOURS = ("k", "C0", "C3")
 STRAIN_CMAP = "plasma"
-
-
-def check_animation_path(path, flag: str = "path") -> Path:
-    """``path`` as a `Path` if its extension is one of `ANIMATION_FORMATS`; otherwise a
-    one-line `ValueError` naming ``flag``."""
-    p = Path(path).expanduser()
-    fmt = p.suffix.lower().lstrip(".")
-    if fmt not in ANIMATION_FORMATS:
-        raise ValueError(
-            f"{flag} {p}: unknown animation format {p.suffix or '(no extension)'!r}; use one of "
-            + ", ".join(f".{f}" for f in ANIMATION_FORMATS)
-        )
-    return p
 
 
 def ffmpeg_path() -> str:
@@ -50,8 +38,7 @@ def ffmpeg_path() -> str:
         import imageio_ffmpeg
     except ImportError:
         raise ImportError(
-            "an .mp4 animation needs ffmpeg from imageio-ffmpeg: pip install 'ltsf_jax[explore]' "
-            "(or save a .gif, which needs nothing more)"
+            f"an .mp4 animation needs ffmpeg from imageio-ffmpeg: {EXPLORE_EXTRA} (or save a .gif)"
         ) from None
     return imageio_ffmpeg.get_ffmpeg_exe()
 
@@ -70,7 +57,7 @@ class Animation:
     only the bodies, tethers, trails and clock per frame.
     """
 
-    def __init__(self, figure: Figure, artists: list, frames: int, fps: float, times_orbits, draw):
+    def __init__(self, figure: Figure, artists: list, frames: int, fps: int, times_orbits, draw):
         self.figure, self.artists, self.frames, self.fps = figure, artists, frames, fps
         self.times_orbits = times_orbits
         self.draw = draw
@@ -96,7 +83,7 @@ class Animation:
     def save(self, path) -> Path:
         """Write the animation to ``path``: .gif (pillow) or .mp4 (H.264, by the ffmpeg of
         ``imageio-ffmpeg``)."""
-        p = check_animation_path(path)
+        p = check_animation_output(path, "path")
         if p.suffix.lower() == ".gif":
             images = [
                 Image.fromarray(f).quantize(colors=128, method=Image.Quantize.MEDIANCUT)
@@ -166,7 +153,7 @@ def animate(
     path=None,
     *,
     rest_lengths_m: tuple[float, float] | None = None,
-    fps: float = 20.0,
+    fps: int = 20,
     seconds_per_orbit: float = 1.0,
     trail_orbits: float = 0.25,
     three_d: bool | None = None,
@@ -188,9 +175,12 @@ def animate(
 
     Returns an `Animation`, shown inline in Jupyter.
     """
-    target = None if path is None else check_animation_path(path)
-    if fps <= 0 or seconds_per_orbit <= 0 or not (math.isfinite(fps) and math.isfinite(seconds_per_orbit)):
-        raise ValueError(f"fps and seconds_per_orbit: must be finite and > 0, got {fps}, {seconds_per_orbit}")
+    target = None if path is None else check_animation_output(path, "path")
+    if int(fps) != fps or fps < 1:
+        raise ValueError(f"fps: must be a whole number of frames per second >= 1, got {fps}")
+    if not (math.isfinite(seconds_per_orbit) and seconds_per_orbit > 0):
+        raise ValueError(f"seconds_per_orbit: must be finite and > 0, got {seconds_per_orbit}")
+    fps = int(fps)
     t_orbits = np.asarray(traj.t_s) * traj.orbit_rate_rad_s / (2.0 * math.pi)
     frames = int(round(t_orbits[-1] * seconds_per_orbit * fps)) + 1
     times = np.linspace(t_orbits[0], t_orbits[-1], frames)
@@ -219,7 +209,7 @@ def animate(
 
     fig = Figure(figsize=(5.2, 5.0), dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
-    ax = fig.add_subplot(projection="3d" if three_d else None)
+    ax: Any = fig.add_subplot(projection="3d" if three_d else None)  # Axes, or Axes3D in 3-D
     lo, hi = np.nanmin(xy, axis=(0, 1)), np.nanmax(xy, axis=(0, 1))
     half = 0.55 * float(np.max(hi - lo)) + 1e-9
     mid = 0.5 * (lo + hi)
@@ -235,7 +225,7 @@ def animate(
     ax.set_title(title or f"situation {traj.situation.number}")
     norm = Normalize(0.0, max(float(np.nanmax(strain)), 1e-6))
     cmap = mpl.colormaps[STRAIN_CMAP]
-    fig.colorbar(mpl.cm.ScalarMappable(norm, cmap), ax=ax, shrink=0.6, label="strain $d/L - 1$ (taut)")
+    fig.colorbar(ScalarMappable(norm, cmap), ax=ax, shrink=0.6, label="strain $d/L - 1$ (taut)")
     dims = xy.shape[-1]
     empty = [[] for _ in range(dims)]
     tethers = [ax.plot(*empty, lw=2)[0] for _ in range(2)]

@@ -69,16 +69,17 @@ def run_cell(
 def diagnostics_rows(cell: Cell) -> list[tuple[str, str]]:
     """The cell's diagnostics as ``(name, value)`` rows, for a table or a tooltip."""
     d = cell.diagnostics
+    num = lambda v: np.asarray(v).item()
     return [
         ("class in the map", cell.stored.label),
         ("class run again", cell.motion.label),
-        ("min distance / L", f"{min(float(d.min_distance_01), float(d.min_distance_02)):.4f}"),
-        ("max |alpha| (rad)", f"{float(d.max_abs_angle):.3f}"),
-        ("total rotation (rad)", f"{float(d.total_rotation):.2f}"),
-        ("spin sign changes", f"{int(d.spin_sign_changes)}"),
-        ("slack fraction", f"{float(d.slack_fraction):.2%}"),
-        ("Jacobi drift", f"{float(d.jacobi_drift):.1e}"),
-        ("max tilt (rad)", f"{float(d.max_tilt):.2e}"),
+        ("min distance / L", f"{min(num(d.min_distance_01), num(d.min_distance_02)):.4f}"),
+        ("max |alpha| (rad)", f"{num(d.max_abs_angle):.3f}"),
+        ("total rotation (rad)", f"{num(d.total_rotation):.2f}"),
+        ("spin sign changes", f"{num(d.spin_sign_changes)}"),
+        ("slack fraction", f"{num(d.slack_fraction):.2%}"),
+        ("Jacobi drift", f"{num(d.jacobi_drift):.1e}"),
+        ("max tilt (rad)", f"{num(d.max_tilt):.2e}"),
     ]
 
 

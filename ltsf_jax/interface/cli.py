@@ -114,6 +114,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="coarse stride of --adaptive in cells, a power of two (default: about 33 coarse nodes per axis)",
     )
     p.add_argument("--plot", help="write the domain map to this figure file (.png, .pdf, .svg, ...)")
+    p.add_argument(
+        "--html",
+        help="write the map as one self-contained interactive page (hover, zoom, trajectories of ringed "
+        "cells; needs the extra 'explore')",
+    )
+    p.add_argument(
+        "--examples",
+        type=checked(validation.check_int, "examples"),
+        default=1,
+        metavar="N",
+        help="cells of each class whose trajectories --html carries (default 1)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=domain)
 
@@ -144,6 +156,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--prestretch", action="store_true", help="start at the static equilibrium length")
     p.add_argument(
         "--plot", help="write trajectory, distances and spin rate to this figure file (.png, .pdf, .svg, ...)"
+    )
+    p.add_argument(
+        "--animate",
+        metavar="FILE",
+        help="write an animation of the run: .gif, or .mp4 (needs the extra 'explore'); 1 s per orbit",
+    )
+    p.add_argument(
+        "--fps",
+        type=checked(validation.check_int, "fps"),
+        default=20,
+        help="frames per second of --animate (default 20)",
     )
     p.set_defaults(func=simulate)
 

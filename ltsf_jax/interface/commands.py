@@ -127,6 +127,17 @@ def domain(args):
         )
         print(f"wrote {where}")
         problems += [problem] if problem else []
+    if args.html:
+        from .page import to_html  # imported when asked: the page needs bokeh
+
+        page = to_html(ds, examples_per_class=args.examples)
+
+        def write_page(path: Path) -> None:
+            path.write_text(page, encoding="utf-8")
+
+        where, problem = outputs.write_or_rescue(write_page, Path(args.html), "--html")
+        print(f"wrote {where}")
+        problems += [problem] if problem else []
     if problems:
         raise OSError("; ".join(problems) + " (the result was saved in the folder named above instead)")
 
@@ -174,6 +185,23 @@ def simulate(args):
         print(f"wrote {where}")
         if problem:
             raise OSError(problem + " (the figure was saved in the folder named above instead)")
+    if args.animate:
+        from .animation import animate
+
+        movie = animate(
+            traj,
+            rest_lengths_m=params.rest_lengths_m,
+            fps=args.fps,
+            title=f"situation {args.situation}: theta0 = {args.theta0:g}, omega0/Omega = {args.omega:g}",
+        )
+
+        def write_movie(path: Path) -> None:
+            movie.save(path)
+
+        where, problem = outputs.write_or_rescue(write_movie, Path(args.animate), "--animate")
+        print(f"wrote {where}")
+        if problem:
+            raise OSError(problem + " (the animation was saved in the folder named above instead)")
 
 
 def table(args):

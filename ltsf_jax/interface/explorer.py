@@ -21,6 +21,7 @@ from matplotlib.backend_bases import MouseEvent
 from ..analyses.schema import map_settings
 from .animation import animate
 from .cells import Cell, diagnostics_rows, run_cell, strains
+from .outputs import EXPLORE_EXTRA
 from .plotting import domain_map
 
 SELECTION_COLOURS = ("black", "magenta")
@@ -32,7 +33,7 @@ def widgets_module():
     try:
         import ipywidgets
     except ImportError:
-        raise ImportError("the explorer needs ipywidgets: pip install 'ltsf_jax[explore]'") from None
+        raise ImportError(f"the explorer needs ipywidgets: {EXPLORE_EXTRA}") from None
     return ipywidgets
 
 
@@ -86,9 +87,11 @@ class Explorer:
         self.info = w.HTML()
         self.movie = w.Output()
         self.live = isinstance(self.figure.canvas, w.DOMWidget)  # ipympl: the canvas itself is a widget
-        self.canvas = self.figure.canvas if self.live else w.Output()
+        self.output = None if self.live else w.Output()  # where a static backend's figure is drawn
         controls = w.HBox([self.theta0_box, self.omega_box, run, clear, self.compare, self.animate])
-        self.widget = w.VBox([controls, self.status, self.canvas, self.info, self.movie])
+        self.widget = w.VBox(
+            [controls, self.status, self.output or self.figure.canvas, self.info, self.movie]
+        )
         self.refresh()
 
     def click(self, event: MouseEvent) -> Cell | None:
@@ -174,18 +177,17 @@ class Explorer:
 
     def show(self) -> None:
         """Draw the figure into the widget (and the latest cell's animation if asked)."""
-        if self.live:
+        from IPython.core.display import HTML
+        from IPython.display import display
+
+        if self.output is None:
             self.figure.canvas.draw_idle()
         else:
-            from IPython.display import display
-
-            self.canvas.clear_output(wait=True)
-            with self.canvas:
+            self.output.clear_output(wait=True)
+            with self.output:
                 display(self.figure)
         self.movie.clear_output()
         if self.animate.value and self.cells:
-            from IPython.display import HTML, display
-
             with self.movie:
                 display(HTML(animate(self.cells[-1].trajectory, title=self.cells[-1].label).to_html5()))
 

@@ -6,6 +6,7 @@ Plain Python (no JAX): the checks run right after the arguments are parsed.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import tempfile
 import time
@@ -14,6 +15,10 @@ from pathlib import Path
 
 PLOT_FORMATS = ("png", "pdf", "svg", "jpg", "jpeg", "tif", "tiff", "eps", "ps", "webp")
 """File formats of ``--plot`` (matplotlib's, by the file's extension)."""
+ANIMATION_FORMATS = ("gif", "mp4")
+"""File formats of an animation (``--animate``, `ltsf_jax.plotting.animate`), by the file's extension."""
+EXPLORE_EXTRA = "pip install 'ltsf_jax[explore]'"
+"""What installs the optional packages of the animations, the explorer and the page."""
 
 
 def _writable_folder(path: Path, flag: str) -> None:
@@ -65,12 +70,39 @@ def _zarr_target(path: str, flag: str, advice: str) -> Path:
 def check_plot_output(path: str, flag: str = "--plot") -> Path:
     """A figure file: a format of `PLOT_FORMATS` by its extension, in a writable folder
     (an existing file is replaced)."""
+    return check_file_output(path, flag, PLOT_FORMATS, "figure")
+
+
+def check_animation_output(path, flag: str = "--animate") -> Path:
+    """An animation file: a format of `ANIMATION_FORMATS` by its extension, in a writable
+    folder; an .mp4 also needs the ffmpeg of ``imageio-ffmpeg`` (a one-line `ImportError`
+    says which extra installs it)."""
+    p = check_file_output(path, flag, ANIMATION_FORMATS, "animation")
+    if p.suffix.lower() == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+        raise ImportError(
+            f"{flag} {p}: an .mp4 needs ffmpeg from imageio-ffmpeg: {EXPLORE_EXTRA} (or write a .gif)"
+        )
+    return p
+
+
+def check_html_output(path, flag: str = "--html") -> Path:
+    """A page file (.html) in a writable folder; the page needs ``bokeh`` (a one-line
+    `ImportError` says which extra installs it)."""
+    p = check_file_output(path, flag, ("html", "htm"), "page")
+    if importlib.util.find_spec("bokeh") is None:
+        raise ImportError(f"{flag} {p}: an HTML page needs bokeh: {EXPLORE_EXTRA}")
+    return p
+
+
+def check_file_output(path, flag: str, formats: tuple[str, ...], what: str) -> Path:
+    """``path`` if its extension is one of ``formats`` and its folder takes a new file (an
+    existing file is replaced); otherwise a one-line `ValueError` naming ``flag``."""
     p = Path(path).expanduser()
     fmt = p.suffix.lower().lstrip(".")
-    if fmt not in PLOT_FORMATS:
+    if fmt not in formats:
         raise ValueError(
-            f"{flag} {p}: unknown figure format {p.suffix or '(no extension)'!r}; use one of "
-            + ", ".join(f".{f}" for f in PLOT_FORMATS)
+            f"{flag} {p}: unknown {what} format {p.suffix or '(no extension)'!r}; use one of "
+            + ", ".join(f".{f}" for f in formats)
         )
     if p.is_dir():
         raise ValueError(f"{flag} {p}: is a folder; give a file name")

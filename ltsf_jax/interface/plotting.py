@@ -1,8 +1,10 @@
 """Matplotlib figures in the paper's style: domain maps, trajectories, distances and spin,
-``|lambda|_max`` curves, boundary overlays.
+``|lambda|_max`` curves, boundary overlays; and, from their own modules, a trajectory's
+animation (`animate`, `ltsf_jax.interface.animation`) and a map's self-contained HTML
+page (`to_html`, `ltsf_jax.interface.page`).
 
-Every function takes an optional ``ax`` (or ``axes``) and returns the axes it drew on,
-so figures compose in notebooks.
+Every figure function takes an optional ``ax`` (or ``axes``) and returns the axes it drew
+on, so figures compose in notebooks.
 """
 
 from __future__ import annotations
@@ -14,6 +16,21 @@ from matplotlib.patches import Patch
 
 from ..analyses.classify import Motion
 from ..analyses.lambda_max import LambdaMaxCurve
+from .animation import Animation, animate
+
+__all__ = [
+    "COLOURS",
+    "Animation",
+    "animate",
+    "asymmetry",
+    "boundary_overlay",
+    "distances_and_spin",
+    "domain_map",
+    "lambda_max_curve",
+    "to_html",
+    "trajectory_plane",
+    "trajectory_summary",
+]
 
 COLOURS = {
     Motion.PENDULUM: "#4c72b0",
@@ -147,3 +164,10 @@ def lambda_max_curve(curves, ax=None, *, labels=None, out_of_plane: bool = False
     ax.set_ylabel(r"$|\lambda|_{\max}$")
     ax.legend()
     return ax
+
+
+def to_html(ds, path=None, **options) -> str:
+    """The map ``ds`` as one self-contained HTML page: `ltsf_jax.interface.page.to_html`."""
+    from .page import to_html as page  # the page's module draws on this one's colours
+
+    return page(ds, path, **options)

@@ -106,6 +106,12 @@ def check_request(args) -> None:
         raise ValueError("--executor ray and --address need --store (the workers write into it)")
     if getattr(args, "plot", None):
         outputs.check_plot_output(args.plot)
+    if getattr(args, "animate", None):
+        outputs.check_animation_output(args.animate)
+    if getattr(args, "html", None):
+        outputs.check_html_output(args.html)
+        if args.examples < 1:
+            raise ValueError(f"--examples: must be at least 1, got {args.examples}")
     if args.command == "domain":
         if args.coarse is not None and not args.adaptive:
             raise ValueError("--coarse sets the coarse grid of --adaptive: add --adaptive")
