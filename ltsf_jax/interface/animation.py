@@ -35,7 +35,7 @@ def ffmpeg_path() -> str:
     """The ffmpeg binary that ``imageio-ffmpeg`` ships; a one-line `ImportError` saying
     what to install where it is missing."""
     try:
-        import imageio_ffmpeg
+        import imageio_ffmpeg  # optional (the extra 'explore'): only an .mp4 needs it
     except ImportError:
         raise ImportError(
             f"an .mp4 animation needs ffmpeg from imageio-ffmpeg: {EXPLORE_EXTRA} (or save a .gif)"
@@ -99,7 +99,7 @@ class Animation:
             )
             return p
         ffmpeg_path()
-        import imageio_ffmpeg
+        import imageio_ffmpeg  # optional: checked on the line above
 
         frames = self.rgb_frames()
         first = next(frames)

@@ -186,7 +186,7 @@ def simulate(args):
         if problem:
             raise OSError(problem + " (the figure was saved in the folder named above instead)")
     if args.animate:
-        from .animation import animate
+        from .animation import animate  # imported when asked, like the figures above
 
         movie = animate(
             traj,

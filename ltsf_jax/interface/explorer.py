@@ -31,7 +31,7 @@ SELECTION_COLOURS = ("black", "magenta")
 def widgets_module():
     """``ipywidgets``, or a one-line `ImportError` saying which extra installs it."""
     try:
-        import ipywidgets
+        import ipywidgets  # optional (the extra 'explore'): the rest of the package runs without it
     except ImportError:
         raise ImportError(f"the explorer needs ipywidgets: {EXPLORE_EXTRA}") from None
     return ipywidgets
@@ -177,6 +177,7 @@ class Explorer:
 
     def show(self) -> None:
         """Draw the figure into the widget (and the latest cell's animation if asked)."""
+        # IPython comes with ipywidgets, which the explorer was built with
         from IPython.core.display import HTML
         from IPython.display import display
 
@@ -192,7 +193,7 @@ class Explorer:
                 display(HTML(animate(self.cells[-1].trajectory, title=self.cells[-1].label).to_html5()))
 
     def _ipython_display_(self):
-        from IPython.display import display
+        from IPython.display import display  # called by IPython only, so it is there
 
         display(self.widget)
 

@@ -39,7 +39,7 @@ MAX_CELLS = 300_000
 def bokeh_modules():
     """``bokeh``, or a one-line `ImportError` saying which extra installs it."""
     try:
-        import bokeh
+        import bokeh  # optional (the extra 'explore'): only the page needs it
     except ImportError:
         raise ImportError(f"an HTML page needs bokeh: {EXPLORE_EXTRA}") from None
     return bokeh
@@ -137,6 +137,7 @@ def to_html(
     settings = map_settings(ds, "to_html")
     target = None if path is None else check_html_output(path, "path")  # before any run
     bokeh_modules()
+    # optional, checked on the line above
     from bokeh.embed import file_html
     from bokeh.layouts import column, row
     from bokeh.models import ColumnDataSource, CustomJS, Div, HoverTool, Select, TapTool
