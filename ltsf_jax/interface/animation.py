@@ -85,10 +85,10 @@ class Animation:
         ``imageio-ffmpeg``)."""
         p = check_animation_output(path, "path")
         if p.suffix.lower() == ".gif":
-            images = [
-                Image.fromarray(f).quantize(colors=128, method=Image.Quantize.MEDIANCUT)
-                for f in self.rgb_frames()
-            ]
+            frames = [Image.fromarray(f) for f in self.rgb_frames()]
+            # one palette for all frames, from the first (whose colour bar holds every strain colour)
+            palette = frames[0].quantize(256, method=Image.Quantize.FASTOCTREE)
+            images = [f.quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
             images[0].save(
                 p,
                 save_all=True,

@@ -140,9 +140,9 @@ class Explorer:
                 / 1e3
             )
             self.plane_ax.plot(
-                rel[:, 0, 0], rel[:, 0, 1], lw=0.6, color=colour, label=f"S1: {cell.motion.label}"
+                rel[:, 0, 0], rel[:, 0, 1], lw=0.6, color=colour, label=f"{k + 1}: {cell.motion.label}"
             )
-            self.plane_ax.plot(rel[:, 1, 0], rel[:, 1, 1], lw=0.6, color=colour, ls=":", label="S2")
+            self.plane_ax.plot(rel[:, 1, 0], rel[:, 1, 1], lw=0.6, color=colour, ls=":")
             self.angle_ax.plot(orbits, np.asarray(traj.angle_rad), lw=0.8, color=colour)
             eps = strains(traj, lengths)
             self.strain_ax.plot(orbits, eps[:, 0], lw=0.7, color=colour)
@@ -178,12 +178,13 @@ class Explorer:
     def show(self) -> None:
         """Draw the figure into the widget (and the latest cell's animation if asked)."""
         # IPython comes with ipywidgets, which the explorer was built with
+        from IPython.core.getipython import get_ipython
         from IPython.core.display import HTML
         from IPython.display import display
 
         if self.output is None:
             self.figure.canvas.draw_idle()
-        else:
+        elif get_ipython() is not None:  # outside IPython (a script, the tests) there is nowhere to show it
             self.output.clear_output(wait=True)
             with self.output:
                 display(self.figure)

@@ -181,8 +181,9 @@ def to_html(
         line_color=None,
         legend_field="label",
     )
-    fig_map.legend.location = "top_left"
-    fig_map.legend.background_fill_alpha = 0.7
+    legend = fig_map.legend[0]
+    legend.orientation = "horizontal"
+    fig_map.add_layout(legend, "below")  # beside the map, not over its cells
     ringed = fig_map.scatter(
         "omega_ratio",
         "theta0",
