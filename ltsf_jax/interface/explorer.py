@@ -178,8 +178,8 @@ class Explorer:
     def show(self) -> None:
         """Draw the figure into the widget (and the latest cell's animation if asked)."""
         # IPython comes with ipywidgets, which the explorer was built with
-        from IPython.core.getipython import get_ipython
         from IPython.core.display import HTML
+        from IPython.core.getipython import get_ipython
         from IPython.display import display
 
         if self.output is None:
