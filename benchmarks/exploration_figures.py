@@ -1,9 +1,9 @@
 """The exploration tools on a real map, timed: an animation of 10 orbits (GIF and MP4), the
 explorer after two clicks, the shareable page and a headless-Chromium session on it (load,
-hover, tap). Writes the figures of the README and docs/figures.md.
+hover, tap); everything it writes goes into a temporary folder, whose path it prints.
 
-    python benchmarks/exploration_figures.py                      # the table only (files in a temporary folder)
-    python benchmarks/exploration_figures.py --out docs/figures   # also the committed figures
+    python benchmarks/exploration_figures.py                            # the table
+    python benchmarks/exploration_figures.py --figures docs/figures     # also the page's screenshot, domain_page.png
 
 Prints one table: each step's wall time (s) and the size of what it wrote.
 """
@@ -42,12 +42,11 @@ PIXEL = "([name, x, y]) => { const v = (" + FIND_VIEW + """)(name);
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=None, help="folder for the figures (default: a temporary one)")
+    parser.add_argument("--figures", type=Path, default=None, help="copy the page's screenshot (domain_page.png) here")
     parser.add_argument("--theta0", type=int, default=25, help="theta0 values of the map (default 25)")
     parser.add_argument("--omega", type=int, default=49, help="omega0/Omega values of the map (default 49)")
     args = parser.parse_args(argv)
-    out = args.out or Path(tempfile.mkdtemp(prefix="ltsf-exploration-"))
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(tempfile.mkdtemp(prefix="ltsf-exploration-"))
     rows = []
 
     def step(name, fn, path=None):
@@ -95,7 +94,8 @@ def main(argv=None) -> int:
             tab.locator("div.bk-tooltip-content").first.wait_for()
             step("  screenshot", lambda: tab.screenshot(path=str(out / "domain_page.png")), out / "domain_page.png")
             b.close()
-    (out / "domain_page.html").unlink()  # 2 MB of inlined BokehJS: made again by the command above, not committed
+            if args.figures:
+                shutil.copy(out / "domain_page.png", args.figures / "domain_page.png")
 
     print(f"Exploration tools, situation 1, paper defaults ({time.strftime('%Y-%m-%d')}, {jax.device_count()} "
           f"{jax.devices()[0].platform} device, `python benchmarks/exploration_figures.py`); files in {out}\n")

@@ -15,8 +15,8 @@
 # %% [markdown]
 # # 03 — Explore: initial conditions, critical values by gradient, sensitivities
 #
-# 1. An interactive explorer (ipywidgets): pick `theta0`, `omega0/Omega`, the situation and
-#    the horizon, and see the trajectory, the distances, the spin rate and the motion class.
+# 1. The explorer (`lj.explore`): a domain map whose cells you click to see that start run
+#    again (trajectory, angle, strain, class and diagnostics), two at a time; an animation.
 # 2. A gradient search for a critical spin rate (`lj.critical_omega(method="gradient")`):
 #    Newton on a smooth indicator of the taut boundary, with exact derivatives by
 #    `jax.jvp` through the solve, and its convergence history (`BoundarySearch.history`).
@@ -44,11 +44,10 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import ipywidgets as widgets
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
-from IPython.display import display
+from IPython.display import HTML, display
 
 import ltsf_jax as lj
 from ltsf_jax import plotting
@@ -68,53 +67,57 @@ print(f"{'smoke' if SMOKE else 'full'} size (SMOKE = {SMOKE}): horizon {ORBITS:g
       f"map {MAP_THETA0.size} x {MAP_OMEGA.size}")
 
 
-def show(name):
-    """Draw the current figure; at full size also save it as docs/figures/NAME.png (docs/figures.md)."""
+def show(name, fig=None):
+    """Draw ``fig`` (default: pyplot's current figure); at full size also save it as
+    docs/figures/NAME.png (docs/figures.md)."""
     if not SMOKE:
         os.makedirs("../docs/figures", exist_ok=True)
-        plt.gcf().savefig(f"../docs/figures/{name}.png", dpi=100)
-    plt.show()
+        (fig or plt.gcf()).savefig(f"../docs/figures/{name}.png", dpi=100)
+    if fig is None:
+        plt.show()
+    else:
+        display(fig)
 
 # %% [markdown]
-# ## 1. Interactive explorer
+# ## 1. Explore a map: click a cell, watch it move
 #
-# Press **simulate** after moving the sliders (each run integrates the full 18-state model;
-# a new situation compiles once, a few seconds). The class is that of docs/model.md §7 from the
-# in-solve diagnostics (`lj.diagnose` + `lj.classify`). Without a live kernel (a static
-# view of this notebook, or CI) the widget does nothing; the call below it draws one
-# example directly.
+# `lj.explore(ds)` shows a domain map; a click on a cell runs that start again on the spot,
+# with the map's own parameters and settings, and shows it beside the map: S1 and S2 about
+# S0 in the situation's plane, the angle and each tether's strain over time, the class and
+# its diagnostics (the class recomputed by the same batched loop as the map). A second click
+# compares two cells; **animate** adds an animation of the latest one. Clicks need the
+# interactive backend: run `%matplotlib widget` (ipympl) before this cell. With the static
+# inline backend (this committed copy, or CI) type a start into the boxes and press
+# **simulate**; below, `select` does what a click does, from Python. `ds` can as well be a
+# store read back: `lj.explore(lj.open_store("map.zarr"))`.
 
 # %%
-def explore(theta0=0.0, omega_ratio=-1.0, situation=1, orbits=ORBITS, prestretch=False):
-    """Simulate one initial condition, classify it and plot the trajectory summary."""
-    traj = lj.simulate(params, situation, theta0, omega_ratio, orbits=orbits, prestretch=prestretch)
-    diag = lj.diagnose(params, situation, theta0, omega_ratio, orbits=orbits, prestretch=prestretch)
-    label = lj.Motion(int(lj.classify(diag))).label
-    d_min = min(float(diag.min_distance_01), float(diag.min_distance_02))
-    fig = plotting.trajectory_summary(
-        traj, title=f"situation {situation}, theta0 = {theta0:.2f} rad, omega0/Omega = {omega_ratio:.2f}, "
-                    f"{orbits:g} orbits: {label}")
-    show("explorer_example")
-    print(f"class: {label}; min distance {d_min:.3f} L0, max |alpha| {float(diag.max_abs_angle):.2f} rad, "
-          f"spin sign changes {int(diag.spin_sign_changes)}, slack {float(diag.slack_fraction):.1%} of the time, "
-          f"Jacobi drift {float(diag.jacobi_drift):.1e}")
-    return label
-
-
-ui = widgets.interactive(
-    explore,
-    {"manual": True, "manual_name": "simulate"},
-    theta0=widgets.FloatSlider(value=0.0, min=-1.5, max=1.5, step=0.05, description="theta0 (rad)"),
-    omega_ratio=widgets.FloatSlider(value=-1.0, min=-6.0, max=6.0, step=0.05, description="omega0/Omega"),
-    situation=widgets.Dropdown(options=[1, 2, 3], value=1, description="situation"),
-    orbits=widgets.FloatSlider(value=ORBITS, min=0.5, max=10.0, step=0.5, description="orbits"),
-    prestretch=widgets.Checkbox(value=False, description="pre-stretched start"),
-)
-display(ui)
+t = time.perf_counter()
+ds = lj.sweep(params, 1, MAP_THETA0, MAP_OMEGA, orbits=ORBITS, progress=False)
+print(f"map {MAP_THETA0.size} x {MAP_OMEGA.size}, {ORBITS:g} orbits: {time.perf_counter() - t:.1f} s")
+explorer = lj.explore(ds)
+display(explorer)
 
 # %%
-# Headless: the same function, called directly (also what the widget runs).
-explore(0.3, -2.0, 1, ORBITS)
+for theta0, omega_ratio in ((0.0, -1.0), (0.5, -2.0)):   # what two clicks do
+    cell = explorer.select(theta0, omega_ratio)
+    print(f"{cell.label} (class in the map: {cell.stored.label})")
+show("explorer_example", explorer.figure)
+display(HTML(explorer.table()))
+
+# %% [markdown]
+# The animation of the second cell (`plotting.animate`: an HTML5 video in the notebook,
+# `.save("run.gif")` or `.mp4` for a file; on the command line
+# `ltsf simulate --theta0 0.5 --omega -2 --animate run.gif`). A taut tether is drawn solid,
+# coloured by its strain; a slack one dashed grey; each sub-satellite trails its last quarter orbit.
+
+# %%
+t = time.perf_counter()
+movie = plotting.animate(cell.trajectory, rest_lengths_m=params.rest_lengths_m, title=cell.label)
+if not SMOKE:
+    movie.save("../docs/figures/animation.gif")
+print(f"{movie.frames} frames at {movie.fps} per second, {time.perf_counter() - t:.1f} s")
+movie
 
 # %% [markdown]
 # ## 2. A critical value by gradient search
@@ -215,8 +218,7 @@ start = getattr(result, boundary).history[-1][0] if getattr(result, boundary).hi
 curve = lj.boundary_curve(params, 1, boundary, CURVE_THETA0, sign=-1, start=start, orbits=ORBITS)
 print(f"{boundary} boundary at {CURVE_THETA0.size} theta0 values in {time.perf_counter() - t:.1f} s")
 display(curve.to_dataframe())
-ds = lj.sweep(params, 1, MAP_THETA0, MAP_OMEGA, orbits=ORBITS, progress=False)
-ax = plotting.domain_map(ds)
+ax = plotting.domain_map(ds)  # the map of section 1
 classes_legend = ax.get_legend()
 plotting.boundary_overlay(ax, curve, marker="o", ms=3)
 ax.legend(loc="upper left", fontsize="small")

@@ -66,6 +66,11 @@ BEFORE_JAX = [
     (["domain", "--out", "/proc/x.zarr"], "the folder /proc does not take new files"),
     (["domain", "--out", "/nonexistent/x.zarr"], "the folder /nonexistent does not exist"),
     (["domain", "--plot", "/tmp/map.bmp"], "unknown figure format '.bmp'"),
+    (["domain", "--html", "/proc/map.html"], "--html /proc/map.html: the folder /proc does not take new files"),
+    (["domain", "--html", "/tmp/map.png"], "unknown page format '.png'; use one of .html, .htm"),
+    (["simulate", "--animate", "/tmp/run.avi"], "unknown animation format '.avi'; use one of .gif, .mp4"),
+    (["simulate", "--animate", "/nonexistent/run.gif"], "the folder /nonexistent does not exist"),
+    (["simulate", "--fps", "0.5"], "fps must be an integer >= 1"),
     (["domain", "--executor", "ray"], "--executor ray and --address need --store"),
     (["simulate", "--dtype", "float32"], "unrecognized arguments: --dtype float32"),
 ]

@@ -88,6 +88,8 @@ class Explorer:
         self.movie = w.Output()
         self.live = isinstance(self.figure.canvas, w.DOMWidget)  # ipympl: the canvas itself is a widget
         self.output = None if self.live else w.Output()  # where a static backend's figure is drawn
+        if not self.live:
+            plt.close(self.figure)  # drawn into `output` only, never a second time by pyplot
         controls = w.HBox([self.theta0_box, self.omega_box, run, clear, self.compare, self.animate])
         self.widget = w.VBox(
             [controls, self.status, self.output or self.figure.canvas, self.info, self.movie]
