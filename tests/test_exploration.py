@@ -12,7 +12,6 @@ matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-import xarray as xr  # noqa: E402
 from matplotlib.backend_bases import MouseEvent  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
@@ -24,11 +23,10 @@ OMEGA = np.array([-4.0, -2.0, -1.0, 0.5, 1.5])
 
 @pytest.fixture(scope="module")
 def grid_map(params, tmp_path_factory):
-    """A 3 x 5 map of one orbit with a non-default setting (rtol), read back from a zarr store as a user would."""
-    ds = lj.sweep(params, 1, THETA0, OMEGA, orbits=1.0, rtol=1e-7, progress=False)
+    """A 3 x 5 store of one orbit with a non-default setting (rtol), read back as a user would."""
     path = tmp_path_factory.mktemp("map") / "map.zarr"
-    ds.to_zarr(path, mode="w")
-    return xr.open_zarr(path).load()
+    lj.sweep_to_store(params, 1, THETA0, OMEGA, path, orbits=1.0, rtol=1e-7, progress=False)
+    return lj.open_store(path).load()
 
 
 def click(explorer, theta0, omega_ratio):

@@ -14,9 +14,12 @@ from __future__ import annotations
 import html
 import math
 
+import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.backend_bases import MouseEvent
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 from ..analyses.schema import map_settings
 from .animation import animate
@@ -49,8 +52,14 @@ class Explorer:
         self.ds, self.n_save = ds, n_save
         self.cells: list[Cell] = []
         w = widgets_module()
-        with plt.ioff():
-            self.figure = plt.figure(figsize=(14, 5), layout="constrained")
+        # ipympl's backend (%matplotlib widget): the canvas is itself a widget that takes clicks
+        self.live = "ipympl" in matplotlib.get_backend()
+        if self.live:
+            with plt.ioff():
+                self.figure = plt.figure(figsize=(14, 5), layout="constrained")
+        else:  # a figure of its own, drawn into `output`, never a second time by pyplot
+            self.figure = Figure(figsize=(14, 5), layout="constrained")
+            FigureCanvasAgg(self.figure)
         grid = self.figure.add_gridspec(2, 3, width_ratios=[1.3, 1, 1.2])
         self.map_ax = self.figure.add_subplot(grid[:, 0])
         self.plane_ax = self.figure.add_subplot(grid[:, 1])
@@ -86,10 +95,7 @@ class Explorer:
         self.status = w.HTML("click a cell of the map (or type a start and press simulate)")
         self.info = w.HTML()
         self.movie = w.Output()
-        self.live = isinstance(self.figure.canvas, w.DOMWidget)  # ipympl: the canvas itself is a widget
         self.output = None if self.live else w.Output()  # where a static backend's figure is drawn
-        if not self.live:
-            plt.close(self.figure)  # drawn into `output` only, never a second time by pyplot
         controls = w.HBox([self.theta0_box, self.omega_box, run, clear, self.compare, self.animate])
         self.widget = w.VBox(
             [controls, self.status, self.output or self.figure.canvas, self.info, self.movie]
@@ -186,7 +192,9 @@ class Explorer:
 
         if self.output is None:
             self.figure.canvas.draw_idle()
-        elif get_ipython() is not None:  # outside IPython (a script, the tests) there is nowhere to show it
+        if get_ipython() is None:  # a script or the tests: nowhere to show the figure or the animation
+            return
+        if self.output is not None:
             self.output.clear_output(wait=True)
             with self.output:
                 display(self.figure)
