@@ -58,7 +58,8 @@ def test_a_click_runs_the_nearest_cell_again_with_the_maps_settings_and_a_second
     click(ex, -0.6, 1.5)  # a third click drops the oldest
     assert [(c.theta0, c.omega_ratio) for c in ex.cells] == [(0.6, -4.0), (-0.6, 1.5)]
     ex.compare.value = False
-    ex.select(0.0, 0.5)
+    ex.theta0_box.value, ex.omega_box.value = 0.1, 0.4  # typed into the boxes, then "simulate" pressed
+    ex.run_button.click()
     assert [(c.theta0, c.omega_ratio) for c in ex.cells] == [(0.0, 0.5)]
     click_outside = MouseEvent("button_press_event", ex.figure.canvas, 1, 1, button=1)
     assert ex.click(click_outside) is None and len(ex.cells) == 1

@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 
 from ..analyses.schema import map_settings
 from .animation import animate
-from .cells import Cell, diagnostics_rows, run_cell, strains
+from .cells import Cell, diagnostics_rows, plane_km, run_cell, strains
 from .outputs import EXPLORE_EXTRA
 from .plotting import domain_map
 
@@ -86,8 +86,8 @@ class Explorer:
             step=0.05,
             description="omega0/Omega",
         )
-        run = w.Button(description="simulate", tooltip="run the nearest cell of the map")
-        run.on_click(lambda _: self.select(self.theta0_box.value, self.omega_box.value))
+        self.run_button = w.Button(description="simulate", tooltip="run the nearest cell of the map")
+        self.run_button.on_click(lambda _: self.select(self.theta0_box.value, self.omega_box.value))
         clear = w.Button(description="clear")
         clear.on_click(lambda _: self.clear())
         self.compare = w.Checkbox(value=compare, description="compare (keep the previous cell)")
@@ -96,7 +96,9 @@ class Explorer:
         self.info = w.HTML()
         self.movie = w.Output()
         self.output = None if self.live else w.Output()  # where a static backend's figure is drawn
-        controls = w.HBox([self.theta0_box, self.omega_box, run, clear, self.compare, self.animate])
+        controls = w.HBox(
+            [self.theta0_box, self.omega_box, self.run_button, clear, self.compare, self.animate]
+        )
         self.widget = w.VBox(
             [controls, self.status, self.output or self.figure.canvas, self.info, self.movie]
         )
@@ -142,19 +144,21 @@ class Explorer:
             self.markers[k].set_data([cell.omega_ratio], [cell.theta0])
             traj = cell.trajectory
             orbits = np.asarray(traj.t_s) * traj.orbit_rate_rad_s / (2.0 * math.pi)
-            rel = (
-                np.asarray(traj.positions_m[:, 1:, :] - traj.positions_m[:, :1, :])
-                @ np.asarray(traj.situation.basis).T
-                / 1e3
-            )
+            rel = plane_km(traj)
+            z = 3 - k  # the first cell on top: a swing's arcs stay visible over a spin's circle
             self.plane_ax.plot(
-                rel[:, 0, 0], rel[:, 0, 1], lw=0.6, color=colour, label=f"{k + 1}: {cell.motion.label}"
+                rel[:, 0, 0],
+                rel[:, 0, 1],
+                lw=0.8,
+                color=colour,
+                zorder=z,
+                label=f"{k + 1}: {cell.motion.label}",
             )
-            self.plane_ax.plot(rel[:, 1, 0], rel[:, 1, 1], lw=0.6, color=colour, ls=":")
-            self.angle_ax.plot(orbits, np.asarray(traj.angle_rad), lw=0.8, color=colour)
+            self.plane_ax.plot(rel[:, 1, 0], rel[:, 1, 1], lw=0.8, color=colour, ls=":", zorder=z)
+            self.angle_ax.plot(orbits, np.asarray(traj.angle_rad), lw=0.8, color=colour, zorder=z)
             eps = strains(traj, lengths)
-            self.strain_ax.plot(orbits, eps[:, 0], lw=0.7, color=colour)
-            self.strain_ax.plot(orbits, eps[:, 1], lw=0.7, color=colour, ls=":")
+            self.strain_ax.plot(orbits, eps[:, 0], lw=0.7, color=colour, zorder=z)
+            self.strain_ax.plot(orbits, eps[:, 1], lw=0.7, color=colour, ls=":", zorder=z)
         self.plane_ax.plot([0], [0], "ko", ms=4)
         self.plane_ax.set(
             xlabel="in-plane a (km)", ylabel="in-plane b (km)", title="S1 (solid), S2 (dotted) relative to S0"

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..analyses.classify import Motion
 from ..analyses.schema import map_settings
-from .cells import Cell, diagnostics_rows, example_cells, run_cell, strains
+from .cells import Cell, diagnostics_rows, example_cells, plane_km, run_cell, strains
 from .outputs import EXPLORE_EXTRA, check_html_output
 from .plotting import COLOURS, asymmetry
 
@@ -81,8 +81,7 @@ def example_columns(cells: list[Cell], rest_lengths_m, points: int) -> dict[str,
     for cell in cells:
         traj = cell.trajectory
         keep = np.unique(np.linspace(0, len(traj.t_s) - 1, points).round().astype(int))
-        rel = np.asarray(traj.positions_m[:, 1:, :] - traj.positions_m[:, :1, :])[keep]
-        ab = rel @ np.asarray(traj.situation.basis).T / 1e3
+        ab = plane_km(traj)[keep]
         eps = strains(traj, rest_lengths_m)[keep]
         rows = "".join(f"<tr><td>{n}</td><td>{html.escape(v)}</td></tr>" for n, v in diagnostics_rows(cell))
         out["theta0"].append(cell.theta0)
