@@ -6,6 +6,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+import equinox as eqx  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from PIL import Image  # noqa: E402
@@ -64,6 +65,16 @@ def test_mp4_holds_every_frame_and_3d_is_drawn_on_3d_axes(traj, tmp_path):
     frames, _ = imageio_ffmpeg.count_frames_and_secs(str(tmp_path / "run.mp4"))
     assert frames == movie.frames == 11
     assert "<video" in movie.to_html5()
+
+
+def test_a_run_that_leaves_the_plane_is_drawn_in_3d_and_one_in_it_in_the_plane(traj):
+    """The same run turned by 0.2 rad about the x axis (out of situation 1's x-z plane) gets 3-D axes."""
+    c, s = np.cos(0.2), np.sin(0.2)
+    turn = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    tilted = eqx.tree_at(lambda t: t.positions_m, traj, traj.positions_m @ turn.T)
+    assert float(np.max(np.abs(tilted.tilt_rad))) == pytest.approx(0.2, abs=1e-3)  # S1 near the z axis
+    assert plotting.animate(tilted).figure.axes[0].name == "3d"
+    assert plotting.animate(traj).figure.axes[0].name == "rectilinear"
 
 
 def test_bad_animation_settings_are_refused_before_drawing(traj, tmp_path):

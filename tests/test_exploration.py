@@ -67,14 +67,14 @@ def test_a_click_runs_the_nearest_cell_again_with_the_maps_settings_and_a_second
     assert ex.cells == [] and ex.info.value == ""
 
 
-def test_the_explorer_and_the_page_refuse_what_is_not_a_grid_map(grid_map, params, tmp_path):
+def test_the_explorer_and_the_page_refuse_what_is_not_a_grid_map(grid_map, tmp_path):
     with pytest.raises(TypeError, match="explore: expects a sweep dataset .* got ndarray"):
         lj.explore(np.zeros((3, 5)))
     with pytest.raises(TypeError, match="without the variable 'motion'"):
         lj.explore(grid_map.drop_vars("motion"))
-    paired = lj.sweep(params, 1, THETA0[:2], OMEGA[:2], orbits=0.05, paired=True, progress=False)
+    points = grid_map.stack(point=("theta0", "omega_ratio"))  # the layout of a paired sweep
     with pytest.raises(ValueError, match=r"to_html: expects a \(theta0, omega_ratio\) grid map"):
-        plotting.to_html(paired)
+        plotting.to_html(points)
     with pytest.raises(ValueError, match="path .*: unknown page format '.txt'"):
         plotting.to_html(grid_map, tmp_path / "map.txt")
 

@@ -195,7 +195,7 @@ def animate(
         return (1.0 - w) * series[below[k]] + w * series[below[k] + 1]
 
     if three_d is None:
-        three_d = bool(np.nanmax(np.abs(np.asarray(traj.tilt_rad)))) > TILT_FOR_3D_RAD
+        three_d = bool(np.nanmax(np.abs(np.asarray(traj.tilt_rad))) > TILT_FOR_3D_RAD)
     basis = np.asarray(traj.situation.basis)  # (2, 3): the plane's axes e_a, e_b
     if three_d:
         axes_of = np.eye(3)
