@@ -6,6 +6,11 @@ its class is recomputed by the batched loop exactly as the map computed it
 (`ltsf_jax.diagnose`), and its trajectory is integrated by `ltsf_jax.simulate` with the
 map's tolerances (Tsit5 where the map used the fixed-step splitting, which only the batched
 loop has; float64 always).
+
+The batched map and the one run round differently (vectorised or not, the step-size
+control sees other round-off and takes slightly other steps): a regular motion's
+diagnostics agree to about the solver's tolerance, while an irregular run, chaotic, can end
+elsewhere; its class seldom changes, and both classes are shown.
 """
 
 from __future__ import annotations

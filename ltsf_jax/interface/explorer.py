@@ -92,6 +92,7 @@ class Explorer:
         clear.on_click(lambda _: self.clear())
         self.compare = w.Checkbox(value=compare, description="compare (keep the previous cell)")
         self.animate = w.Checkbox(value=animation, description="animate")
+        self.animate.observe(lambda _: self.show(), "value")
         self.status = w.HTML("click a cell of the map (or type a start and press simulate)")
         self.info = w.HTML()
         self.movie = w.Output()
@@ -121,8 +122,10 @@ class Explorer:
             self.status.value = f"<b>this run failed:</b> {html.escape(f'{type(err).__name__}: {err}')}"
             return None
         self.cells = (self.cells[-1:] if self.compare.value else []) + [cell]
-        self.status.value = html.escape(cell.label) + (
-            "" if cell.trajectory.success else " (the trajectory's solve did not finish)"
+        self.status.value = (
+            html.escape(cell.label)
+            + ("" if cell.stored == cell.motion else f" (the map has it {cell.stored.label})")
+            + ("" if cell.trajectory.success else " (the trajectory's solve did not finish)")
         )
         self.refresh()
         return cell
