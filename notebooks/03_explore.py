@@ -28,7 +28,7 @@
 # **Sizes.** `SMOKE` (env `LTSF_SMOKE`, default `1`): 2-orbit horizon, 3 points on the
 # boundary curve, a 5 x 13 map. Full size (`LTSF_SMOKE=0 python notebooks/run.py 03`):
 # **10 orbits** (the paper's horizon), 9 boundary points, a 13 x 49 map; the committed copy is
-# that run (7.5 minutes on 2 cores). In it both situation-1 boundaries (`omega0 < 0`) are
+# that run (5.3 minutes on 2 cores). In it both situation-1 boundaries (`omega0 < 0`) are
 # accepted by gradient (taut boundaries 1.337045 and 1.822611, in 8 and 12 indicator
 # solves), the implicit-function
 # `d omega_c/d EA` of the pendulum boundary is 9.03e-10 per N against 8.99e-10 by central
