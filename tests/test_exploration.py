@@ -13,9 +13,11 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from matplotlib.backend_bases import MouseEvent  # noqa: E402
+from PIL import Image  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
 from ltsf_jax import plotting  # noqa: E402
+from ltsf_jax.interface import cli  # noqa: E402
 
 THETA0 = np.array([-0.6, 0.0, 0.6])
 OMEGA = np.array([-4.0, -2.0, -1.0, 0.5, 1.5])
@@ -140,3 +142,16 @@ def test_the_page_in_a_real_browser_hover_shows_the_cell_and_a_tap_changes_the_t
     assert errors == [], errors
     assert requests == [], requests
     print(f"browser steps: {elapsed:.1f} s")
+
+
+def test_the_command_line_writes_the_page_and_the_animation(tmp_path, capsys):
+    """``ltsf domain --html`` and ``ltsf simulate --animate``, end to end in this process."""
+    page, gif = tmp_path / "map.html", tmp_path / "run.gif"
+    assert cli.main(["domain", "--theta0=-0.6:0.6:3", "--omega=-4:1.5:5", "--orbits", "1", "--rtol", "1e-7",
+                     "--quiet", "--html", str(page), "--examples", "1"]) == 0
+    assert f"wrote {page}" in capsys.readouterr().out
+    html = page.read_text()
+    assert html.startswith("<!DOCTYPE html>") and "Bokeh" in html and "ringed cells" in html
+    assert cli.main(["simulate", "--orbits", "0.25", "--theta0", "0.3", "--omega", "-2", "--animate", str(gif), "--fps", "8"]) == 0
+    assert f"wrote {gif}" in capsys.readouterr().out
+    assert Image.open(gif).n_frames == round(0.25 * 1.0 * 8) + 1

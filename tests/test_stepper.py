@@ -79,7 +79,7 @@ def _splitting_flow(model, settings, y0, orbits, steps_per_orbit):
     return np.asarray(run(y0)), system
 
 
-@pytest.mark.parametrize("reduce_plane", [True, False])
+@pytest.mark.parametrize("reduce_plane", [True, pytest.param(False, marks=pytest.mark.slow)])  # False: 9 s, all 18 components
 def test_splitting_is_fourth_order_against_scipy(params, reduce_plane):
     """A taut start of situation 1 (mother free), one orbit: the splitting's error against
     scipy's DOP853 at rtol 1e-13 falls 16-fold per halving of the step (order 4), on the

@@ -129,6 +129,7 @@ def test_cli_errors_without_traceback():
     assert r.returncode == 2 and "START:STOP:N" in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow  # 8 s, a process of its own; the domain command writes its outputs in test_exploration and test_storage
 def test_cli_domain_writes_store_and_plot(tmp_path):
     out, png = tmp_path / "d.zarr", tmp_path / "d.png"
     r = subprocess.run(
