@@ -30,14 +30,8 @@ from matplotlib.backend_bases import MouseEvent  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
 from ltsf_jax import plotting  # noqa: E402
+from ltsf_jax.interface.page import FIND_VIEW_JS, PIXEL_JS  # noqa: E402
 
-FIND_VIEW = """(name) => { const find = (v) => { if (v.model && v.model.name === name) return v;
-  for (const k of (typeof v.children === 'function' ? [...v.children()] : [])) { const f = find(k); if (f) return f; }
-  return null; };
-  for (const v of Bokeh.index.roots) { const f = find(v); if (f) return f; } return null; }"""
-PIXEL = "([name, x, y]) => { const v = (" + FIND_VIEW + """)(name);
-  const r = v.canvas_view.el.getBoundingClientRect();
-  return [r.left + v.frame.x_scale.compute(x), r.top + v.frame.y_scale.compute(y)]; }"""
 
 
 def main(argv=None) -> int:
@@ -83,14 +77,14 @@ def main(argv=None) -> int:
             b = p.chromium.launch(executable_path=browser, args=["--no-sandbox"])
             tab = b.new_page(viewport={"width": 1120, "height": 800})
             step("  browser: load and render", lambda: (tab.goto(page.as_uri()), tab.wait_for_function(
-                "() => window.Bokeh && Bokeh.index.roots.length > 0 && (" + FIND_VIEW + ")('map')")))
+                "() => window.Bokeh && Bokeh.index.roots.length > 0 && (" + FIND_VIEW_JS + ")('map')")))
             label = tab.evaluate("() => Bokeh.documents[0].get_model_by_name('examples').data_source.data")
-            step("  browser: hover a cell", lambda: (tab.mouse.move(*tab.evaluate(PIXEL, ["map", -3.0, 0.6])),
+            step("  browser: hover a cell", lambda: (tab.mouse.move(*tab.evaluate(PIXEL_JS, ["map", -3.0, 0.6])),
                                                        tab.locator("div.bk-tooltip-content").first.wait_for()))
             target = [label["omega_ratio"][-1], label["theta0"][-1], label["label"][-1]]
-            step("  browser: tap a ringed cell", lambda: (tab.mouse.click(*tab.evaluate(PIXEL, ["map", target[0], target[1]])),
+            step("  browser: tap a ringed cell", lambda: (tab.mouse.click(*tab.evaluate(PIXEL_JS, ["map", target[0], target[1]])),
                                                             tab.wait_for_function("(l) => Bokeh.documents[0].get_model_by_name('about').text.includes(l)", arg=target[2])))
-            tab.mouse.move(*tab.evaluate(PIXEL, ["map", -3.0, 0.6]))
+            tab.mouse.move(*tab.evaluate(PIXEL_JS, ["map", -3.0, 0.6]))
             tab.locator("div.bk-tooltip-content").first.wait_for()
             step("  screenshot", lambda: tab.screenshot(path=str(out / "domain_page.png")), out / "domain_page.png")
             b.close()

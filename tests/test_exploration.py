@@ -17,6 +17,7 @@ from PIL import Image  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
 from ltsf_jax import plotting  # noqa: E402
+from ltsf_jax.interface.page import FIND_VIEW_JS, PIXEL_JS  # noqa: E402
 from ltsf_jax.interface import cli  # noqa: E402
 
 THETA0 = np.array([-0.6, 0.0, 0.6])
@@ -90,13 +91,6 @@ def chromium():
     return sync_api, browser
 
 
-FIND_VIEW = """(name) => { const find = (v) => { if (v.model && v.model.name === name) return v;
-  for (const k of (typeof v.children === 'function' ? [...v.children()] : [])) { const f = find(k); if (f) return f; }
-  return null; };
-  for (const v of Bokeh.index.roots) { const f = find(v); if (f) return f; } return null; }"""
-PIXEL = "([name, x, y]) => { const v = (" + FIND_VIEW + """)(name);
-  const r = v.canvas_view.el.getBoundingClientRect();
-  return [r.left + v.frame.x_scale.compute(x), r.top + v.frame.y_scale.compute(y)]; }"""
 
 
 def test_the_page_in_a_real_browser_hover_shows_the_cell_and_a_tap_changes_the_trajectory_panel(grid_map, tmp_path):
@@ -113,10 +107,10 @@ def test_the_page_in_a_real_browser_hover_shows_the_cell_and_a_tap_changes_the_t
         page.on("pageerror", lambda e: errors.append(str(e)))
         page.on("request", lambda r: requests.append(r.url) if not r.url.startswith(("file:", "data:", "blob:")) else None)
         page.goto(page_file.as_uri())
-        page.wait_for_function("() => window.Bokeh && Bokeh.index.roots.length > 0 && (" + FIND_VIEW + ")('map')")
+        page.wait_for_function("() => window.Bokeh && Bokeh.index.roots.length > 0 && (" + FIND_VIEW_JS + ")('map')")
         # hover a cell: the tooltip names that cell's start, class and diagnostics, as the dataset has them
         cell = grid_map.sel(theta0=0.6, omega_ratio=-4.0)
-        page.mouse.move(*page.evaluate(PIXEL, ["map", -4.0, 0.6]))
+        page.mouse.move(*page.evaluate(PIXEL_JS, ["map", -4.0, 0.6]))
         tip = page.locator("div.bk-tooltip-content").first
         tip.wait_for(timeout=5000)
         text = tip.inner_text()
@@ -132,7 +126,7 @@ def test_the_page_in_a_real_browser_hover_shows_the_cell_and_a_tap_changes_the_t
         panel = page.locator(".bk-Figure").nth(1)
         before_png = panel.screenshot()
         target = page.evaluate("() => { const d = Bokeh.documents[0].get_model_by_name('examples').data_source.data; return [d.omega_ratio[1], d.theta0[1], d.label[1]]; }")
-        page.mouse.click(*page.evaluate(PIXEL, ["map", target[0], target[1]]))
+        page.mouse.click(*page.evaluate(PIXEL_JS, ["map", target[0], target[1]]))
         page.wait_for_function("(label) => Bokeh.documents[0].get_model_by_name('about').text.includes(label)", arg=target[2], timeout=5000)
         assert about() != before_text and shown() != before_a1
         assert panel.screenshot() != before_png  # what a person sees changed

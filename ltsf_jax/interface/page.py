@@ -36,6 +36,25 @@ MAX_CELLS = 300_000
 """The most cells a page carries (a 512 x 512 map is 262,144; the page then weighs ~30 MB)."""
 
 
+FIND_VIEW_JS = """(name) => { const find = (v) => { if (v.model && v.model.name === name) return v;
+  for (const k of (typeof v.children === 'function' ? [...v.children()] : [])) {
+    const f = find(k); if (f) return f; }
+  return null; };
+  for (const v of Bokeh.index.roots) { const f = find(v); if (f) return f; } return null; }"""
+"""For a browser driving the page (playwright, selenium): JavaScript that finds the rendered
+view of the page's figure named ``name`` (``"map"``, ``"plane"``, ``"strain"``), or null
+while the page is still rendering."""
+PIXEL_JS = (
+    "([name, x, y]) => { const v = ("
+    + FIND_VIEW_JS
+    + """)(name);
+  const r = v.canvas_view.el.getBoundingClientRect();
+  return [r.left + v.frame.x_scale.compute(x), r.top + v.frame.y_scale.compute(y)]; }"""
+)
+"""JavaScript giving the page coordinates (px) of the data point ``(x, y)`` of the figure
+``name``: where a mouse would hover or click it."""
+
+
 def bokeh_modules():
     """``bokeh``, or a one-line `ImportError` saying which extra installs it."""
     try:
