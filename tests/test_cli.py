@@ -134,7 +134,7 @@ def test_ctrl_c_stops_at_once_and_says_what_was_kept(tmp_path):
     """SIGINT while compiling, then while computing into a store: exit status 130 within 5 s,
     one line and no traceback; the rerun resumes from what was kept."""
     store = tmp_path / "s.zarr"
-    args = ["domain", "--theta0=-1:1:16", "--omega=-6:6:97", "--orbits", "1", "--store", str(store), "--chunk-size", "256"]
+    args = ["domain", "--theta0=-1:1:8", "--omega=-6:6:64", "--orbits", "1", "--store", str(store), "--chunk-size", "128"]
     for wait_s in (2.0, None):  # into the compile; then after the first chunk is in the store
         proc = subprocess.Popen([sys.executable, "-m", "ltsf_jax", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 text=True, env=ENV)

@@ -77,9 +77,11 @@ def check_positive(name: str, value) -> float:
     return v
 
 
-def check_per_entry(name: str, value, count: int, what: str):
+def check_per_entry(name: str, value, count: int, what: str, check=None):
     """``value`` as a float (one number: every entry equal) or as a tuple of ``count``
-    floats (one per ``what``), each finite and ``> 0``; the error names the entry."""
+    floats (one per ``what``), each passing ``check`` (default `check_positive`: finite and
+    ``> 0``); the error names the entry."""
+    check = check or check_positive
     if isinstance(value, (list, tuple, np.ndarray)):
         entries = (
             list(np.asarray(value, dtype=object).ravel()) if isinstance(value, np.ndarray) else list(value)
@@ -89,8 +91,8 @@ def check_per_entry(name: str, value, count: int, what: str):
                 f"{name} must be one number or {count} numbers (one per {what}), got {len(entries)}: "
                 f"{value!r}"
             )
-        return tuple(check_positive(f"{name}[{i}]", v) for i, v in enumerate(entries))
-    return check_positive(name, value)
+        return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(entries))
+    return check(name, value)
 
 
 def check_non_negative(name: str, value) -> float:

@@ -38,6 +38,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..core.validation import check_choice, check_eccentricity, check_finite, check_non_negative
+from .graph import Graph
 from .gravity import tidal_components, tidal_potential_components
 from .orbit import frame_motion, kepler_iterations, mean_of_true
 from .situations import Situation, get_situation
@@ -99,7 +100,9 @@ class Model(eqx.Module):
     ``kepler_iterations`` (static): Newton steps on Kepler's equation, enough for any
     eccentricity up to the model's (`ltsf_jax.physics.orbit.kepler_iterations`).
     ``bodies``: the masses and tethers of an asymmetric formation (`Bodies`), ``None``
-    for equal ones (docs/model.md §9.2).
+    for equal ones (docs/model.md §9.2). ``graph``: the bodies and segments of tethers with
+    mass (`ltsf_jax.physics.graph.Graph`, whose field is `ltsf_jax.physics.beads`), ``None``
+    for massless tethers (§10).
     """
 
     rho: Float[Array, ""]
@@ -115,6 +118,7 @@ class Model(eqx.Module):
     eccentric: bool = eqx.field(static=True, default=False)
     kepler_iterations: int = eqx.field(static=True, default=0)
     bodies: Bodies | None = None
+    graph: Graph | None = None
 
     def __check_init__(self):
         check_choice("control", self.control, CONTROLS)
@@ -133,6 +137,7 @@ def make_model(
     eccentricity: float = 0.0,
     true_anomaly0: float = 0.0,
     ratios: tuple | None = None,
+    graph: Graph | None = None,
 ) -> Model:
     """Build a `Model`; ``mother=None`` takes the situation's default of docs/model.md §3.
 
@@ -141,6 +146,7 @@ def make_model(
     true anomaly at ``tau = 0``, rad (0: perigee; docs/model.md §9). ``ratios``:
     ``(m0/m1, m2/m1, L2/L1, EA2/EA1)`` of an asymmetric formation
     (`ltsf_jax.physics.params.FormationParams.ratios`; ``None``: equal bodies and tethers).
+    ``graph``: tethers with mass (`ltsf_jax.physics.graph.bead_chain`; ``None``: massless).
     """
     sit = get_situation(situation)
     mother = sit.default_mother if mother is None else check_choice("mother", mother, MOTHER_MODES)
@@ -163,6 +169,7 @@ def make_model(
         e > 0.0,
         kepler_iterations(e) if e > 0.0 else 0,
         None if ratios is None else Bodies.of(ratios),
+        graph,
     )
 
 

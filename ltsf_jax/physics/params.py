@@ -46,6 +46,7 @@ from ..core.validation import (
     MAX_TETHER_OVER_ORBIT,
     check_eccentricity,
     check_formation,
+    check_non_negative,
     check_per_entry,
     check_positive,
 )
@@ -55,6 +56,7 @@ PER_ENTRY = {
     "mass_kg": (3, "body S0, S1, S2"),
     "rest_length_m": (2, "tether S0-S1, S0-S2"),
     "axial_stiffness_N": (2, "tether S0-S1, S0-S2"),
+    "tether_mass_kg": (2, "tether S0-S1, S0-S2"),
 }
 """The fields that take one value per body or per tether: (count, what each entry is)."""
 RATIOS = ("m0_over_m1", "m2_over_m1", "L2_over_L1", "EA2_over_EA1")
@@ -67,7 +69,8 @@ def per_entry(name: str) -> Callable[[Any], Any]:
     count, what = PER_ENTRY[name]
 
     def convert(value):
-        checked = check_per_entry(name, value, count, what)
+        check = check_non_negative if name == "tether_mass_kg" else None  # a massless tether: 0
+        checked = check_per_entry(name, value, count, what, check)
         return checked[0] if isinstance(checked, tuple) and len(set(checked)) == 1 else checked
 
     return convert
@@ -86,9 +89,11 @@ def one_value(value: float | tuple[float, ...], name: str) -> float:
 class FormationParams(eqx.Module):
     """SI parameters of the linear tethered formation; defaults are the paper's values.
 
-    Every field but ``eccentricity`` must be finite and strictly positive, ``eccentricity``
-    in ``[0, 0.9)`` (docs/model.md §9); a ``ValueError`` naming the field (and the entry)
-    is raised otherwise. ``mass_kg`` takes one number (every body) or ``(m0, m1, m2)``;
+    Every field but ``eccentricity`` and ``tether_mass_kg`` must be finite and strictly
+    positive, ``eccentricity`` in ``[0, 0.9)`` (docs/model.md §9), ``tether_mass_kg`` (one
+    number or one per tether; default 0, massless) finite and ``>= 0`` (§10: a tether with
+    mass runs as a bead chain, ``RunOptions(beads=...)``); a ``ValueError`` naming the field
+    (and the entry) is raised otherwise. ``mass_kg`` takes one number (every body) or ``(m0, m1, m2)``;
     ``rest_length_m`` and ``axial_stiffness_N`` one number or one per tether
     ``(S0-S1, S0-S2)`` (docs/model.md §9.2). Fields are Python floats; the model of a run
     (`ltsf_jax.physics.dynamics.Model`) carries its numbers as arrays, so one compiled solve
@@ -108,6 +113,9 @@ class FormationParams(eqx.Module):
     orbit_rate_rad_s: float = paper.ORBIT_RATE_RAD_S
     mu_m3_s2: float = paper.MU_M3_S2
     eccentricity: float = 0.0
+    tether_mass_kg: float | tuple[float, float] = eqx.field(
+        default=0.0, converter=per_entry("tether_mass_kg")
+    )
 
     def __check_init__(self):
         for f in dataclasses.fields(self):
@@ -143,6 +151,13 @@ class FormationParams(eqx.Module):
         """``(EA1, EA2)``, N."""
         EA = self.axial_stiffness_N
         return EA if isinstance(EA, tuple) else (EA, EA)
+
+    @property
+    def tether_masses(self) -> tuple[float, float] | None:
+        """``(M1/m1, M2/m1)``: each tether's mass over S1's (docs/model.md §10), or ``None`` for
+        massless tethers (the default)."""
+        M = self.tether_mass_kg if isinstance(self.tether_mass_kg, tuple) else (self.tether_mass_kg,) * 2
+        return None if M == (0.0, 0.0) else (M[0] / self.masses_kg[1], M[1] / self.masses_kg[1])
 
     @property
     def ratios(self) -> tuple[float, float, float, float] | None:

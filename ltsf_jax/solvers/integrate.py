@@ -21,6 +21,7 @@ from jaxtyping import Array, Bool, Float
 
 from ..core.resources import available_memory_bytes, format_bytes
 from ..core.validation import check_finite, check_int, check_spin
+from ..physics.beads import graph_jacobi, graph_start, graph_vector_field
 from ..physics.dynamics import (
     Model,
     angle_and_rate,
@@ -36,12 +37,13 @@ from ..physics.orbit import mean_of_true, true_anomaly
 from ..physics.params import DimensionlessGroups, FormationParams
 from ..physics.situations import Situation
 from .options import RunOptions
-from .record import RunRecord, resolve_diffrax, resolved_field
+from .record import RunRecord, resolve_diffrax, resolved_field, run_model
 from .solve import SolveConfig, saved
 
 SAVES_PER_ORBIT = 400
-BYTES_PER_SAMPLE = 4 * 19 * 8
-"""Bytes of one saved sample, about: its time and 18 states, in the solve and three copies."""
+BYTES_PER_BODY_SAMPLE = 4 * 7 * 8
+"""Bytes of one body's saved sample, about: its 6 states and a share of the time, in the solve
+and three copies."""
 DEFAULTS = dict(model="full", solver="tsit5", rtol=1e-8, atol=1e-9)
 """The diffrax path's defaults for the `RunOptions` fields left ``None``."""
 
@@ -49,10 +51,13 @@ DEFAULTS = dict(model="full", solver="tsit5", rtol=1e-8, atol=1e-9)
 class Trajectory(eqx.Module):
     """A simulated trajectory in SI.
 
-    **Fields:** ``t_s`` (n,) times in s; ``positions_m`` (n, 3, 3) and
-    ``velocities_m_s`` (n, 3, 3), indexed [time, body S0/S1/S2, x/y/z of the orbital
-    frame]; ``result`` the diffrax result code; ``success`` (bool) true when the solve
-    finished and every state is finite; ``num_steps`` accepted steps; ``orbit_rate_rad_s``,
+    **Fields:** ``t_s`` (n,) times in s; ``positions_m`` (n, bodies, 3) and
+    ``velocities_m_s`` (n, bodies, 3), indexed [time, body, x/y/z of the orbital frame],
+    the bodies S0, S1, S2, then the beads of each tether from S0 outward (docs/model.md
+    §10; 3 bodies for massless tethers); ``masses_kg`` each body's mass; ``segments`` the
+    tethers' segments as ``(near body, far body, rest length m, EA N)``; ``result`` the
+    diffrax result code; ``success`` (bool) true when the solve finished and every state is
+    finite; ``num_steps`` accepted steps; ``orbit_rate_rad_s``,
     ``rest_length_m`` the units used; ``situation``; ``model`` ("full" or "reduced":
     a reduced run fills S0 = 0 and S2 = -S1); ``eccentricity`` and ``true_anomaly0_rad``:
     O's orbit and where on it the run started (docs/model.md §9); ``options``: the run's
@@ -60,8 +65,8 @@ class Trajectory(eqx.Module):
     """
 
     t_s: Float[Array, " n"]
-    positions_m: Float[Array, "n 3 3"]
-    velocities_m_s: Float[Array, "n 3 3"]
+    positions_m: Float[Array, "n bodies 3"]
+    velocities_m_s: Float[Array, "n bodies 3"]
     result: diffrax.RESULTS
     success: Bool[Array, ""]
     num_steps: Array
@@ -72,6 +77,8 @@ class Trajectory(eqx.Module):
     eccentricity: float = eqx.field(static=True, default=0.0)
     true_anomaly0_rad: float = eqx.field(static=True, default=0.0)
     options: RunOptions | None = eqx.field(static=True, default=None)
+    masses_kg: tuple[float, ...] = eqx.field(static=True, default=())
+    segments: tuple[tuple[int, int, float, float], ...] = eqx.field(static=True, default=())
 
     @property
     def true_anomaly(self) -> Float[Array, " n"]:
@@ -86,15 +93,22 @@ class Trajectory(eqx.Module):
     @property
     def tether_distances_m(self) -> Float[Array, "n 2"]:
         """``(d01, d02)``: distances S0–S1 and S0–S2, m."""
-        rel = self.positions_m[:, 1:, :] - self.positions_m[:, :1, :]
+        rel = self.positions_m[:, 1:3, :] - self.positions_m[:, :1, :]
         return jnp.linalg.norm(rel, axis=-1)
+
+    @property
+    def segment_tensions_N(self) -> Float[Array, "n segments"]:
+        """Each segment's tension ``EA max(d/l - 1, 0)`` over time, N (`segments`)."""
+        near, far, rest, ea = (jnp.asarray(c) for c in zip(*self.segments))
+        d = jnp.linalg.norm(self.positions_m[:, far, :] - self.positions_m[:, near, :], axis=-1)
+        return ea * jnp.maximum(d / rest - 1.0, 0.0)
 
     @property
     def tilt_rad(self) -> Float[Array, "n 2"]:
         """Out-of-plane angle of each tether S0-S1, S0-S2 (rad): ``asin(sep . n / |sep|)``
         with ``n`` the situation's plane normal (`ltsf_jax.physics.initial.normal_axis`;
         docs/model.md §4)."""
-        rel = self.positions_m[:, 1:, :] - self.positions_m[:, :1, :]
+        rel = self.positions_m[:, 1:3, :] - self.positions_m[:, :1, :]
         n = jnp.asarray(normal_axis(self.situation))
         return jnp.arcsin(jnp.clip(rel @ n / jnp.linalg.norm(rel, axis=-1), -1.0, 1.0))
 
@@ -115,11 +129,13 @@ class Trajectory(eqx.Module):
     def jacobi_m2_s2(self, params: FormationParams) -> Float[Array, " n"]:
         """Jacobi integral per unit mass (docs/model.md §6), m^2/s^2; NaN on an eccentric
         orbit, which has none (§9)."""
+        L0, W = params.length_unit_m, params.orbit_rate_rad_s
+        y = jnp.stack([self.positions_m / L0, self.velocities_m_s / (L0 * W)], axis=1)
+        if self.options is not None and self.options.beads:  # tethers with mass (§10)
+            return graph_jacobi(y, run_model(params, self.situation, self.options)) * (W * L0) ** 2
         model = make_model(
             params.rho, params.kappa, self.situation, eccentricity=params.eccentricity, ratios=params.ratios
         )
-        L0, W = params.length_unit_m, params.orbit_rate_rad_s
-        y = jnp.stack([self.positions_m / L0, self.velocities_m_s / (L0 * W)], axis=1)
         return jacobi_integral(y, model) * (W * L0) ** 2
 
 
@@ -138,7 +154,9 @@ def solve(
 
     ``adjoint=diffrax.ForwardMode()`` for ``jax.jvp``/``jacfwd`` through the solve.
     """
-    field = reduced_vector_field if reduced else full_vector_field
+    field = (
+        reduced_vector_field if reduced else full_vector_field if model.graph is None else graph_vector_field
+    )
     saveat = diffrax.SaveAt(ts=jnp.linspace(0.0, tau1, n_save))
     return config.diffeqsolve(field, y0, 0.0, tau1, args=model, saveat=saveat, adjoint=adjoint)
 
@@ -150,13 +168,17 @@ def _run(record: RunRecord, theta0, omega_ratio, n_save):
     n_save = (
         int(SAVES_PER_ORBIT * record.options.orbits) + 1 if n_save is None else check_int("n_save", n_save, 2)
     )
-    need, available = n_save * BYTES_PER_SAMPLE, available_memory_bytes()
+    bodies = 3 if record.model.graph is None else record.model.graph.bodies
+    need, available = n_save * bodies * BYTES_PER_BODY_SAMPLE, available_memory_bytes()
     if available is not None and need > 0.5 * available:
         raise ValueError(
             f"n_save = {n_save} samples need ~{format_bytes(need)} of memory, more than half the "
             f"{format_bytes(available)} available; save fewer (n_save) or simulate a shorter horizon"
         )
-    y0 = initial_state(record.model, theta0, omega_ratio, record.start, record.reduced)
+    if record.model.graph is not None:  # tethers with mass (docs/model.md §10)
+        y0 = graph_start(record.model, theta0, omega_ratio, record.start)
+    else:
+        y0 = initial_state(record.model, theta0, omega_ratio, record.start, record.reduced)
     assert record.solve is not None  # a record of resolve_diffrax
     sol = solve(record.model, y0, jnp.asarray(record.tau1), n_save, record.solve, reduced=record.reduced)
     _, ys = saved(sol)
@@ -208,6 +230,23 @@ def simulate(
         eccentricity=params.eccentricity,
         true_anomaly0_rad=record.options.true_anomaly0_rad,
         options=record.options,
+        **body_graph(params, record.model),
+    )
+
+
+def body_graph(params: FormationParams, model: Model) -> dict:
+    """A `Trajectory`'s ``masses_kg`` and ``segments`` (SI) of ``model``'s bodies and tethers."""
+    m1, (L1, _), (EA1, _) = params.masses_kg[1], params.rest_lengths_m, params.axial_stiffnesses_N
+    g = model.graph
+    if g is None:
+        segments = tuple(
+            (0, i + 1, params.rest_lengths_m[i], params.axial_stiffnesses_N[i]) for i in range(2)
+        )
+        return dict(masses_kg=params.masses_kg, segments=segments)
+    rest, ea = (L1 * float(v) for v in g.rest), (EA1 * float(v) for v in g.stiffness)
+    return dict(
+        masses_kg=tuple(m1 * float(m) for m in g.mass),
+        segments=tuple(zip(g.near, g.far, rest, ea)),
     )
 
 

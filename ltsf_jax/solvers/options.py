@@ -49,6 +49,8 @@ SOLVERS = tuple(ADAPTIVE_SOLVERS) + SPLITTING_SOLVERS
 MODELS = ("full", "reduced")
 MAX_STEPS_PER_ORBIT = 1_000_000
 """The most steps per orbit of a splitting solver (the paper's tether needs 1024 for 1e-3 L0)."""
+MAX_BEADS = 256
+"""The most interior beads per tether (docs/model.md §10)."""
 DTYPES = ("float64", "float32")
 """Arithmetic of the batched loop's state: float64, or float32 with float64 time and angle
 accumulators (`ltsf_jax.solvers.loop`; accuracy in `benchmarks/README.md`)."""
@@ -118,6 +120,10 @@ class RunOptions(eqx.Module):
       diagnostics stop at ``final_time``. ``None``: the entry point's default, on only where
       nothing but the class is read (the critical values' class searches), off in sweeps
       and stores, whose diagnostics are results too.
+    - ``beads``: interior beads per tether, each carrying ``1/beads`` of the tether's mass
+      (`FormationParams.tether_mass_kg`), in ``[0, MAX_BEADS]`` (docs/model.md §10). 0 (the
+      default): massless tethers, the model as it always was. Beads run on the diffrax path
+      (`simulate`) only in this version; the batched loop refuses them.
     """
 
     orbits: float = 10.0
@@ -137,6 +143,7 @@ class RunOptions(eqx.Module):
     tilt_rate0: float = 0.0
     dtype: str = eqx.field(default="float64", converter=lambda d: dtype_name(d))
     early_exit: bool | None = None
+    beads: int = 0
 
     def __check_init__(self):
         check_orbits(self.orbits)
@@ -181,6 +188,13 @@ class RunOptions(eqx.Module):
         check_choice("dtype", self.dtype, DTYPES)
         if self.early_exit is not None and self.early_exit not in (True, False):
             raise ValueError(f"early_exit must be True, False or None, got {self.early_exit!r}")
+        if check_int("beads", self.beads, 0) > MAX_BEADS:
+            raise ValueError(f"beads must be in [0, {MAX_BEADS}] per tether, got {self.beads!r}")
+        if self.beads and self.model == "reduced":
+            raise ValueError(
+                "beads make each tether a chain of masses (docs/model.md §10), which the reduced 4-state "
+                "model does not have: use model='full'"
+            )
 
     __repr__ = fields_repr
 

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..core.validation import check_choice, check_positive, require_float64
 from ..physics.dynamics import Model, make_model, require_symmetric
+from ..physics.graph import Graph, bead_chain
 from ..physics.initial import Start
 from ..physics.params import DimensionlessGroups, FormationParams
 from ..physics.situations import Situation, get_situation
@@ -68,6 +69,12 @@ def stiffness_factor(model: Model, kappa=None) -> int:
     batch (default the model's own).
     """
     k = float(np.max(np.asarray(model.kappa if kappa is None else kappa)))
+    if model.graph is not None:  # 2 (sum of the springs at a body) / its mass bounds the fastest mode squared
+        g = model.graph
+        springs = np.zeros(g.bodies)
+        for near, far, s, rest in zip(g.near, g.far, np.asarray(g.stiffness), np.asarray(g.rest)):
+            springs[[near, far]] += s / rest
+        return max(1, math.ceil(math.sqrt(2.0 * k * np.max(springs / np.asarray(g.mass)) / PAPER_KAPPA)))
     if model.bodies is not None:
         k *= float(np.max(np.asarray(model.bodies.stiffness) / np.asarray(model.bodies.mass[1:])))
     return max(1, math.ceil(math.sqrt(k / PAPER_KAPPA) * (1.0 - 1e-9)))
@@ -231,6 +238,7 @@ def run_model(
         eccentricity=params.eccentricity,
         true_anomaly0=options.true_anomaly0_rad,
         ratios=params.ratios,
+        graph=tether_graph(params, options),
     )
     if options.model == "reduced":
         require_symmetric(model, "model='reduced'", "its 4 states are S1's, with S2 its mirror image")
@@ -241,6 +249,26 @@ def run_model(
             "position): use control='none' (the tilt moves freely) or 'pd' (the control pulls it back)"
         )
     return model
+
+
+def tether_graph(params, options: RunOptions) -> Graph | None:
+    """The bead chains of ``options.beads`` beads per tether (`ltsf_jax.physics.graph.bead_chain`),
+    or ``None`` for massless tethers; a one-line error where the tethers' mass and the beads
+    do not go together (docs/model.md §10)."""
+    masses = getattr(params, "tether_masses", None)  # DimensionlessGroups: massless tethers only
+    if options.beads == 0:
+        if masses is not None:
+            raise ValueError(
+                f"tether_mass_kg = {params.tether_mass_kg!r} needs beads >= 1 (RunOptions(beads=...), "
+                "docs/model.md §10): a massless tether has no place for its mass"
+            )
+        return None
+    if masses is None or min(masses) == 0.0:
+        raise ValueError(
+            f"beads = {options.beads} needs a mass on both tethers (FormationParams(tether_mass_kg=...) > 0, "
+            f"got {getattr(params, 'tether_mass_kg', 0.0)!r}): a bead of no mass has no motion of its own"
+        )
+    return bead_chain(params.ratios, masses, options.beads)
 
 
 def tilted(options: RunOptions) -> bool:
@@ -272,6 +300,11 @@ def resolve_loop(
     options = merge_options(options, settings).replace(**(force or {}))
     options = options.with_defaults(early_exit=bool(class_only))
     options = options.with_defaults(**(FLOAT32_DEFAULTS if options.dtype == "float32" else LOOP_DEFAULTS))
+    if options.beads:
+        raise ValueError(
+            f"beads = {options.beads}: tethers with mass run in simulate only in this version; the batched "
+            "loop (sweep, diagnose, critical values, stores) integrates the three satellites' 18 states"
+        )
     solver = options.solver
     if not isinstance(solver, str):
         raise ValueError(f"the batched loop takes its solver by name, one of {SOLVERS}; got {solver!r}")

@@ -1,0 +1,67 @@
+"""What tethers with mass cost (docs/model.md §10): one 10-orbit `simulate` run of situation 1
+(paper defaults, mother free, a spin from the pre-stretched start) against the beads per
+tether, with tethers of 1 % of a satellite each, on the diffrax path (Tsit5, rtol 1e-8).
+
+    python benchmarks/bead_cost.py [--beads 0,2,4,8,16] [--orbits 10] [--ratio 0.01]
+
+Prints one table: beads, bodies, the fastest segment mode over Omega (the stiffness that sets
+the steps), accepted steps, wall time of a second call (compiled), and the ratio to the
+massless run measured in the same process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+
+import ltsf_jax as lj  # noqa: E402
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--beads", default="0,2,4,8,16", help="beads per tether, comma-separated (default 0,2,4,8,16)")
+    parser.add_argument("--orbits", type=float, default=10.0, help="horizon in orbits (default 10)")
+    parser.add_argument("--ratio", type=float, default=0.01, help="each tether's mass over a satellite's (default 0.01)")
+    parser.add_argument("--theta0", type=float, default=0.3)
+    parser.add_argument("--omega", type=float, default=-2.0)
+    args = parser.parse_args(argv)
+    rows, base = [], None
+    for beads in (int(b) for b in args.beads.split(",")):
+        p = lj.FormationParams(tether_mass_kg=args.ratio * lj.FormationParams().mass_kg if beads else 0.0)
+        kw = dict(orbits=args.orbits, prestretch=True, beads=beads, n_save=int(40 * args.orbits) + 1)
+        lj.simulate(p, 1, args.theta0, args.omega, **kw).positions_m.block_until_ready()  # compiles
+        t = time.perf_counter()
+        tr = lj.simulate(p, 1, args.theta0, args.omega, **kw)
+        tr.positions_m.block_until_ready()
+        seconds = time.perf_counter() - t
+        base = seconds if beads == 0 else base
+        m1, EA, L = p.masses_kg[1], p.axial_stiffnesses_N[0], p.rest_lengths_m[0]
+        if beads:  # a bead between two segments of EA (beads + 1)/L: the chain's top mode ~ 2 sqrt(k/m_bead)
+            k, m_bead = EA * (beads + 1) / L, args.ratio * m1 / beads
+            fastest = 2.0 * math.sqrt(k / m_bead) / p.orbit_rate_rad_s
+        else:
+            fastest = math.sqrt(EA / (m1 * L)) / p.orbit_rate_rad_s
+        J = np.asarray(tr.jacobi_m2_s2(p))
+        rows.append((beads, tr.positions_m.shape[1], fastest, int(tr.num_steps), seconds, bool(tr.success),
+                     float(np.max(np.abs(J - J[0])) / abs(J[0]))))
+    print(f"Tethers with mass: one {args.orbits:g}-orbit simulate run, situation 1, tethers of {args.ratio:g} "
+          f"satellite each, ({args.theta0:g}, {args.omega:g}) pre-stretched, Tsit5 rtol 1e-8 "
+          f"({time.strftime('%Y-%m-%d')}, {jax.devices()[0].platform}, `python benchmarks/bead_cost.py`)\n")
+    print("| beads | bodies | fastest mode / Omega | steps | s | x massless | solved | Jacobi drift |")
+    print("|---|---|---|---|---|---|---|---|")
+    for beads, bodies, fastest, steps, seconds, ok, drift in rows:
+        ratio = f"{seconds / base:.1f}" if base else "-"
+        print(f"| {beads} | {bodies} | {fastest:.0f} | {steps} | {seconds:.1f} | {ratio} | {ok} | {drift:.1e} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,134 @@
+"""Tethers with mass: the equations of motion of a formation `Graph` (bead chains,
+docs/model.md §10), its Jacobi integral and its start.
+
+State ``y`` of shape ``(2, n, 3)``: ``[position/velocity, body, x/y/z]`` in the L0 unit,
+bodies numbered as in `ltsf_jax.physics.graph`. Every body feels gravity relative to O and
+the frame's inertial accelerations exactly as a satellite does
+(`ltsf_jax.physics.dynamics.frame_components`, eccentric frames included); segment ``k``
+pulls its two ends together with the tension ``kappa s_k max(d_k/l_k - 1, 0)`` (per unit
+mass of S1), each end accelerated by its own mass; the control and a held mother act as in
+the full model.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from .dynamics import Model, frame_components
+from .graph import Graph
+from .gravity import tidal_potential_components
+from .initial import Start, tilted_line
+from .tether import positive_part
+
+
+def graph_of(model: Model) -> Graph:
+    """``model.graph``; a model without one has no beads (an internal error otherwise)."""
+    assert model.graph is not None, "a model with beads (make_model(..., graph=...))"
+    return model.graph
+
+
+def separations(r: Float[Array, "n 3"], graph: Graph) -> tuple[Array, Array]:
+    """``(sep, d)``: each segment's vector from its near to its far body, and its length."""
+    sep = r[jnp.asarray(graph.far)] - r[jnp.asarray(graph.near)]
+    return sep, jnp.sqrt(jnp.sum(sep * sep, axis=-1))
+
+
+def tensions(y: Float[Array, "2 n 3"], model: Model) -> Float[Array, " s"]:
+    """Each segment's tension per unit mass of S1, units ``Omega^2 L0``: ``kappa s_k max(d_k/l_k - 1, 0)``."""
+    graph = graph_of(model)
+    _, d = separations(y[0], graph)
+    return model.kappa * graph.stiffness * positive_part(d / graph.rest - 1.0, model.smoothing)
+
+
+def graph_vector_field(tau, y: Float[Array, "2 n 3"], model: Model) -> Float[Array, "2 n 3"]:
+    """Time derivative of a formation graph's state (module docstring; docs/model.md §10)."""
+    graph = graph_of(model)
+    r, v = y[0], y[1]
+    acc = jnp.stack(frame_components(tau, tuple(r.T), tuple(v.T), model), axis=-1)
+    sep, d = separations(r, graph)
+    pull = (tensions(y, model) / d)[:, None] * sep  # on the near end, towards the far one
+    force = jnp.zeros_like(r).at[jnp.asarray(graph.near)].add(pull).at[jnp.asarray(graph.far)].add(-pull)
+    acc = acc + force / graph.mass[:, None]
+    axis = model.situation.suppressed_axis
+    if axis is not None and model.control == "ideal":
+        acc = acc.at[:, axis].set(0.0)
+    elif axis is not None and model.control == "pd":
+        acc = acc.at[:, axis].add(-model.kp * r[:, axis] - model.kd * v[:, axis])
+    if model.mother_held:
+        acc = acc.at[0].set(0.0)
+    return jnp.stack([v, acc])
+
+
+def graph_jacobi(y: Float[Array, "... 2 n 3"], model: Model) -> Float[Array, ...]:
+    """The Jacobi integral of a graph per unit mass of S1, units ``Omega^2 L0^2``:
+    ``sum_b m_b (|v_b|^2/2 + U(r_b)) + sum_k kappa s_k l_k max(d_k/l_k - 1, 0)^2 / 2``
+    (docs/model.md §6, §10); NaN on an eccentric orbit."""
+    graph = graph_of(model)
+    r, v = y[..., 0, :, :], y[..., 1, :, :]
+    kinetic = 0.5 * jnp.sum(graph.mass * jnp.sum(v * v, axis=-1), axis=-1)
+    potential = jnp.sum(
+        graph.mass * tidal_potential_components(r[..., 0], r[..., 1], r[..., 2], model.rho), axis=-1
+    )
+    sep = r[..., jnp.asarray(graph.far), :] - r[..., jnp.asarray(graph.near), :]
+    strain = jnp.sqrt(jnp.sum(sep * sep, axis=-1)) / graph.rest - 1.0
+    elastic = 0.5 * jnp.sum(
+        model.kappa * graph.stiffness * graph.rest * jnp.maximum(strain, 0.0) ** 2, axis=-1
+    )
+    total = kinetic + potential + elastic
+    return total * jnp.nan if model.eccentric else total
+
+
+def chain_balance(model: Model, u, q, tether: int, prestretch: bool, iterations: int = 8) -> Array:
+    """Distances from S0 of tether ``tether``'s beads and its satellite along the line ``u``
+    moving at ``s q`` (`ltsf_jax.physics.initial.tilted_line`), shape ``(beads + 1,)``.
+
+    Unstretched: every segment at its rest length. ``prestretch``: the chain's static
+    balance with S0 at O, each segment's tension carrying the radial accelerations of
+    everything beyond it, ``T_k = sum_{j >= k} m_j R(s_j)`` with
+    ``R(s) = s |q|^2 + u . (gravity and frame)`` at ``s u`` (the balance of
+    `ltsf_jax.physics.initial.line_balance`, node by node; docs/model.md §10).
+    """
+    graph = graph_of(model)
+    segments = graph.tether_segments(tether)
+    rest = graph.rest[jnp.asarray(segments)]
+    nodes = jnp.asarray([graph.far[k] for k in segments])
+    s = jnp.cumsum(rest)
+    if not prestretch:
+        return s
+    speed2 = sum(qk * qk for qk in q)
+    stiffness = model.kappa * graph.stiffness[jnp.asarray(segments)]
+    for _ in range(iterations):
+        acc = frame_components(0.0, tuple(s * uk for uk in u), tuple(s * qk for qk in q), model)
+        radial = speed2 * s + sum(uk * ak for uk, ak in zip(u, acc))
+        tension = jnp.cumsum((graph.mass[nodes] * radial)[::-1])[::-1]
+        s = jnp.cumsum(rest * (1.0 + tension / stiffness))
+    return s
+
+
+def graph_start(model: Model, theta0, omega_ratio, start: Start) -> Float[Array, "2 n 3"]:
+    """The state of a graph at the start ``(theta0, omega_ratio)`` (docs/model.md §4, §10):
+    S0 at O, each tether's beads and satellite on the straight line through S0 (S1 along
+    ``u``, S2 opposite), moving with it rigidly; equal tethers mirror S1's side, as the
+    massless start does; with a free mother the whole state shifted so that the centre of
+    mass sits at O at rest."""
+    graph = graph_of(model)
+    theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)
+    u, q = tilted_line(model, theta0, w, start.tilt0, start.tilt_rate0)
+    r = jnp.zeros((graph.bodies, 3))
+    v = jnp.zeros((graph.bodies, 3))
+    mirrored = model.bodies is None and bool(
+        jnp.all(graph.mass[3 : 3 + graph.beads] == graph.mass[3 + graph.beads :])
+    )
+    for tether, sign in ((0, 1.0), (1, -1.0)):
+        line, along = [sign * uk for uk in u], [sign * qk for qk in q]
+        if not (mirrored and tether == 1):  # equal tethers: S2's side mirrors S1's, as without beads
+            s = chain_balance(model, line, along, tether, start.prestretch)
+        nodes = jnp.asarray([graph.far[k] for k in graph.tether_segments(tether)])
+        r = r.at[nodes].set(s[:, None] * jnp.stack(line))
+        v = v.at[nodes].set(s[:, None] * jnp.stack(along))
+    if not model.mother_held:
+        total = jnp.sum(graph.mass)
+        r = r - jnp.sum(graph.mass[:, None] * r, axis=0) / total
+        v = v - jnp.sum(graph.mass[:, None] * v, axis=0) / total
+    return jnp.stack([r, v])
