@@ -76,6 +76,11 @@ def test_simulate_with_beads_against_the_chain_integrated_in_an_inertial_frame()
     err = np.max(np.abs(np.asarray(tr.positions_m) - ref))
     assert err < 1e-3, err
     assert float(np.max(tr.segment_tensions_N)) > 0.0  # the chain went taut
+    movie = lj.plotting.animate(tr)  # drawn through its beads: one line per segment, the beads as dots
+    lines = movie.figure.axes[0].lines
+    assert len(lines) == len(segments) + 2 + 3 + 1  # segments, two trails, three satellites, the beads
+    beads_at_start = np.asarray(tr.positions_m[0, 3:]) @ np.asarray(tr.situation.basis).T / 1e3  # km, in the plane
+    np.testing.assert_allclose(lines[-1].get_xydata(), beads_at_start, atol=1e-12)
 
 
 def test_the_graph_field_of_massless_tethers_is_the_full_model():

@@ -26,9 +26,9 @@ OMEGA = np.array([-4.0, -2.0, -1.0, 0.5, 1.5])
 
 @pytest.fixture(scope="module")
 def grid_map(params, tmp_path_factory):
-    """A 3 x 5 store of one orbit with a non-default setting (rtol), read back as a user would."""
+    """A 3 x 5 store of half an orbit with a non-default setting (rtol), read back as a user would."""
     path = tmp_path_factory.mktemp("map") / "map.zarr"
-    lj.sweep_to_store(params, 1, THETA0, OMEGA, path, orbits=1.0, rtol=1e-7, progress=False)
+    lj.sweep_to_store(params, 1, THETA0, OMEGA, path, orbits=0.5, rtol=1e-7, progress=False)
     return lj.open_store(path).load()
 
 
@@ -42,7 +42,7 @@ def click(explorer, theta0, omega_ratio):
 
 def test_a_click_runs_the_nearest_cell_again_with_the_maps_settings_and_a_second_compares(grid_map):
     ex = lj.explore(grid_map)
-    assert ex.settings.options.rtol == 1e-7 and ex.settings.options.orbits == 1.0  # read back from the store
+    assert ex.settings.options.rtol == 1e-7 and ex.settings.options.orbits == 0.5  # read back from the store
     click(ex, 0.05, -1.1)  # nearest grid point: (0.0, -1.0)
     (cell,) = ex.cells
     assert (cell.theta0, cell.omega_ratio) == (0.0, -1.0)
@@ -141,7 +141,7 @@ def test_the_page_in_a_real_browser_hover_shows_the_cell_and_a_tap_changes_the_t
 def test_the_command_line_writes_the_page_and_the_animation(tmp_path, capsys):
     """``ltsf domain --html`` and ``ltsf simulate --animate``, end to end in this process."""
     page, gif = tmp_path / "map.html", tmp_path / "run.gif"
-    assert cli.main(["domain", "--theta0=-0.6:0.6:3", "--omega=-4:1.5:5", "--orbits", "1", "--rtol", "1e-7",
+    assert cli.main(["domain", "--theta0=-0.6:0.6:3", "--omega=-4:1.5:5", "--orbits", "0.5", "--rtol", "1e-7",
                      "--quiet", "--html", str(page), "--examples", "1"]) == 0
     assert f"wrote {page}" in capsys.readouterr().out
     html = page.read_text()

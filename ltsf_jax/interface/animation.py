@@ -50,7 +50,7 @@ class Animation:
     ``save(path)`` writes a GIF or an MP4; in Jupyter it shows itself inline as an HTML5
     video with its own controls (``to_html5``; a looping GIF where ffmpeg is missing);
     ``to_jshtml()`` gives matplotlib's JavaScript player instead (slower: it redraws the
-    whole figure per frame). ``draw(k)`` draws frame ``k`` and returns the drawn body
+    whole figure per frame). ``draw(k)`` draws frame ``k`` and returns the drawn S0, S1, S2
     positions (km, in the axes' coordinates).
 
     Frames are rendered by blitting: the axes, ticks and colour bar are drawn once, then
@@ -162,13 +162,14 @@ def animate(
 ) -> Animation:
     """Animate ``traj``: S0, S1, S2 and the tethers S0–S1, S0–S2 in the orbital frame (km),
     in the situation's plane, or in 3-D where a tether leaves it by more than
-    `TILT_FOR_3D_RAD` (``three_d`` forces either). A taut tether is a solid line coloured by
-    its strain ``d/L - 1``; a slack one is dashed grey. Each sub-satellite leaves a trail of
-    the last ``trail_orbits`` orbits.
+    `TILT_FOR_3D_RAD` (``three_d`` forces either). A taut segment is a solid line coloured by
+    its strain ``d/l - 1``; a slack one is dashed grey. A tether with mass is drawn through
+    its beads (``traj.segments``, docs/model.md §10), the beads as small dots. Each
+    sub-satellite leaves a trail of the last ``trail_orbits`` orbits.
 
     **Arguments:** ``path`` (.gif or .mp4; optional: written at once); ``rest_lengths_m``
-    (the tethers' ``L1, L2``; default ``traj.rest_length_m`` for both; pass
-    ``params.rest_lengths_m`` for unequal tethers); ``fps`` frames per second; the animation
+    (massless tethers' ``L1, L2``; default the trajectory's own ``segments``); ``fps``
+    frames per second; the animation
     lasts ``seconds_per_orbit`` per orbit of the trajectory, so it has
     ``round(orbits * seconds_per_orbit * fps) + 1`` frames, the states in between linearly
     interpolated from the samples.
@@ -185,8 +186,12 @@ def animate(
     frames = int(round(t_orbits[-1] * seconds_per_orbit * fps)) + 1
     times = np.linspace(t_orbits[0], t_orbits[-1], frames)
     pos = np.asarray(traj.positions_m) / 1e3
-    lengths = np.asarray(rest_lengths_m or (traj.rest_length_m,) * 2, dtype=float)
-    strain = np.asarray(traj.tether_distances_m) / lengths - 1.0
+    segments = traj.segments or tuple((0, i + 1, traj.rest_length_m, 0.0) for i in range(2))
+    near, far = (np.array([s[k] for s in segments]) for k in (0, 1))
+    lengths = (
+        np.array([s[2] for s in segments]) if rest_lengths_m is None else np.asarray(rest_lengths_m, float)
+    )
+    strain = np.linalg.norm(pos[:, far] - pos[:, near], axis=-1) * 1e3 / lengths - 1.0
     where = np.interp(times, t_orbits, np.arange(len(t_orbits), dtype=float))  # fractional sample index
     below = np.minimum(where.astype(int), len(t_orbits) - 2)
 
@@ -205,7 +210,7 @@ def animate(
         names = tuple(
             f"{n} (km)" for n in {1: ("x", "z"), 2: ("y", "z"), 3: ("x", "-y")}[traj.situation.number]
         )
-    xy = pos @ axes_of.T  # (n, 3 bodies, 2 or 3)
+    xy = pos @ axes_of.T  # (n, bodies, 2 or 3)
 
     fig = Figure(figsize=(5.2, 5.0), dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
@@ -228,9 +233,10 @@ def animate(
     fig.colorbar(ScalarMappable(norm, cmap), ax=ax, shrink=0.6, label="strain $d/L - 1$ (taut)")
     dims = xy.shape[-1]
     empty = [[] for _ in range(dims)]
-    tethers = [ax.plot(*empty, lw=2)[0] for _ in range(2)]
+    tethers = [ax.plot(*empty, lw=2)[0] for _ in segments]
     trails = [ax.plot(*empty, lw=0.7, alpha=0.6, color=BODY_COLOURS[k])[0] for k in (1, 2)]
     bodies = [ax.plot(*empty, "o", ms=7 if k == 0 else 5, color=BODY_COLOURS[k])[0] for k in range(3)]
+    beads = ax.plot(*empty, ".", ms=3, color="0.3")[0]
     clock = (
         ax.text2D(0.02, 0.95, "", transform=ax.transAxes)
         if three_d
@@ -243,10 +249,10 @@ def animate(
             line.set_3d_properties(points[:, 2])
 
     def draw(k: int) -> np.ndarray:
-        now = at(xy, k)  # (3, dims)
+        now = at(xy, k)  # (bodies, dims)
         eps = at(strain, k)
         for i, line in enumerate(tethers):
-            put(line, now[[0, i + 1]])
+            put(line, now[[near[i], far[i]]])
             taut = eps[i] > 0.0
             line.set_color(cmap(norm(eps[i])) if taut else "0.6")
             line.set_linestyle("-" if taut else "--")
@@ -255,13 +261,14 @@ def animate(
             put(line, xy[window, i + 1])
         for i, line in enumerate(bodies):
             put(line, now[i : i + 1])
+        put(beads, now[3:])
         clock.set_text(f"t = {times[k]:.2f} orbits")
-        return now
+        return now[:3]
 
     draw(0)
     fig.canvas.draw()  # lays the figure out once: each frame then draws without re-solving the layout
     fig.set_layout_engine("none")
-    result = Animation(fig, [*tethers, *trails, *bodies, clock], frames, fps, times, draw)
+    result = Animation(fig, [*tethers, *trails, beads, *bodies, clock], frames, fps, times, draw)
     if target is not None:
         result.save(target)
     return result
