@@ -117,12 +117,9 @@ def graph_start(model: Model, theta0, omega_ratio, start: Start) -> Float[Array,
     u, q = tilted_line(model, theta0, w, start.tilt0, start.tilt_rate0)
     r = jnp.zeros((graph.bodies, 3))
     v = jnp.zeros((graph.bodies, 3))
-    mirrored = model.bodies is None and bool(
-        jnp.all(graph.mass[3 : 3 + graph.beads] == graph.mass[3 + graph.beads :])
-    )
     for tether, sign in ((0, 1.0), (1, -1.0)):
         line, along = [sign * uk for uk in u], [sign * qk for qk in q]
-        if not (mirrored and tether == 1):  # equal tethers: S2's side mirrors S1's, as without beads
+        if not (graph.mirrored and tether == 1):  # equal tethers: S2's side mirrors S1's, as without beads
             s = chain_balance(model, line, along, tether, start.prestretch)
         nodes = jnp.asarray([graph.far[k] for k in graph.tether_segments(tether)])
         r = r.at[nodes].set(s[:, None] * jnp.stack(line))

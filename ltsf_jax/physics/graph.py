@@ -22,7 +22,8 @@ class Graph(eqx.Module):
     """Bodies and segments (module docstring): ``mass`` (n,) over ``m1``; ``rest`` (s,) the
     segments' rest lengths over ``L1``; ``stiffness`` (s,) their ``EA`` over ``EA1``;
     ``near``, ``far`` (static) the body indices each segment joins; ``beads`` (static) the
-    interior beads per tether of a bead chain (`bead_chain`)."""
+    interior beads per tether of a bead chain (`bead_chain`); ``mirrored`` (static): S2's
+    side is S1's mirror image (equal bodies, tethers and tether masses)."""
 
     mass: Float[Array, " n"]
     rest: Float[Array, " s"]
@@ -30,6 +31,7 @@ class Graph(eqx.Module):
     near: tuple[int, ...] = eqx.field(static=True)
     far: tuple[int, ...] = eqx.field(static=True)
     beads: int = eqx.field(static=True, default=0)
+    mirrored: bool = eqx.field(static=True, default=False)
 
     @property
     def bodies(self) -> int:
@@ -62,4 +64,5 @@ def bead_chain(ratios, tether_mass: tuple[float, float], beads: int) -> Graph:
         rest += [length / per] * per
         stiffness += [ea] * per
     f = lambda v: jnp.asarray(v, dtype=float)
-    return Graph(f(masses), f(rest), f(stiffness), tuple(near), tuple(far), beads)
+    mirrored = ratios is None and tether_mass[0] == tether_mass[1]
+    return Graph(f(masses), f(rest), f(stiffness), tuple(near), tuple(far), beads, mirrored)
