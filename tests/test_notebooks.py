@@ -2,9 +2,9 @@
 
 Each jupytext source ``notebooks/NN_*.py`` is converted and run in a fresh kernel with
 ``LTSF_SMOKE=1`` by the same function as ``notebooks/run.py``; nothing is written (the
-committed ``.ipynb`` are regenerated with ``python notebooks/run.py``). The testbed
-notebook runs in the default set, the paper and explorer notebooks (whose APIs the other
-tests cover) with ``-m slow``.
+committed ``.ipynb`` are regenerated with ``python notebooks/run.py``). All three run
+with ``-m slow`` (25 s to 2.5 minutes each; the APIs they call are covered by the other
+tests); the default set checks that the sources are there and named as the README says.
 """
 
 import importlib.util
@@ -36,7 +36,7 @@ def test_all_notebooks_found():
     assert [p.stem for p in SOURCES] == ["01_reproduce_paper", "02_testbed", "03_explore"]
 
 
-FAST = {"02_testbed"}  # the other two take 1.5-2.5 minutes each at smoke size on 2 cores: `-m slow`
+FAST: set[str] = set()  # 02 takes 25 s, 01 and 03 1.5-2.5 minutes each at smoke size on 2 cores: `-m slow`
 
 
 @pytest.mark.parametrize("source", [pytest.param(p, marks=() if p.stem in FAST else pytest.mark.slow) for p in SOURCES],

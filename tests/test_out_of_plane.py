@@ -62,6 +62,7 @@ def test_tilts_that_make_no_sense_are_refused():
         lj.testbed.simulate_testbed(tb, 1, 0.0, -1.0, orbits=0.1, tilt0_rad=0.1)
 
 
+@pytest.mark.slow  # 15 s; the tilted start against the inertial frame and the multipliers run in the default set
 def test_a_sweep_records_how_far_each_run_left_the_plane(params):
     """``max_tilt``: the loop's largest tilt over every step; against the trajectory's tilt
     sampled densely (a lower bound, within 1e-3 of it), 0 exactly for an in-plane sweep,

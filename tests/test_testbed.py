@@ -45,7 +45,7 @@ def _dimensionless(traj, length_m):
     return np.asarray(traj.t_s * W), np.asarray(traj.positions_m / length_m), np.asarray(traj.velocities_m_s / (W * length_m))
 
 
-@pytest.mark.slow  # 17 s; the virtual experiment's classes run in the default set
+@pytest.mark.slow  # 17 s; the virtual experiment's class at -2.0 runs in the default set
 @settings(deadline=None, max_examples=5)
 @given(
     mass_kg=st.floats(1e2, 1e5),
@@ -138,7 +138,7 @@ def test_initial_state_is_spec_section_4(paper_rig):
     assert np.all(np.asarray(y[:, 0]) == 0)
 
 
-@pytest.mark.parametrize("omega_ratio", [pytest.param(-1.2, marks=pytest.mark.slow), -1.6, -2.0])  # -1.2: 14 s
+@pytest.mark.parametrize("omega_ratio", [pytest.param(-1.2, marks=pytest.mark.slow), pytest.param(-1.6, marks=pytest.mark.slow), -2.0])  # -1.2: 14 s, -1.6: 10 s
 def test_virtual_experiment_gives_the_orbital_class(paper_rig, params, omega_ratio):
     """docs/model.md §8/issue: the experiment (one 150 s run, ~1.2 orbits) classifies like the orbit."""
     rec = run_experiment(paper_rig, 1, 0.0, omega_ratio)
