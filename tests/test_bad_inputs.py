@@ -71,6 +71,8 @@ BEFORE_JAX = [
     (["simulate", "--animate", "/tmp/run.avi"], "unknown animation format '.avi'; use one of .gif, .mp4"),
     (["simulate", "--animate", "/nonexistent/run.gif"], "the folder /nonexistent does not exist"),
     (["simulate", "--fps", "0.5"], "fps must be an integer >= 1"),
+    (["simulate", "--beads", "1.5"], "beads must be an integer >= 0"),
+    (["simulate", "--tether-mass-kg", "-5"], "tether_mass_kg must be finite and >= 0"),
     (["domain", "--executor", "ray"], "--executor ray and --address need --store"),
     (["simulate", "--dtype", "float32"], "unrecognized arguments: --dtype float32"),
 ]

@@ -153,7 +153,7 @@ def simulate(args):
 
     matplotlib.use("Agg")
     params = params_of(args)
-    options = options_of(args, prestretch=args.prestretch, model=args.model)
+    options = options_of(args, prestretch=args.prestretch, model=args.model, beads=args.beads)
     traj = simulate(params, args.situation, args.theta0, args.omega, options)
     d = np.asarray(traj.tether_distances_m)
     J = np.asarray(traj.jacobi_m2_s2(params))
@@ -172,7 +172,9 @@ def simulate(args):
         )
     else:
         print("  Jacobi integral: none on an eccentric orbit (docs/model.md §9)")
-    if args.model == "full":
+    if args.beads:
+        print("  motion class: not judged (the batched loop takes no beads in this version)")
+    elif args.model == "full":
         diag = diagnose(params, args.situation, args.theta0, args.omega, options.replace(model=None))
         print(f"  motion class (docs/model.md §7): {Motion(int(classify(diag))).label}")
     if args.plot:
@@ -190,7 +192,6 @@ def simulate(args):
 
         movie = animate(
             traj,
-            rest_lengths_m=params.rest_lengths_m,
             fps=args.fps,
             title=f"situation {args.situation}: theta0 = {args.theta0:g}, omega0/Omega = {args.omega:g}",
         )

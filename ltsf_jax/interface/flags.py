@@ -37,15 +37,17 @@ def checked(check, name: str, *args):
     return parse
 
 
-def per_entry(name: str, count: int, what: str):
+def per_entry(name: str, count: int, what: str, check=None):
     """An argparse ``type`` for a parameter given once or once per body/tether: ``20000`` or
-    ``20000,1000,1000`` (`ltsf_jax.core.validation.check_per_entry`)."""
+    ``20000,1000,1000`` (`ltsf_jax.core.validation.check_per_entry`, each entry by ``check``)."""
 
     def parse(text: str):
         parts = text.split(",")
         try:
             numbers = [validation.parse_number(name, p) for p in parts]
-            return validation.check_per_entry(name, numbers[0] if len(numbers) == 1 else numbers, count, what)
+            return validation.check_per_entry(
+                name, numbers[0] if len(numbers) == 1 else numbers, count, what, check
+            )
         except ValueError as err:
             raise argparse.ArgumentTypeError(str(err)) from None
 
@@ -250,6 +252,7 @@ def params_of(args):
         axial_stiffness_N=args.axial_stiffness_N,
         orbit_rate_rad_s=args.orbit_rate_rad_s,
         eccentricity=args.eccentricity,
+        tether_mass_kg=getattr(args, "tether_mass_kg", 0.0),  # simulate's flag (docs/model.md §10)
     )
 
 
