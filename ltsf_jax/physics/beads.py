@@ -15,11 +15,11 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .dynamics import Model, frame_components
+from .dynamics import Model, frame_components, not_conserved
 from .graph import Graph
 from .gravity import tidal_potential_components
 from .initial import Start, tilted_line
-from .tether import positive_part
+from .tether import elastic_energy_components, pull_components
 
 
 def graph_of(model: Model) -> Graph:
@@ -28,17 +28,11 @@ def graph_of(model: Model) -> Graph:
     return model.graph
 
 
-def separations(r: Float[Array, "n 3"], graph: Graph) -> tuple[Array, Array]:
-    """``(sep, d)``: each segment's vector from its near to its far body, and its length."""
-    sep = r[jnp.asarray(graph.far)] - r[jnp.asarray(graph.near)]
-    return sep, jnp.sqrt(jnp.sum(sep * sep, axis=-1))
-
-
-def tensions(y: Float[Array, "2 n 3"], model: Model) -> Float[Array, " s"]:
-    """Each segment's tension per unit mass of S1, units ``Omega^2 L0``: ``kappa s_k max(d_k/l_k - 1, 0)``."""
-    graph = graph_of(model)
-    _, d = separations(y[0], graph)
-    return model.kappa * graph.stiffness * positive_part(d / graph.rest - 1.0, model.smoothing)
+def segment_ends(r: Float[Array, "... n 3"], graph: Graph) -> tuple[tuple, tuple]:
+    """``(far, near)``: each segment's far and near end positions, as components (tether
+    law of `ltsf_jax.physics.tether`), any leading batch dims."""
+    far, near = r[..., jnp.asarray(graph.far), :], r[..., jnp.asarray(graph.near), :]
+    return tuple(far[..., k] for k in range(3)), tuple(near[..., k] for k in range(3))
 
 
 def graph_vector_field(tau, y: Float[Array, "2 n 3"], model: Model) -> Float[Array, "2 n 3"]:
@@ -46,9 +40,12 @@ def graph_vector_field(tau, y: Float[Array, "2 n 3"], model: Model) -> Float[Arr
     graph = graph_of(model)
     r, v = y[0], y[1]
     acc = jnp.stack(frame_components(tau, tuple(r.T), tuple(v.T), model), axis=-1)
-    sep, d = separations(r, graph)
-    pull = (tensions(y, model) / d)[:, None] * sep  # on the near end, towards the far one
-    force = jnp.zeros_like(r).at[jnp.asarray(graph.near)].add(pull).at[jnp.asarray(graph.far)].add(-pull)
+    # the tether law of the full model, once per segment: the far end's pull towards the near one
+    stiffness = model.kappa * graph.stiffness
+    pull = jnp.stack(
+        pull_components(*segment_ends(r, graph), stiffness, model.smoothing, graph.rest), axis=-1
+    )
+    force = jnp.zeros_like(r).at[jnp.asarray(graph.far)].add(pull).at[jnp.asarray(graph.near)].add(-pull)
     acc = acc + force / graph.mass[:, None]
     axis = model.situation.suppressed_axis
     if axis is not None and model.control == "ideal":
@@ -70,13 +67,12 @@ def graph_jacobi(y: Float[Array, "... 2 n 3"], model: Model) -> Float[Array, ...
     potential = jnp.sum(
         graph.mass * tidal_potential_components(r[..., 0], r[..., 1], r[..., 2], model.rho), axis=-1
     )
-    sep = r[..., jnp.asarray(graph.far), :] - r[..., jnp.asarray(graph.near), :]
-    strain = jnp.sqrt(jnp.sum(sep * sep, axis=-1)) / graph.rest - 1.0
-    elastic = 0.5 * jnp.sum(
-        model.kappa * graph.stiffness * graph.rest * jnp.maximum(strain, 0.0) ** 2, axis=-1
+    far, near = segment_ends(r, graph)
+    dx, dy, dz = (f - n for f, n in zip(far, near))
+    elastic = jnp.sum(
+        elastic_energy_components(dx, dy, dz, model.kappa * graph.stiffness, graph.rest), axis=-1
     )
-    total = kinetic + potential + elastic
-    return total * jnp.nan if model.eccentric else total
+    return not_conserved(kinetic + potential + elastic, model)
 
 
 def chain_balance(model: Model, u, q, tether: int, prestretch: bool, iterations: int = 8) -> Array:

@@ -19,6 +19,7 @@ strain, e.g. 1e-6); ``delta = 0`` (the default) is the exact tension-only law.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any  # a float or an array, per tether or per segment
 
 import jax
 import jax.numpy as jnp
@@ -45,7 +46,9 @@ def positive_part(e: Float[Array, ...], smoothing: float = 0.0) -> Float[Array, 
     return smoothing * jax.nn.softplus(e / smoothing)
 
 
-def separation_and_strain(far: tuple, near: tuple | None = None, rest=1.0) -> tuple[tuple, Array, Array]:
+def separation_and_strain(
+    far: tuple, near: tuple | None = None, rest: Any = 1.0
+) -> tuple[tuple, Array, Array]:
     """``(sep, d, d/rest - 1)`` of a tether from its near end to its far end (components in
     units of ``L0``, any equal shapes; ``near=None``: the origin; a component may be the
     Python constant 0.0); ``rest``: its rest length in units of ``L0`` (docs/model.md §9.2).
@@ -66,7 +69,13 @@ def separation_and_strain(far: tuple, near: tuple | None = None, rest=1.0) -> tu
     return tuple(map(narrow, sep)), narrow(d), narrow((d2 - ell * ell) / (ell * (d + ell)))
 
 
-def pull_components(far: Sequence, near: Sequence | None = None, kappa=1.0, smoothing: float = 0.0, rest=1.0):
+def pull_components(
+    far: Sequence,
+    near: Sequence | None = None,
+    kappa: Any = 1.0,
+    smoothing: float = 0.0,
+    rest: Any = 1.0,
+):
     """Acceleration ``-kappa max(d/rest - 1, 0) sep/d`` of a tether's far end (P3, P4), per
     component.
 
@@ -80,7 +89,7 @@ def pull_components(far: Sequence, near: Sequence | None = None, kappa=1.0, smoo
     return t * sep[0], t * sep[1], t * sep[2]
 
 
-def elastic_energy_components(dx, dy, dz, kappa, rest=1.0) -> Array:
+def elastic_energy_components(dx, dy, dz, kappa, rest: Any = 1.0) -> Array:
     """Stored energy per unit mass ``kappa rest max(d/rest - 1, 0)^2 / 2`` (units
     ``Omega^2 L0^2``) of a tether with separation ``(dx, dy, dz)`` and rest length ``rest``
     in units of ``L0``.
