@@ -1,11 +1,12 @@
 """Animations of a trajectory: the bodies and tethers moving, drawn slack or taut by their
 strain, with a trail and the time in orbits; to GIF (pillow), MP4 (ffmpeg, from
-``imageio-ffmpeg``) or inline in Jupyter (``to_jshtml``).
+``imageio-ffmpeg``) or inline in Jupyter (an HTML5 video, or matplotlib's player by ``to_jshtml``).
 """
 
 from __future__ import annotations
 
 import base64
+import importlib.util
 import math
 import tempfile
 import warnings
@@ -23,24 +24,12 @@ from matplotlib.figure import Figure
 from PIL import Image
 
 from ..solvers.integrate import Trajectory
-from .outputs import EXPLORE_EXTRA, check_animation_output
+from .outputs import check_animation_output
 
 TILT_FOR_3D_RAD = 0.05
 """A trajectory whose tethers leave the situation's plane by more than this is drawn in 3-D."""
 BODY_COLOURS = ("k", "C0", "C3")
 STRAIN_CMAP = "plasma"
-
-
-def ffmpeg_path() -> str:
-    """The ffmpeg binary that ``imageio-ffmpeg`` ships; a one-line `ImportError` saying
-    what to install where it is missing."""
-    try:
-        import imageio_ffmpeg  # optional (the extra 'explore'): only an .mp4 needs it
-    except ImportError:
-        raise ImportError(
-            f"an .mp4 animation needs ffmpeg from imageio-ffmpeg: {EXPLORE_EXTRA} (or save a .gif)"
-        ) from None
-    return imageio_ffmpeg.get_ffmpeg_exe()
 
 
 class Animation:
@@ -98,8 +87,7 @@ class Animation:
                 optimize=False,
             )
             return p
-        ffmpeg_path()
-        import imageio_ffmpeg  # optional: checked on the line above
+        import imageio_ffmpeg  # optional: check_animation_output above said which extra installs it
 
         frames = self.rgb_frames()
         first = next(frames)
@@ -126,14 +114,13 @@ class Animation:
         """An HTML5 ``<video>`` element with the MP4 embedded (a looping ``<img>`` GIF where
         ffmpeg is missing)."""
         with tempfile.TemporaryDirectory() as tmp:
-            try:
-                ffmpeg_path()
+            if importlib.util.find_spec("imageio_ffmpeg") is not None:
                 kind, mime, tag = (
                     "mp4",
                     "video/mp4",
                     '<video controls autoplay loop src="data:{};base64,{}"></video>',
                 )
-            except ImportError:
+            else:
                 kind, mime, tag = "gif", "image/gif", '<img src="data:{};base64,{}"/>'
             path = self.save(Path(tmp) / f"animation.{kind}")
             return tag.format(mime, base64.b64encode(path.read_bytes()).decode("ascii"))
@@ -186,12 +173,12 @@ def animate(
     frames = int(round(t_orbits[-1] * seconds_per_orbit * fps)) + 1
     times = np.linspace(t_orbits[0], t_orbits[-1], frames)
     pos = np.asarray(traj.positions_m) / 1e3
-    segments = traj.segments or tuple((0, i + 1, traj.rest_length_m, 0.0) for i in range(2))
+    segments = traj.tether_segments
     near, far = (np.array([s[k] for s in segments]) for k in (0, 1))
-    lengths = (
-        np.array([s[2] for s in segments]) if rest_lengths_m is None else np.asarray(rest_lengths_m, float)
-    )
-    strain = np.linalg.norm(pos[:, far] - pos[:, near], axis=-1) * 1e3 / lengths - 1.0
+    if rest_lengths_m is None:
+        strain = np.asarray(traj.segment_strains)
+    else:  # massless tethers of the given lengths
+        strain = np.asarray(traj.tether_distances_m) / np.asarray(rest_lengths_m, float) - 1.0
     where = np.interp(times, t_orbits, np.arange(len(t_orbits), dtype=float))  # fractional sample index
     below = np.minimum(where.astype(int), len(t_orbits) - 2)
 

@@ -88,13 +88,6 @@ def diagnostics_rows(cell: Cell) -> list[tuple[str, str]]:
     ]
 
 
-def plane_km(traj: Trajectory) -> np.ndarray:
-    """S1 and S2 relative to S0 in the situation's plane (``e_a``, ``e_b``), km: shape (n, 2, 2),
-    indexed [time, S1/S2, a/b]."""
-    rel = np.asarray(traj.positions_m[:, 1:, :] - traj.positions_m[:, :1, :])
-    return rel @ np.asarray(traj.situation.basis).T / 1e3
-
-
 def strains(traj: Trajectory, rest_lengths_m: tuple[float, float]) -> np.ndarray:
     """Each tether's strain ``d_0i/L_i - 1`` over time, shape (n, 2); negative when slack."""
     return np.asarray(traj.tether_distances_m) / np.asarray(rest_lengths_m) - 1.0

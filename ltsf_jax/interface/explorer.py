@@ -23,9 +23,9 @@ from matplotlib.figure import Figure
 
 from ..analyses.schema import map_settings
 from .animation import animate
-from .cells import Cell, diagnostics_rows, plane_km, run_cell, strains
+from .cells import Cell, diagnostics_rows, run_cell, strains
 from .outputs import EXPLORE_EXTRA
-from .plotting import domain_map
+from .plotting import domain_map, plane_km
 
 SELECTION_COLOURS = ("black", "magenta")
 """The first and second selected cell, on the map and in the panels."""

@@ -14,9 +14,9 @@ import numpy as np
 
 from ..analyses.classify import Motion
 from ..analyses.schema import map_settings
-from .cells import Cell, diagnostics_rows, example_cells, plane_km, run_cell, strains
+from .cells import Cell, diagnostics_rows, example_cells, run_cell, strains
 from .outputs import EXPLORE_EXTRA, check_html_output
-from .plotting import COLOURS, asymmetry
+from .plotting import COLOURS, asymmetry, plane_km
 
 TOOLTIP_FIELDS = (
     ("theta0 (rad)", "theta0", "{0.0000}"),

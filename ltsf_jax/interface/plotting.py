@@ -27,6 +27,7 @@ __all__ = [
     "distances_and_spin",
     "domain_map",
     "lambda_max_curve",
+    "plane_km",
     "to_html",
     "trajectory_plane",
     "trajectory_summary",
@@ -77,18 +78,17 @@ def domain_map(ds, ax=None, title: str | None = None):
     return ax
 
 
-def _plane(traj):
-    """In-plane coordinates ``(a, b)`` of S1 and S2 relative to S0, m."""
-    basis = traj.situation.basis
-    rel = np.asarray(traj.positions_m[:, 1:, :] - traj.positions_m[:, :1, :])
-    return rel @ basis.T  # (n, 2 bodies, 2 axes)
+def plane_km(traj) -> np.ndarray:
+    """S1 and S2 relative to S0 in the situation's plane (``e_a``, ``e_b``), km: shape (n, 2, 2),
+    indexed [time, S1/S2, a/b]."""
+    return np.asarray(traj.separations_m) @ np.asarray(traj.situation.basis).T / 1e3
 
 
 def trajectory_plane(traj, ax=None):
     """S1 and S2 relative to S0 in the situation's plane (``e_a`` right, ``e_b`` up), km."""
     if ax is None:
         _, ax = plt.subplots(figsize=(4.5, 4.5), constrained_layout=True)
-    ab = _plane(traj) / 1e3
+    ab = plane_km(traj)
     for k, colour in ((0, "C0"), (1, "C3")):
         ax.plot(ab[:, k, 0], ab[:, k, 1], lw=0.6, color=colour, label=f"S{k + 1}")
     ax.plot([0], [0], "ko", ms=4, label="S0")

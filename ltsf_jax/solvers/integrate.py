@@ -93,22 +93,38 @@ class Trajectory(eqx.Module):
     @property
     def tether_distances_m(self) -> Float[Array, "n 2"]:
         """``(d01, d02)``: distances S0–S1 and S0–S2, m."""
-        rel = self.positions_m[:, 1:3, :] - self.positions_m[:, :1, :]
-        return jnp.linalg.norm(rel, axis=-1)
+        return jnp.linalg.norm(self.separations_m, axis=-1)
+
+    @property
+    def separations_m(self) -> Float[Array, "n 2 3"]:
+        """S1 and S2 relative to S0, m (orbital frame)."""
+        return self.positions_m[:, 1:3, :] - self.positions_m[:, :1, :]
+
+    @property
+    def tether_segments(self) -> tuple[tuple[int, int, float, float], ...]:
+        """`segments`; for a trajectory made without them (the testbed's), the two tethers
+        S0–S1, S0–S2 of ``rest_length_m``, their ``EA`` unknown (NaN)."""
+        return self.segments or tuple((0, i + 1, self.rest_length_m, math.nan) for i in range(2))
+
+    @property
+    def segment_strains(self) -> Float[Array, "n segments"]:
+        """Each segment's strain ``d/l - 1`` over time (`tether_segments`); negative when slack."""
+        near, far, rest = (jnp.asarray(c) for c in list(zip(*self.tether_segments))[:3])
+        return (
+            jnp.linalg.norm(self.positions_m[:, far, :] - self.positions_m[:, near, :], axis=-1) / rest - 1.0
+        )
 
     @property
     def segment_tensions_N(self) -> Float[Array, "n segments"]:
         """Each segment's tension ``EA max(d/l - 1, 0)`` over time, N (`segments`)."""
-        near, far, rest, ea = (jnp.asarray(c) for c in zip(*self.segments))
-        d = jnp.linalg.norm(self.positions_m[:, far, :] - self.positions_m[:, near, :], axis=-1)
-        return ea * jnp.maximum(d / rest - 1.0, 0.0)
+        return jnp.asarray([s[3] for s in self.tether_segments]) * jnp.maximum(self.segment_strains, 0.0)
 
     @property
     def tilt_rad(self) -> Float[Array, "n 2"]:
         """Out-of-plane angle of each tether S0-S1, S0-S2 (rad): ``asin(sep . n / |sep|)``
         with ``n`` the situation's plane normal (`ltsf_jax.physics.initial.normal_axis`;
         docs/model.md §4)."""
-        rel = self.positions_m[:, 1:3, :] - self.positions_m[:, :1, :]
+        rel = self.separations_m
         n = jnp.asarray(normal_axis(self.situation))
         return jnp.arcsin(jnp.clip(rel @ n / jnp.linalg.norm(rel, axis=-1), -1.0, 1.0))
 
