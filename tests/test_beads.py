@@ -146,6 +146,37 @@ def test_the_jacobi_integral_is_conserved_with_beads():
     assert bool(tr.success) and np.max(np.abs(J - J[0])) < 1e-7 * abs(J[0]), np.max(np.abs(J - J[0])) / abs(J[0])
 
 
+def test_the_batched_loop_with_beads_against_the_simulated_trajectory():
+    """`diagnose` with 2 beads per tether (the default splitting, and Tsit5) against the
+    diagnostics read off `simulate`'s densely saved trajectory (itself checked against the
+    inertial chain above): a spin from the unstretched start whose segments go slack and
+    taut again, the mother free, a tenth of an orbit (beyond, slack bounces make the two
+    solves part by a metre by 0.2 orbit, as any two solves of this sensitive motion do). The slack measure is the tethers'
+    own: the share of the time with any segment shorter than its rest length."""
+    p = lj.FormationParams(tether_mass_kg=M_KG)
+    kw = dict(orbits=0.1, beads=2)
+    tr = lj.simulate(p, 1, 0.4, 1.0, n_save=2001, rtol=1e-10, atol=1e-11, **kw)
+    L = P.rest_length_m
+    d = np.linalg.norm(np.asarray(tr.positions_m[:, 1:3] - tr.positions_m[:, :1]), axis=-1) / L
+    slack = np.any(np.asarray(tr.segment_strains) < 0.0, axis=1)
+    alpha = np.asarray(tr.angle_rad)
+    assert 0.1 < slack.mean() < 0.9  # slack and taut in turn
+    split = lj.diagnose(p, 1, 0.4, 1.0, **kw)
+    tsit5 = lj.diagnose(p, 1, 0.4, 1.0, solver="tsit5", rtol=1e-10, atol=1e-11, **kw)
+    # Tsit5 to its tolerance (the loop sees every step, the samples may miss a minimum by 5e-4);
+    # the splitting's step h omega_max = 1.5 resolves the chain's fastest waves coarsely
+    for diag, dist_tol, angle_tol, slack_tol in ((tsit5, 5e-4, 1e-6, 0.01), (split, 2e-4, 2e-5, 0.03)):
+        assert int(diag.status) == 0
+        for got, sampled in ((diag.min_distance_01, d[:, 0].min()), (diag.min_distance_02, d[:, 1].min())):
+            assert sampled - dist_tol < float(got) < sampled + (1e-6 if diag is tsit5 else dist_tol)
+        assert float(diag.max_abs_angle) == pytest.approx(np.abs(alpha).max(), abs=angle_tol)
+        assert float(diag.slack_fraction) == pytest.approx(slack.mean(), abs=slack_tol)
+    # the splitting's step, by hand (docs/model.md §10): a bead of M/2 between two segments of
+    # EA/(L/3) is the fastest body, omega_max^2 = 2 kappa (3 + 3)/(0.1/2), at h omega_max = 1.5
+    steps_per_orbit = 1024 * math.ceil(2 * math.pi * math.sqrt(2 * P.kappa * 6 / 0.05) / 1.5 / 1024)
+    assert int(split.num_steps) == math.ceil(0.1 * steps_per_orbit)
+
+
 @pytest.mark.parametrize("make, match", [
     (lambda: lj.FormationParams(tether_mass_kg=-1.0), "tether_mass_kg must be finite and >= 0"),
     (lambda: lj.FormationParams(tether_mass_kg=(1.0, math.nan)), r"tether_mass_kg\[1\] must be finite and >= 0"),
@@ -156,7 +187,10 @@ def test_the_jacobi_integral_is_conserved_with_beads():
     (lambda: lj.simulate(P, 1, 0.0, -1.0, beads=2), "beads = 2 needs a mass on both tethers"),
     (lambda: lj.simulate(lj.FormationParams(tether_mass_kg=(10.0, 0.0)), 1, 0.0, -1.0, beads=2), "needs a mass on both"),
     (lambda: lj.simulate(lj.FormationParams(tether_mass_kg=10.0), 1, 0.0, -1.0), "needs beads >= 1"),
-    (lambda: lj.sweep(lj.FormationParams(tether_mass_kg=10.0), 1, [0.0], [-1.0], beads=2), "run in simulate only"),
+    (lambda: lj.sweep(lj.FormationParams(tether_mass_kg=10.0), 1, [0.0], [-1.0], beads=2, dtype="float32"), "float64"),
+    (lambda: lj.diagnose(lj.FormationParams(tether_mass_kg=10.0), 1, 0.0, -1.0, beads=2, steps_per_orbit=4096),
+     r"steps_per_orbit = 4096 steps the tethers' fastest mode .* use steps_per_orbit >= \d+"),
+    (lambda: lj.critical_omega(lj.FormationParams(tether_mass_kg=10.0), 1, beads=2), "method='bisection'"),
     (lambda: lj.periodic_orbit(lj.FormationParams(tether_mass_kg=10.0), 1, 0.0, -1.0, beads=2), "beads"),
 ])
 def test_bad_bead_settings_are_one_line_errors(make, match):

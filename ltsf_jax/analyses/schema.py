@@ -180,7 +180,8 @@ def attributes(
             "rtol": float(resolved_field(o.rtol, "rtol")),
             "atol": float(resolved_field(o.atol, "atol")),
             "max_steps": int(resolved_field(o.max_steps, "max_steps")),
-            "steps_per_orbit": int(o.steps_per_orbit),
+            "steps_per_orbit": int(resolved_field(o.steps_per_orbit, "steps_per_orbit")),
+            "beads": int(o.beads),
             "true_anomaly0_rad": float(o.true_anomaly0_rad),
             "tilt0_rad": float(o.tilt0_rad),
             "tilt_rate0": float(o.tilt_rate0),
@@ -225,6 +226,7 @@ OPTION_ATTRS = (
     "tilt_rate0",
     "dtype",
     "early_exit",
+    "beads",
 )
 """The `RunOptions` fields that `attributes` records, by the same names."""
 

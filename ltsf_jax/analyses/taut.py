@@ -138,6 +138,11 @@ def taut_search(record: RunRecord, search: SearchOptions) -> CriticalResult:
     """`critical_omega` of ``record``'s runs (resolved with ``prestretch=True``)."""
     if search.method == "bisection":
         return class_search(record, search)
+    if record.options.beads:
+        raise ValueError(
+            f"beads = {record.options.beads}: the gradient search's taut indicator integrates massless "
+            "tethers (docs/model.md §7.1); tethers with mass take the class search: method='bisection'"
+        )
     indicator = search.indicator.for_run(record)
     line = ClassLine(record, search)
     line.coarse(search.lo, search.hi, search.step)

@@ -12,14 +12,16 @@ the full model.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .dynamics import Model, frame_components, not_conserved
 from .graph import Graph
 from .gravity import tidal_potential_components
-from .initial import Start, tilted_line
-from .tether import elastic_energy_components, pull_components
+from .initial import Start, initial_state, tilted_line
+from .tether import elastic_energy_components, in_dtype_of, pull_components
 
 
 def graph_of(model: Model) -> Graph:
@@ -28,51 +30,92 @@ def graph_of(model: Model) -> Graph:
     return model.graph
 
 
-def segment_ends(r: Float[Array, "... n 3"], graph: Graph) -> tuple[tuple, tuple]:
+def ends(u, index: tuple[int, ...]):
+    """Component ``u`` (an array over the bodies, any leading batch dims, or the Python 0.0
+    of a dropped component) at the bodies ``index``."""
+    return u if isinstance(u, float) else u[..., jnp.asarray(index)]
+
+
+def segment_ends(r: Sequence, graph: Graph) -> tuple[tuple, tuple]:
     """``(far, near)``: each segment's far and near end positions, as components (tether
-    law of `ltsf_jax.physics.tether`), any leading batch dims."""
-    far, near = r[..., jnp.asarray(graph.far), :], r[..., jnp.asarray(graph.near), :]
-    return tuple(far[..., k] for k in range(3)), tuple(near[..., k] for k in range(3))
+    law of `ltsf_jax.physics.tether`), from the bodies' position components ``r``."""
+    return tuple(ends(u, graph.far) for u in r), tuple(ends(u, graph.near) for u in r)
+
+
+def graph_acceleration(tau, r: Sequence, v: Sequence, model: Model) -> list:
+    """The bodies' accelerations (module docstring; docs/model.md §10) from their position
+    and velocity components ``r``, ``v`` (arrays over the bodies, or the Python 0.0 of a
+    component a layout drops), as three components.
+
+    The segments' pulls are summed onto their ends by the graph's incidence matrix
+    (`Graph.incidence`): a matrix product, where a scatter-add would serialise on a CPU.
+    """
+    graph = graph_of(model)
+    acc = frame_components(tau, r, v, model)
+    # the tether law of the full model, once per segment: the far end's pull towards the near one
+    pull = pull_components(
+        *segment_ends(r, graph), model.kappa * graph.stiffness, model.smoothing, graph.rest
+    )
+    incidence = jnp.asarray(graph.incidence(), dtype=graph.mass.dtype)
+    acc = [a + (p @ incidence) / graph.mass for a, p in zip(acc, pull)]
+    axis = model.situation.suppressed_axis
+    if axis is not None and model.control == "ideal":
+        acc[axis] = jnp.zeros_like(acc[axis])
+    elif axis is not None and model.control == "pd":
+        acc[axis] = acc[axis] - model.kp * r[axis] - model.kd * v[axis]
+    if model.mother_held:  # S0 is body 0
+        free = jnp.asarray([0.0] + [1.0] * (graph.bodies - 1), dtype=graph.mass.dtype)
+        acc = [a * free for a in acc]
+    return acc
 
 
 def graph_vector_field(tau, y: Float[Array, "2 n 3"], model: Model) -> Float[Array, "2 n 3"]:
     """Time derivative of a formation graph's state (module docstring; docs/model.md §10)."""
-    graph = graph_of(model)
     r, v = y[0], y[1]
-    acc = jnp.stack(frame_components(tau, tuple(r.T), tuple(v.T), model), axis=-1)
-    # the tether law of the full model, once per segment: the far end's pull towards the near one
-    stiffness = model.kappa * graph.stiffness
-    pull = jnp.stack(
-        pull_components(*segment_ends(r, graph), stiffness, model.smoothing, graph.rest), axis=-1
-    )
-    force = jnp.zeros_like(r).at[jnp.asarray(graph.far)].add(pull).at[jnp.asarray(graph.near)].add(-pull)
-    acc = acc + force / graph.mass[:, None]
-    axis = model.situation.suppressed_axis
-    if axis is not None and model.control == "ideal":
-        acc = acc.at[:, axis].set(0.0)
-    elif axis is not None and model.control == "pd":
-        acc = acc.at[:, axis].add(-model.kp * r[:, axis] - model.kd * v[:, axis])
-    if model.mother_held:
-        acc = acc.at[0].set(0.0)
-    return jnp.stack([v, acc])
+    acc = graph_acceleration(tau, tuple(r.T), tuple(v.T), model)
+    return jnp.stack([v, jnp.stack(acc, axis=-1)])
 
 
-def graph_jacobi(y: Float[Array, "... 2 n 3"], model: Model) -> Float[Array, ...]:
-    """The Jacobi integral of a graph per unit mass of S1, units ``Omega^2 L0^2``:
-    ``sum_b m_b (|v_b|^2/2 + U(r_b)) + sum_k kappa s_k l_k max(d_k/l_k - 1, 0)^2 / 2``
-    (docs/model.md §6, §10); NaN on an eccentric orbit."""
+def graph_jacobi_components(r: Sequence, v: Sequence, model: Model) -> Array:
+    """`graph_jacobi` on the bodies' position and velocity components (arrays over the
+    bodies, any leading batch dims, or the Python 0.0 of a dropped component)."""
     graph = graph_of(model)
-    r, v = y[..., 0, :, :], y[..., 1, :, :]
-    kinetic = 0.5 * jnp.sum(graph.mass * jnp.sum(v * v, axis=-1), axis=-1)
-    potential = jnp.sum(
-        graph.mass * tidal_potential_components(r[..., 0], r[..., 1], r[..., 2], model.rho), axis=-1
-    )
+    speed2 = sum(u * u for u in v)
+    kinetic = 0.5 * jnp.sum(graph.mass * speed2, axis=-1)
+    potential = jnp.sum(graph.mass * tidal_potential_components(*r, model.rho), axis=-1)
     far, near = segment_ends(r, graph)
     dx, dy, dz = (f - n for f, n in zip(far, near))
     elastic = jnp.sum(
         elastic_energy_components(dx, dy, dz, model.kappa * graph.stiffness, graph.rest), axis=-1
     )
     return not_conserved(kinetic + potential + elastic, model)
+
+
+def graph_jacobi(y: Float[Array, "... 2 n 3"], model: Model) -> Float[Array, ...]:
+    """The Jacobi integral of a graph per unit mass of S1, units ``Omega^2 L0^2``:
+    ``sum_b m_b (|v_b|^2/2 + U(r_b)) + sum_k kappa s_k l_k max(d_k/l_k - 1, 0)^2 / 2``
+    (docs/model.md §6, §10); NaN on an eccentric orbit."""
+    r, v = y[..., 0, :, :], y[..., 1, :, :]
+    return graph_jacobi_components(
+        tuple(r[..., k] for k in range(3)), tuple(v[..., k] for k in range(3)), model
+    )
+
+
+def slack_segments(r: Sequence, graph: Graph) -> Array:
+    """Whether any segment of the graph is slack (shorter than its rest length), from the
+    bodies' position components ``r``: a tether's own slack measure (docs/model.md §10)."""
+    far, near = segment_ends(r, graph)
+    d2 = sum((f - n) * (f - n) for f, n in zip(far, near))
+    rest = in_dtype_of(graph.rest, *far)
+    return jnp.any(d2 < rest * rest, axis=-1)
+
+
+def formation_start(model: Model, theta0, omega_ratio, start: Start, reduced: bool = False) -> Array:
+    """The start ``(theta0, omega_ratio)`` of ``model``: `graph_start` for tethers with mass,
+    else `ltsf_jax.physics.initial.initial_state` (``reduced``: the 4-state one)."""
+    if model.graph is not None:
+        return graph_start(model, theta0, omega_ratio, start)
+    return initial_state(model, theta0, omega_ratio, start, reduced)
 
 
 def chain_balance(model: Model, u, q, tether: int, prestretch: bool, iterations: int = 8) -> Array:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 
@@ -37,6 +38,18 @@ class Graph(eqx.Module):
     def bodies(self) -> int:
         """The number of bodies, satellites and beads."""
         return int(self.mass.shape[0])
+
+    def incidence(self) -> np.ndarray:
+        """The ``(s, n)`` incidence matrix: ``+1`` at each segment's far body, ``-1`` at its
+        near one, so that ``pull @ incidence`` sums the segments' pulls on every body."""
+        out = np.zeros((len(self.near), self.bodies))
+        out[np.arange(len(self.near)), list(self.far)] = 1.0
+        out[np.arange(len(self.near)), list(self.near)] = -1.0
+        return out
+
+    def tether_rest(self, tether: int) -> Array:
+        """Tether ``tether``'s whole rest length (its segments' sum), over ``L1``."""
+        return jnp.sum(self.rest[jnp.asarray(self.tether_segments(tether))])
 
     def tether_segments(self, tether: int) -> list[int]:
         """The segment indices of tether ``tether`` (0: S0–S1, 1: S0–S2), from S0 outward."""

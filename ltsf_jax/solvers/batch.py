@@ -24,7 +24,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..core.validation import check_int
-from ..physics.initial import initial_state
+from ..physics.beads import formation_start
 from .backend import cpu_tuned_jit
 from .diagnostics import Diagnostics
 from .loop import run_queue
@@ -133,7 +133,7 @@ def run_chunk(model, theta0, omega_ratio, rho, kappa, tau1, start, settings):
     `ltsf_jax.solvers.loop.run_queue` over them (one device, one slice)."""
 
     def initial(t, w, r, k):
-        return initial_state(eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k)), t, w, start)
+        return formation_start(eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k)), t, w, start)
 
     y0 = jax.vmap(initial)(theta0, omega_ratio, rho, kappa)
     return run_queue(model, y0, rho, kappa, tau1, settings, report=_count_finished)

@@ -21,7 +21,7 @@ from jaxtyping import Array, Bool, Float
 
 from ..core.resources import available_memory_bytes, format_bytes
 from ..core.validation import check_finite, check_int, check_spin
-from ..physics.beads import graph_jacobi, graph_start, graph_vector_field
+from ..physics.beads import formation_start, graph_jacobi, graph_vector_field
 from ..physics.dynamics import (
     Model,
     angle_and_rate,
@@ -32,7 +32,7 @@ from ..physics.dynamics import (
     reduced_to_full,
     reduced_vector_field,
 )
-from ..physics.initial import initial_state, normal_axis
+from ..physics.initial import normal_axis
 from ..physics.orbit import mean_of_true, true_anomaly
 from ..physics.params import DimensionlessGroups, FormationParams
 from ..physics.situations import Situation
@@ -191,10 +191,7 @@ def _run(record: RunRecord, theta0, omega_ratio, n_save):
             f"n_save = {n_save} samples need ~{format_bytes(need)} of memory, more than half the "
             f"{format_bytes(available)} available; save fewer (n_save) or simulate a shorter horizon"
         )
-    if record.model.graph is not None:  # tethers with mass (docs/model.md §10)
-        y0 = graph_start(record.model, theta0, omega_ratio, record.start)
-    else:
-        y0 = initial_state(record.model, theta0, omega_ratio, record.start, record.reduced)
+    y0 = formation_start(record.model, theta0, omega_ratio, record.start, record.reduced)
     assert record.solve is not None  # a record of resolve_diffrax
     sol = solve(record.model, y0, jnp.asarray(record.tau1), n_save, record.solve, reduced=record.reduced)
     _, ys = saved(sol)

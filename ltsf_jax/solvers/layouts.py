@@ -8,7 +8,8 @@ observables, Jacobi integral and the maps to and from the full ``(2, 3, 3)`` sta
 - `in_plane_layout`: the 12 in-plane components, exact wherever the motion stays in the
   situation's plane (situation 1, or the ideal constraint);
 - `held_pair_layout`: with the mother held and the ideal constraint, S1 and S2 as two
-  independent reduced problems (docs/model.md §5), exact.
+  independent reduced problems (docs/model.md §5), exact;
+- `graph_layout`: tethers with mass, every body of the formation's graph (docs/model.md §10).
 
 `layout_for` picks the smallest exact one. `splitting_parts` builds the kicks and exact
 Coriolis flights of `ltsf_jax.solvers.stepper.splitting_step` for a layout.
@@ -21,6 +22,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
+from ..physics.beads import graph_acceleration, graph_jacobi_components, slack_segments
 from ..physics.dynamics import (
     Model,
     angle_rate_components,
@@ -56,8 +58,9 @@ class StateLayout(NamedTuple):
     """
 
     field: Callable
-    # y -> (alpha, alpha', (d01/L1, d02/L2), tilt): rad, Omega, each tether's rest length, and the larger
-    # |sin| of the tethers' angles out of the plane (the Python 0.0 for a layout that keeps the plane)
+    # y -> (alpha, alpha', (d01/L1, d02/L2), tilt, slack): rad, Omega, each tether's rest length, the
+    # larger |sin| of the tethers' angles out of the plane (the Python 0.0 for a layout that keeps the
+    # plane), and whether a tether is slack (massless: d < L; with beads: any of its segments)
     observe: Callable
     jacobi: Callable
     state: Callable  # full (2, 3, 3) state -> the loop's component tuple
@@ -93,12 +96,8 @@ def full_layout(model: Model) -> StateLayout:
         )
         dist = [jnp.sqrt(sum((c[3 * b + k] - c[k]) ** 2 for k in range(3))) for b in (1, 2)]
         tilt = jnp.maximum(*(jnp.abs(c[3 * b + normal] - c[normal]) / d for b, d in zip((1, 2), dist)))
-        return (
-            alpha,
-            omega,
-            dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)],
-            tilt,
-        )
+        ratio = dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)]
+        return alpha, omega, ratio, tilt, (ratio[0] < 1.0) | (ratio[1] < 1.0)
 
     jacobi = lambda c: jacobi_components(c, model)
     # with the ideal constraint on x or z, the constrained velocity stays 0 and so does its turn
@@ -133,7 +132,7 @@ def in_plane_layout(model: Model) -> StateLayout:
     compress = lambda c: tuple(c[i] for i in kept)
     return StateLayout(
         lambda tau, c, model: compress(full.field(tau, expand(c), model)),
-        lambda c: full.observe(expand(c))[:3] + (0.0,),  # in the plane: no tilt
+        lambda c: tuple(0.0 if i == 3 else u for i, u in enumerate(full.observe(expand(c)))),  # no tilt
         lambda c: full.jacobi(expand(c)),
         lambda y0: compress(full.state(y0)),
         tuple(where[i] for i in full.accelerations if i in where),
@@ -169,12 +168,8 @@ def held_pair_layout(model: Model) -> StateLayout:
     def observe(xi):
         alpha, omega = angle_rate_components(*xi[:4], arctan2=arctan2)
         dist = [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
-        return (
-            alpha,
-            omega,
-            dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)],
-            0.0,  # in the plane: no tilt
-        )
+        ratio = dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)]
+        return alpha, omega, ratio, 0.0, (ratio[0] < 1.0) | (ratio[1] < 1.0)  # in the plane: no tilt
 
     def full(xi):  # S0 at rest at the origin (`ltsf_jax.physics.initial`), as in `reduced_to_full`
         r = [plane_to_3d(xi[4 * i], xi[4 * i + 2], sit) for i in range(2)]
@@ -193,6 +188,69 @@ def held_pair_layout(model: Model) -> StateLayout:
     )
 
 
+def graph_layout(model: Model, in_plane: bool) -> StateLayout:
+    """Tethers with mass (docs/model.md §10): every body of the formation's graph, as six
+    components (positions x, y, z, then velocities), each an array over the bodies; with
+    ``in_plane`` (exact where `in_plane_layout` is) the four in the situation's plane.
+
+    Observed on the satellites as the massless layouts are (S1's angle about S0, each
+    satellite's distance from S0 over its tether's rest length), but for the slack: a
+    tether is slack where any of its segments is (`ltsf_jax.physics.beads.slack_segments`).
+    ``full`` gives the satellites' ``(2, 3, 3)`` state (the beads' is not kept).
+    """
+    sit, graph = model.situation, model.graph
+    assert graph is not None  # `layout_for` picks this layout for a model with a graph
+    normal = next(k for k in range(3) if not (sit.e_a[k] or sit.e_b[k]))
+    axes = tuple(k for k in range(3) if not (in_plane and k == normal))
+    m = len(axes)
+
+    def expand(c):  # -> (r, v) as three components each, a dropped one the Python 0.0
+        r, v = [0.0] * 3, [0.0] * 3
+        for j, k in enumerate(axes):
+            r[k], v[k] = c[j], c[m + j]
+        return r, v
+
+    def field(tau, c, model):
+        r, v = expand(c)
+        acc = graph_acceleration(tau, r, v, model)
+        return tuple(c[m:]) + tuple(acc[k] for k in axes)
+
+    rest = [graph.tether_rest(i) for i in range(2)]
+
+    def observe(c):
+        r, v = expand(c)
+        about_s0 = lambda w, b: [0.0 if isinstance(u, float) else u[b] - u[0] for u in w]  # body b - S0
+        rel = [about_s0(r, 1), about_s0(v, 1)]
+        alpha, omega = angle_rate_components(
+            *(component_along(rel[p], e) for e in (sit.e_a, sit.e_b) for p in range(2)), arctan2=arctan2
+        )
+        sep = [about_s0(r, b) for b in (1, 2)]
+        dist = [jnp.sqrt(sum(x * x for x in d)) for d in sep]
+        tilt = 0.0 if in_plane else jnp.maximum(*(jnp.abs(d[normal]) / u for d, u in zip(sep, dist)))
+        ratio = [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)]
+        return alpha, omega, ratio, tilt, slack_segments(r, graph)
+
+    def full(c):
+        r, v = expand(c)
+        zero = jnp.zeros_like(c[0][:3])
+        body = lambda w: jnp.stack([zero if isinstance(u, float) else u[:3] for u in w], -1)  # S0, S1, S2
+        return jnp.stack([body(r), body(v)])
+
+    turns = model.control == "none" or sit.suppressed_axis is None  # as in `full_layout`
+    coriolis = ((m + axes.index(0), m + axes.index(2)),) if turns and 0 in axes and 2 in axes else ()
+    return StateLayout(
+        field,
+        observe,
+        lambda c: graph_jacobi_components(*expand(c), model),
+        lambda y0: tuple(y0[0][:, k] for k in axes) + tuple(y0[1][:, k] for k in axes),
+        tuple(range(m, 2 * m)),
+        {j: m + j for j in range(m)},
+        6 * graph.bodies,  # the full graph state's count, as `in_plane_layout` takes the full one's
+        coriolis,
+        full,
+    )
+
+
 def layout_for(model: Model, *, reduce_held: bool, reduce_plane: bool, stacked: bool) -> StateLayout:
     """The layout for ``model``; ``stacked``: one ``(n_state,)`` array instead of a tuple.
 
@@ -200,7 +258,9 @@ def layout_for(model: Model, *, reduce_held: bool, reduce_plane: bool, stacked: 
     for one unbatched run the stacked array keeps the kernels few (`benchmarks/README.md`).
     """
     ideal = model.control == "ideal" or model.situation.suppressed_axis is None
-    if reduce_held and model.mother_held and ideal:
+    if model.graph is not None:
+        layout = graph_layout(model, in_plane=reduce_plane and ideal)
+    elif reduce_held and model.mother_held and ideal:
         layout = held_pair_layout(model)
     elif reduce_plane and ideal:
         layout = in_plane_layout(model)

@@ -25,8 +25,8 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..core.validation import check_finite, check_spin
+from ..physics.beads import formation_start
 from ..physics.dynamics import Model
-from ..physics.initial import initial_state
 from ..physics.orbit import wrap_angle
 from ..physics.params import FormationParams
 from .backend import OwnBuffer
@@ -93,7 +93,7 @@ class _Lane(NamedTuple):
 def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
     layout = settings.layout(model, stacked)
     y = layout.state(y0.astype(settings.dtype))
-    alpha0, omega0, d0, tilt0 = layout.observe(y)
+    alpha0, omega0, d0, tilt0, _ = layout.observe(y)
     zero = jnp.zeros_like(alpha0)
     wide = lambda u: u.astype(ACCUMULATOR)
     diag = Diagnostics(
@@ -196,7 +196,7 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
         tau_next, f1, dt_next = tau + wide(dt), layout.pack(f1), dt * factor
         alive_next = wide(dt_next) > 1e-12 * tau1
         jacobi1 = layout.jacobi(y1)
-    alpha1, omega1, d1, tilt1 = layout.observe(y1)
+    alpha1, omega1, d1, tilt1, slack1 = layout.observe(y1)
     alpha1 = own(alpha1)  # or each kernel that reads it recomputes it
     rotation = own_wide(
         diag.total_rotation + wide(wrap_angle(alpha1 - lane.alpha_prev))
@@ -212,7 +212,7 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
         angle_max=jnp.maximum(diag.angle_max, angle),
         total_rotation=rotation,
         spin_sign_changes=diag.spin_sign_changes + flip.astype(int),
-        slack_fraction=diag.slack_fraction + jnp.where((d1[0] < 1.0) | (d1[1] < 1.0), wide(dt), 0.0) / tau1,
+        slack_fraction=diag.slack_fraction + jnp.where(slack1, wide(dt), 0.0) / tau1,
         jacobi_drift=jnp.maximum(diag.jacobi_drift, wide(jnp.abs(jacobi1 - lane.jacobi0))),
         num_steps=diag.num_steps + 1,
         num_rejected_steps=diag.num_rejected_steps,
@@ -269,9 +269,10 @@ def _finish(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: bo
 
 
 def run_diagnostics(
-    model: Model, y0: Float[Array, "2 3 3"], tau1: Float[Array, ""], settings: LoopSettings
+    model: Model, y0: Float[Array, "2 n 3"], tau1: Float[Array, ""], settings: LoopSettings
 ) -> Diagnostics:
-    """Integrate from the full state ``y0`` over ``[0, tau1]`` and return its diagnostics.
+    """Integrate from the full state ``y0`` (``(2, 3, 3)``, or ``(2, n, 3)`` of a graph of
+    tethers with mass) over ``[0, tau1]`` and return its diagnostics.
 
     One sample, pure; ``jax.vmap`` it over ``y0`` (and ``model``/``tau1`` if batched), or
     run many through `run_queue`, which keeps its lanes busy.
@@ -380,7 +381,7 @@ def run_queue(
 
 @eqx.filter_jit
 def _diagnose_one(model, theta0, omega_ratio, tau1, start, settings):
-    return run_diagnostics(model, initial_state(model, theta0, omega_ratio, start), tau1, settings)
+    return run_diagnostics(model, formation_start(model, theta0, omega_ratio, start), tau1, settings)
 
 
 def diagnose(

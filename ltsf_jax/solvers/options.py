@@ -103,7 +103,9 @@ class RunOptions(eqx.Module):
       ``Omega L0`` (adaptive solvers): ``rtol`` in ``[1e-14, 1e-3]``, ``atol`` in
       ``(0, 1e-3]`` (`ltsf_jax.core.validation.RTOL_RANGE`, ``ATOL_MAX``).
     - ``max_steps``: step budget per run (``None``: scaled with the horizon).
-    - ``steps_per_orbit``: steps per orbit of a splitting solver.
+    - ``steps_per_orbit``: steps per orbit of a splitting solver (``None``: 1024, or for
+      tethers with mass the count that keeps the chain's fastest mode resolved,
+      `ltsf_jax.solvers.record.chain_steps_per_orbit`).
     - ``tilt0_rad``: the S0-S1 line turned out of the situation's plane at the start, rad,
       in ``(-pi/2, pi/2)`` (about the in-plane axis perpendicular to it; S2 opposite);
       ``tilt_rate0``: the initial out-of-plane rate over ``Omega`` (docs/model.md §4). Both
@@ -122,8 +124,8 @@ class RunOptions(eqx.Module):
       and stores, whose diagnostics are results too.
     - ``beads``: interior beads per tether, each carrying ``1/beads`` of the tether's mass
       (`FormationParams.tether_mass_kg`), in ``[0, MAX_BEADS]`` (docs/model.md §10). 0 (the
-      default): massless tethers, the model as it always was. Beads run on the diffrax path
-      (`simulate`) only in this version; the batched loop refuses them.
+      default): massless tethers, the model as it always was. In the batched loop beads take
+      the splitting ``"blanes_moan4"`` by default where it applies (docs/model.md §10).
     """
 
     orbits: float = 10.0
@@ -137,7 +139,7 @@ class RunOptions(eqx.Module):
     rtol: float | None = None
     atol: float | None = None
     max_steps: int | None = None
-    steps_per_orbit: int = 1024
+    steps_per_orbit: int | None = None
     true_anomaly0_rad: float = 0.0
     tilt0_rad: float = 0.0
     tilt_rate0: float = 0.0
@@ -172,8 +174,9 @@ class RunOptions(eqx.Module):
             check_atol(self.atol)
         if self.max_steps is not None:
             check_int("max_steps", self.max_steps)
-        check_int("steps_per_orbit", self.steps_per_orbit)
-        if self.steps_per_orbit > MAX_STEPS_PER_ORBIT:
+        if self.steps_per_orbit is not None and check_int("steps_per_orbit", self.steps_per_orbit) > (
+            MAX_STEPS_PER_ORBIT
+        ):
             raise ValueError(
                 f"steps_per_orbit must be in [1, {MAX_STEPS_PER_ORBIT}], got {self.steps_per_orbit!r}"
             )

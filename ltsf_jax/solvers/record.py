@@ -46,6 +46,11 @@ FLOAT32_DEFAULTS = dict(solver="tsit5", rtol=1e-6, atol=1e-7)
 the step control (`benchmarks/README.md`, "Single precision")."""
 FLOAT32_MIN_RTOL = 1e-6
 PAPER_KAPPA = FormationParams().kappa  # the paper's kappa, ~8417: the step budgets are sized for its tether
+SPLITTING_STEPS_PER_ORBIT = 1024
+"""The splitting's steps per orbit for massless tethers, by default."""
+CHAIN_STEP, CHAIN_STEP_MAX = 1.5, 2.0
+"""The splitting's step on the fastest mode of tethers with mass, ``h omega_max``: by default,
+and the most it takes (beyond ~3 its runs diverge; classes measured in docs/model.md §10)."""
 T = TypeVar("T")
 
 
@@ -60,24 +65,38 @@ def resolved_field(value: T | None, name: str) -> T:
 # ----------------------------------------------------------------------------------------
 # step budgets
 # ----------------------------------------------------------------------------------------
-def stiffness_factor(model: Model, kappa=None) -> int:
-    """How many times the paper's tether frequency the model's fastest tether has, rounded
-    up (1 for the paper's formation and softer ones): step budgets grow by it.
-
-    The frequency of tether ``i`` with its sub-satellite goes as ``sqrt(kappa s_i / mu_i)``
-    (docs/model.md §9.2; ``sqrt(kappa)`` for equal bodies). ``kappa``: per-run values of a
-    batch (default the model's own).
-    """
+def fastest_mode(model: Model, kappa=None) -> float:
+    """The fastest tether mode of ``model``, over ``Omega``: ``sqrt(kappa s_i / mu_i)`` of
+    the stiffest massless tether with its sub-satellite (docs/model.md §9.2; ``sqrt(kappa)``
+    for equal bodies); for tethers with mass, the bound ``max_b sqrt(2 kappa sum_j s_j/l_j / m_b)``
+    over the bodies ``b`` and their segments ``j`` (Gershgorin's, which a uniform chain's top
+    mode ``2 sqrt(k/m)`` attains, docs/model.md §10). ``kappa``: per-run values of a batch
+    (default the model's own; the largest counts)."""
     k = float(np.max(np.asarray(model.kappa if kappa is None else kappa)))
-    if model.graph is not None:  # 2 (sum of the springs at a body) / its mass bounds the fastest mode squared
+    if model.graph is not None:
         g = model.graph
         springs = np.zeros(g.bodies)
         for near, far, s, rest in zip(g.near, g.far, np.asarray(g.stiffness), np.asarray(g.rest)):
             springs[[near, far]] += s / rest
-        return max(1, math.ceil(math.sqrt(2.0 * k * np.max(springs / np.asarray(g.mass)) / PAPER_KAPPA)))
+        return math.sqrt(2.0 * k * float(np.max(springs / np.asarray(g.mass))))
     if model.bodies is not None:
         k *= float(np.max(np.asarray(model.bodies.stiffness) / np.asarray(model.bodies.mass[1:])))
-    return max(1, math.ceil(math.sqrt(k / PAPER_KAPPA) * (1.0 - 1e-9)))
+    return math.sqrt(k)
+
+
+def stiffness_factor(model: Model, kappa=None) -> int:
+    """How many times the paper's tether frequency the model's fastest mode has
+    (`fastest_mode`), rounded up (1 for the paper's formation and softer ones): step
+    budgets grow by it."""
+    return max(1, math.ceil(fastest_mode(model, kappa) / math.sqrt(PAPER_KAPPA) * (1.0 - 1e-9)))
+
+
+def chain_steps_per_orbit(model: Model, kappa=None) -> int:
+    """The splitting's default steps per orbit for tethers with mass: a step of
+    ``h omega_max = CHAIN_STEP`` on the fastest mode (`fastest_mode`), in whole multiples of
+    1024 (at least 1024, the massless default)."""
+    need = 2.0 * math.pi * fastest_mode(model, kappa) / CHAIN_STEP
+    return 1024 * max(1, math.ceil(need / 1024))
 
 
 def default_max_steps(orbits: float, rtol: float = 1e-8, stiffness: int = 1) -> int:
@@ -169,6 +188,21 @@ def check_solver(model: Model, settings: LoopSettings) -> None:
         raise ValueError(
             f"solver {settings.solver!r} needs control 'ideal' or 'none' in situation "
             f"{model.situation.number} (its kicks must not depend on velocities), got control 'pd'"
+        )
+
+
+def check_chain_step(model: Model, steps_per_orbit: int, kappa=None) -> None:
+    """Refuse a splitting's ``steps_per_orbit`` whose step on the fastest mode of tethers with
+    mass exceeds ``CHAIN_STEP_MAX`` (``h omega_max``, `fastest_mode`): its runs would not
+    resolve the chain (and diverge beyond ~3)."""
+    fastest = fastest_mode(model, kappa)
+    step = 2.0 * math.pi * fastest / steps_per_orbit
+    if step > CHAIN_STEP_MAX:
+        least = math.ceil(2.0 * math.pi * fastest / CHAIN_STEP_MAX)
+        raise ValueError(
+            f"steps_per_orbit = {steps_per_orbit} steps the tethers' fastest mode ({fastest:.0f} Omega, "
+            f"docs/model.md §10) by {step:.2f} rad, above {CHAIN_STEP_MAX:g}: use steps_per_orbit >= "
+            f"{least} (or None: {chain_steps_per_orbit(model, kappa)})"
         )
 
 
@@ -299,21 +333,32 @@ def resolve_loop(
     """
     options = merge_options(options, settings).replace(**(force or {}))
     options = options.with_defaults(early_exit=bool(class_only))
-    options = options.with_defaults(**(FLOAT32_DEFAULTS if options.dtype == "float32" else LOOP_DEFAULTS))
+    sit = get_situation(situation)
     if options.beads:
-        raise ValueError(
-            f"beads = {options.beads}: tethers with mass run in simulate only in this version; the batched "
-            "loop (sweep, diagnose, critical values, stores) integrates the three satellites' 18 states"
-        )
+        if options.dtype != "float64":
+            raise ValueError(
+                f"dtype {options.dtype!r} is measured for massless tethers only; tethers with mass "
+                f"(beads = {options.beads}) run in float64: use dtype='float64'"
+            )
+        pd = options.control == "pd" and sit.suppressed_axis is not None
+        if params.eccentricity == 0.0 and not pd:  # where the splitting applies (`check_solver`)
+            options = options.with_defaults(solver="blanes_moan4")
+    options = options.with_defaults(**(FLOAT32_DEFAULTS if options.dtype == "float32" else LOOP_DEFAULTS))
     solver = options.solver
     if not isinstance(solver, str):
         raise ValueError(f"the batched loop takes its solver by name, one of {SOLVERS}; got {solver!r}")
-    sit = get_situation(situation)
     model = run_model(params, sit, options)
     fixed = options.solver in SPLITTING_SOLVERS
+    options = options.with_defaults(
+        steps_per_orbit=SPLITTING_STEPS_PER_ORBIT
+        if model.graph is None
+        else chain_steps_per_orbit(model, kappa)
+    )
+    if fixed and model.graph is not None:
+        check_chain_step(model, int(resolved_field(options.steps_per_orbit, "steps_per_orbit")), kappa)
     if options.max_steps is None:
         budget = (
-            math.ceil(options.orbits * options.steps_per_orbit) + 2
+            math.ceil(options.orbits * resolved_field(options.steps_per_orbit, "steps_per_orbit")) + 2
             if fixed
             else default_max_steps(
                 options.orbits, resolved_field(options.rtol, "rtol"), stiffness_factor(model, kappa)
@@ -328,7 +373,7 @@ def resolve_loop(
         atol=float(resolved_field(options.atol, "atol")),
         max_steps=int(resolved_field(options.max_steps, "max_steps")),
         solver=solver,
-        steps_per_orbit=int(options.steps_per_orbit),
+        steps_per_orbit=int(resolved_field(options.steps_per_orbit, "steps_per_orbit")),
         dtype=options.dtype,
         early_exit=float(collapse_threshold) if options.early_exit else None,
     )
