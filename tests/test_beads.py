@@ -151,8 +151,8 @@ def test_the_batched_loop_with_beads_against_the_simulated_trajectory():
     diagnostics read off `simulate`'s densely saved trajectory (itself checked against the
     inertial chain above): a spin from the unstretched start whose segments go slack and
     taut again, the mother free, a tenth of an orbit (beyond, slack bounces make the two
-    solves part by a metre by 0.2 orbit, as any two solves of this sensitive motion do). The slack measure is the tethers'
-    own: the share of the time with any segment shorter than its rest length."""
+    solves part by a metre by 0.2 orbit, as any two solves of this sensitive motion do).
+    The slack measure is the tethers' own: the share of the time with any segment shorter than its rest length."""
     p = lj.FormationParams(tether_mass_kg=M_KG)
     kw = dict(orbits=0.1, beads=2)
     tr = lj.simulate(p, 1, 0.4, 1.0, n_save=2001, rtol=1e-10, atol=1e-11, **kw)
@@ -197,3 +197,27 @@ def test_bad_bead_settings_are_one_line_errors(make, match):
     with pytest.raises(ValueError, match=match) as err:
         make()
     assert "\n" not in str(err.value)
+
+
+def test_maps_and_stores_with_beads_from_the_command_line(tmp_path, capsys):
+    """``ltsf domain --tether-mass-kg --beads``: the map records its beads, solver and steps
+    (the splitting at the chain's step by default), a store resumes with the same flags and
+    refuses other beads before computing; ``ltsf simulate`` judges the class with beads."""
+    import xarray as xr
+
+    from ltsf_jax.interface import cli
+
+    store = str(tmp_path / "beads.zarr")
+    flags = ["domain", "--orbits", "0.01", "--theta0=-1:1:2", "--omega=-3:3:2", "--quiet", "--tether-mass-kg", "2000", "--beads", "1"]
+    assert cli.main([*flags, "--store", store]) == 0
+    ds = xr.open_zarr(store)
+    assert ds.attrs["beads"] == 1 and ds.attrs["param_tether_mass_kg"] == 2000.0
+    assert ds.attrs["solver"] == "blanes_moan4" and ds.attrs["steps_per_orbit"] > 1024
+    assert int((ds["status"] == 0).sum()) == 4
+    capsys.readouterr()
+    assert cli.main([*flags, "--store", store]) == 0
+    assert "nothing to compute" in capsys.readouterr().out
+    assert cli.main([*flags[:-1], "2", "--store", store]) == 2
+    assert "--beads 1 (this run: 2)" in capsys.readouterr().err
+    assert cli.main(["simulate", "--orbits", "0.01", "--tether-mass-kg", "2000", "--beads", "1"]) == 0
+    assert "motion class (docs/model.md §7):" in capsys.readouterr().out

@@ -24,11 +24,11 @@ from .commands import Saved, domain, simulate, table
 from .flags import (
     add_class_flags,
     add_run_flags,
+    add_tether_flags,
     angle_grid,
     checked,
     join_negative_ranges,
     number_range,
-    per_entry,
     spin_grid,
 )
 from .precheck import SettingsMismatch, check_request
@@ -55,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Map motion classes (docs/model.md §7) over a grid of initial conditions.",
     )
     add_run_flags(p)
+    add_tether_flags(p)
     p.add_argument(
         "--theta0",
         type=angle_grid,
@@ -155,20 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="18-state full or 4-state reduced model (mother held)",
     )
     p.add_argument("--prestretch", action="store_true", help="start at the static equilibrium length")
-    p.add_argument(
-        "--tether-mass-kg",
-        type=per_entry("tether_mass_kg", 2, "tether S0-S1, S0-S2", validation.check_non_negative),
-        default=0.0,
-        metavar="KG",
-        help="mass of each tether, or M1,M2 one per tether, kg (default 0: massless); needs --beads",
-    )
-    p.add_argument(
-        "--beads",
-        type=checked(lambda name, v: validation.check_int(name, v, 0), "beads"),
-        default=0,
-        metavar="B",
-        help="beads per tether carrying its mass (docs/model.md §10; default 0: massless tethers)",
-    )
+    add_tether_flags(p)
     p.add_argument(
         "--plot", help="write trajectory, distances and spin rate to this figure file (.png, .pdf, .svg, ...)"
     )
@@ -194,6 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
         "boundaries as intervals. Every column runs with the same flags.",
     )
     add_run_flags(p)
+    add_tether_flags(p)
     add_class_flags(p)
     p.add_argument(
         "--theta0",

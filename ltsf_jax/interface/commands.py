@@ -63,6 +63,7 @@ def domain(args):
         steps_per_orbit=args.steps_per_orbit,
         dtype=args.dtype,
         early_exit=args.early_exit,
+        beads=args.beads,
     )
     kw: dict[str, Any] = dict(collapse_threshold=args.threshold, progress=not args.quiet)
     if args.adaptive:
@@ -172,9 +173,7 @@ def simulate(args):
         )
     else:
         print("  Jacobi integral: none on an eccentric orbit (docs/model.md §9)")
-    if args.beads:
-        print("  motion class: not judged (the batched loop takes no beads in this version)")
-    elif args.model == "full":
+    if args.model == "full":
         diag = diagnose(params, args.situation, args.theta0, args.omega, options.replace(model=None))
         print(f"  motion class (docs/model.md §7): {Motion(int(classify(diag))).label}")
     if args.plot:
@@ -212,13 +211,16 @@ def table(args):
     from ..solvers.record import resolve_loop
 
     params = params_of(args)
-    options = options_of(args, solver=args.solver, steps_per_orbit=args.steps_per_orbit, dtype=args.dtype)
-    rtol = resolve_loop(params, args.situation, options).options.rtol
+    options = options_of(
+        args, solver=args.solver, steps_per_orbit=args.steps_per_orbit, dtype=args.dtype, beads=args.beads
+    )
+    resolved = resolve_loop(params, args.situation, options).options
     solver = (
-        f"{args.solver}, {args.steps_per_orbit} steps per orbit"
-        if args.solver == "blanes_moan4"
-        else f"{args.solver}, rtol {rtol:g}"
+        f"{resolved.solver}, {resolved.steps_per_orbit} steps per orbit"
+        if resolved.solver == "blanes_moan4"
+        else f"{resolved.solver}, rtol {resolved.rtol:g}"
     ) + ("" if args.dtype == "float64" else f", {args.dtype}")
+    solver += f", {args.beads} beads per tether" if args.beads else ""
     print(
         f"Critical |omega0/Omega| at theta0 = {args.theta0:g}, situation {args.situation}, {args.orbits:g} "
         "orbits "

@@ -209,6 +209,24 @@ def add_run_flags(p: argparse.ArgumentParser, batched: bool = True) -> None:
     )
 
 
+def add_tether_flags(p: argparse.ArgumentParser) -> None:
+    """The flags of tethers with mass (docs/model.md §10): their mass and the beads carrying it."""
+    p.add_argument(
+        "--tether-mass-kg",
+        type=per_entry("tether_mass_kg", 2, "tether S0-S1, S0-S2", validation.check_non_negative),
+        default=0.0,
+        metavar="KG",
+        help="mass of each tether, or M1,M2 one per tether, kg (default 0: massless); needs --beads",
+    )
+    p.add_argument(
+        "--beads",
+        type=checked(lambda name, v: validation.check_int(name, v, 0), "beads"),
+        default=0,
+        metavar="B",
+        help="beads per tether carrying its mass (docs/model.md §10; default 0: massless tethers)",
+    )
+
+
 def add_class_flags(p: argparse.ArgumentParser) -> None:
     """Flags of the commands that classify batches of runs (``domain``, ``table``)."""
     p.add_argument(
@@ -220,17 +238,17 @@ def add_class_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--solver",
         choices=SOLVER_CHOICES,
-        default="tsit5",
+        default=None,
         help="tsit5 (default, adaptive: --rtol/--atol), dopri5, dopri8, or blanes_moan4: fixed-step "
-        "symplectic "
-        "splitting with exact Coriolis rotation, --steps-per-orbit steps per orbit (faster maps, looser "
-        "runs)",
+        "symplectic splitting with exact Coriolis rotation, --steps-per-orbit steps per orbit (faster "
+        "maps, looser runs; the default with --beads on a circular orbit)",
     )
     p.add_argument(
         "--steps-per-orbit",
         type=checked(validation.check_int, "steps_per_orbit"),
-        default=1024,
-        help="steps per orbit of --solver blanes_moan4 (default 1024)",
+        default=None,
+        help="steps per orbit of --solver blanes_moan4 (default 1024; with --beads, enough for the chain's "
+        "fastest mode, docs/model.md §10)",
     )
     p.add_argument(
         "--dtype",
@@ -252,7 +270,7 @@ def params_of(args):
         axial_stiffness_N=args.axial_stiffness_N,
         orbit_rate_rad_s=args.orbit_rate_rad_s,
         eccentricity=args.eccentricity,
-        tether_mass_kg=getattr(args, "tether_mass_kg", 0.0),  # simulate's flag (docs/model.md §10)
+        tether_mass_kg=getattr(args, "tether_mass_kg", 0.0),  # `add_tether_flags` (docs/model.md §10)
     )
 
 

@@ -39,6 +39,8 @@ SETTING_FLAGS = {
     "param_axial_stiffness_N": "--axial-stiffness-N",
     "param_orbit_rate_rad_s": "--orbit-rate-rad-s",
     "param_eccentricity": "--eccentricity",
+    "param_tether_mass_kg": "--tether-mass-kg",
+    "beads": "--beads",
     "true_anomaly0_rad": "--true-anomaly0",
     "tilt0_rad": "--tilt0",
     "tilt_rate0": "--tilt-rate0",
@@ -62,7 +64,7 @@ class SettingsMismatch(ValueError):
         self.path, self.differences = path, differences
         named = {name for name, _, _ in differences}
         # then the step budget's difference says nothing new
-        budget_follows = named & {"orbits", "rtol", "solver", "steps_per_orbit"}
+        budget_follows = named & {"orbits", "rtol", "solver", "steps_per_orbit", "beads"}
         parts = [
             f"{SETTING_FLAGS.get(name, name)} {stored} (this run: {wanted})"
             for name, stored, wanted in differences
@@ -143,9 +145,8 @@ def run_settings(args) -> dict:
         "situation": args.situation,
         "orbits": float(args.orbits),
         "collapse_threshold": float(args.threshold),
-        "solver": args.solver,
-        "steps_per_orbit": int(args.steps_per_orbit),
         "dtype": args.dtype,
+        "beads": int(args.beads),
         "early_exit": int(args.early_exit),
         "adaptive": int(args.adaptive),
         "true_anomaly0_rad": float(args.true_anomaly0),
@@ -158,6 +159,11 @@ def run_settings(args) -> dict:
         "param_axial_stiffness_N": stored_form(args.axial_stiffness_N),
         "param_orbit_rate_rad_s": float(args.orbit_rate_rad_s),
         "param_eccentricity": float(args.eccentricity),
+        "param_tether_mass_kg": stored_form(args.tether_mass_kg),
+    }
+    # the solver and its steps where given (their defaults need the library's resolution)
+    want |= {
+        name: getattr(args, name) for name in ("solver", "steps_per_orbit") if getattr(args, name) is not None
     }
     want |= {name: float(getattr(args, name)) for name in ("rtol", "atol") if getattr(args, name) is not None}
     return want

@@ -82,7 +82,8 @@ def graph_jacobi_components(r: Sequence, v: Sequence, model: Model) -> Array:
     graph = graph_of(model)
     speed2 = sum(u * u for u in v)
     kinetic = 0.5 * jnp.sum(graph.mass * speed2, axis=-1)
-    potential = jnp.sum(graph.mass * tidal_potential_components(*r, model.rho), axis=-1)
+    x, y, z = r
+    potential = jnp.sum(graph.mass * tidal_potential_components(x, y, z, model.rho), axis=-1)
     far, near = segment_ends(r, graph)
     dx, dy, dz = (f - n for f, n in zip(far, near))
     elastic = jnp.sum(

@@ -42,8 +42,8 @@ from .spec import SweepSpec
 
 # 2: num_rejected_steps; 3: solver, steps_per_orbit; 4: the final state;
 # 5: the sweep's attributes, bookkeeping on `done`; 6: max_tilt and the start's tilt;
-# 7: computed, early_exit, adaptive maps
-STORE_FORMAT = 7
+# 7: computed, early_exit, adaptive maps; 8: beads (tethers with mass)
+STORE_FORMAT = 8
 DATA_VARS = tuple(schema.VARIABLES)
 _NOT_COMPARED = {"ltsf_jax_version", "note"}  # recorded, not part of the settings
 
