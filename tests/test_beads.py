@@ -31,15 +31,16 @@ def chain_by_hand(beads, tether_kg, m=P.mass_kg, L=P.rest_length_m, EA=P.axial_s
     return np.array(masses), segments
 
 
-def inertial_chain(r0, v0, t_eval, masses, segments, rtol=1e-12):
+def inertial_chain(r0, v0, t_eval, masses, segments, rtol=1e-12, e=0.0, nu0=0.0):
     """Point masses joined by tension-only springs and the Earth's point-mass gravity, in
-    the inertial frame, as positions relative to O on its circular orbit (inertial axes)."""
+    the inertial frame, as positions relative to O on its Kepler orbit of eccentricity ``e``
+    (inertial axes), starting at true anomaly ``nu0``."""
     n = len(masses)
     g = lambda r: -MU * r / np.linalg.norm(r, axis=-1, keepdims=True) ** 3
 
     def rhs(t, s):
         q, v = s[: 3 * n].reshape(n, 3), s[3 * n :].reshape(n, 3)
-        R = kepler_reference(t, 0.0)[0][2]
+        R = kepler_reference(t, e, nu0)[0][2]
         a = g(R + q) - g(R)
         for near, far, rest, ea in segments:
             sep = q[far] - q[near]
@@ -49,15 +50,15 @@ def inertial_chain(r0, v0, t_eval, masses, segments, rtol=1e-12):
             a[far] -= f / masses[far]
         return np.concatenate([v.ravel(), a.ravel()])
 
-    R0, V0 = kepler_reference(0.0, 0.0)[0][2:]
+    R0, V0 = kepler_reference(0.0, e, nu0)[0][2:]
     s0 = np.concatenate([(r0 - R0).ravel(), (v0 - V0).ravel()])
     sol = solve_ivp(rhs, (0.0, t_eval[-1]), s0, method="DOP853", rtol=rtol, atol=rtol * 1e-2, t_eval=t_eval)
     assert sol.success
     out = []
     for k, t in enumerate(t_eval):
-        _, _, R, V = kepler_reference(t, 0.0)[0]
-        q, v = sol.y[: 3 * n, k].reshape(n, 3) + R, sol.y[3 * n :, k].reshape(n, 3) + V
-        out.append(to_local(q, v, kepler_reference(t, 0.0)[0], 0.0)[0])
+        ref = kepler_reference(t, e, nu0)[0]
+        q, v = sol.y[: 3 * n, k].reshape(n, 3) + ref[2], sol.y[3 * n :, k].reshape(n, 3) + ref[3]
+        out.append(to_local(q, v, ref, e)[0])
     return np.array(out)
 
 
@@ -81,6 +82,23 @@ def test_simulate_with_beads_against_the_chain_integrated_in_an_inertial_frame()
     assert len(lines) == len(segments) + 2 + 3 + 1  # segments, two trails, three satellites, the beads
     beads_at_start = np.asarray(tr.positions_m[0, 3:]) @ np.asarray(tr.situation.basis).T / 1e3  # km, in the plane
     np.testing.assert_allclose(lines[-1].get_xydata(), beads_at_start, atol=1e-12)
+
+
+@pytest.mark.slow  # 6 s; the circular orbit's comparison runs in the default set, the eccentric frame's terms in test_eccentric
+def test_simulate_with_beads_on_an_eccentric_orbit_against_the_inertial_chain():
+    """The same chain on an orbit of eccentricity 0.05 from its apogee's side (true anomaly 2):
+    every bead under the frame's eccentric terms, within 1 mm of the inertial reference over
+    0.05 orbit."""
+    e, nu0 = 0.05, 2.0
+    p = lj.FormationParams(tether_mass_kg=M_KG, eccentricity=e)
+    tr = lj.simulate(p, 1, 0.4, -1.5, orbits=0.05, beads=2, rtol=1e-11, atol=1e-12, n_save=6, true_anomaly0_rad=nu0)
+    masses, segments = chain_by_hand(2, M_KG)
+    t = np.asarray(tr.t_s)
+    ref0 = kepler_reference(0.0, e, nu0)[0]
+    r0, v0 = to_inertial(np.asarray(tr.positions_m[0]), np.asarray(tr.velocities_m_s[0]), ref0, e)
+    ref = inertial_chain(r0, v0, t, masses, segments, e=e, nu0=nu0)
+    err = np.max(np.abs(np.asarray(tr.positions_m) - ref))
+    assert err < 1e-3, err
 
 
 def test_the_graph_field_of_massless_tethers_is_the_full_model():
