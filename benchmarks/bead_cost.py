@@ -1,12 +1,20 @@
-"""What tethers with mass cost (docs/model.md §10): one 10-orbit `simulate` run of situation 1
-(paper defaults, mother free, a spin from the pre-stretched start) against the beads per
-tether, with tethers of 1 % of a satellite each, on the diffrax path (Tsit5, rtol 1e-8).
+"""What tethers with mass cost (docs/model.md §10), against the beads per tether.
 
-    python benchmarks/bead_cost.py [--beads 0,2,4,8,16] [--orbits 10] [--ratio 0.01]
+- One 10-orbit `simulate` run of situation 1 (paper defaults, mother free, a spin from the
+  pre-stretched start), tethers of ``--ratio`` of a satellite each, on the diffrax path
+  (Tsit5, rtol 1e-8):
 
-Prints one table: beads, bodies, the fastest segment mode over Omega (the stiffness that sets
-the steps), accepted steps, wall time of a second call (compiled), and the ratio to the
-massless run measured in the same process.
+      python benchmarks/bead_cost.py [--beads 0,2,4,8,16] [--orbits 10] [--ratio 0.01]
+
+  One table: beads, bodies, the fastest segment mode over Omega (the stiffness that sets
+  the steps), accepted steps, wall time of a second call (compiled), and the ratio to the
+  massless run measured in the same process.
+
+- ``--map N``: an ``N x N`` situation-1 map instead (``theta0 in [-1.5, 1.5]``,
+  ``omega0/Omega in [-6, 6]``, unstretched start) through the batched loop, with each bead
+  count's default solver (the splitting at ``h omega_max = 1.5``; the massless map with
+  both Tsit5 and the splitting at 1024 steps per orbit). Wall time includes the compile;
+  the ratio is to the massless splitting map of the same run.
 """
 
 from __future__ import annotations
@@ -32,7 +40,10 @@ def main(argv=None) -> int:
     parser.add_argument("--ratio", type=float, default=0.01, help="each tether's mass over a satellite's (default 0.01)")
     parser.add_argument("--theta0", type=float, default=0.3)
     parser.add_argument("--omega", type=float, default=-2.0)
+    parser.add_argument("--map", type=int, default=0, metavar="N", help="time an N x N map instead (default: one run)")
     args = parser.parse_args(argv)
+    if args.map:
+        return map_cost(args)
     rows, base = [], None
     for beads in (int(b) for b in args.beads.split(",")):
         p = lj.FormationParams(tether_mass_kg=args.ratio * lj.FormationParams().mass_kg if beads else 0.0)
@@ -60,6 +71,30 @@ def main(argv=None) -> int:
     for beads, bodies, fastest, steps, seconds, ok, drift in rows:
         ratio = f"{seconds / base:.1f}" if base else "-"
         print(f"| {beads} | {bodies} | {fastest:.0f} | {steps} | {seconds:.1f} | {ratio} | {ok} | {drift:.1e} |")
+    return 0
+
+
+def map_cost(args) -> int:
+    th, om = np.linspace(-1.5, 1.5, args.map), np.linspace(-6.0, 6.0, args.map)
+    rows, base = [], None
+    for beads in (int(b) for b in args.beads.split(",")):
+        p = lj.FormationParams(tether_mass_kg=args.ratio * lj.FormationParams().mass_kg if beads else 0.0)
+        for solver in ("tsit5", "blanes_moan4") if beads == 0 else (None,):
+            t = time.perf_counter()
+            ds = lj.sweep(p, 1, th, om, orbits=args.orbits, beads=beads, solver=solver, progress=False)
+            seconds = time.perf_counter() - t
+            base = seconds if solver == "blanes_moan4" else base
+            steps = "-" if ds.attrs["solver"] == "tsit5" else f"{ds.attrs['steps_per_orbit']:,}"
+            failed = int((ds["status"] != 0).sum())
+            rows.append((beads, 3 + 2 * beads, ds.attrs["solver"], steps, float(np.median(ds["num_steps"])), seconds, failed))
+            print(rows[-1], file=sys.stderr, flush=True)
+    print(f"Tethers with mass: a {args.map} x {args.map}, {args.orbits:g}-orbit situation-1 map, tethers of {args.ratio:g} "
+          f"satellite each ({time.strftime('%Y-%m-%d')}, {jax.devices()[0].platform}, "
+          f"`python benchmarks/bead_cost.py --map {args.map} --ratio {args.ratio:g}`)\n")
+    print("| beads | bodies | solver | steps per orbit | median steps per run | s | x massless splitting | failed |")
+    print("|---|---|---|---|---|---|---|---|")
+    for beads, bodies, solver, spo, steps, seconds, failed in rows:
+        print(f"| {beads} | {bodies} | {solver} | {spo} | {steps:,.0f} | {seconds:.0f} | {seconds / base:.1f} | {failed} |")
     return 0
 
 

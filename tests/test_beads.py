@@ -64,7 +64,7 @@ def inertial_chain(r0, v0, t_eval, masses, segments, rtol=1e-12, e=0.0, nu0=0.0)
 
 def test_simulate_with_beads_against_the_chain_integrated_in_an_inertial_frame():
     """Two beads per tether of a tenth of a satellite each, the mother free, a spin from an
-    unstretched start: every body and bead within 1 mm of the inertial reference over 0.05 orbit."""
+    unstretched start: every body and bead within 1 µm of the inertial reference over 0.05 orbit."""
     p = lj.FormationParams(tether_mass_kg=M_KG)
     tr = lj.simulate(p, 1, 0.4, -1.5, orbits=0.05, beads=2, rtol=1e-11, atol=1e-12, n_save=6)
     masses, segments = chain_by_hand(2, M_KG)
@@ -75,7 +75,7 @@ def test_simulate_with_beads_against_the_chain_integrated_in_an_inertial_frame()
     r0, v0 = to_inertial(np.asarray(tr.positions_m[0]), np.asarray(tr.velocities_m_s[0]), kepler_reference(0.0, 0.0)[0], 0.0)
     ref = inertial_chain(r0, v0, t, masses, segments)
     err = np.max(np.abs(np.asarray(tr.positions_m) - ref))
-    assert err < 1e-3, err
+    assert err < 1e-6, err  # metres; measured 4-5e-9
     assert float(np.max(tr.segment_tensions_N)) > 0.0  # the chain went taut
     movie = lj.plotting.animate(tr)  # drawn through its beads: one line per segment, the beads as dots
     lines = movie.figure.axes[0].lines
@@ -87,7 +87,7 @@ def test_simulate_with_beads_against_the_chain_integrated_in_an_inertial_frame()
 @pytest.mark.slow  # 6 s; the circular orbit's comparison runs in the default set, the eccentric frame's terms in test_eccentric
 def test_simulate_with_beads_on_an_eccentric_orbit_against_the_inertial_chain():
     """The same chain on an orbit of eccentricity 0.05 from its apogee's side (true anomaly 2):
-    every bead under the frame's eccentric terms, within 1 mm of the inertial reference over
+    every bead under the frame's eccentric terms, within 1 µm of the inertial reference over
     0.05 orbit."""
     e, nu0 = 0.05, 2.0
     p = lj.FormationParams(tether_mass_kg=M_KG, eccentricity=e)
@@ -98,7 +98,7 @@ def test_simulate_with_beads_on_an_eccentric_orbit_against_the_inertial_chain():
     r0, v0 = to_inertial(np.asarray(tr.positions_m[0]), np.asarray(tr.velocities_m_s[0]), ref0, e)
     ref = inertial_chain(r0, v0, t, masses, segments, e=e, nu0=nu0)
     err = np.max(np.abs(np.asarray(tr.positions_m) - ref))
-    assert err < 1e-3, err
+    assert err < 1e-6, err  # metres; measured 4-5e-9
 
 
 def test_the_graph_field_of_massless_tethers_is_the_full_model():

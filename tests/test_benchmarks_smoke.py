@@ -242,6 +242,18 @@ def test_asymmetry_study_smoke(tmp_path):
     assert (tmp_path / "maps.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow  # two tiny maps and critical values with beads, compiled; a 2 x 2 map per bead count
+def test_tether_mass_scripts_run(tmp_path):
+    out = _run_smoke("tether_mass_study.py", "--out", str(tmp_path / "study"), "--plot", str(tmp_path / "maps.png"))
+    assert "| 0.1 | 2 | blanes_moan4 (6144) |" in out and "| 0 | 0 | tsit5 (rtol 1e-08) |" in out
+    assert out.count("| 0.1 | 2 |") == 2  # the map and the critical values
+    assert (tmp_path / "maps.png").stat().st_size > 10_000
+    p = subprocess.run([sys.executable, os.path.join(BENCH, "bead_cost.py"), "--map", "2", "--beads", "0,1", "--orbits", "0.05",
+                        "--ratio", "0.1"], capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert "| 0 | 3 | tsit5 |" in p.stdout and "| 1 | 5 | blanes_moan4 |" in p.stdout
+
+
 @pytest.mark.slow  # a small tilted map, a coarse curve of periodic orbits, the rigid line's bands
 def test_out_of_plane_study_smoke(tmp_path):
     out = _run_smoke("out_of_plane_study.py", "--plot", str(tmp_path / "oop.png"))

@@ -39,6 +39,7 @@ from .stepper import BLANES_MOAN_6B, erk_step, rms_error_ratio, splitting_step
 _SAFETY, _FACTOR_MIN, _FACTOR_MAX = 0.9, 0.2, 10.0
 CPU_LANES = 256  # at most this many concurrent lanes of `run_queue` on a CPU by default
 CPU_LANES_FIXED_STEP = 1024  # the same for a splitting solver, whose runs all take the same steps
+CPU_LANES_CHAIN = 64  # at most this many for tethers of more than 2 beads each (docs/model.md §10)
 # name -> (tableau, order used by the controller: that of the error estimate + 1)
 TABLEAUS = {
     name: (ADAPTIVE_SOLVERS[name].tableau, order)
@@ -61,17 +62,21 @@ def lower(model: Model, settings: LoopSettings) -> Model:
     return low if model.bodies is None else eqx.tree_at(lambda m: m.bodies.rest, low, model.bodies.rest)
 
 
-def default_lanes(n: int, fixed_step: bool = False) -> int:
-    """Concurrent lanes of `run_queue` for ``n`` runs when `LoopSettings.lanes` is None.
+def default_lanes(n: int, fixed_step: bool = False, bodies: int = 3) -> int:
+    """Concurrent lanes of `run_queue` for ``n`` runs of ``bodies`` bodies when
+    `LoopSettings.lanes` is None.
 
     On a CPU, a quarter of the batch's runs within [64, `CPU_LANES`]: fewer lanes idle
     less at the end of the queue, more lanes spread the loop's fixed cost per step; up to
     `CPU_LANES_FIXED_STEP` for a splitting solver, whose lanes never wait for a longer
-    run (`benchmarks/README.md`). Every run of the batch at once on an accelerator.
+    run (`benchmarks/README.md`); at most `CPU_LANES_CHAIN` for more than 7 bodies (tethers
+    with mass), whose lanes' states outgrow the caches beyond it (docs/model.md §10).
+    Every run of the batch at once on an accelerator.
     """
     if jax.default_backend() != "cpu":
         return n
-    return min(CPU_LANES_FIXED_STEP if fixed_step else CPU_LANES, max(64, n // 4))
+    cap = CPU_LANES_FIXED_STEP if fixed_step else CPU_LANES
+    return min(cap if bodies <= 7 else CPU_LANES_CHAIN, max(64, n // 4))
 
 
 class _Lane(NamedTuple):
@@ -309,7 +314,8 @@ def run_queue(
     """
     n = y0.shape[0]
     model, rho, kappa = lower(model, settings), rho.astype(settings.dtype), kappa.astype(settings.dtype)
-    lanes = min(settings.lanes or default_lanes(n, settings.fixed_step), n)
+    bodies = 3 if model.graph is None else model.graph.bodies
+    lanes = min(settings.lanes or default_lanes(n, settings.fixed_step, bodies), n)
     lane_model = lambda r, k: eqx.tree_at(lambda m: (m.rho, m.kappa), model, (r, k))
     start = jax.vmap(lambda i: _start(lane_model(rho[i], kappa[i]), y0[i], settings, stacked=False))
     advance = jax.vmap(
