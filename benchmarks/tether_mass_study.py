@@ -18,7 +18,7 @@ Results are kept in ``--out`` (a map per netCDF file, the critical values in one
 and reused when the script runs again, so an interrupted study resumes.
 
     python benchmarks/tether_mass_study.py [--n 32] [--orbits 10] [--beads 8]
-        [--critical-beads 2,4,8] [--plot docs/figures/tether_mass_maps.png]
+        [--critical-beads 2,4,8] [--beads-for '0.01=4/2,4'] [--plot docs/figures/tether_mass_maps.png]
 
 (``--smoke``: 4 x 4 cells, 0.2 orbit, ratios 0 and 0.1, 2 beads.) Prints two markdown tables.
 """
@@ -63,12 +63,21 @@ def mapped(out: pathlib.Path, name: str, ratio: float, beads: int, solver: str |
     return ds, seconds
 
 
-def critical(store: dict, out: pathlib.Path, ratio: float, beads: int, sign: int, orbits: float, tol: float):
-    key = f"{ratio:g}/{beads}/{sign}"
+def critical(
+    store: dict,
+    out: pathlib.Path,
+    ratio: float,
+    beads: int,
+    sign: int,
+    orbits: float,
+    tol: float,
+    solver=None,
+):
+    key = f"{ratio:g}/{beads}/{sign}" + (f"/{solver}" if solver else "")
     if key not in store:
         t = time.perf_counter()
         r = lj.critical_values(
-            params_of(ratio), 1, orbits=orbits, beads=beads, theta0=0.0, sign=sign, tol=tol
+            params_of(ratio), 1, orbits=orbits, beads=beads, solver=solver, theta0=0.0, sign=sign, tol=tol
         )
         store[key] = dict(
             {
@@ -96,6 +105,12 @@ def main(argv=None):
     ap.add_argument("--ratios", default="0,0.01,0.1,0.3", help="each tether's mass over a satellite's")
     ap.add_argument("--beads", type=int, default=8, help="beads per tether of the maps (default 8)")
     ap.add_argument("--critical-beads", default="2,4,8", help="beads per tether of the critical values")
+    ap.add_argument(
+        "--beads-for",
+        default="",
+        help="other beads for some ratios, RATIO=MAP_BEADS/CRITICAL_BEADS;... (e.g. '0.01=4/2,4': the "
+        "lightest tethers' chains are the stiffest, their runs the longest)",
+    )
     ap.add_argument("--tol", type=float, default=2e-3, help="the critical values' bracket width")
     ap.add_argument("--out", default="benchmarks/tether_mass", help="where the maps and values are kept")
     ap.add_argument("--plot", help="draw the maps into this figure file")
@@ -108,28 +123,37 @@ def main(argv=None):
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     ratios = [float(v) for v in args.ratios.split(",")]
+    crit_beads = {r: [int(b) for b in args.critical_beads.split(",")] for r in ratios}
+    map_beads = dict.fromkeys(ratios, args.beads)
+    for item in filter(None, args.beads_for.split(";")):
+        ratio, rest = item.split("=")
+        b_map, b_crit = rest.split("/")
+        map_beads[float(ratio)], crit_beads[float(ratio)] = int(b_map), [int(b) for b in b_crit.split(",")]
     th, om = np.linspace(-1.5, 1.5, args.n), np.linspace(-6.0, 6.0, args.n)
 
     maps = {}
     for ratio in ratios:
-        runs = [("tsit5", 0), ("blanes_moan4", 0)] if ratio == 0 else [(None, args.beads)]
+        runs = [("tsit5", 0), ("blanes_moan4", 0)] if ratio == 0 else [(None, map_beads[ratio])]
         for solver, beads in runs:
             name = f"map_n{args.n}_o{args.orbits:g}_r{ratio:g}_b{beads}" + (f"_{solver}" if solver else "")
             maps[ratio, solver] = mapped(out, name, ratio, beads, solver, th, om, args.orbits)
             print(f"map {name}: {maps[ratio, solver][1]:.0f} s", file=sys.stderr, flush=True)
 
     store = json.loads((out / "critical.json").read_text()) if (out / "critical.json").exists() else {}
-    crit_beads = [int(b) for b in args.critical_beads.split(",")]
     if not args.skip_critical:
         for ratio in ratios:
-            for beads in [0] if ratio == 0 else crit_beads:
+            for beads, solver in (
+                [(0, None), (0, "blanes_moan4")] if ratio == 0 else [(b, None) for b in crit_beads[ratio]]
+            ):
                 for sign in (-1, 1):
-                    critical(store, out, ratio, beads, sign, args.orbits, args.tol)
+                    critical(store, out, ratio, beads, sign, args.orbits, args.tol, solver)
 
     reference = np.asarray(maps[ratios[0], "tsit5"][0]["motion"]) if ratios[0] == 0 else None
     print(
         f"{datetime.date.today()}: `python benchmarks/tether_mass_study.py --n {args.n} "
-        f"--orbits {args.orbits:g} --beads {args.beads}`, situation 1, paper defaults (mother free, "
+        f"--orbits {args.orbits:g} --beads {args.beads}"
+        + (f" --beads-for '{args.beads_for}'" if args.beads_for else "")
+        + "`, situation 1, paper defaults (mother free, "
         f"unstretched start), {args.n} x {args.n} cells, theta0 in [-1.5, 1.5], omega0/Omega in [-6, 6]; "
         f"{jax.devices()[0].platform}\n"
     )
@@ -158,17 +182,21 @@ def main(argv=None):
             "where the classes alternate: the onset interval, docs/model.md §7.2)\n"
         )
         print(
-            "| tether / satellite mass | beads | omega0 < 0: pendulum limit | spinning onset "
+            "| tether / satellite mass | beads | solver | omega0 < 0: pendulum limit | spinning onset "
             "| omega0 > 0: pendulum limit | spinning onset | runs | s |"
         )
-        print("|---|---|---|---|---|---|---|---|")
-        for key, _ in sorted(store.items(), key=lambda kv: [float(u) for u in kv[0].split("/")]):
-            ratio, beads, sign = key.split("/")
-            if sign != "-1" or f"{ratio}/{beads}/1" not in store:
+        print("|---|---|---|---|---|---|---|---|---|")
+        for key, _ in sorted(
+            store.items(), key=lambda kv: [float(u) for u in kv[0].split("/")[:3]] + kv[0].split("/")[3:]
+        ):
+            ratio, beads, sign, *solver = key.split("/")
+            plus = "/".join([ratio, beads, "1", *solver])
+            if sign != "-1" or plus not in store:
                 continue
-            neg, pos = store[key], store[f"{ratio}/{beads}/1"]
+            neg, pos = store[key], store[plus]
+            label = "Tsit5 (rtol 1e-8)" if beads == "0" and not solver else "splitting"
             print(
-                f"| {ratio} | {beads} | {shown(neg['pendulum'])} | {shown(neg['spinning'])} "
+                f"| {ratio} | {beads} | {label} | {shown(neg['pendulum'])} | {shown(neg['spinning'])} "
                 f"| {shown(pos['pendulum'])} | {shown(pos['spinning'])} | {neg['runs'] + pos['runs']} "
                 f"| {neg['seconds'] + pos['seconds']:.0f} |"
             )

@@ -64,7 +64,8 @@ def sweep(
       its steps, default 1e-8/1e-9), ``"dopri5"``, ``"dopri8"``, or ``"blanes_moan4"``, a
       fixed-step symplectic splitting with the Coriolis rotation exact and
       ``steps_per_orbit`` steps per orbit (faster maps at a looser accuracy per run,
-      `benchmarks/README.md`).
+      `benchmarks/README.md`; the default for tethers with mass, ``beads``, on a circular
+      orbit, at a step set by the chain's fastest mode, docs/model.md §10).
     - ``collapse_threshold``: tether collapse below this fraction of ``L0``.
     - ``chunk_size``: runs per compiled batch, one tick of the progress bar (memory is
       O(chunk_size)); default `ltsf_jax.solvers.batch.default_chunk_size`.

@@ -54,7 +54,8 @@ class StateLayout(NamedTuple):
     ``(i, k)`` of state positions of the velocities that the Coriolis term turns,
     ``(v_i, v_k)' = (2 v_k, -2 v_i)`` (P7: ``v_i`` along x, ``v_k`` along z); the rest of
     the acceleration depends on the positions only (for `splitting_step`). ``full``: the
-    inverse of ``state``, the loop's state as a full ``(2, 3, 3)`` state.
+    loop's state as the satellites' full ``(2, 3, 3)`` state (the inverse of ``state``, but
+    for a graph's beads).
     """
 
     field: Callable
@@ -63,7 +64,7 @@ class StateLayout(NamedTuple):
     # plane), and whether a tether is slack (massless: d < L; with beads: any of its segments)
     observe: Callable
     jacobi: Callable
-    state: Callable  # full (2, 3, 3) state -> the loop's component tuple
+    state: Callable  # full (2, 3, 3) state (a graph's (2, n, 3)) -> the loop's component tuple
     accelerations: tuple
     copies: dict
     count: int | None = None
