@@ -90,7 +90,8 @@ def map_cost(args) -> int:
             print(rows[-1], file=sys.stderr, flush=True)
     print(f"Tethers with mass: a {args.map} x {args.map}, {args.orbits:g}-orbit situation-1 map, tethers of {args.ratio:g} "
           f"satellite each ({time.strftime('%Y-%m-%d')}, {jax.devices()[0].platform}, "
-          f"`python benchmarks/bead_cost.py --map {args.map} --ratio {args.ratio:g}`)\n")
+          f"`python benchmarks/bead_cost.py --map {args.map} --orbits {args.orbits:g} --ratio {args.ratio:g} "
+          f"--beads {args.beads}`)\n")
     print("| beads | bodies | solver | steps per orbit | median steps per run | s | x massless splitting | failed |")
     print("|---|---|---|---|---|---|---|---|")
     for beads, bodies, solver, spo, steps, seconds, failed in rows:
