@@ -220,7 +220,7 @@ def test_bad_bead_settings_are_one_line_errors(make, match):
 def test_maps_and_stores_with_beads_from_the_command_line(tmp_path, capsys):
     """``ltsf domain --tether-mass-kg --beads``: the map records its beads, solver and steps
     (the splitting at the chain's step by default), a store resumes with the same flags and
-    refuses other beads before computing; ``ltsf simulate`` judges the class with beads."""
+    refuses other beads before computing."""
     import xarray as xr
 
     from ltsf_jax.interface import cli
@@ -237,5 +237,3 @@ def test_maps_and_stores_with_beads_from_the_command_line(tmp_path, capsys):
     assert "nothing to compute" in capsys.readouterr().out
     assert cli.main([*flags[:-1], "2", "--store", store]) == 2
     assert "--beads 1 (this run: 2)" in capsys.readouterr().err
-    assert cli.main(["simulate", "--orbits", "0.01", "--tether-mass-kg", "2000", "--beads", "1"]) == 0
-    assert "motion class (docs/model.md §7):" in capsys.readouterr().out

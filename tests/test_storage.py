@@ -140,7 +140,7 @@ def test_refuses_other_settings(params, tmp_path):
     import zarr
 
     zarr.open_group(str(path), mode="r+")["done"].attrs["ltsf_store_format"] = 1  # as written before num_rejected_steps
-    with pytest.raises(ValueError, match="format 1; this version writes format 7"):
+    with pytest.raises(ValueError, match="format 1; this version writes format 8"):
         sweep_to_store(params, 1, TH, OM, path, **KW)
 
 
