@@ -217,6 +217,7 @@ def test_bad_bead_settings_are_one_line_errors(make, match):
     assert "\n" not in str(err.value)
 
 
+@pytest.mark.slow  # 8 s, a compiled map; the loop with beads runs in the default set (against the simulated trajectory)
 def test_maps_and_stores_with_beads_from_the_command_line(tmp_path, capsys):
     """``ltsf domain --tether-mass-kg --beads``: the map records its beads, solver and steps
     (the splitting at the chain's step by default), a store resumes with the same flags and
