@@ -329,7 +329,9 @@ def resolve_loop(
     caller's (a search that always starts pre-stretched). ``collapse_threshold``: the one
     the runs are classified with, where ``early_exit`` ends them; ``class_only``: the caller
     reads nothing but the class, so ``early_exit=None`` means on. Refuses what the loop
-    cannot run (`check_solver`).
+    cannot run (`check_solver`). Tethers with mass (``beads``) take the splitting by default
+    where it applies, at `chain_steps_per_orbit` (docs/model.md §10; `check_chain_step`
+    refuses a coarser step), and float64 only.
     """
     options = merge_options(options, settings).replace(**(force or {}))
     options = options.with_defaults(early_exit=bool(class_only))
@@ -341,7 +343,9 @@ def resolve_loop(
                 f"(beads = {options.beads}) run in float64: use dtype='float64'"
             )
         pd = options.control == "pd" and sit.suppressed_axis is not None
-        if params.eccentricity == 0.0 and not pd:  # where the splitting applies (`check_solver`)
+        if (
+            getattr(params, "eccentricity", 0.0) == 0.0 and not pd
+        ):  # where the splitting applies (`check_solver`)
             options = options.with_defaults(solver="blanes_moan4")
     options = options.with_defaults(**(FLOAT32_DEFAULTS if options.dtype == "float32" else LOOP_DEFAULTS))
     solver = options.solver
