@@ -270,7 +270,7 @@ def params_of(args):
         axial_stiffness_N=args.axial_stiffness_N,
         orbit_rate_rad_s=args.orbit_rate_rad_s,
         eccentricity=args.eccentricity,
-        tether_mass_kg=getattr(args, "tether_mass_kg", 0.0),  # `add_tether_flags` (docs/model.md §10)
+        tether_mass_kg=args.tether_mass_kg,  # `add_tether_flags` (docs/model.md §10)
     )
 
 
