@@ -10,6 +10,11 @@
   the steps), accepted steps, wall time of a second call (compiled), and the ratio to the
   massless run measured in the same process.
 
+- ``--steps 6000,8000,...,64000``: the splitting's classes against its step, on an 8 x 16
+  grid over ``--orbits`` (use 1) with 8 beads per tether of ``--ratio`` (use 0.1), against
+  the largest count; ``--with-tsit5`` adds Tsit5 at rtol 1e-8 (about 5 minutes more, most of
+  it its compile).
+
 - ``--map N``: an ``N x N`` situation-1 map instead (``theta0 in [-1.5, 1.5]``,
   ``omega0/Omega in [-6, 6]``, unstretched start) through the batched loop, with each bead
   count's default solver (the splitting at ``h omega_max = 1.5``; the massless map with
@@ -30,7 +35,15 @@ jax.config.update("jax_enable_x64", True)
 
 import numpy as np  # noqa: E402
 
+import dataclasses  # noqa: E402
+
+import equinox as eqx  # noqa: E402
+
 import ltsf_jax as lj  # noqa: E402
+from ltsf_jax.analyses.classify import classify  # noqa: E402
+from ltsf_jax.solvers.batch import run_points  # noqa: E402
+from ltsf_jax.solvers.diagnostics import Diagnostics  # noqa: E402
+from ltsf_jax.solvers.record import resolve_loop  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -41,7 +54,11 @@ def main(argv=None) -> int:
     parser.add_argument("--theta0", type=float, default=0.3)
     parser.add_argument("--omega", type=float, default=-2.0)
     parser.add_argument("--map", type=int, default=0, metavar="N", help="time an N x N map instead (default: one run)")
+    parser.add_argument("--steps", default="", help="the splitting's steps per orbit to compare (see above)")
+    parser.add_argument("--with-tsit5", action="store_true", help="with --steps: Tsit5 as well")
     args = parser.parse_args(argv)
+    if args.steps:
+        return step_classes(args)
     if args.map:
         return map_cost(args)
     rows, base = [], None
@@ -71,6 +88,41 @@ def main(argv=None) -> int:
     for beads, bodies, fastest, steps, seconds, ok, drift in rows:
         ratio = f"{seconds / base:.1f}" if base else "-"
         print(f"| {beads} | {bodies} | {fastest:.0f} | {steps} | {seconds:.1f} | {ratio} | {ok} | {drift:.1e} |")
+    return 0
+
+
+def step_classes(args) -> int:
+    p = lj.FormationParams(tether_mass_kg=args.ratio * lj.FormationParams().mass_kg)
+    th, om = np.linspace(-1.2, 1.2, 8), np.linspace(-3.0, 3.0, 16)
+    runs = [("blanes_moan4", int(k)) for k in sorted(args.steps.split(","), key=int, reverse=True)]
+    runs += [("tsit5", None)] if args.with_tsit5 else []
+    rows, ref = [], None
+    T, W = (a.ravel() for a in np.meshgrid(th, om, indexing="ij"))
+    for solver, spo in runs:
+        # below the step the library allows (CHAIN_STEP_MAX), the loop's settings are set by hand
+        record = resolve_loop(p, 1, lj.RunOptions(orbits=args.orbits, beads=8, solver=solver))
+        if spo:
+            loop = dataclasses.replace(record.loop, steps_per_orbit=spo, max_steps=math.ceil(args.orbits * spo) + 2)
+            record = eqx.tree_at(lambda r: r.loop, record, loop)
+        run_points(record, T[:2], W[:2])  # compiles
+        t = time.perf_counter()
+        out = run_points(record, T, W)
+        seconds = time.perf_counter() - t
+        motion = np.asarray(classify(Diagnostics(**out)))
+        ref = motion if ref is None else ref
+        omega_max = 2.0 * math.sqrt(9 * 8 / args.ratio * p.kappa)  # 2 sqrt(k/m_bead), docs/model.md §10
+        h = 2.0 * math.pi * omega_max / spo if spo else float("nan")
+        lane_us = seconds / float(out["num_steps"].sum()) * 1e6
+        rows.append((solver, spo, h, float(np.mean(motion == ref)), float(np.median(out["jacobi_drift"])),
+                     int((out["status"] != 0).sum()), float(np.median(out["num_steps"])) / args.orbits, lane_us))
+    print(f"The splitting's step on a chain: 8 x 16 situation-1 starts, {args.orbits:g} orbit(s), 8 beads per tether of "
+          f"{args.ratio:g} satellite, against the first row ({time.strftime('%Y-%m-%d')}, {jax.devices()[0].platform}, "
+          f"`python benchmarks/bead_cost.py --steps {args.steps} --orbits {args.orbits:g} --ratio {args.ratio:g}"
+          f"{' --with-tsit5' if args.with_tsit5 else ''}`)\n")
+    print("| solver | h omega_max | steps per orbit (median) | classes agree | median Jacobi drift | failed | us per lane-step |")
+    print("|---|---|---|---|---|---|---|")
+    for solver, spo, h, agree, drift, failed, per_orbit, lane_us in rows:
+        print(f"| {solver} | {h:.2f} | {per_orbit:,.0f} | {100 * agree:.1f} % | {drift:.1e} | {failed} | {lane_us:.2f} |")
     return 0
 
 
