@@ -46,8 +46,7 @@ FLOAT32_DEFAULTS = dict(solver="tsit5", rtol=1e-6, atol=1e-7)
 the step control (`benchmarks/README.md`, "Single precision")."""
 FLOAT32_MIN_RTOL = 1e-6
 PAPER_KAPPA = FormationParams().kappa  # the paper's kappa, ~8417: the step budgets are sized for its tether
-SPLITTING_STEPS_PER_ORBIT = 1024
-"""The splitting's steps per orbit for massless tethers, by default."""
+SPLITTING_STEPS_PER_ORBIT = 1024  # the splitting's steps per orbit for massless tethers, by default
 CHAIN_STEP, CHAIN_STEP_MAX = 1.5, 2.0
 """The splitting's step on the fastest mode of tethers with mass, ``h omega_max``: by default,
 and the most it takes (beyond ~3 its runs diverge; classes measured in docs/model.md §10)."""
@@ -192,9 +191,8 @@ def check_solver(model: Model, settings: LoopSettings) -> None:
 
 
 def check_chain_step(model: Model, steps_per_orbit: int, kappa=None) -> None:
-    """Refuse a splitting's ``steps_per_orbit`` whose step on the fastest mode of tethers with
-    mass exceeds ``CHAIN_STEP_MAX`` (``h omega_max``, `fastest_mode`): its runs would not
-    resolve the chain (and diverge beyond ~3)."""
+    """Refuse a splitting's ``steps_per_orbit`` whose step ``h omega_max`` on the fastest mode
+    of tethers with mass (`fastest_mode`) exceeds ``CHAIN_STEP_MAX`` (diverging beyond ~3)."""
     fastest = fastest_mode(model, kappa)
     step = 2.0 * math.pi * fastest / steps_per_orbit
     if step > CHAIN_STEP_MAX:
@@ -329,9 +327,8 @@ def resolve_loop(
     caller's (a search that always starts pre-stretched). ``collapse_threshold``: the one
     the runs are classified with, where ``early_exit`` ends them; ``class_only``: the caller
     reads nothing but the class, so ``early_exit=None`` means on. Refuses what the loop
-    cannot run (`check_solver`). Tethers with mass (``beads``) take the splitting by default
-    where it applies, at `chain_steps_per_orbit` (docs/model.md §10; `check_chain_step`
-    refuses a coarser step), and float64 only.
+    cannot run (`check_solver`). Tethers with mass take the splitting by default where it
+    applies, at `chain_steps_per_orbit` (docs/model.md §10), and float64 only.
     """
     options = merge_options(options, settings).replace(**(force or {}))
     options = options.with_defaults(early_exit=bool(class_only))
