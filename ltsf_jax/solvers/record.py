@@ -183,11 +183,16 @@ def check_solver(model: Model, settings: LoopSettings) -> None:
             "frame's constant rate, which varies on an eccentric orbit (docs/model.md §9); "
             f"use an adaptive solver, one of {tuple(ADAPTIVE_SOLVERS)}"
         )
-    if settings.fixed_step and model.control == "pd" and model.situation.suppressed_axis is not None:
+    if settings.fixed_step and velocity_kicks(model):
         raise ValueError(
             f"solver {settings.solver!r} needs control 'ideal' or 'none' in situation "
             f"{model.situation.number} (its kicks must not depend on velocities), got control 'pd'"
         )
+
+
+def velocity_kicks(model: Model) -> bool:
+    """The PD control acts (a situation with a suppressed axis): accelerations depend on velocities."""
+    return model.control == "pd" and model.situation.suppressed_axis is not None
 
 
 def check_chain_step(model: Model, steps_per_orbit: int, kappa=None) -> None:
@@ -333,28 +338,22 @@ def resolve_loop(
     options = merge_options(options, settings).replace(**(force or {}))
     options = options.with_defaults(early_exit=bool(class_only))
     sit = get_situation(situation)
+    model = run_model(params, sit, options)
     if options.beads:
         if options.dtype != "float64":
             raise ValueError(
                 f"dtype {options.dtype!r} is measured for massless tethers only; tethers with mass "
                 f"(beads = {options.beads}) run in float64: use dtype='float64'"
             )
-        pd = options.control == "pd" and sit.suppressed_axis is not None
-        if (
-            getattr(params, "eccentricity", 0.0) == 0.0 and not pd
-        ):  # where the splitting applies (`check_solver`)
+        if not (model.eccentric or velocity_kicks(model)):  # where the splitting applies (`check_solver`)
             options = options.with_defaults(solver="blanes_moan4")
     options = options.with_defaults(**(FLOAT32_DEFAULTS if options.dtype == "float32" else LOOP_DEFAULTS))
     solver = options.solver
     if not isinstance(solver, str):
         raise ValueError(f"the batched loop takes its solver by name, one of {SOLVERS}; got {solver!r}")
-    model = run_model(params, sit, options)
-    fixed = options.solver in SPLITTING_SOLVERS
-    options = options.with_defaults(
-        steps_per_orbit=SPLITTING_STEPS_PER_ORBIT
-        if model.graph is None
-        else chain_steps_per_orbit(model, kappa)
-    )
+    fixed = solver in SPLITTING_SOLVERS
+    split_steps = SPLITTING_STEPS_PER_ORBIT if model.graph is None else chain_steps_per_orbit(model, kappa)
+    options = options.with_defaults(steps_per_orbit=split_steps)
     if fixed and model.graph is not None:
         check_chain_step(model, int(resolved_field(options.steps_per_orbit, "steps_per_orbit")), kappa)
     if options.max_steps is None:
