@@ -41,7 +41,7 @@ import numpy as np  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 import ltsf_jax as lj  # noqa: E402
-from ltsf_jax.solvers.record import default_max_steps  # noqa: E402
+from ltsf_jax.solvers.budget import default_max_steps  # noqa: E402
 
 PARAMS = lj.FormationParams()
 RHO, KAPPA = float(PARAMS.rho), float(PARAMS.kappa)

@@ -149,7 +149,7 @@ def worker(args) -> dict:
         _, t_second, _ = timed(lambda: run(th, om))
         res["compile_s"] = max(t_first - t_second, 0.0)
     elif args.worker == "diffrax":
-        from ltsf_jax.solvers.record import default_max_steps
+        from ltsf_jax.solvers.budget import default_max_steps
 
         solve = B.make_diffrax_solve(max_steps=default_max_steps(args.orbits))
 

@@ -107,7 +107,7 @@ def main(argv=None):
         rows.append((method, setting, wall, cpu, int(steps), float(B.angle_error(alpha, alpha_ref)),
                      float(np.abs(y1 - ref).max()) if y1 is not None else float("nan")))
 
-    from ltsf_jax.solvers.record import default_max_steps
+    from ltsf_jax.solvers.budget import default_max_steps
 
     ms = default_max_steps(orbits) * 4
     for name, solver in (("Tsit5", diffrax.Tsit5()), ("Dopri5", diffrax.Dopri5()), ("Dopri8", diffrax.Dopri8())):

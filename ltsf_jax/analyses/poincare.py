@@ -58,7 +58,7 @@ def reduced_map_record(
     params, situation, options, settings, entry: str, horizon_orbits: float | None = None
 ) -> RunRecord:
     """The `RunRecord` of a map of the reduced model (mother held, ideal constraint):
-    `MAP_DEFAULTS`, a step budget of twice `ltsf_jax.solvers.record.default_max_steps` of
+    `MAP_DEFAULTS`, a step budget of twice `ltsf_jax.solvers.budget.default_max_steps` of
     ``horizon_orbits`` (default the run's horizon)."""
     record = resolve_diffrax(
         params, situation, options, settings, defaults=MAP_DEFAULTS, horizon_orbits=horizon_orbits, budget=2
@@ -188,7 +188,7 @@ def poincare_map(
     (``tangent``, ``kink``: see the module docstring). ``options`` (`RunOptions`) and
     ``**settings``: the tension law (``smoothing``), solver (default Dopri8 at rtol and
     atol 1e-11) and step budget (default: twice
-    `ltsf_jax.solvers.record.default_max_steps` of the horizon); the model is the reduced
+    `ltsf_jax.solvers.budget.default_max_steps` of the horizon); the model is the reduced
     one (mother held).
     """
     require_circular(params, "poincare_map")

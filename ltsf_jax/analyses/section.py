@@ -231,7 +231,7 @@ def poincare_points(
       ``"reduced"``: 4 states, mother held; ``"full"``: 18 states with ``mother``,
       ``control``, ``gains``), start, tension law, solver (default Tsit5 at rtol and atol
       1e-10) and step budget (default: twice
-      `ltsf_jax.solvers.record.default_max_steps` of the horizon).
+      `ltsf_jax.solvers.budget.default_max_steps` of the horizon).
     - ``direction``: ``-1`` (``a`` decreasing, default), ``+1`` or ``0`` (both).
     - ``max_points``: size of the outputs; ``complete`` says whether all crossings fitted.
     - ``method``: ``"refine"`` (detect on ``samples_per_orbit`` samples, refine each) or

@@ -105,7 +105,7 @@ class RunOptions(eqx.Module):
     - ``max_steps``: step budget per run (``None``: scaled with the horizon).
     - ``steps_per_orbit``: steps per orbit of a splitting solver (``None``: 1024, or for
       tethers with mass the count that keeps the chain's fastest mode resolved,
-      `ltsf_jax.solvers.record.chain_steps_per_orbit`).
+      `ltsf_jax.solvers.budget.chain_steps_per_orbit`).
     - ``tilt0_rad``: the S0-S1 line turned out of the situation's plane at the start, rad,
       in ``(-pi/2, pi/2)`` (about the in-plane axis perpendicular to it; S2 opposite);
       ``tilt_rate0``: the initial out-of-plane rate over ``Omega`` (docs/model.md §4). Both
