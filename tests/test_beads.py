@@ -32,8 +32,8 @@ def chain_by_hand(beads, tether_kg, m=P.mass_kg, L=P.rest_length_m, EA=P.axial_s
 
 
 def inertial_chain(r0, v0, t_eval, masses, segments, rtol=1e-12, e=0.0, nu0=0.0):
-    """Point masses joined by tension-only springs and the Earth's point-mass gravity, in
-    the inertial frame, as positions relative to O on its Kepler orbit of eccentricity ``e``
+    """Point masses joined by tension-only springs (a rest length, or a function of time) and
+    the Earth's point-mass gravity, in the inertial frame, as positions relative to O on its Kepler orbit of eccentricity ``e``
     (inertial axes), starting at true anomaly ``nu0``."""
     n = len(masses)
     g = lambda r: -MU * r / np.linalg.norm(r, axis=-1, keepdims=True) ** 3
@@ -43,6 +43,7 @@ def inertial_chain(r0, v0, t_eval, masses, segments, rtol=1e-12, e=0.0, nu0=0.0)
         R = kepler_reference(t, e, nu0)[0][2]
         a = g(R + q) - g(R)
         for near, far, rest, ea in segments:
+            rest = rest(t) if callable(rest) else rest  # a reel's length over time (test_reel)
             sep = q[far] - q[near]
             d = np.linalg.norm(sep)
             f = ea * max(d / rest - 1.0, 0.0) * sep / d

@@ -192,9 +192,10 @@ def test_slack_held_mother_against_inertial_frame():
     sol = solve(model, y0, jnp.asarray(tau1), 101, solve_config(opts), reduced=False)
     L0, W = p.rest_length_m, p.orbit_rate_rad_s
     traj = lj.Trajectory(t_s=sol.ts / W, positions_m=sol.ys[:, 0] * L0, velocities_m_s=sol.ys[:, 1] * L0 * W, result=sol.result,
-                         success=jnp.array(True), num_steps=sol.stats["num_accepted_steps"], orbit_rate_rad_s=W, rest_length_m=L0,
+                         success=jnp.array(True), num_steps=sol.stats["num_accepted_steps"], orbit_rate_rad_s=W, length_unit_m=L0,
                          situation=lj.get_situation(1), model="full", eccentricity=e, true_anomaly0_rad=nu0)
-    err_r, err_v, dmin = _compare_with_inertial(traj, e, held=True, nu0=nu0)
+    # the reference at rtol 1e-13: at 1e-12, SciPy 1.17's DOP853 strays by 5e-4 m through the bounces
+    err_r, err_v, dmin = _compare_with_inertial(traj, e, held=True, nu0=nu0, rtol=1e-13)
     d = np.asarray(traj.tether_distances_m)[:, 0] / L0
     assert dmin < 0.99 and np.count_nonzero(np.diff(np.sign(d - 1.0))) >= 6  # slack, taut, slack, ...
     assert err_r < 1e-5 and err_v < 1e-6, (err_r, err_v)  # m, m/s; measured 6e-7 m, 3e-8 m/s

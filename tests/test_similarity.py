@@ -81,7 +81,7 @@ def test_trajectory_round_trip(params):
     back = tb.trajectory_to_orbit(on_table)
     for a, b in ((traj.t_s, back.t_s), (traj.positions_m, back.positions_m), (traj.velocities_m_s, back.velocities_m_s)):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-13, atol=0)
-    assert on_table.orbit_rate_rad_s == 0.05 and on_table.rest_length_m == 0.45
+    assert on_table.orbit_rate_rad_s == 0.05 and on_table.length_unit_m == 0.45
     # the dimensionless observables are unchanged by the map
     np.testing.assert_allclose(np.asarray(on_table.spin_ratio), np.asarray(traj.spin_ratio), rtol=1e-10)
     np.testing.assert_allclose(np.asarray(on_table.tether_distances_m / 0.45), np.asarray(traj.tether_distances_m / 1e4), rtol=1e-12)
@@ -144,7 +144,7 @@ def test_p10_changes_the_dimensionless_dynamics(params):
     ref = lj.simulate(params, 1, 0.0, -1.2, **kw)
     d_ok = lj.simulate(ok.formation, 1, 0.0, -1.2, **kw)
     d_p10 = lj.simulate(p10.formation, 1, 0.0, -1.2, **kw)
-    dist = lambda tr: np.asarray(tr.tether_distances_m[:, 0] / tr.rest_length_m)
+    dist = lambda tr: np.asarray(tr.tether_distances_m[:, 0] / tr.length_unit_m)
     assert np.abs(dist(d_ok) - dist(ref)).max() < 1e-10
     # the too-soft tether stretches by a large fraction of L0
     assert np.abs(dist(d_p10) - dist(ref)).max() > 0.05

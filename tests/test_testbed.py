@@ -172,7 +172,7 @@ def test_experiment_record_contents(paper_rig):
     assert float(jnp.max(jnp.abs(rec.thrust_N))) <= paper_rig.thrust_N + 1e-12
     # the true state maps back to the orbit through the similarity layer
     traj = paper_rig.params.trajectory_to_orbit(rec.as_trajectory())
-    assert traj.rest_length_m == 1e4 and traj.positions_m.shape == (n, 3, 3)
+    assert traj.length_unit_m == 1e4 and traj.positions_m.shape == (n, 3, 3)
 
 
 def test_ideal_loop_equals_adaptive_testbed(paper_rig):

@@ -108,7 +108,8 @@ def distances_and_spin(traj, axes=None):
     d = np.asarray(traj.tether_distances_m)
     axes[0].plot(nu, d[:, 0], lw=0.7, label="$d_{01}$")
     axes[0].plot(nu, d[:, 1], lw=0.7, ls="--", label="$d_{02}$")
-    axes[0].axhline(traj.rest_length_m, color="k", lw=0.5)
+    rest = traj.length_unit_m if traj.rest_length_m is None else np.asarray(traj.rest_length_m)[:, 0]
+    axes[0].plot(nu, np.broadcast_to(rest, nu.shape), color="k", lw=0.5, label="$L_1$")
     axes[0].set_ylabel("distance (m)")
     axes[0].legend(fontsize="small")
     axes[1].plot(nu, np.asarray(traj.spin_ratio), lw=0.7)

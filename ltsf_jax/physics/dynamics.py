@@ -35,12 +35,13 @@ from collections.abc import Sequence
 
 import equinox as eqx
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from ..core.validation import check_choice, check_eccentricity, check_finite, check_non_negative
 from .graph import Graph
 from .gravity import tidal_components, tidal_potential_components
 from .orbit import frame_motion, kepler_iterations, mean_of_true
+from .reel import Reel
 from .situations import Situation, get_situation
 from .tether import elastic_energy_components, pull_components
 
@@ -65,22 +66,30 @@ class Bodies(eqx.Module):
         return cls(f(m0, 1.0, m2), f(1.0, l2), f(1.0, s2))
 
 
-def tether_constants(model: Model, tether: int) -> tuple:
+def tether_constants(model: Model, tether: int, tau: ArrayLike = 0.0) -> tuple:
     """``(kappa s_i, l_i)``: stiffness and rest length of tether ``tether`` (0: S0-S1, 1:
-    S0-S2) in the L0 unit (§9.2); ``(kappa, 1.0)`` for the paper's formation."""
+    S0-S2) at ``tau`` in the L0 unit (§9.2; with a reel, its length at ``tau``, §11);
+    ``(kappa, 1.0)`` for the paper's formation."""
     if model.bodies is None:
-        return model.kappa, 1.0
-    return model.kappa * model.bodies.stiffness[tether], model.bodies.rest[tether]
+        return model.kappa, 1.0 if model.reel is None else model.reel.length(tau, tether)
+    stiffness = model.kappa * model.bodies.stiffness[tether]
+    if model.reel is not None:
+        return stiffness, model.reel.length(tau, tether)
+    return stiffness, model.bodies.rest[tether]
 
 
-def rest_lengths(model: Model) -> tuple:
-    """The tethers' rest lengths in units of ``L0``: Python 1.0s for the paper's formation."""
-    return tuple(tether_constants(model, i)[1] for i in range(2))
+def rest_lengths(model: Model, tau: ArrayLike = 0.0) -> tuple:
+    """The tethers' rest lengths at ``tau`` in units of ``L0``: Python 1.0s for the paper's formation."""
+    return tuple(tether_constants(model, i, tau)[1] for i in range(2))
 
 
 def require_symmetric(model, entry: str, why: str) -> None:
-    """Refuse ``entry`` for an asymmetric formation (docs/model.md §9.2), saying ``why``;
-    ``model``: a `Model`, or `FormationParams` / `DimensionlessGroups`."""
+    """Refuse ``entry`` for an asymmetric formation (docs/model.md §9.2) or a reel (§11), saying
+    ``why``; ``model``: a `Model`, or `FormationParams` / `DimensionlessGroups`."""
+    if getattr(model, "reel", None) is not None:
+        raise ValueError(
+            f"{entry} assumes tethers of constant length ({why}); this run has a reel: use simulate"
+        )
     if getattr(model, "bodies", None) is not None or getattr(model, "ratios", None) is not None:
         raise ValueError(
             f"{entry} assumes equal bodies and tethers ({why}); this formation has mass_kg, rest_length_m or "
@@ -119,10 +128,18 @@ class Model(eqx.Module):
     kepler_iterations: int = eqx.field(static=True, default=0)
     bodies: Bodies | None = None
     graph: Graph | None = None
+    reel: Reel | None = None
 
     def __check_init__(self):
         check_choice("control", self.control, CONTROLS)
         check_non_negative("smoothing", self.smoothing)
+        if self.reel is not None and (
+            self.graph is not None or (self.bodies is None and not self.reel.shared)
+        ):
+            raise ValueError(
+                "a reel needs massless tethers (reels on tethers with mass, beads, are not modelled), and a "
+                "reel of two schedules the formation's bodies (make_model sets them)"
+            )
 
 
 def make_model(
@@ -138,6 +155,7 @@ def make_model(
     true_anomaly0: float = 0.0,
     ratios: tuple | None = None,
     graph: Graph | None = None,
+    reel: Reel | None = None,
 ) -> Model:
     """Build a `Model`; ``mother=None`` takes the situation's default of docs/model.md §3.
 
@@ -147,6 +165,8 @@ def make_model(
     ``(m0/m1, m2/m1, L2/L1, EA2/EA1)`` of an asymmetric formation
     (`ltsf_jax.physics.params.FormationParams.ratios`; ``None``: equal bodies and tethers).
     ``graph``: tethers with mass (`ltsf_jax.physics.graph.bead_chain`; ``None``: massless).
+    ``reel``: the tethers' rest lengths over time (`ltsf_jax.physics.reel.Reel`, §11; with one
+    schedule per tether, equal bodies and tethers take the asymmetric form's arrays, ratios 1).
     """
     sit = get_situation(situation)
     mother = sit.default_mother if mother is None else check_choice("mother", mother, MOTHER_MODES)
@@ -168,8 +188,9 @@ def make_model(
         mean_of_true(f(nu0), f(e)),
         e > 0.0,
         kepler_iterations(e) if e > 0.0 else 0,
-        None if ratios is None else Bodies.of(ratios),
+        None if ratios is None and (reel is None or reel.shared) else Bodies.of(ratios or (1.0,) * 4),
         graph,
+        reel,
     )
 
 
@@ -222,7 +243,7 @@ def full_field_components(tau, c: tuple, model: Model) -> tuple:
     acc = [frame_components(tau, r[b], v[b], model) for b in range(3)]
     bodies = model.bodies
     for b in (1, 2):  # tethers S0-S1, S0-S2 (P3, P4); unequal bodies and tethers: §9.2
-        kappa_b, rest_b = tether_constants(model, b - 1)
+        kappa_b, rest_b = tether_constants(model, b - 1, tau)
         p = near = pull_components(r[b], r[0], kappa_b, model.smoothing, rest_b)
         if bodies is not None:  # each end accelerated by its own mass
             p, near = [u / bodies.mass[b] for u in p], [u / bodies.mass[0] for u in p]
@@ -271,7 +292,7 @@ def line_field_components(tau, s: tuple, model: Model, tether: int = 0) -> tuple
     origin."""
     r, v = s[:3], s[3:]
     acc = frame_components(tau, r, v, model)
-    kappa_i, rest_i = tether_constants(model, tether)
+    kappa_i, rest_i = tether_constants(model, tether, tau)
     pull = pull_components(r, None, kappa_i, model.smoothing, rest_i)
     if model.bodies is not None:
         pull = [u / model.bodies.mass[tether + 1] for u in pull]
@@ -336,23 +357,23 @@ def not_conserved(value, model: Model) -> Array:
     return value * jnp.nan if model.eccentric else value
 
 
-def jacobi_components(c: tuple, model: Model):
+def jacobi_components(c: tuple, model: Model, tau: ArrayLike = 0.0):
     """`jacobi_integral` on the flat component tuple of `full_components`."""
     r = [c[3 * b : 3 * b + 3] for b in range(3)]
     sep = [tuple(r[b][k] - r[0][k] for k in range(3)) for b in (1, 2)]
     if model.bodies is None:
         kinetic = 0.5 * sum(u * u for u in c[9:])
         potential = sum(tidal_potential_components(*r[b], rho=model.rho) for b in range(3))
-        elastic = sum(elastic_energy_components(*sep[i], kappa=model.kappa) for i in range(2))
+        elastic = sum(elastic_energy_components(*sep[i], *tether_constants(model, i, tau)) for i in range(2))
         return not_conserved(kinetic + potential + elastic, model)
     m = model.bodies.mass  # per unit mass of S1 (§9.2)
     kinetic = sum(0.5 * m[b] * sum(u * u for u in c[9 + 3 * b : 12 + 3 * b]) for b in range(3))
     potential = sum(m[b] * tidal_potential_components(*r[b], rho=model.rho) for b in range(3))
-    elastic = sum(elastic_energy_components(*sep[i], *tether_constants(model, i)) for i in range(2))
+    elastic = sum(elastic_energy_components(*sep[i], *tether_constants(model, i, tau)) for i in range(2))
     return not_conserved(kinetic + potential + elastic, model)
 
 
-def jacobi_integral(y: Float[Array, "... 2 3 3"], model: Model) -> Float[Array, ...]:
+def jacobi_integral(y: Float[Array, "... 2 3 3"], model: Model, tau: ArrayLike = 0.0) -> Float[Array, ...]:
     """Jacobi integral of the full model per unit mass, units ``Omega^2 L0^2`` (docs/model.md §6).
 
     ``J = sum_i |v_i|^2/2 + sum_i U(r_i) + sum_tethers kappa max(d-1,0)^2/2``, conserved
@@ -360,12 +381,14 @@ def jacobi_integral(y: Float[Array, "... 2 3 3"], model: Model) -> Float[Array, 
     ``m_i/m1``, each tether's by ``EA_i L_i/(EA1 L1)``),
     without control and with the ideal constraints (their forces do no work while the
     constrained velocity is zero, and a held mother does not move). NaN on an eccentric
-    orbit, where no such integral exists (docs/model.md §9).
+    orbit, where no such integral exists (docs/model.md §9). With a reel (§11) the tethers'
+    lengths at ``tau`` (any shape broadcasting with ``y``'s samples) enter, and ``J`` is no
+    longer conserved: it changes by the reel's work (`ltsf_jax.physics.reel`).
     """
-    return jacobi_components(full_components(y), model)
+    return jacobi_components(full_components(y), model, tau)
 
 
-def reduced_jacobi_components(xi: tuple, model: Model, tether: int = 0):
+def reduced_jacobi_components(xi: tuple, model: Model, tether: int = 0, tau: ArrayLike = 0.0):
     """`reduced_jacobi_integral` on the components ``(a, a', b, b')`` of the sub-satellite
     on tether ``tether`` (per unit mass of S1, as `jacobi_integral`)."""
     r = embed_in_plane(xi[0], xi[2], model.situation)
@@ -373,12 +396,12 @@ def reduced_jacobi_components(xi: tuple, model: Model, tether: int = 0):
         J = (
             0.5 * (xi[1] ** 2 + xi[3] ** 2)
             + tidal_potential_components(*r, rho=model.rho)
-            + elastic_energy_components(*r, kappa=model.kappa)
+            + elastic_energy_components(*r, *tether_constants(model, tether, tau))
         )
         return not_conserved(J, model)
     J = model.bodies.mass[tether + 1] * (
         0.5 * (xi[1] ** 2 + xi[3] ** 2) + tidal_potential_components(*r, rho=model.rho)
-    ) + elastic_energy_components(*r, *tether_constants(model, tether))
+    ) + elastic_energy_components(*r, *tether_constants(model, tether, tau))
     return not_conserved(J, model)
 
 

@@ -95,7 +95,8 @@ def initial_reduced(
 ) -> Float[Array, 4]:
     """Reduced state ``xi0 = (a, a', b, b')`` in the L0 unit (docs/model.md §4)."""
     theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)
-    d = equilibrium_length(model, theta0, w) if prestretch else jnp.ones_like(theta0)
+    rest = tether_constants(model, 0)[1]  # 1.0, or a reel's length at the start (§11)
+    d = equilibrium_length(model, theta0, w) if prestretch else rest * jnp.ones_like(theta0)
     s, c = jnp.sin(theta0), jnp.cos(theta0)
     return jnp.stack([d * s, w * d * c, d * c, -w * d * s])
 
@@ -214,7 +215,7 @@ def initial_full(
     d = (
         equilibrium_lengths(model, theta0, w)
         if prestretch
-        else [model.bodies.rest[i] * jnp.ones_like(theta0) for i in range(2)]
+        else [tether_constants(model, i)[1] * jnp.ones_like(theta0) for i in range(2)]
     )
     zero = jnp.zeros_like(theta0)
     r = [[zero] * 3, [d[0] * u[k] for k in range(3)], [-d[1] * u[k] for k in range(3)]]

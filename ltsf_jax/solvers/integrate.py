@@ -58,10 +58,13 @@ class Trajectory(eqx.Module):
     tethers' segments as ``(near body, far body, rest length m, EA N)``; ``result`` the
     diffrax result code; ``success`` (bool) true when the solve finished and every state is
     finite; ``num_steps`` accepted steps; ``orbit_rate_rad_s``,
-    ``rest_length_m`` the units used; ``situation``; ``model`` ("full" or "reduced":
-    a reduced run fills S0 = 0 and S2 = -S1); ``eccentricity`` and ``true_anomaly0_rad``:
-    O's orbit and where on it the run started (docs/model.md §9); ``options``: the run's
-    `RunOptions`, every setting resolved (`ltsf_jax.solvers.record.RunRecord`).
+    ``length_unit_m`` the units used (``L0``, `FormationParams.length_unit_m`);
+    ``rest_length_m`` (n, 2) each tether's rest length over time, m, and ``reel_rate_m_s``
+    (n, 2) its rate, m/s (a reel, docs/model.md §11; constant and 0 without one);
+    ``situation``; ``model`` ("full" or "reduced": a reduced run fills S0 = 0 and S2 = -S1);
+    ``eccentricity`` and ``true_anomaly0_rad``: O's orbit and where on it the run started
+    (docs/model.md §9); ``options``: the run's `RunOptions`, every setting resolved
+    (`ltsf_jax.solvers.record.RunRecord`).
     """
 
     t_s: Float[Array, " n"]
@@ -71,7 +74,7 @@ class Trajectory(eqx.Module):
     success: Bool[Array, ""]
     num_steps: Array
     orbit_rate_rad_s: float = eqx.field(static=True)
-    rest_length_m: float = eqx.field(static=True)
+    length_unit_m: float = eqx.field(static=True)
     situation: Situation = eqx.field(static=True)
     model: str = eqx.field(static=True)
     eccentricity: float = eqx.field(static=True, default=0.0)
@@ -79,6 +82,8 @@ class Trajectory(eqx.Module):
     options: RunOptions | None = eqx.field(static=True, default=None)
     masses_kg: tuple[float, ...] = eqx.field(static=True, default=())
     segments: tuple[tuple[int, int, float, float], ...] = eqx.field(static=True, default=())
+    rest_length_m: Float[Array, "n 2"] | None = None
+    reel_rate_m_s: Float[Array, "n 2"] | None = None
 
     @property
     def true_anomaly(self) -> Float[Array, " n"]:
@@ -103,16 +108,32 @@ class Trajectory(eqx.Module):
     @property
     def tether_segments(self) -> tuple[tuple[int, int, float, float], ...]:
         """`segments`; for a trajectory made without them (the testbed's), the two tethers
-        S0–S1, S0–S2 of ``rest_length_m``, their ``EA`` unknown (NaN)."""
-        return self.segments or tuple((0, i + 1, self.rest_length_m, math.nan) for i in range(2))
+        S0–S1, S0–S2 of ``length_unit_m``, their ``EA`` unknown (NaN)."""
+        return self.segments or tuple((0, i + 1, self.length_unit_m, math.nan) for i in range(2))
 
     @property
     def segment_strains(self) -> Float[Array, "n segments"]:
-        """Each segment's strain ``d/l - 1`` over time (`tether_segments`); negative when slack."""
+        """Each segment's strain ``d/l - 1`` over time (`tether_segments`; with a reel, the
+        rest lengths of each sample, `rest_length_m`); negative when slack."""
         near, far, rest = (jnp.asarray(c) for c in list(zip(*self.tether_segments))[:3])
+        if self.rest_length_m is not None and len(self.tether_segments) == 2:
+            rest = self.rest_length_m
         return (
             jnp.linalg.norm(self.positions_m[:, far, :] - self.positions_m[:, near, :], axis=-1) / rest - 1.0
         )
+
+    @property
+    def reel_power_W(self) -> Float[Array, "n 2"]:
+        """The power each tether's reel takes from the formation, W: ``EA (eps + eps^2/2) L'``
+        with the strain ``eps`` (0 when slack) and the reel's rate ``L'`` (docs/model.md §11);
+        0 without a reel."""
+        if self.reel_rate_m_s is None:
+            raise ValueError(
+                "this trajectory records no reel rate (reel_rate_m_s): simulate it with simulate"
+            )
+        eps = jnp.maximum(self.segment_strains, 0.0)
+        ea = jnp.asarray([s[3] for s in self.tether_segments])
+        return ea * (eps + 0.5 * eps * eps) * self.reel_rate_m_s
 
     @property
     def segment_tensions_N(self) -> Float[Array, "n segments"]:
@@ -144,11 +165,15 @@ class Trajectory(eqx.Module):
 
     def jacobi_m2_s2(self, params: FormationParams) -> Float[Array, " n"]:
         """Jacobi integral per unit mass (docs/model.md §6), m^2/s^2; NaN on an eccentric
-        orbit, which has none (§9)."""
+        orbit, which has none (§9). With a reel it changes by the reel's work: ``m1 dJ/dt``
+        is minus the total `reel_power_W` (§11)."""
         L0, W = params.length_unit_m, params.orbit_rate_rad_s
         y = jnp.stack([self.positions_m / L0, self.velocities_m_s / (L0 * W)], axis=1)
         if self.options is not None and self.options.beads:  # tethers with mass (§10)
             return graph_jacobi(y, run_model(params, self.situation, self.options)) * (W * L0) ** 2
+        if self.options is not None and self.options.reel is not None:  # the lengths of each sample (§11)
+            model = run_model(params, self.situation, self.options)
+            return jacobi_integral(y, model, self.t_s * W) * (W * L0) ** 2
         model = make_model(
             params.rho, params.kappa, self.situation, eccentricity=params.eccentricity, ratios=params.ratios
         )
@@ -226,23 +251,32 @@ def simulate(
       ``L0`` and ``Omega L0``), a budget of `default_max_steps`.
     - ``n_save``: evenly spaced samples (default 400 per orbit, endpoints included).
     """
-    record = resolve_diffrax(params, situation, options, settings, defaults=DEFAULTS)
+    record = resolve_diffrax(params, situation, options, settings, defaults=DEFAULTS, time_varying=True)
     sol, ys = _run(record, theta0, omega_ratio, n_save)
     L0, W = params.length_unit_m, params.orbit_rate_rad_s
+    t_s = saved(sol)[0] / W
+    reel = record.options.reel
+    if reel is None:
+        rest = jnp.broadcast_to(jnp.asarray(params.rest_lengths_m, dtype=float), (t_s.shape[0], 2))
+        rate = jnp.zeros_like(rest)
+    else:
+        rest, rate = (jnp.asarray(a) for a in reel.evaluate(t_s))
     return Trajectory(
-        t_s=saved(sol)[0] / W,
+        t_s=t_s,
         positions_m=ys[:, 0] * L0,
         velocities_m_s=ys[:, 1] * (L0 * W),
         result=sol.result,
         success=_success(sol, ys),
         num_steps=sol.stats["num_accepted_steps"],
         orbit_rate_rad_s=W,
-        rest_length_m=L0,
+        length_unit_m=L0,
         situation=record.situation,
         model=resolved_field(record.options.model, "model"),
         eccentricity=params.eccentricity,
         true_anomaly0_rad=record.options.true_anomaly0_rad,
         options=record.options,
+        rest_length_m=rest,
+        reel_rate_m_s=rate,
         **body_graph(params, record.model),
     )
 

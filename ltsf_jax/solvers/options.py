@@ -39,6 +39,7 @@ from ..core.validation import (
     check_spin,
 )
 from ..physics.dynamics import CONTROLS, MOTHER_MODES
+from ..physics.reel import ReelSchedule
 from ..physics.situations import get_situation
 
 ADAPTIVE_SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
@@ -126,6 +127,10 @@ class RunOptions(eqx.Module):
       (`FormationParams.tether_mass_kg`), in ``[0, MAX_BEADS]`` (docs/model.md §10). 0 (the
       default): massless tethers, the model as it always was. In the batched loop beads take
       the splitting ``"blanes_moan4"`` by default where it applies (docs/model.md §10).
+    - ``reel``: a `ltsf_jax.physics.reel.ReelSchedule`, the tethers' rest lengths over time
+      (deployment, retrieval; docs/model.md §11), or ``None`` (the default): tethers of
+      constant length. The run starts at the schedule's length at ``t = 0``; massless
+      tethers, on the diffrax path (`simulate`).
     """
 
     orbits: float = 10.0
@@ -146,6 +151,7 @@ class RunOptions(eqx.Module):
     dtype: str = eqx.field(default="float64", converter=lambda d: dtype_name(d))
     early_exit: bool | None = None
     beads: int = 0
+    reel: ReelSchedule | None = None
 
     def __check_init__(self):
         check_orbits(self.orbits)
@@ -197,6 +203,14 @@ class RunOptions(eqx.Module):
             raise ValueError(
                 "beads make each tether a chain of masses (docs/model.md §10), which the reduced 4-state "
                 "model does not have: use model='full'"
+            )
+
+        if self.reel is not None and not isinstance(self.reel, ReelSchedule):
+            raise ValueError(f"reel must be a ReelSchedule or None, got {type(self.reel).__name__}")
+        if self.reel is not None and (self.beads or self.model == "reduced" or self.prestretch):
+            raise ValueError(
+                "reel varies the rest length of massless tethers in the full model, from the schedule's "
+                "length at t = 0 (docs/model.md §11): use beads=0, model='full' and prestretch=False"
             )
 
     __repr__ = fields_repr

@@ -33,6 +33,7 @@ from ..physics.dynamics import Model, make_model, require_symmetric
 from ..physics.graph import Graph, bead_chain
 from ..physics.initial import Start
 from ..physics.params import DimensionlessGroups, FormationParams
+from ..physics.reel import Reel, ReelSchedule
 from ..physics.situations import Situation, get_situation
 from .budget import (
     SPLITTING_STEPS_PER_ORBIT,
@@ -215,6 +216,7 @@ def run_model(
         true_anomaly0=options.true_anomaly0_rad,
         ratios=params.ratios,
         graph=tether_graph(params, options),
+        reel=None if options.reel is None else run_reel(params, options.reel),
     )
     if options.model == "reduced":
         require_symmetric(model, "model='reduced'", "its 4 states are S1's, with S2 its mirror image")
@@ -225,6 +227,13 @@ def run_model(
             "position): use control='none' (the tilt moves freely) or 'pd' (the control pulls it back)"
         )
     return model
+
+
+def run_reel(params, schedule: ReelSchedule) -> Reel:
+    """``schedule`` in the model's units of ``params`` (SI only: a reel's times and lengths are)."""
+    if not isinstance(params, FormationParams):
+        raise ValueError("reel is a schedule in SI (s, m): give the formation as FormationParams")
+    return schedule.to_reel(params.length_unit_m, params.orbit_rate_rad_s)
 
 
 def tether_graph(params, options: RunOptions) -> Graph | None:
@@ -275,6 +284,10 @@ def resolve_loop(
     applies, at `chain_steps_per_orbit` (docs/model.md §10), and float64 only.
     """
     options = merge_options(options, settings).replace(**(force or {}))
+    if options.reel is not None:
+        raise ValueError(
+            "reel (docs/model.md §11) runs on the diffrax path only: simulate one start at a time"
+        )
     options = options.with_defaults(early_exit=bool(class_only))
     sit = get_situation(situation)
     model = run_model(params, sit, options)
@@ -356,17 +369,25 @@ def resolve_diffrax(
     force: dict | None = None,
     horizon_orbits: float | None = None,
     budget: int = 1,
+    time_varying: bool = False,
 ) -> RunRecord:
     """The `RunRecord` of diffrax solves: the entry point's ``defaults`` for the fields left
     ``None``, the model, and the `SolveConfig` whose step budget (``max_steps=None``) is
     ``budget`` times `default_max_steps` of ``horizon_orbits`` (default the run's
-    horizon), grown for the fastest tether. ``force``: as in `resolve_loop`.
+    horizon), grown for the fastest tether. ``force``: as in `resolve_loop`. ``time_varying``:
+    the entry point integrates a field that varies in time (a reel, docs/model.md §11); the
+    others, whose maps assume an autonomous field, refuse a reel.
     """
     options = merge_options(options, settings).replace(**(force or {})).with_defaults(**defaults)
     if options.early_exit:
         raise ValueError(
             "early_exit ends runs of the batched loop (sweep, diagnose, critical values, stores) once their "
             "class is decided; this entry point integrates whole trajectories with diffrax: leave it unset"
+        )
+    if options.reel is not None and not time_varying:
+        raise ValueError(
+            "reel makes the field vary in time (docs/model.md §11), and this analysis assumes tethers of "
+            "constant length: use simulate"
         )
     sit = get_situation(situation)
     model = run_model(params, sit, options)

@@ -63,7 +63,7 @@ def classify_trajectory(traj: Trajectory, *, collapse_threshold: float = 0.95) -
     return classify_record(
         traj.angle_rad,
         traj.spin_ratio,
-        traj.tether_distances_m / traj.rest_length_m,
+        traj.tether_distances_m / (traj.length_unit_m if traj.rest_length_m is None else traj.rest_length_m),
         collapse_threshold=collapse_threshold,
     )
 

@@ -235,12 +235,12 @@ def simulate_testbed(
     """
     require_circular(testbed.formation, "simulate_testbed", "its plant emulates a circular orbit")
     options = merge_options(options, settings, **DEFAULTS)
-    if (options.control, options.smoothing, options.model) != ("ideal", 0.0, None):
+    if (options.control, options.smoothing, options.model) != ("ideal", 0.0, None) or options.reel:
         raise ValueError(
             "simulate_testbed's plant is the table (its reaction is the ideal suppression, its tethers the "
-            "exact "
-            f"law): control, smoothing and model are not its settings, got control={options.control!r}, "
-            f"smoothing={options.smoothing!r}, model={options.model!r}"
+            "exact law at a constant length): control, smoothing, model and reel are not its settings, got "
+            f"control={options.control!r}, smoothing={options.smoothing!r}, model={options.model!r}, "
+            f"reel={options.reel!r}"
         )
     if (options.tilt0_rad, options.tilt_rate0) != (0.0, 0.0):
         raise ValueError(
@@ -284,8 +284,9 @@ def simulate_testbed(
         success=(sol.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(ys)),
         num_steps=sol.stats["num_accepted_steps"],
         orbit_rate_rad_s=testbed.orbit_rate_rad_s,
-        rest_length_m=testbed.formation.length_unit_m,
+        length_unit_m=testbed.formation.length_unit_m,
         situation=sit,
+        rest_length_m=jnp.full((ts.shape[0], 2), testbed.formation.length_unit_m),
         model="testbed",
         options=options,
     )

@@ -186,8 +186,9 @@ class ExperimentRecord(eqx.Module):
             success=jnp.all(jnp.isfinite(self.true_positions_m)),
             num_steps=jnp.asarray(self.t_s.size),
             orbit_rate_rad_s=self.orbit_rate_rad_s,
-            rest_length_m=self.rest_length_m,
+            length_unit_m=self.rest_length_m,
             situation=self.situation,
+            rest_length_m=jnp.full((self.t_s.shape[0], 2), self.rest_length_m),
             model="testbed",
         )
 

@@ -282,8 +282,9 @@ class TestbedParams(eqx.Module):
             success=traj.success,
             num_steps=traj.num_steps,
             orbit_rate_rad_s=target.orbit_rate_rad_s,
-            rest_length_m=target.length_unit_m,
+            length_unit_m=target.length_unit_m,
             situation=traj.situation,
+            rest_length_m=None if traj.rest_length_m is None else traj.rest_length_m * kx,
             model=traj.model,
         )
 

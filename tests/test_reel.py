@@ -1,0 +1,106 @@
+"""Reels (docs/model.md §11): the interpolant against SciPy's PCHIP, `simulate` with a reel
+against the bodies integrated in an inertial frame here with the same rest length over time,
+a constant schedule bit for bit the run without one, the energy balance with the reel's work,
+and the refusals."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import cumulative_trapezoid
+from scipy.interpolate import PchipInterpolator
+
+import ltsf_jax as lj
+from ltsf_jax.physics.reel import Reel, ReelSchedule
+from test_beads import inertial_chain
+from test_eccentric import kepler_reference, to_inertial
+
+P = lj.FormationParams()
+L0, W = P.rest_length_m, P.orbit_rate_rad_s
+ORBIT_S = 2.0 * math.pi / W
+
+
+def test_the_reel_interpolant_is_scipys_pchip_and_holds_outside_its_knots():
+    t = np.array([0.0, 1.0, 2.5, 3.0, 5.0])
+    y = np.array([[1.0, 0.3], [2.0, 0.5], [2.2, 0.5], [1.5, 0.9], [1.5, 1.0]])
+    reel = Reel.of(t, y)
+    at = np.linspace(-1.0, 6.0, 701)
+    for i in range(2):
+        ref = PchipInterpolator(t, y[:, i])
+        inside = (at >= t[0]) & (at <= t[-1])
+        want = np.where(inside, ref(np.clip(at, t[0], t[-1])), np.where(at < t[0], y[0, i], y[-1, i]))
+        rate = np.where(inside, ref.derivative()(np.clip(at, t[0], t[-1])), 0.0)
+        np.testing.assert_allclose(np.asarray(reel.length(at, i)), want, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(np.asarray(reel.rate(at, i)), rate, rtol=0, atol=1e-13)
+    sched = ReelSchedule(t * 100.0, y * 1e3)  # the SI schedule: same curve in NumPy
+    lengths, rates = sched.evaluate(at * 100.0)
+    np.testing.assert_allclose(lengths[:, 1], 1e3 * np.asarray(reel.length(at, 1)), rtol=1e-14)
+    np.testing.assert_allclose(rates[:, 0], 10.0 * np.asarray(reel.rate(at, 0)), rtol=1e-13, atol=1e-12)
+
+
+def test_a_reel_against_the_bodies_integrated_in_an_inertial_frame():
+    """Retrieval to 0.9 L0 and deployment back along a four-knot schedule (mother free,
+    spinning): every body within 1 µm of an inertial integration whose tethers follow SciPy's
+    PCHIP of the same knots, over 0.05 orbit, through slack and taut phases."""
+    times = np.array([0.0, 0.02, 0.035, 0.05]) * ORBIT_S
+    lengths = np.array([1.0, 0.9, 0.92, 0.97]) * L0
+    tr = lj.simulate(P, 1, 0.4, 3.0, orbits=0.05, reel=ReelSchedule(times, lengths), rtol=1e-12, atol=1e-13, n_save=26)
+    rest = PchipInterpolator(times, lengths)
+    segments = [(0, 1, rest, P.axial_stiffness_N), (0, 2, rest, P.axial_stiffness_N)]
+    t = np.asarray(tr.t_s)
+    r0, v0 = to_inertial(np.asarray(tr.positions_m[0]), np.asarray(tr.velocities_m_s[0]), kepler_reference(0.0, 0.0)[0], 0.0)
+    ref = inertial_chain(r0, v0, t, np.full(3, P.mass_kg), segments)
+    err = np.max(np.abs(np.asarray(tr.positions_m) - ref))
+    assert err < 1e-6, err  # metres; measured 1.7e-8 (1.7e-6 at rtol 1e-11: the slack switch costs order)
+    np.testing.assert_allclose(np.asarray(tr.rest_length_m[:, 0]), rest(t), rtol=1e-13)
+    strain = np.asarray(tr.segment_strains)
+    assert strain.max() > 0.0 and strain.min() < 0.0  # taut and slack phases both
+    np.testing.assert_allclose(np.linalg.norm(np.asarray(tr.positions_m[0, 1] - tr.positions_m[0, 0])), L0)
+
+
+def test_a_constant_schedule_is_the_run_without_a_reel_bit_for_bit():
+    still = ReelSchedule((0.0, ORBIT_S), (L0, L0))
+    a = lj.simulate(P, 1, 0.3, -1.0, orbits=0.2)
+    b = lj.simulate(P, 1, 0.3, -1.0, orbits=0.2, reel=still)
+    assert np.array_equal(np.asarray(a.positions_m), np.asarray(b.positions_m))
+    assert np.array_equal(np.asarray(a.velocities_m_s), np.asarray(b.velocities_m_s))
+    np.testing.assert_array_equal(np.asarray(b.rest_length_m), L0)
+    np.testing.assert_array_equal(np.asarray(a.reel_rate_m_s), 0.0)
+
+
+@pytest.mark.parametrize("mother", ["free", "held"])
+def test_the_jacobi_integral_changes_by_the_reels_work(mother):
+    """Exponential deployment (Kissel's rate law) from half length: ``J(t) - J(0)`` against
+    minus the reel's work ``int P dt / m`` by quadrature of the saved samples."""
+    sched = ReelSchedule.exponential(0.5 * L0, L0, 0.5 * W)
+    tr = lj.simulate(P, 1, 0.3, 4.0, orbits=0.3, reel=sched, mother=mother, n_save=6001, rtol=1e-10, atol=1e-11)
+    J = np.asarray(tr.jacobi_m2_s2(P))
+    work = cumulative_trapezoid(np.asarray(tr.reel_power_W).sum(1) / P.mass_kg, np.asarray(tr.t_s), initial=0.0)
+    assert abs(work[-1]) > 0.3 * abs(J[0])  # the reel's work is a large part of the energy
+    resid = np.max(np.abs(J - J[0] + work))
+    assert resid < 1e-4 * abs(work[-1]), (resid, work[-1])
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda: ReelSchedule((0.0, 10.0), (100.0, 0.0)), r"lengths_m must be finite and > 0 .* got 0.0 at knot 1"),
+        (lambda: ReelSchedule((0.0, 10.0), (100.0, -5.0)), r"lengths_m must be finite and > 0"),
+        (lambda: ReelSchedule((0.0, 10.0, 5.0), (1.0, 2.0, 3.0)), r"times_s must be strictly increasing, got 10.0 then 5.0"),
+        (lambda: ReelSchedule((0.0, float("nan")), (1.0, 2.0)), r"times_s\[1\] must be finite"),
+        (lambda: ReelSchedule((0.0, 10.0), (1.0, float("nan"))), r"lengths_m must be finite and > 0"),
+        (lambda: ReelSchedule((0.0, 10.0), (100.0, 200.0), max_rate_m_s=5.0), r"reel rate reaches 10 m/s, above max_rate_m_s = 5"),
+        (lambda: ReelSchedule((-1.0, 10.0), (1.0, 2.0)), r"times_s must start at >= 0"),
+        (lambda: ReelSchedule((0.0,), (1.0,)), r"at least 2 times"),
+        (lambda: ReelSchedule.exponential(100.0, 50.0, 1e-3), r"rate_per_s must carry start_m"),
+        (lambda: lj.RunOptions(reel=ReelSchedule((0.0, 1.0), (1.0, 2.0)), beads=2), r"reel varies the rest length"),
+        (lambda: lj.RunOptions(reel=[0.0, 1.0]), r"reel must be a ReelSchedule"),
+        (lambda: lj.sweep(P, 1, [0.0], [1.0], reel=ReelSchedule((0.0, 1.0), (L0, L0))), r"reel .* diffrax path only"),
+        (lambda: lj.poincare_map(P, 1, [0.0, 0.0, 0.0], reel=ReelSchedule((0.0, 1.0), (L0, L0))), r"reel"),
+        (lambda: lj.chaos_indicators(P, 1, 0.1, 1.0, reel=ReelSchedule((0.0, 1.0), (L0, L0))), r"reel (makes|varies)"),
+    ],
+)
+def test_bad_reels_are_one_line_errors(make, match):
+    with pytest.raises(ValueError, match=match) as info:
+        make()
+    assert "\n" not in str(info.value)
