@@ -42,8 +42,8 @@ def test_a_reel_against_the_bodies_integrated_in_an_inertial_frame():
     """Retrieval to 0.9 L0 and deployment back along a four-knot schedule (mother free,
     spinning): every body within 1 µm of an inertial integration whose tethers follow SciPy's
     PCHIP of the same knots, over 0.05 orbit, through slack and taut phases."""
-    times = np.array([0.0, 0.02, 0.035, 0.05]) * ORBIT_S
-    lengths = np.array([1.0, 0.9, 0.92, 0.97]) * L0
+    times = np.array([0.0, 0.01, 0.03, 0.05]) * ORBIT_S
+    lengths = np.array([1.0, 1.0, 0.9, 0.97]) * L0
     tr = lj.simulate(P, 1, 0.4, 3.0, orbits=0.05, reel=ReelSchedule(times, lengths), rtol=1e-12, atol=1e-13, n_save=26)
     rest = PchipInterpolator(times, lengths)
     segments = [(0, 1, rest, P.axial_stiffness_N), (0, 2, rest, P.axial_stiffness_N)]
@@ -74,6 +74,8 @@ def test_the_jacobi_integral_changes_by_the_reels_work(mother):
     minus the reel's work ``int P dt / m`` by quadrature of the saved samples."""
     sched = ReelSchedule.exponential(0.5 * L0, L0, 0.5 * W)
     tr = lj.simulate(P, 1, 0.3, 4.0, orbits=0.3, reel=sched, mother=mother, n_save=6001, rtol=1e-10, atol=1e-11)
+    sep, rel = (np.asarray(a[0, 1] - a[0, 0]) for a in (tr.positions_m, tr.velocities_m_s))
+    np.testing.assert_allclose(rel @ sep / np.linalg.norm(sep), 0.5 * W * 0.5 * L0, rtol=1e-3)  # out at the reel's rate
     J = np.asarray(tr.jacobi_m2_s2(P))
     work = cumulative_trapezoid(np.asarray(tr.reel_power_W).sum(1) / P.mass_kg, np.asarray(tr.t_s), initial=0.0)
     assert abs(work[-1]) > 0.3 * abs(J[0])  # the reel's work is a large part of the energy

@@ -93,12 +93,21 @@ def equilibrium_lengths(model: Model, theta0, omega_ratio, iterations: int = 8) 
 def initial_reduced(
     model: Model, theta0: Float[ArrayLike, ""], omega_ratio: Float[ArrayLike, ""], prestretch: bool = False
 ) -> Float[Array, 4]:
-    """Reduced state ``xi0 = (a, a', b, b')`` in the L0 unit (docs/model.md §4)."""
+    """Reduced state ``xi0 = (a, a', b, b')`` in the L0 unit (docs/model.md §4); with a reel
+    (§11) at its length at the start, moving along the tether at its rate there."""
     theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)
     rest = tether_constants(model, 0)[1]  # 1.0, or a reel's length at the start (§11)
     d = equilibrium_length(model, theta0, w) if prestretch else rest * jnp.ones_like(theta0)
     s, c = jnp.sin(theta0), jnp.cos(theta0)
+    if model.reel is not None:  # moving out (or in) at the reel's rate at the start (§11)
+        u = reel_rates(model)[0]
+        return jnp.stack([d * s, w * d * c + u * s, d * c, -w * d * s + u * c])
     return jnp.stack([d * s, w * d * c, d * c, -w * d * s])
+
+
+def reel_rates(model: Model) -> tuple:
+    """Each tether's reel rate ``dL/dtau`` at the start (§11): Python 0.0s without a reel."""
+    return (0.0, 0.0) if model.reel is None else tuple(model.reel.rate(0.0, i) for i in range(2))
 
 
 class Start(NamedTuple):
@@ -181,8 +190,10 @@ def tilted_full(model: Model, theta0, omega_ratio, prestretch, tilt0, tilt_rate0
     if model.bodies is None and prestretch:
         d[1] = d[0]  # S2 mirrors S1, as the in-plane start's
     zero = 0.0 * one
+    out = reel_rates(model)  # moving along the tethers at the reel's rates (§11)
     r = [[zero] * 3, [d[0] * u[k] for k in range(3)], [-d[1] * u[k] for k in range(3)]]
-    v = [[zero] * 3, [d[0] * q[k] for k in range(3)], [-d[1] * q[k] for k in range(3)]]
+    v = [[zero] * 3, [d[0] * q[k] + out[0] * u[k] for k in range(3)]]
+    v.append([-d[1] * q[k] - out[1] * u[k] for k in range(3)])
     if model.bodies is not None and not model.mother_held:  # the centre of mass at O, at rest
         m = model.bodies.mass
         for p in (r, v):
@@ -218,8 +229,10 @@ def initial_full(
         else [tether_constants(model, i)[1] * jnp.ones_like(theta0) for i in range(2)]
     )
     zero = jnp.zeros_like(theta0)
+    out = reel_rates(model)  # moving along the tethers at the reel's rates (§11)
     r = [[zero] * 3, [d[0] * u[k] for k in range(3)], [-d[1] * u[k] for k in range(3)]]
-    v = [[zero] * 3, [w * d[0] * t[k] for k in range(3)], [-w * d[1] * t[k] for k in range(3)]]
+    v = [[zero] * 3, [w * d[0] * t[k] + out[0] * u[k] for k in range(3)]]
+    v.append([-w * d[1] * t[k] - out[1] * u[k] for k in range(3)])
     if not model.mother_held:  # the centre of mass at O, at rest
         m = model.bodies.mass
         for q in (r, v):
