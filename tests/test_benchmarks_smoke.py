@@ -268,3 +268,9 @@ def test_adaptive_map_smoke():
     out = _run_smoke("adaptive_map.py")
     assert out.count("| 33 x 33 |") == 3, out
     assert "| situation | settings | cells | without s | with s |" in out and "| True |" in out and "| False |" not in out
+
+
+@pytest.mark.slow  # one short reeled run, compiled
+def test_deployment_baselines_smoke():
+    out = _run_smoke("deployment_baselines.py")
+    assert "| law | time (orbits) |" in out and "| bang-bang at 5 L0 Omega |" in out
