@@ -70,12 +70,11 @@ def tether_constants(model: Model, tether: int, tau: ArrayLike = 0.0) -> tuple:
     """``(kappa s_i, l_i)``: stiffness and rest length of tether ``tether`` (0: S0-S1, 1:
     S0-S2) at ``tau`` in the L0 unit (§9.2; with a reel, its length at ``tau``, §11);
     ``(kappa, 1.0)`` for the paper's formation."""
-    if model.bodies is None:
-        return model.kappa, 1.0 if model.reel is None else model.reel.length(tau, tether)
-    stiffness = model.kappa * model.bodies.stiffness[tether]
+    bodies = model.bodies
+    stiffness = model.kappa if bodies is None else model.kappa * bodies.stiffness[tether]
     if model.reel is not None:
         return stiffness, model.reel.length(tau, tether)
-    return stiffness, model.bodies.rest[tether]
+    return stiffness, 1.0 if bodies is None else bodies.rest[tether]
 
 
 def rest_lengths(model: Model, tau: ArrayLike = 0.0) -> tuple:
@@ -84,12 +83,8 @@ def rest_lengths(model: Model, tau: ArrayLike = 0.0) -> tuple:
 
 
 def require_symmetric(model, entry: str, why: str) -> None:
-    """Refuse ``entry`` for an asymmetric formation (docs/model.md §9.2) or a reel (§11), saying
-    ``why``; ``model``: a `Model`, or `FormationParams` / `DimensionlessGroups`."""
-    if getattr(model, "reel", None) is not None:
-        raise ValueError(
-            f"{entry} assumes tethers of constant length ({why}); this run has a reel: use simulate"
-        )
+    """Refuse ``entry`` for an asymmetric formation (docs/model.md §9.2), saying ``why``;
+    ``model``: a `Model`, or `FormationParams` / `DimensionlessGroups`."""
     if getattr(model, "bodies", None) is not None or getattr(model, "ratios", None) is not None:
         raise ValueError(
             f"{entry} assumes equal bodies and tethers ({why}); this formation has mass_kg, rest_length_m or "
