@@ -18,7 +18,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import ltsf_jax as lj  # noqa: E402
-from ltsf_jax.testbed.pwpf import PWPF, static_characteristics, measure_characteristics  # noqa: E402
+from ltsf_jax.control.pwpf import PWPF, static_characteristics, measure_characteristics  # noqa: E402
 from ltsf_jax.testbed.similarity import PAPER_TESTBED, geometric_axial_stiffness_N, p10_stiffness_factor, testbed_for  # noqa: E402
 from ltsf_jax.testbed import Testbed, classify_trajectory, deviation_budget, pwpf_tracking_error, run_experiment, tune_pwpf  # noqa: E402
 

@@ -91,7 +91,7 @@ _PUBLIC = {  # name -> the module (below this package) that defines it
 }
 _MODULES = {  # short module names of the public API -> their module
     "plotting": "interface.plotting",
-    "pwpf": "testbed.pwpf",
+    "pwpf": "control.pwpf",
     "similarity": "testbed.similarity",
     "testbed": "testbed",
     "core": "core",
@@ -142,6 +142,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     )
     from .analyses.sweep import reclassify, sweep
     from .analyses.taut import critical_omega
+    from .control import pwpf
     from .interface import plotting
     from .interface.explorer import Explorer, explore
     from .physics.dynamics import Model, full_vector_field, jacobi_integral, make_model, reduced_vector_field
@@ -156,7 +157,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .solvers.record import RunRecord, resolve_diffrax, resolve_loop
     from .storage.executors import RunReport, sweep_to_store
     from .storage.store import open_store
-    from .testbed import pwpf, similarity
+    from .testbed import similarity
     from .testbed.experiment import run_experiment
     from .testbed.rig import Testbed
     from .testbed.similarity import TestbedParams, testbed_for

@@ -31,10 +31,10 @@ def chain_by_hand(beads, tether_kg, m=P.mass_kg, L=P.rest_length_m, EA=P.axial_s
     return np.array(masses), segments
 
 
-def inertial_chain(r0, v0, t_eval, masses, segments, rtol=1e-12, e=0.0, nu0=0.0):
+def inertial_chain(r0, v0, t_eval, masses, segments, rtol=1e-12, e=0.0, nu0=0.0, push=None):
     """Point masses joined by tension-only springs (a rest length, or a function of time) and
     the Earth's point-mass gravity, in the inertial frame, as positions relative to O on its Kepler orbit of eccentricity ``e``
-    (inertial axes), starting at true anomaly ``nu0``."""
+    (inertial axes), starting at true anomaly ``nu0``; ``push(t, q)``: more forces on the bodies (N, (n, 3)), or none."""
     n = len(masses)
     g = lambda r: -MU * r / np.linalg.norm(r, axis=-1, keepdims=True) ** 3
 
@@ -49,6 +49,8 @@ def inertial_chain(r0, v0, t_eval, masses, segments, rtol=1e-12, e=0.0, nu0=0.0)
             f = ea * max(d / rest - 1.0, 0.0) * sep / d
             a[near] += f / masses[near]
             a[far] -= f / masses[far]
+        if push is not None:  # thrust (test_thrust)
+            a += push(t, q) / np.asarray(masses)[:, None]
         return np.concatenate([v.ravel(), a.ravel()])
 
     R0, V0 = kepler_reference(0.0, e, nu0)[0][2:]

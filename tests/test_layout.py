@@ -13,7 +13,9 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "ltsf_jax"
 TESTS = Path(__file__).resolve().parent
-FLOORS = {"core": 0, "physics": 1, "solvers": 2, "analyses": 3, "storage": 4, "testbed": 4, "interface": 5}
+FLOORS = {
+    "core": 0, "control": 1, "physics": 2, "solvers": 3, "analyses": 4, "storage": 5, "testbed": 5, "interface": 6,
+}
 ROOT_FLOOR = max(FLOORS.values()) + 1
 MAX_LINES = 450
 PUBLIC_UNDERSCORE = {"_replace", "_asdict", "_fields", "_make", "_exit"}  # namedtuple's API, os._exit

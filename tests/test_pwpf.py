@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ltsf_jax.testbed.pwpf import (
+from ltsf_jax.control.pwpf import (
     PWPF,
     PWPFState,
     characteristics_from_pulses,

@@ -14,7 +14,7 @@ import ltsf_jax as lj
 from ltsf_jax.physics.dynamics import coriolis
 from ltsf_jax.physics.gravity import tidal_acceleration_m_s2
 from ltsf_jax.physics.params import FormationParams
-from ltsf_jax.testbed.pwpf import PWPF
+from ltsf_jax.control.pwpf import PWPF
 from ltsf_jax.testbed.similarity import PAPER_TESTBED, testbed_for
 from ltsf_jax.testbed import (
     ExperimentRecord,

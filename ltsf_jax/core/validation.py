@@ -342,3 +342,22 @@ def check_array_finite(name: str, value):
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {value!r}")
     return jnp.asarray(arr)
+
+
+def check_knot_times(name: str, times) -> np.ndarray:
+    """A schedule's knot times (s): at least 2, finite, from ``>= 0`` (the run's start), strictly
+    increasing; as a float array, or a one-line error."""
+    t = np.asarray(times, dtype=float)
+    if t.size < 2:
+        raise ValueError(f"{name} must hold at least 2 times, got {t.size}")
+    for k, v in enumerate(t):
+        check_finite(f"{name}[{k}]", v)
+    if t[0] < 0.0:
+        raise ValueError(f"{name} must start at >= 0 s (the run's start), got {float(t[0])!r}")
+    if np.any(np.diff(t) <= 0.0):
+        k = int(np.argmax(np.diff(t) <= 0.0))
+        raise ValueError(
+            f"{name} must be strictly increasing, got {float(t[k])!r} then {float(t[k + 1])!r} at index "
+            f"{k + 1}"
+        )
+    return t

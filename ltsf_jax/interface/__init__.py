@@ -1,1 +1,1 @@
-"""Floor 5, what users touch: the ``ltsf`` command line and the matplotlib figures."""
+"""Floor 6, what users touch: the ``ltsf`` command line and the matplotlib figures."""

@@ -8,7 +8,7 @@ Units: lengths over ``L0``, time ``tau = Omega t`` (so ``Omega = 1``), accelerat
 
 Per body (docs/model.md §1, P1–P7, P17–P19, P24–P25, P28–P29 with the corrected denominator)::
 
-    r_i'' = tidal(r_i) + (2 z_i', 0, -2 x_i') + tether pulls + control
+    r_i'' = tidal(r_i) + (2 z_i', 0, -2 x_i') + tether pulls + thrust + control
 
 On an eccentric orbit (docs/model.md §9, `ltsf_jax.physics.orbit`) the frame's rate
 ``nu'`` and radius ``r_O`` vary with time: ``tidal`` is taken about the current ``r_O``
@@ -44,6 +44,7 @@ from .orbit import frame_motion, kepler_iterations, mean_of_true
 from .reel import Reel
 from .situations import Situation, get_situation
 from .tether import elastic_energy_components, pull_components
+from .thrust import Thrust, thrust_components
 
 CONTROLS = ("ideal", "pd", "none")
 MOTHER_MODES = ("free", "held")
@@ -106,7 +107,8 @@ class Model(eqx.Module):
     ``bodies``: the masses and tethers of an asymmetric formation (`Bodies`), ``None``
     for equal ones (docs/model.md §9.2). ``graph``: the bodies and segments of tethers with
     mass (`ltsf_jax.physics.graph.Graph`, whose field is `ltsf_jax.physics.beads`), ``None``
-    for massless tethers (§10).
+    for massless tethers (§10). ``reel``: the tethers' rest lengths over time (§11);
+    ``thrust``: the force program on the sub-satellites (§12); ``None`` for neither.
     """
 
     rho: Float[Array, ""]
@@ -124,6 +126,7 @@ class Model(eqx.Module):
     bodies: Bodies | None = None
     graph: Graph | None = None
     reel: Reel | None = None
+    thrust: Thrust | None = None
 
     def __check_init__(self):
         check_choice("control", self.control, CONTROLS)
@@ -134,6 +137,10 @@ class Model(eqx.Module):
             raise ValueError(
                 "a reel needs massless tethers (reels on tethers with mass, beads, are not modelled), and a "
                 "reel of two schedules the formation's bodies (make_model sets them)"
+            )
+        if self.thrust is not None and self.graph is not None:
+            raise ValueError(
+                "thrust acts on the sub-satellites of massless tethers (beads are not modelled with it)"
             )
 
 
@@ -151,6 +158,7 @@ def make_model(
     ratios: tuple | None = None,
     graph: Graph | None = None,
     reel: Reel | None = None,
+    thrust: Thrust | None = None,
 ) -> Model:
     """Build a `Model`; ``mother=None`` takes the situation's default of docs/model.md §3.
 
@@ -162,6 +170,7 @@ def make_model(
     ``graph``: tethers with mass (`ltsf_jax.physics.graph.bead_chain`; ``None``: massless).
     ``reel``: the tethers' rest lengths over time (`ltsf_jax.physics.reel.Reel`, §11; with one
     schedule per tether, equal bodies and tethers take the asymmetric form's arrays, ratios 1).
+    ``thrust``: the force program on the sub-satellites (`ltsf_jax.physics.thrust.Thrust`, §12).
     """
     sit = get_situation(situation)
     mother = sit.default_mother if mother is None else check_choice("mother", mother, MOTHER_MODES)
@@ -186,6 +195,7 @@ def make_model(
         None if ratios is None and (reel is None or reel.shared) else Bodies.of(ratios or (1.0,) * 4),
         graph,
         reel,
+        thrust,
     )
 
 
@@ -245,6 +255,9 @@ def full_field_components(tau, c: tuple, model: Model) -> tuple:
         for k in range(3):
             acc[b][k] = acc[b][k] + p[k]
             acc[0][k] = acc[0][k] - near[k]
+    if model.thrust is not None:  # on the sub-satellites only (§12)
+        for b, push in zip((1, 2), thrust_components(tau, r, model.thrust, model.situation)):
+            acc[b] = [a + u for a, u in zip(acc[b], push)]
     axis = model.situation.suppressed_axis
     if axis is not None and model.control != "none":
         for b in range(3):

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..core.validation import check_choice, check_finite, check_positive
+from ..core.validation import check_choice, check_finite, check_knot_times, check_positive
 
 INTERPOLATIONS = ("pchip", "linear")
 RATE_SAMPLES = 64
@@ -153,22 +153,10 @@ class ReelSchedule(eqx.Module):
     max_rate_m_s: float | None = None
 
     def __check_init__(self):
-        t = np.asarray(self.times_s)
-        if t.size < 2:
-            raise ValueError(f"times_s must hold at least 2 times, got {t.size}")
+        t = check_knot_times("times_s", self.times_s)
         if len(self.lengths_m) != t.size:
             raise ValueError(
                 f"lengths_m must hold one entry per time: {len(self.lengths_m)} for {t.size} times"
-            )
-        for k, v in enumerate(t):
-            check_finite(f"times_s[{k}]", v)
-        if t[0] < 0.0:
-            raise ValueError(f"times_s must start at >= 0 s (the run's start), got {float(t[0])!r}")
-        if np.any(np.diff(t) <= 0.0):
-            k = int(np.argmax(np.diff(t) <= 0.0))
-            raise ValueError(
-                f"times_s must be strictly increasing, got {float(t[k])!r} then {float(t[k + 1])!r} "
-                f"at index {k + 1}"
             )
         check_choice("interpolation", self.interpolation, INTERPOLATIONS)
         if self.max_rate_m_s is not None:

@@ -36,6 +36,7 @@ from ..physics.initial import normal_axis
 from ..physics.orbit import mean_of_true, true_anomaly
 from ..physics.params import DimensionlessGroups, FormationParams
 from ..physics.situations import Situation
+from ..physics.thrust import ThrustSchedule, push_components
 from .options import RunOptions
 from .record import RunRecord, resolve_diffrax, resolved_field, run_model
 from .solve import SolveConfig, saved
@@ -61,6 +62,8 @@ class Trajectory(eqx.Module):
     ``length_unit_m`` the units used (``L0``, `FormationParams.length_unit_m`);
     ``rest_length_m`` (n, 2) each tether's rest length over time, m, and ``reel_rate_m_s``
     (n, 2) its rate, m/s (a reel, docs/model.md §11; constant and 0 without one);
+    ``thrust_N`` (n, 2, 3) the thrust on S1 and S2 in the orbital frame, N (docs/model.md §12;
+    0 without thrust);
     ``situation``; ``model`` ("full" or "reduced": a reduced run fills S0 = 0 and S2 = -S1);
     ``eccentricity`` and ``true_anomaly0_rad``: O's orbit and where on it the run started
     (docs/model.md §9); ``options``: the run's `RunOptions`, every setting resolved
@@ -84,6 +87,7 @@ class Trajectory(eqx.Module):
     segments: tuple[tuple[int, int, float, float], ...] = eqx.field(static=True, default=())
     rest_length_m: Float[Array, "n 2"] | None = None
     reel_rate_m_s: Float[Array, "n 2"] | None = None
+    thrust_N: Float[Array, "n 2 3"] | None = None
 
     @property
     def true_anomaly(self) -> Float[Array, " n"]:
@@ -136,6 +140,14 @@ class Trajectory(eqx.Module):
         return ea * (eps + 0.5 * eps * eps) * self.reel_rate_m_s
 
     @property
+    def thrust_power_W(self) -> Float[Array, "n 2"]:
+        """The power of the thrust on S1 and S2, W: ``F_i . v_i`` with the velocities in the
+        rotating frame (docs/model.md §12); 0 without thrust."""
+        if self.thrust_N is None:
+            raise ValueError("this trajectory records no thrust (thrust_N): simulate it with simulate")
+        return jnp.sum(self.thrust_N * self.velocities_m_s[:, 1:3], axis=-1)
+
+    @property
     def segment_tensions_N(self) -> Float[Array, "n segments"]:
         """Each segment's tension ``EA max(d/l - 1, 0)`` over time, N (`segments`)."""
         return jnp.asarray([s[3] for s in self.tether_segments]) * jnp.maximum(self.segment_strains, 0.0)
@@ -166,7 +178,7 @@ class Trajectory(eqx.Module):
     def jacobi_m2_s2(self, params: FormationParams) -> Float[Array, " n"]:
         """Jacobi integral per unit mass (docs/model.md §6), m^2/s^2; NaN on an eccentric
         orbit, which has none (§9). With a reel it changes by the reel's work: ``m1 dJ/dt``
-        is minus the total `reel_power_W` (§11)."""
+        is minus the total `reel_power_W` (§11); with thrust, plus the total `thrust_power_W` (§12)."""
         L0, W = params.length_unit_m, params.orbit_rate_rad_s
         y = jnp.stack([self.positions_m / L0, self.velocities_m_s / (L0 * W)], axis=1)
         if self.options is not None and self.options.beads:  # tethers with mass (§10)
@@ -199,7 +211,9 @@ def solve(
         reduced_vector_field if reduced else full_vector_field if model.graph is None else graph_vector_field
     )
     saveat = diffrax.SaveAt(ts=jnp.linspace(0.0, tau1, n_save))
-    return config.diffeqsolve(field, y0, 0.0, tau1, args=model, saveat=saveat, adjoint=adjoint)
+    thrust = model.thrust  # steps land on the kinks and switches of a linear or held program (§12)
+    jumps = None if thrust is None or thrust.interpolation == "pchip" else thrust.tau
+    return config.diffeqsolve(field, y0, 0.0, tau1, args=model, saveat=saveat, adjoint=adjoint, jump_ts=jumps)
 
 
 def _run(record: RunRecord, theta0, omega_ratio, n_save):
@@ -277,8 +291,19 @@ def simulate(
         options=record.options,
         rest_length_m=rest,
         reel_rate_m_s=rate,
+        thrust_N=thrust_vectors(record.options.thrust, ys[:, 0], t_s, record.situation),
         **body_graph(params, record.model),
     )
+
+
+def thrust_vectors(schedule: ThrustSchedule | None, r, t_s, situation) -> Array:
+    """``(n, 2, 3)``: the thrust on S1 and S2 in the orbital frame, N, at times ``t_s`` with the
+    bodies at ``r`` (n, bodies, 3; any unit); zeros without a program (docs/model.md §12)."""
+    if schedule is None:
+        return jnp.zeros((r.shape[0], 2, 3))
+    force = jnp.asarray(schedule.evaluate(t_s))  # (n, 2, 2): radial, tangential
+    pushes = push_components(force, [[r[:, b, k] for k in range(3)] for b in range(3)], situation)
+    return jnp.stack([jnp.stack(p, axis=-1) for p in pushes], axis=1)
 
 
 def body_graph(params: FormationParams, model: Model) -> dict:

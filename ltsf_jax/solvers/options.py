@@ -41,6 +41,7 @@ from ..core.validation import (
 from ..physics.dynamics import CONTROLS, MOTHER_MODES
 from ..physics.reel import ReelSchedule
 from ..physics.situations import get_situation
+from ..physics.thrust import ThrustSchedule
 
 ADAPTIVE_SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
 """Embedded Runge–Kutta pairs, by name: on the diffrax path and in the batched loop."""
@@ -131,6 +132,9 @@ class RunOptions(eqx.Module):
       (deployment, retrieval; docs/model.md §11), or ``None`` (the default): tethers of
       constant length. The run starts at the schedule's length at ``t = 0``; massless
       tethers, on the diffrax path (`simulate`).
+    - ``thrust``: a `ltsf_jax.physics.thrust.ThrustSchedule`, a bounded force program on the
+      sub-satellites (spin-up, spin-down; docs/model.md §12), or ``None`` (the default): no
+      thrust. Massless tethers, the full model, on the diffrax path (`simulate`).
     """
 
     orbits: float = 10.0
@@ -152,6 +156,7 @@ class RunOptions(eqx.Module):
     early_exit: bool | None = None
     beads: int = 0
     reel: ReelSchedule | None = None
+    thrust: ThrustSchedule | None = None
 
     def __check_init__(self):
         check_orbits(self.orbits)
@@ -211,6 +216,13 @@ class RunOptions(eqx.Module):
             raise ValueError(
                 "reel varies the rest length of massless tethers in the full model, from the schedule's "
                 "length at t = 0 (docs/model.md §11): use beads=0, model='full' and prestretch=False"
+            )
+        if self.thrust is not None and not isinstance(self.thrust, ThrustSchedule):
+            raise ValueError(f"thrust must be a ThrustSchedule or None, got {type(self.thrust).__name__}")
+        if self.thrust is not None and (self.beads or self.model == "reduced"):
+            raise ValueError(
+                "thrust pushes each sub-satellite of massless tethers in the full model (docs/model.md §12): "
+                "use beads=0 and model='full'"
             )
 
     __repr__ = fields_repr

@@ -35,6 +35,7 @@ from ..physics.initial import Start
 from ..physics.params import DimensionlessGroups, FormationParams
 from ..physics.reel import Reel, ReelSchedule
 from ..physics.situations import Situation, get_situation
+from ..physics.thrust import Thrust, ThrustSchedule
 from .budget import (
     SPLITTING_STEPS_PER_ORBIT,
     chain_steps_per_orbit,
@@ -217,6 +218,7 @@ def run_model(
         ratios=params.ratios,
         graph=tether_graph(params, options),
         reel=None if options.reel is None else run_reel(params, options.reel),
+        thrust=None if options.thrust is None else run_thrust(params, options.thrust),
     )
     if options.model == "reduced":
         require_symmetric(model, "model='reduced'", "its 4 states are S1's, with S2 its mirror image")
@@ -234,6 +236,18 @@ def run_reel(params, schedule: ReelSchedule) -> Reel:
     if not isinstance(params, FormationParams):
         raise ValueError("reel is a schedule in SI (s, m): give the formation as FormationParams")
     return schedule.to_reel(params.length_unit_m, params.orbit_rate_rad_s)
+
+
+def run_thrust(params, schedule: ThrustSchedule) -> Thrust:
+    """``schedule`` in the model's units of ``params`` (SI only: a program's times and forces are)."""
+    if not isinstance(params, FormationParams):
+        raise ValueError("thrust is a program in SI (s, N): give the formation as FormationParams")
+    return schedule.to_thrust(params.masses_kg, params.length_unit_m, params.orbit_rate_rad_s)
+
+
+def time_varying_settings(options: RunOptions) -> list[str]:
+    """The settings of ``options`` that make the field vary in time: ``"reel"`` (§11), ``"thrust"`` (§12)."""
+    return [name for name in ("reel", "thrust") if getattr(options, name) is not None]
 
 
 def tether_graph(params, options: RunOptions) -> Graph | None:
@@ -284,9 +298,10 @@ def resolve_loop(
     applies, at `chain_steps_per_orbit` (docs/model.md §10), and float64 only.
     """
     options = merge_options(options, settings).replace(**(force or {}))
-    if options.reel is not None:
+    if time_varying_settings(options):
         raise ValueError(
-            "reel (docs/model.md §11) runs on the diffrax path only: simulate one start at a time"
+            f"{' and '.join(time_varying_settings(options))} (docs/model.md §11, §12) run on the diffrax "
+            "path only: simulate one start at a time"
         )
     options = options.with_defaults(early_exit=bool(class_only))
     sit = get_situation(situation)
@@ -375,8 +390,8 @@ def resolve_diffrax(
     ``None``, the model, and the `SolveConfig` whose step budget (``max_steps=None``) is
     ``budget`` times `default_max_steps` of ``horizon_orbits`` (default the run's
     horizon), grown for the fastest tether. ``force``: as in `resolve_loop`. ``time_varying``:
-    the entry point integrates a field that varies in time (a reel, docs/model.md §11); the
-    others, whose maps assume an autonomous field, refuse a reel.
+    the entry point integrates a field that varies in time (a reel or thrust, docs/model.md §11,
+    §12); the others, whose maps assume an autonomous field, refuse them.
     """
     options = merge_options(options, settings).replace(**(force or {})).with_defaults(**defaults)
     if options.early_exit:
@@ -384,10 +399,10 @@ def resolve_diffrax(
             "early_exit ends runs of the batched loop (sweep, diagnose, critical values, stores) once their "
             "class is decided; this entry point integrates whole trajectories with diffrax: leave it unset"
         )
-    if options.reel is not None and not time_varying:
+    if time_varying_settings(options) and not time_varying:
         raise ValueError(
-            "reel makes the field vary in time (docs/model.md §11), and this analysis assumes tethers of "
-            "constant length: use simulate"
+            f"the field varies in time with {' and '.join(time_varying_settings(options))} (docs/model.md "
+            "§11, §12), and this analysis assumes an autonomous field: use simulate"
         )
     sit = get_situation(situation)
     model = run_model(params, sit, options)

@@ -42,13 +42,19 @@ class SolveConfig(eqx.Module):
         event: diffrax.Event | None = None,
         dtmin=None,
         adjoint: diffrax.AbstractAdjoint | None = None,
+        jump_ts=None,
     ) -> diffrax.Solution:
         """``diffrax.diffeqsolve`` of ``y' = field(t, y, args)`` from ``t0`` to ``t1``.
 
         ``saveat``, ``args``, ``event`` as in diffrax; ``dtmin``: a floor of the step
         size; ``adjoint``: default ``RecursiveCheckpointAdjoint`` (reverse mode),
-        ``diffrax.ForwardMode()`` for ``jax.jvp``/``jax.jacfwd`` through the solve.
+        ``diffrax.ForwardMode()`` for ``jax.jvp``/``jax.jacfwd`` through the solve;
+        ``jump_ts``: times where the field jumps (an on/off thruster's switches), which the
+        steps then land on instead of straddling them.
         """
+        controller = diffrax.PIDController(rtol=self.rtol, atol=self.atol, dtmin=dtmin)
+        if jump_ts is not None:
+            controller = diffrax.ClipStepSizeController(controller, jump_ts=jump_ts)
         return diffrax.diffeqsolve(
             diffrax.ODETerm(field),
             self.solver,
@@ -58,7 +64,7 @@ class SolveConfig(eqx.Module):
             y0=y0,
             args=args,
             saveat=saveat,
-            stepsize_controller=diffrax.PIDController(rtol=self.rtol, atol=self.atol, dtmin=dtmin),
+            stepsize_controller=controller,
             event=event,
             max_steps=self.max_steps,
             adjoint=diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint,

@@ -1,2 +1,2 @@
-"""Floor 4, stored sweeps: the resumable zarr store, its chunked spec, and the executors
+"""Floor 5, stored sweeps: the resumable zarr store, its chunked spec, and the executors
 that fill it (this process or a Ray cluster)."""

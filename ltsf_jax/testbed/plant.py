@@ -235,12 +235,16 @@ def simulate_testbed(
     """
     require_circular(testbed.formation, "simulate_testbed", "its plant emulates a circular orbit")
     options = merge_options(options, settings, **DEFAULTS)
-    if (options.control, options.smoothing, options.model) != ("ideal", 0.0, None) or options.reel:
+    if (
+        (options.control, options.smoothing, options.model) != ("ideal", 0.0, None)
+        or options.reel
+        or options.thrust
+    ):
         raise ValueError(
             "simulate_testbed's plant is the table (its reaction is the ideal suppression, its tethers the "
-            "exact law at a constant length): control, smoothing, model and reel are not its settings, got "
-            f"control={options.control!r}, smoothing={options.smoothing!r}, model={options.model!r}, "
-            f"reel={options.reel!r}"
+            "exact law at a constant length, its thrust the rig's): control, smoothing, model, reel and "
+            f"thrust are not its settings, got control={options.control!r}, smoothing={options.smoothing!r}, "
+            f"model={options.model!r}, reel={options.reel!r}, thrust={options.thrust!r}"
         )
     if (options.tilt0_rad, options.tilt_rate0) != (0.0, 0.0):
         raise ValueError(

@@ -6,7 +6,7 @@ sampled-data loop that runs it (docs/model.md §8).
 - velocities are backward finite differences over ``velocity_frames`` frames;
 - the on-board computer computes the equivalent force (`ltsf_jax.testbed.plant`) from
   the measurements with its nominal mass;
-- one PWPF modulator (`ltsf_jax.testbed.pwpf.PWPF`) per nozzle axis, sampled at
+- one PWPF modulator (`ltsf_jax.control.pwpf.PWPF`) per nozzle axis, sampled at
   ``control_rate_hz``, fires the nozzles at ``thrust_N`` (with the valve's minimum pulse);
 - the true mass falls linearly from ``mass_start_kg`` (9.75 kg) to ``mass_end_kg``
   (9.25 kg) over ``gas_duration_s`` (150 s, the longest run);
@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, PRNGKeyArray
 
+from ..control.pwpf import PWPF
 from ..core.validation import check_finite, check_int, check_non_negative, check_positive
 from ..physics.dynamics import require_symmetric
 from ..physics.orbit import require_circular
@@ -31,7 +32,6 @@ from ..physics.params import one_value
 from ..physics.situations import Situation, get_situation
 from ..solvers.integrate import Trajectory
 from .plant import equivalent_acceleration, initial_table_state, mother_held, table_acceleration, table_plant
-from .pwpf import PWPF
 from .similarity import TestbedParams
 
 THRUSTERS = ("pwpf", "continuous")
@@ -44,7 +44,7 @@ class Testbed(eqx.Module):
     **Fields:**
     - ``params``: `~ltsf_jax.testbed.similarity.TestbedParams` (from `testbed_for`).
     - ``thrust_N``: thrust ``F_on`` of a nozzle axis when open (> 0), N.
-    - ``pwpf``: the per-axis `~ltsf_jax.testbed.pwpf.PWPF` (its ``min_pulse_s`` is the valve's).
+    - ``pwpf``: the per-axis `~ltsf_jax.control.pwpf.PWPF` (its ``min_pulse_s`` is the valve's).
       Default ``K_m = 20, tau_m = 0.5 s, U_on = 0.3, U_off = 0.1``, 10 ms valve: a dead
       zone of 1.5 % and a static error near 1 % of ``thrust_N`` (our design for this rig;
       the paper does not give its values). The textbook ``K_m = 4.5, tau_m = 0.15 s,

@@ -11,12 +11,12 @@ import jax.numpy as jnp
 import optax
 from jaxtyping import Array, Float, PRNGKeyArray
 
+from ..control.pwpf import PWPF
 from ..core.validation import check_finite, check_positive, require_float64
 from ..physics.params import one_value
 from ..physics.situations import get_situation
 from .experiment import angle_series
 from .plant import initial_table_state, mother_held, simulate_testbed, table_plant
-from .pwpf import PWPF
 from .rig import Testbed, as_key, check_duration, loop_numbers, run_sampled_loop, sampled_loop, simulate_rig
 
 
@@ -153,7 +153,7 @@ def tune_pwpf(
     By default the surrogate is used as a straight-through estimator (hard pulses forward,
     smooth-hysteresis gradients backward), so the loss *is* the hard modulator's. The plain
     surrogate (``straight_through=False``) slides into continuous modulation wherever the
-    filter creeps across a threshold (weak commands, `ltsf_jax.testbed.pwpf`), with a different
+    filter creeps across a threshold (weak commands, `ltsf_jax.control.pwpf`), with a different
     static error from the hard one; tuned on it, the hard modulator did not improve
     (`benchmarks/testbed_budget.py` measures the tuning). The run must be at least as long
     as `pwpf_tracking_error` needs to be meaningful; it is not checked against one orbit
