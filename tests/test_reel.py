@@ -83,6 +83,34 @@ def test_the_jacobi_integral_changes_by_the_reels_work(mother):
     assert resid < 1e-4 * abs(work[-1]), (resid, work[-1])
 
 
+def test_the_batched_loop_with_a_reel_is_simulate_with_it():
+    """Retrieval from L0 to 0.7 L0 under a spin (mother held, its two-problem layout): the loop's
+    total rotation and least distance over rest length against the same run by `simulate`."""
+    reel = ReelSchedule(np.array([0.0, 0.3, 0.6]) * ORBIT_S, np.array([1.0, 0.8, 0.7]) * L0)
+    tight = dict(orbits=1.0, reel=reel, mother="held", rtol=1e-10, atol=1e-11)
+    d = lj.diagnose(P, 1, 0.3, -2.5, **tight)
+    tr = lj.simulate(P, 1, 0.3, -2.5, n_save=20001, **tight)
+    alpha = np.asarray(tr.angle_rad)
+    np.testing.assert_allclose(float(d.total_rotation), alpha[-1] - alpha[0], rtol=1e-8)  # measured 1e-11
+    ratio = np.asarray(tr.tether_distances_m / tr.rest_length_m)[:, 0]
+    np.testing.assert_allclose(float(d.min_distance_01), ratio.min(), atol=1e-4)  # steps against samples: 3e-5
+    assert float(d.total_rotation) < -25.0  # spun up by the retrieval: about 4.7 turns in the orbit
+
+
+def test_a_maps_reel_is_in_its_attributes_and_reads_back():
+    """A sweep's dataset records the reel (JSON text), and `map_settings` rebuilds the same schedule."""
+    import xarray as xr  # the dataset of a sweep, without running one
+
+    from ltsf_jax.analyses.schema import attributes, map_settings
+    from ltsf_jax.solvers.record import resolve_loop
+
+    reel = ReelSchedule.exponential(0.5 * L0, L0, 0.5 * W, max_rate_m_s=10.0)
+    attrs = attributes(resolve_loop(P, 1, None, dict(reel=reel)), collapse_threshold=0.95, paired=False)
+    assert isinstance(attrs["reel"], str)
+    ds = xr.Dataset({"motion": (("theta0", "omega_ratio"), np.zeros((1, 1)))}, attrs=attrs)
+    assert map_settings(ds, "test").options.reel == reel
+
+
 @pytest.mark.parametrize(
     "make, match",
     [
@@ -97,7 +125,8 @@ def test_the_jacobi_integral_changes_by_the_reels_work(mother):
         (lambda: ReelSchedule.exponential(100.0, 50.0, 1e-3), r"rate_per_s must carry start_m"),
         (lambda: lj.RunOptions(reel=ReelSchedule((0.0, 1.0), (1.0, 2.0)), beads=2), r"reel varies the rest length"),
         (lambda: lj.RunOptions(reel=[0.0, 1.0]), r"reel must be a ReelSchedule"),
-        (lambda: lj.sweep(P, 1, [0.0], [1.0], reel=ReelSchedule((0.0, 1.0), (L0, L0))), r"reel .* diffrax path only"),
+        (lambda: lj.diagnose(P, 1, 0.0, 1.0, reel=ReelSchedule((0.0, 1.0), (L0, L0)), dtype="float32"), r"a reel .* adaptive solver in float64"),
+        (lambda: lj.diagnose(P, 1, 0.0, 1.0, reel=ReelSchedule((0.0, 1.0), (L0, L0)), solver="blanes_moan4"), r"a reel .* adaptive solver"),
         (lambda: lj.poincare_map(P, 1, [0.0, 0.0, 0.0], reel=ReelSchedule((0.0, 1.0), (L0, L0))), r"reel"),
         (lambda: lj.chaos_indicators(P, 1, 0.1, 1.0, reel=ReelSchedule((0.0, 1.0), (L0, L0))), r"reel (makes|varies)"),
     ],

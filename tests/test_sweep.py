@@ -37,6 +37,7 @@ def test_batch_equals_loop_and_chunking(params):
             assert float(d.total_rotation) == pytest.approx(float(a["total_rotation"][k]), rel=1e-3)
 
 
+@pytest.mark.slow  # 7 s; the batch against the loop and its chunking run in the default set
 def test_classes_independent_of_observation_density(params):
     """Classes from the in-solve diagnostics equal those from a saved, dense trajectory."""
     for theta0, w, expected in [(0.0, -1.0, Motion.PENDULUM), (0.0, -2.5, Motion.SPINNING), (0.0, 2.0, Motion.IRREGULAR)]:
@@ -314,7 +315,9 @@ def test_queue_runs_every_point_as_the_one_sample_loop(params):
 SPLIT = dict(solver="blanes_moan4")
 
 
-@pytest.mark.parametrize("situation, mother", [(1, "free"), (1, "held"), (2, "held")])
+@pytest.mark.parametrize(
+    "situation, mother", [(1, "free"), (1, "held"), pytest.param(2, "held", marks=pytest.mark.slow)]  # 2-held: 5 s
+)
 def test_splitting_run_matches_a_tight_reference(params, situation, mother):
     """A taut (pre-stretched) run of one orbit with the fixed-step splitting against the
     adaptive loop at rtol 1e-11: the final angle within 1e-7 (measured 1.2e-9 at most),
@@ -330,6 +333,7 @@ def test_splitting_run_matches_a_tight_reference(params, situation, mother):
     assert (int(d.num_steps), int(d.num_rejected_steps), int(d.status)) == (1024, 0, 0)
 
 
+@pytest.mark.slow  # 11 s; the splitting against a tight reference and its published classes run in the default set
 def test_splitting_keeps_the_jacobi_integral_bounded(params):
     """Symplectic: the splitting's Jacobi-integral error does not grow with the horizon
     (2 -> 16 orbits: measured x1.001 at 256 steps per orbit), while the adaptive Tsit5 at

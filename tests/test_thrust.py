@@ -12,6 +12,7 @@ from scipy.interpolate import PchipInterpolator
 from scipy.optimize import brentq
 
 import ltsf_jax as lj
+from ltsf_jax.analyses.spin_up import equivalent_spin
 from ltsf_jax.physics.thrust import ThrustSchedule
 from test_beads import inertial_chain
 from test_eccentric import kepler_reference, to_inertial
@@ -97,8 +98,9 @@ def test_a_force_below_the_gravity_gradients_torque_only_tilts_a_pendulum():
 def test_the_pwpf_turns_a_program_into_on_off_pulses_of_the_same_mean():
     """A constant command through the hard PWPF: pulses of exactly ``-F_on`` held between
     switches, on for the modulator's static duty cycle (the closed form of docs/model.md §8),
-    and the pulsed run spins up as a continuous force of the pulses' mean does."""
-    T = 0.4 * ORBIT_S
+    and the pulsed run spins up as a continuous force of the pulses' mean does (the rigid line's
+    invariant ``w`` of docs/model.md §12.1 once the thrust has stopped)."""
+    T = 0.25 * ORBIT_S
     smooth = ThrustSchedule((0.0, T), [(0.0, -450.0)] * 2)  # above the gravity gradient's 1.5 m Omega^2 L0
     modulator = lj.pwpf.PWPF(time_constant_s=20.0)  # an orbit's modulator: pulses of tens of seconds
     pulsed = smooth.pulsed(modulator, on_force_N=600.0, sample_s=1.0)
@@ -112,10 +114,12 @@ def test_the_pwpf_turns_a_program_into_on_off_pulses_of_the_same_mean():
     assert T <= pulsed.duration_s < T + 1.0  # the pulses end at the first sample from the program's end on
     np.testing.assert_array_equal(pulsed.evaluate([pulsed.duration_s, T + 10.0]), 0.0)
     steady = ThrustSchedule((0.0, T), [(0.0, -600.0 * duty)] * 2)  # the pulses' mean force, continuous
-    a = lj.simulate(P, 1, 0.0, 0.0, orbits=0.5, thrust=steady, mother="held")
-    b = lj.simulate(P, 1, 0.0, 0.0, orbits=0.5, thrust=pulsed, mother="held")
+    a = lj.simulate(P, 1, 0.0, 0.0, orbits=0.3, thrust=steady, mother="held")
+    b = lj.simulate(P, 1, 0.0, 0.0, orbits=0.3, thrust=pulsed, mother="held")
     assert bool(b.success)
-    np.testing.assert_allclose(float(b.spin_ratio[-1]), float(a.spin_ratio[-1]), rtol=0.05)
+    w = [float(equivalent_spin(tr.angle_rad[-1], tr.spin_ratio[-1])) for tr in (a, b)]  # coasting: w holds
+    assert w[0] < -2.0, w  # spun up
+    np.testing.assert_allclose(w[1], w[0], rtol=0.03)
 
 
 @pytest.mark.parametrize(

@@ -11,6 +11,7 @@ Variables (`VARIABLES`): ``motion`` (`Motion` codes with CF flags) and every fie
 from __future__ import annotations
 
 import dataclasses
+import json
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -18,6 +19,7 @@ import xarray as xr
 
 from ..core.version import __version__
 from ..physics.params import FormationParams
+from ..physics.reel import ReelSchedule
 from ..solvers.diagnostics import SolveStatus
 from ..solvers.options import RunOptions
 from ..solvers.record import RunRecord, resolved_field
@@ -152,9 +154,9 @@ def attributes(
     refinement: dict | None = None,
 ) -> dict:
     """The dataset attributes, from the runs' `RunRecord`: the parameters not swept, the
-    resolved run settings, the grid's layout (``refinement``: an adaptive map's,
-    `ltsf_jax.analyses.adaptive.Refinement.attrs`), the version. Plain JSON types, so that
-    they read back from zarr unchanged."""
+    resolved run settings (a reel as `reel_attr`'s text), the grid's layout (``refinement``:
+    an adaptive map's, `ltsf_jax.analyses.adaptive.Refinement.attrs`), the version. Plain
+    JSON types, so that they read back from zarr unchanged."""
     swept = {name for name, _ in param_axes}
     params, o = record.params, record.options
     value = lambda v: (
@@ -193,7 +195,15 @@ def attributes(
             "note": NOTE,
         }
         | (refinement or {"adaptive": 0})
+        | ({} if o.reel is None else {"reel": reel_attr(o.reel)})
     )
+
+
+def reel_attr(reel: ReelSchedule) -> str:
+    """A reel schedule as the JSON text of its fields (an attribute any store format keeps;
+    read back by `map_settings`, parsed, never evaluated)."""
+    fields = ("times_s", "lengths_m", "interpolation", "max_rate_m_s")
+    return json.dumps({name: getattr(reel, name) for name in fields})
 
 
 def results_dataset(
@@ -266,6 +276,8 @@ def map_settings(ds, who: str) -> MapSettings:
     kw = {name: attrs[name] for name in OPTION_ATTRS if name in attrs}
     kw |= {"gains": tuple(kw.get("gains", (100.0, 20.0))), "prestretch": bool(kw.get("prestretch", 0))}
     kw["early_exit"] = bool(kw.get("early_exit", 0))
+    if "reel" in attrs:  # a reel's schedule, as `reel_attr` wrote it
+        kw["reel"] = ReelSchedule(**json.loads(attrs["reel"]))
     return MapSettings(
         params, int(attrs["situation"]), RunOptions(**kw), float(attrs.get("collapse_threshold", 0.95))
     )

@@ -59,7 +59,8 @@ class StateLayout(NamedTuple):
     """
 
     field: Callable
-    # y -> (alpha, alpha', (d01/L1, d02/L2), tilt, slack): rad, Omega, each tether's rest length, the
+    # (tau, y) -> (alpha, alpha', (d01/L1, d02/L2), tilt, slack): rad, Omega, each tether's rest length at
+    # tau (a reel's, docs/model.md §11), the
     # larger |sin| of the tethers' angles out of the plane (the Python 0.0 for a layout that keeps the
     # plane), and whether a tether is slack (massless: d < L; with beads: any of its segments)
     observe: Callable
@@ -84,23 +85,30 @@ class StateLayout(NamedTuple):
         return tuple(acc[i] if i in acc else y[self.copies[i]] for i in range(len(y)))
 
 
+def over_rest(dist: list, model: Model, tau) -> list:
+    """Each tether's distance over its rest length at ``tau`` (a Python 1.0 for the paper's
+    formation: ``dist`` as it is), in ``dist``'s dtype."""
+    if model.bodies is None and model.reel is None:
+        return dist
+    return [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest_lengths(model, tau))]
+
+
 def full_layout(model: Model) -> StateLayout:
     """The 18 components of the full model, in the order of `full_components`."""
     sit = model.situation
-    rest = rest_lengths(model)
     normal = next(k for k in range(3) if not (sit.e_a[k] or sit.e_b[k]))
 
-    def observe(c):
+    def observe(tau, c):
         rel = [[c[9 * p + 3 + k] - c[9 * p + k] for k in range(3)] for p in range(2)]  # S1 - S0, pos/vel
         alpha, omega = angle_rate_components(
             *(component_along(rel[p], e) for e in (sit.e_a, sit.e_b) for p in range(2)), arctan2=arctan2
         )
         dist = [jnp.sqrt(sum((c[3 * b + k] - c[k]) ** 2 for k in range(3))) for b in (1, 2)]
         tilt = jnp.maximum(*(jnp.abs(c[3 * b + normal] - c[normal]) / d for b, d in zip((1, 2), dist)))
-        ratio = dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)]
+        ratio = over_rest(dist, model, tau)
         return alpha, omega, ratio, tilt, (ratio[0] < 1.0) | (ratio[1] < 1.0)
 
-    jacobi = lambda c: jacobi_components(c, model)
+    jacobi = lambda tau, c: jacobi_components(c, model, tau)
     # with the ideal constraint on x or z, the constrained velocity stays 0 and so does its turn
     turns = model.control == "none" or sit.suppressed_axis is None
     coriolis = tuple((9 + 3 * b, 11 + 3 * b) for b in range(3)) if turns else ()
@@ -133,8 +141,10 @@ def in_plane_layout(model: Model) -> StateLayout:
     compress = lambda c: tuple(c[i] for i in kept)
     return StateLayout(
         lambda tau, c, model: compress(full.field(tau, expand(c), model)),
-        lambda c: tuple(0.0 if i == 3 else u for i, u in enumerate(full.observe(expand(c)))),  # no tilt
-        lambda c: full.jacobi(expand(c)),
+        lambda tau, c: tuple(
+            0.0 if i == 3 else u for i, u in enumerate(full.observe(tau, expand(c)))
+        ),  # no tilt
+        lambda tau, c: full.jacobi(tau, expand(c)),
         lambda y0: compress(full.state(y0)),
         tuple(where[i] for i in full.accelerations if i in where),
         {where[i]: where[j] for i, j in full.copies.items() if i in where},
@@ -159,17 +169,14 @@ def held_pair_layout(model: Model) -> StateLayout:
             component_along(rel[p, i], e) for i in range(2) for e in (sit.e_a, sit.e_b) for p in range(2)
         )
 
-    rest = rest_lengths(model)
-
     def field(tau, xi, model):
         return reduced_field_components(tau, xi[:4], model) + reduced_field_components(
             tau, xi[4:], model, tether=1
         )
 
-    def observe(xi):
+    def observe(tau, xi):
         alpha, omega = angle_rate_components(*xi[:4], arctan2=arctan2)
-        dist = [jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)]
-        ratio = dist if model.bodies is None else [d / in_dtype_of(ell, d) for d, ell in zip(dist, rest)]
+        ratio = over_rest([jnp.hypot(xi[4 * i], xi[4 * i + 2]) for i in range(2)], model, tau)
         return alpha, omega, ratio, 0.0, (ratio[0] < 1.0) | (ratio[1] < 1.0)  # in the plane: no tilt
 
     def full(xi):  # S0 at rest at the origin (`ltsf_jax.physics.initial`), as in `reduced_to_full`
@@ -178,8 +185,8 @@ def held_pair_layout(model: Model) -> StateLayout:
         at_rest = jnp.zeros_like(r[0])
         return jnp.stack([jnp.stack([at_rest, *r]), jnp.stack([at_rest, *v])])
 
-    jacobi = lambda xi: (
-        reduced_jacobi_components(xi[:4], model) + reduced_jacobi_components(xi[4:], model, tether=1)
+    jacobi = lambda tau, xi: (
+        reduced_jacobi_components(xi[:4], model, tau=tau) + reduced_jacobi_components(xi[4:], model, 1, tau)
     )
     coriolis = (
         ((1, 3), (5, 7)) if (sit.e_a, sit.e_b) == ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)) else ()
@@ -218,7 +225,7 @@ def graph_layout(model: Model, in_plane: bool) -> StateLayout:
 
     rest = [graph.tether_rest(i) for i in range(2)]
 
-    def observe(c):
+    def observe(tau, c):  # tethers with mass have no reel (docs/model.md §11)
         r, v = expand(c)
         about_s0 = lambda w, b: [0.0 if isinstance(u, float) else u[b] - u[0] for u in w]  # body b - S0
         rel = [about_s0(r, 1), about_s0(v, 1)]
@@ -242,7 +249,7 @@ def graph_layout(model: Model, in_plane: bool) -> StateLayout:
     return StateLayout(
         field,
         observe,
-        lambda c: graph_jacobi_components(*expand(c), model),
+        lambda tau, c: graph_jacobi_components(*expand(c), model),
         lambda y0: tuple(y0[0][:, k] for k in axes) + tuple(y0[1][:, k] for k in axes),
         tuple(range(m, 2 * m)),
         {j: m + j for j in range(m)},
@@ -273,8 +280,8 @@ def layout_for(model: Model, *, reduce_held: bool, reduce_plane: bool, stacked: 
     assert full is not None  # every layout above maps back to the full state
     return layout._replace(
         field=lambda tau, y, model: jnp.stack(layout.field(tau, tuple(y), model)),
-        observe=lambda y: layout.observe(tuple(y)),
-        jacobi=lambda y: layout.jacobi(tuple(y)),
+        observe=lambda tau, y: layout.observe(tau, tuple(y)),
+        jacobi=lambda tau, y: layout.jacobi(tau, tuple(y)),
         state=lambda y0: jnp.stack(layout.state(y0)),
         full=lambda y: full(tuple(y)),
     )

@@ -98,7 +98,7 @@ class _Lane(NamedTuple):
 def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
     layout = settings.layout(model, stacked)
     y = layout.state(y0.astype(settings.dtype))
-    alpha0, omega0, d0, tilt0, _ = layout.observe(y)
+    alpha0, omega0, d0, tilt0, _ = layout.observe(0.0, y)
     zero = jnp.zeros_like(alpha0)
     wide = lambda u: u.astype(ACCUMULATOR)
     diag = Diagnostics(
@@ -131,7 +131,7 @@ def _start(model: Model, y0, settings: LoopSettings, stacked: bool) -> _Lane:
         f0,
         diag,
         alpha0,
-        layout.jacobi(y),
+        layout.jacobi(0.0, y),
         alpha0,
         jnp.sign(omega0),
         jnp.array(0),
@@ -180,10 +180,10 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
         parts = splitting_parts(settings.layout(model, False), model, dt, scheme, own)
         y1, f1 = splitting_step(*parts, tau_state, tuple(y), tuple(lane.f0), dt, scheme)
         y1, f1 = (jnp.stack(y1), jnp.stack(f1)) if stacked else (y1, f1)
-        jacobi1 = own(layout.jacobi(y1))  # read by three kernels
+        tau_next = jnp.where(diag.num_steps + 1 >= n, tau1, tau + wide(dt))  # n steps land on tau1
+        jacobi1 = own(layout.jacobi(tau_next, y1))  # read by three kernels
         finite = jnp.isfinite(jacobi1)
         accept = own.mask(finite & active)
-        tau_next = jnp.where(diag.num_steps + 1 >= n, tau1, tau + wide(dt))  # n steps land on tau1
         dt_next, alive_next = dt, finite
     else:
         tableau, order = TABLEAUS[settings.solver]
@@ -200,8 +200,8 @@ def _advance(model: Model, lane: _Lane, tau1, settings: LoopSettings, stacked: b
         factor = jnp.where(finite, jnp.clip(factor, _FACTOR_MIN, _FACTOR_MAX), _FACTOR_MIN)
         tau_next, f1, dt_next = tau + wide(dt), layout.pack(f1), dt * factor
         alive_next = wide(dt_next) > 1e-12 * tau1
-        jacobi1 = layout.jacobi(y1)
-    alpha1, omega1, d1, tilt1, slack1 = layout.observe(y1)
+        jacobi1 = layout.jacobi(tau_next, y1)
+    alpha1, omega1, d1, tilt1, slack1 = layout.observe(tau_next, y1)
     alpha1 = own(alpha1)  # or each kernel that reads it recomputes it
     rotation = own_wide(
         diag.total_rotation + wide(wrap_angle(alpha1 - lane.alpha_prev))

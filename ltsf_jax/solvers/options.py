@@ -131,7 +131,8 @@ class RunOptions(eqx.Module):
     - ``reel``: a `ltsf_jax.physics.reel.ReelSchedule`, the tethers' rest lengths over time
       (deployment, retrieval; docs/model.md §11), or ``None`` (the default): tethers of
       constant length. The run starts at the schedule's length at ``t = 0``; massless
-      tethers, on the diffrax path (`simulate`).
+      tethers, in `simulate` and the batched loop (`sweep`, `diagnose`, the critical values;
+      an adaptive solver, float64).
     - ``thrust``: a `ltsf_jax.physics.thrust.ThrustSchedule`, a bounded force program on the
       sub-satellites (spin-up, spin-down; docs/model.md §12), or ``None`` (the default): no
       thrust. Massless tethers, the full model, on the diffrax path (`simulate`).

@@ -121,7 +121,8 @@ def check_solver(model: Model, settings: LoopSettings) -> None:
     """Refuse a splitting solver where the acceleration depends on velocities beyond a
     constant Coriolis term: the PD control, and the varying frame of an eccentric orbit;
     refuse float32 where it is not measured (an eccentric orbit) or cannot hold the
-    tolerances (an adaptive solver's rtol below `FLOAT32_MIN_RTOL`)."""
+    tolerances (an adaptive solver's rtol below `FLOAT32_MIN_RTOL`); a reel takes an adaptive
+    solver in float64 (its lengths read the time)."""
     if settings.dtype == "float32" and model.eccentric:
         raise ValueError(
             "dtype 'float32' is measured on circular orbits only; an eccentric orbit's frame needs the "
@@ -137,6 +138,11 @@ def check_solver(model: Model, settings: LoopSettings) -> None:
             f"solver {settings.solver!r} needs a circular orbit: its exact Coriolis flights assume the "
             "frame's constant rate, which varies on an eccentric orbit (docs/model.md §9); "
             f"use an adaptive solver, one of {tuple(ADAPTIVE_SOLVERS)}"
+        )
+    if model.reel is not None and (settings.fixed_step or settings.dtype == "float32"):
+        raise ValueError(
+            "a reel (docs/model.md §11) runs in the batched loop with an adaptive solver in float64: use "
+            f"solver one of {tuple(ADAPTIVE_SOLVERS)} and dtype='float64'"
         )
     if settings.fixed_step and velocity_kicks(model):
         raise ValueError(
@@ -298,10 +304,9 @@ def resolve_loop(
     applies, at `chain_steps_per_orbit` (docs/model.md §10), and float64 only.
     """
     options = merge_options(options, settings).replace(**(force or {}))
-    if time_varying_settings(options):
+    if options.thrust is not None:
         raise ValueError(
-            f"{' and '.join(time_varying_settings(options))} (docs/model.md §11, §12) run on the diffrax "
-            "path only: simulate one start at a time"
+            "thrust (docs/model.md §12) runs on the diffrax path only: simulate one start at a time"
         )
     options = options.with_defaults(early_exit=bool(class_only))
     sit = get_situation(situation)

@@ -1,0 +1,326 @@
+"""Spin-up by thrust, designed by gradient (docs/model.md §12.1).
+
+The scenario (situation 1, the paper's gravity-gradient case, mother free by default): the
+formation swings like a pendulum at full length, from a batch of perturbed starts
+``(theta0, omega0/Omega)``, each at its static stretch (``prestretch``), and tangential
+thrust of at most ``F_max`` on both sub-satellites (`ltsf_jax.physics.thrust`) should carry
+it into a steady spin at ``omega/Omega = target`` in minimum time, the tethers taut
+throughout. The spin is judged by the rigid line's invariant of docs/model.md §7.1,
+
+    w = sign(alpha') sqrt(alpha'^2 + 3 sin^2(alpha))      (units Omega)
+
+the rate at which a conservative spin of the same energy ``alpha'^2/2 - (3/2) cos^2(alpha)``
+passes the local vertical; once the thrust stops, ``w`` holds (up to the tethers' stretch and
+the Coriolis coupling of a free mother). A thrust below the gravity gradient's largest torque
+(``F_max < (3/2) m Omega^2 L0``) cannot turn the line over at once: it must pump the swing.
+
+A program is ``F_t(t) = F_max tanh(z_k)`` at ``knots + 1`` knots evenly spaced over its
+duration ``T``, PCHIP between them (so ``|F_t| <= F_max``), the same on S1 and S2 (a pure
+torque); ``log T`` and the ``z_k`` are the design variables. The loss, averaged over the
+starts, is
+
+    T / (2 pi) + w_spin ((w(T) - target)/target)^2 + w_slack mean(max(-eps, 0)^2)
+
+(``eps`` each tether's strain at the saved samples). `design_spin_up` minimises it with
+``optax.adam`` through the differentiable diffrax solve (reverse mode);
+`spin_up_figures` measures any program (the designed one, `pumping_schedule`'s bang-bang
+baseline, their PWPF pulses) by the plain `ltsf_jax.simulate`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from jaxtyping import Array, Float
+from tqdm.auto import tqdm
+
+from ..core.validation import check_finite, check_int, check_non_negative, check_positive
+from ..physics.beads import formation_start
+from ..physics.params import FormationParams
+from ..physics.thrust import Thrust, ThrustSchedule
+from ..solvers.integrate import simulate, solve
+from ..solvers.record import RunRecord, resolve_diffrax
+
+DESIGN_SETTINGS = dict(model="full", solver="tsit5", rtol=1e-7, atol=1e-8)
+"""The design's solves: looser than `simulate`'s, since the figures come from re-simulating."""
+SEPARATRIX = math.sqrt(3.0)
+"""The rigid line's in-plane separatrix, ``|w| = sqrt(3)`` (docs/model.md §7.1)."""
+
+
+def equivalent_spin(alpha, rate, smoothing: float = 0.0):
+    """``w = rate sqrt(1 + 3 sin^2(alpha) / (rate^2 + smoothing))`` (units ``Omega``; module
+    docstring): with ``smoothing = 0`` exactly ``sign(rate) sqrt(rate^2 + 3 sin^2(alpha))``;
+    a small ``smoothing > 0`` keeps its derivative finite where the rate passes 0."""
+    return rate * jnp.sqrt(1.0 + 3.0 * jnp.sin(alpha) ** 2 / (rate * rate + smoothing))
+
+
+class SpinUpGoal(eqx.Module):
+    """The spin-up to design (module docstring).
+
+    **Fields:** ``target_spin``: ``omega/Omega`` of the spin wanted, beyond the separatrix
+    (``|target| > sqrt(3)``; ``< 0`` turns the way the orbit does); ``max_force_N``: the
+    thrusters' bound, N; ``knots``: intervals of the program (>= 2); ``starts``: the batch of
+    perturbed ``(theta0, omega0/Omega)``; ``weight_spin``, ``weight_slack``: the loss's weights;
+    ``coast_orbits``: orbits after the program over which `spin_up_figures` judges the spin;
+    ``mother``: ``"free"`` or ``"held"``.
+    """
+
+    target_spin: float = -3.0
+    max_force_N: float = 200.0
+    knots: int = 8
+    starts: tuple[tuple[float, float], ...] = ((0.0, 0.0), (0.2, 0.3), (-0.2, -0.3))
+    weight_spin: float = 20.0
+    weight_slack: float = 1e6
+    coast_orbits: float = 0.5
+    mother: str = "free"
+
+    def __check_init__(self):
+        target = check_finite("target_spin", self.target_spin)
+        if abs(target) <= SEPARATRIX:
+            raise ValueError(
+                "target_spin must be a spin beyond the separatrix, |omega/Omega| > sqrt(3) = "
+                f"{SEPARATRIX:.4f} (docs/model.md §7.1), got {self.target_spin!r}"
+            )
+        check_positive("max_force_N", self.max_force_N)
+        check_int("knots", self.knots, 2)
+        if not self.starts or any(len(s) != 2 for s in self.starts):
+            raise ValueError(f"starts must be one or more (theta0, omega0/Omega) pairs, got {self.starts!r}")
+        for k, (theta0, omega0) in enumerate(self.starts):
+            check_finite(f"starts[{k}] theta0", theta0)
+            check_finite(f"starts[{k}] omega0/Omega", omega0)
+        check_non_negative("weight_spin", self.weight_spin)
+        check_non_negative("weight_slack", self.weight_slack)
+        check_positive("coast_orbits", self.coast_orbits)
+        if self.mother not in ("free", "held"):
+            raise ValueError(f"mother must be one of 'free', 'held', got {self.mother!r}")
+
+
+def unit_force_N(params: FormationParams) -> float:
+    """``m1 Omega^2 L0``, N: the force that accelerates S1 by the model's unit."""
+    return params.masses_kg[1] * params.orbit_rate_rad_s**2 * params.length_unit_m
+
+
+def program(design: Float[Array, " n"], goal: SpinUpGoal, unit_N: float) -> tuple[Thrust, Array]:
+    """``(thrust, T)`` of a design vector ``(log T, z_0 .. z_knots)`` (module docstring), in the
+    model's units (``T`` in ``tau``; forces over ``unit_N``)."""
+    T = jnp.exp(design[0])
+    a = (goal.max_force_N / unit_N) * jnp.tanh(design[1:])
+    pair = jnp.stack([jnp.zeros_like(a), a], axis=-1)
+    return Thrust.of(T * jnp.linspace(0.0, 1.0, goal.knots + 1), jnp.stack([pair, pair], axis=1)), T
+
+
+def initial_design(goal: SpinUpGoal, orbits: float = 1.0) -> Array:
+    """Thrust at ``tanh(-2) = 0.96`` of the bound toward the target's sign, over ``orbits``."""
+    z = 2.0 * math.copysign(1.0, goal.target_spin) * jnp.ones(goal.knots + 1)  # F_t < 0 spins to omega < 0
+    return jnp.concatenate([jnp.log(jnp.asarray([2.0 * math.pi * orbits])), z])
+
+
+def design_record(params: FormationParams, goal: SpinUpGoal) -> RunRecord:
+    """The run record of the design's solves (situation 1, `DESIGN_SETTINGS`, static stretch)."""
+    settings = dict(DESIGN_SETTINGS, prestretch=True, mother=goal.mother, orbits=4.0)
+    return resolve_diffrax(params, 1, None, settings, defaults={}, time_varying=True)
+
+
+def loss_terms(design, record: RunRecord, goal: SpinUpGoal, unit_N: float, n_save: int = 64) -> dict:
+    """The loss of the module docstring, its terms, and each start's ``w(T)`` (``final_spin``)."""
+    thrust, T = program(design, goal, unit_N)
+    model = eqx.tree_at(lambda m: m.thrust, record.model, thrust, is_leaf=lambda x: x is None)
+    config = record.solve
+    assert config is not None  # a record of resolve_diffrax
+
+    def one(theta0, omega0):
+        y0 = formation_start(model, theta0, omega0, record.start, False)
+        ys = solve(model, y0, T, n_save, config, reduced=False).ys
+        assert ys is not None
+        eps = jnp.linalg.norm(ys[:, 0, 1:] - ys[:, 0, :1], axis=-1) - 1.0
+        rel = ys[-1, :, 1] - ys[-1, :, 0]  # S1 - S0 at T: (position/velocity, xyz)
+        a, b = rel[0, 0], rel[0, 2]  # situation 1: alpha = atan2(x, z)
+        rate = (b * rel[1, 0] - a * rel[1, 2]) / (a * a + b * b)
+        return equivalent_spin(jnp.arctan2(a, b), rate, 1e-3), jnp.mean(jnp.maximum(-eps, 0.0) ** 2)
+
+    starts = jnp.asarray(goal.starts, dtype=float)
+    spins, slack = jax.vmap(one)(starts[:, 0], starts[:, 1])
+    terms = dict(
+        time=T / (2.0 * math.pi),
+        spin=jnp.mean(((spins - goal.target_spin) / goal.target_spin) ** 2),
+        slack=jnp.mean(slack),
+    )
+    terms["loss"] = terms["time"] + goal.weight_spin * terms["spin"] + goal.weight_slack * terms["slack"]
+    return dict(terms, final_spin=spins)
+
+
+class SpinUpDesign(eqx.Module):
+    """A designed program: ``schedule`` (SI, PCHIP through its knots), ``design`` (the vector of
+    `program`), ``history`` (each iteration's loss terms, arrays over iterations)."""
+
+    schedule: ThrustSchedule
+    design: np.ndarray
+    history: dict
+
+
+def design_spin_up(
+    params: FormationParams,
+    goal: SpinUpGoal | None = None,
+    *,
+    iterations: int = 300,
+    learning_rate: float = 0.05,
+    initial_orbits: float = 1.0,
+    progress: bool = True,
+) -> SpinUpDesign:
+    """Minimise the spin-up loss with ``optax.adam`` from `initial_design` over ``initial_orbits``;
+    the best iterate's program as a `SpinUpDesign`. ``progress``: a tqdm bar."""
+    goal = SpinUpGoal() if goal is None else goal
+    record, unit = design_record(params, goal), unit_force_N(params)
+    value_and_grad = eqx.filter_jit(jax.value_and_grad(lambda x: loss_terms(x, record, goal, unit)["loss"]))
+    x = initial_design(goal, check_positive("initial_orbits", initial_orbits))
+    opt = optax.adam(check_positive("learning_rate", learning_rate))
+    state = opt.init(x)
+    losses, best = [], (math.inf, x)
+    for _ in tqdm(range(check_int("iterations", iterations)), desc="spin-up design", disable=not progress):
+        loss, g = value_and_grad(x)
+        if not bool(jnp.isfinite(loss) & jnp.all(jnp.isfinite(g))):
+            break  # a failed solve: keep the best program so far
+        losses.append((float(loss), float(jnp.exp(x[0])) / (2.0 * math.pi)))
+        if float(loss) < best[0]:
+            best = (float(loss), x)
+        updates, state = opt.update(g, state)
+        x = jnp.asarray(optax.apply_updates(x, updates))
+    history = dict(loss=np.array([v[0] for v in losses]), time_orbits=np.array([v[1] for v in losses]))
+    return SpinUpDesign(schedule_of(best[1], goal, params), np.asarray(best[1]), history)
+
+
+def schedule_of(design, goal: SpinUpGoal, params: FormationParams) -> ThrustSchedule:
+    """The program of ``design`` as an SI `ThrustSchedule` (PCHIP, bound ``goal.max_force_N``)."""
+    thrust, _ = program(jnp.asarray(design), goal, unit_force_N(params))
+    force = np.asarray(thrust.accel[:, 0, :]) * unit_force_N(params)
+    tau = np.asarray(thrust.tau)
+    return ThrustSchedule(tau / params.orbit_rate_rad_s, force, max_force_N=goal.max_force_N)
+
+
+def pumping_schedule(
+    params: FormationParams,
+    goal: SpinUpGoal | None = None,
+    start: tuple[float, float] = (0.0, 0.0),
+    *,
+    iterations: int = 12,
+    horizon_orbits: float = 4.0,
+) -> ThrustSchedule:
+    """The bang-off baseline: ``F_t = F_max sign(target)`` while the swing moves toward the
+    target's sign (``alpha' target > 0``, or from rest), 0 while it swings back, until ``w``
+    reaches the target, for one ``start``. Each push adds the most energy the bound allows in
+    that direction, and the swing can only go over the top the target's way. Found as the
+    fixed point of simulating a held program and switching it where that run's ``alpha'``
+    changes sign (to 0.1 s); a one-line error if the target is not reached within
+    ``horizon_orbits``."""
+    goal = SpinUpGoal() if goal is None else goal
+    W, F, s = params.orbit_rate_rad_s, goal.max_force_N, math.copysign(1.0, goal.target_spin)
+    switches, end = [], 2.0 * math.pi * check_positive("horizon_orbits", horizon_orbits) / W
+    first = start[1] * s >= 0.0  # the first push: at rest, or swinging toward the target
+    reached = np.zeros(0, dtype=int)
+    for _ in range(check_int("iterations", iterations)):
+        orbits = end * W / (2.0 * math.pi)
+        tr = simulate(
+            params,
+            1,
+            *start,
+            orbits=orbits,
+            thrust=on_off_program(switches, end, F * s, first),
+            prestretch=True,
+            mother=goal.mother,
+            n_save=int(2000 * orbits) + 1,
+        )
+        t, rate = np.asarray(tr.t_s), np.asarray(tr.spin_ratio)
+        w = np.asarray(equivalent_spin(jnp.asarray(tr.angle_rad), jnp.asarray(tr.spin_ratio)))
+        reached = np.flatnonzero(s * w >= abs(goal.target_spin))
+        if reached.size:
+            k = reached[0]
+            gap = abs(goal.target_spin) - s * w[k - 1]
+            new_end = t[k - 1] + (t[k] - t[k - 1]) * gap / (s * (w[k] - w[k - 1]))
+        else:  # not yet: switch along this run's swing over the whole horizon
+            k, new_end = t.size, end
+        flips = np.flatnonzero(np.sign(rate[1:k]) != np.sign(rate[: k - 1])) + 1
+        new = [float(t[i - 1] - rate[i - 1] * (t[i] - t[i - 1]) / (rate[i] - rate[i - 1])) for i in flips]
+        new = [v for v in new if v > 0.0]
+        done = len(new) == len(switches) and np.allclose(new, switches, atol=0.1) and abs(new_end - end) < 0.1
+        switches, end = new, float(new_end)
+        if done:
+            break
+    if not reached.size:
+        raise ValueError(f"pumping_schedule: the target spin is not reached within {horizon_orbits:g} orbits")
+    return on_off_program(switches, end, F * s, first)
+
+
+def on_off_program(switches: list, end_s: float, force_N: float, first: bool) -> ThrustSchedule:
+    """Tangential ``force_N`` on both sub-satellites, on and off in turn at ``switches`` (s),
+    on first if ``first``, off from ``end_s`` on."""
+    values = [force_N if (k % 2 == 0) == first else 0.0 for k in range(len(switches) + 1)]
+    return ThrustSchedule(
+        [0.0, *switches, end_s],
+        [(0.0, v) for v in values] + [(0.0, 0.0)],
+        interpolation="hold",
+        max_force_N=abs(force_N),
+    )
+
+
+def spin_up_figures(
+    params: FormationParams,
+    schedule: ThrustSchedule,
+    goal: SpinUpGoal | None = None,
+    n_save_per_orbit: int = 2000,
+) -> dict:
+    """A program's figures over the goal's starts, each run by `ltsf_jax.simulate` (its
+    default tolerances, static stretch) to the program's end plus ``goal.coast_orbits``:
+    ``time_orbits``, ``peak_force_N``, ``impulse_N_s`` (``int |F_t| dt`` on each
+    sub-satellite), ``peak_tension_N``, ``least_strain``, and ``final_spins`` (each start's
+    mean ``w`` over the coast), ``spin_error`` (their mean ``|w - target| / |target|``),
+    ``worst_spin_error``, ``spin_ripple`` (the largest spread of ``w`` over a coast)."""
+    goal = SpinUpGoal() if goal is None else goal
+    W = params.orbit_rate_rad_s
+    orbits = schedule.duration_s * W / (2.0 * math.pi) + goal.coast_orbits
+    n_save = int(n_save_per_orbit * orbits) + 1
+    rows = []
+    for theta0, omega0 in goal.starts:
+        tr = simulate(
+            params,
+            1,
+            theta0,
+            omega0,
+            orbits=orbits,
+            thrust=schedule,
+            prestretch=True,
+            mother=goal.mother,
+            n_save=n_save,
+        )
+        t = np.asarray(tr.t_s)
+        w = np.asarray(equivalent_spin(jnp.asarray(tr.angle_rad), jnp.asarray(tr.spin_ratio)))[
+            t > schedule.duration_s
+        ]
+        rows.append(
+            dict(
+                success=bool(tr.success),
+                spin=float(np.mean(w)),
+                ripple=float(np.ptp(w)),
+                tension=float(np.max(np.asarray(tr.segment_tensions_N))),
+                strain=float(np.min(np.asarray(tr.segment_strains))),
+            )
+        )
+    grid = np.linspace(0.0, schedule.duration_s, 20001)
+    force = np.abs(schedule.evaluate(grid)[:, :, 1])
+    errors = [abs(r["spin"] - goal.target_spin) / abs(goal.target_spin) for r in rows]
+    return dict(
+        success=all(r["success"] for r in rows),
+        time_orbits=schedule.duration_s * W / (2.0 * math.pi),
+        peak_force_N=schedule.peak_force_N,
+        impulse_N_s=float(np.mean(np.sum(0.5 * (force[1:] + force[:-1]) * np.diff(grid)[:, None], axis=0))),
+        peak_tension_N=max(r["tension"] for r in rows),
+        least_strain=min(r["strain"] for r in rows),
+        final_spins=tuple(r["spin"] for r in rows),
+        spin_error=float(np.mean(errors)),
+        worst_spin_error=float(np.max(errors)),
+        spin_ripple=max(r["ripple"] for r in rows),
+    )
