@@ -24,9 +24,13 @@
 #    implicit-function theorem (`lj.critical_sensitivities`), checked by finite differences.
 # 4. The taut boundary as a curve over `theta0` (`lj.boundary_curve`) on a domain map.
 # 5. The same map with the fixed-step symplectic splitting (`solver="blanes_moan4"`).
+# 6. Where each run of a map ended.
+# 7. Spin-up by thrust, designed by gradient (`ltsf_jax.analyses.spin_up`, docs/model.md
+#    §12.1): a tangential thrust program below the gravity gradient's torque that pumps the
+#    swing into a spin, found by `optax` through the solve, against the bang-off baseline.
 #
 # **Sizes.** `SMOKE` (env `LTSF_SMOKE`, default `1`): 2-orbit horizon, 3 points on the
-# boundary curve, a 5 x 13 map. Full size (`LTSF_SMOKE=0 python notebooks/run.py 03`):
+# boundary curve, a 5 x 13 map, 3 design steps of a small spin-up (500 N, to -2.5). Full size (`LTSF_SMOKE=0 python notebooks/run.py 03`):
 # **10 orbits** (the paper's horizon), 9 boundary points, a 13 x 49 map; the committed copy is
 # that run (5.3 minutes on 2 cores). In it both situation-1 boundaries (`omega0 < 0`) are
 # accepted by gradient (taut boundaries 1.337045 and 1.822611, in 8 and 12 indicator
@@ -273,6 +277,40 @@ for m in lj.Motion:
 ax.set(xlabel="x (S1 - S0) / L0", ylabel="z (S1 - S0) / L0", aspect="equal", title=f"after {ORBITS:g} orbits")
 ax.legend(fontsize="small")
 show("run_endings")
+
+# ## 7. Spin-up by thrust, designed by gradient
+#
+# The formation hangs on the local vertical, swinging a little (three perturbed starts, each at
+# its static stretch). Tangential thrust on both sub-satellites, at most `F_max`, should bring it
+# into a spin at `omega/Omega = -3` in minimum time with the tethers taut. At 200 N the thrust is
+# below the gravity gradient's largest torque (`(3/2) m Omega^2 L0` = 356 N): pushing steadily
+# only tilts the pendulum, so the program must pump the swing. `design_spin_up` minimises
+# time + spin error + slack with Adam through the differentiable solve (reverse mode); every
+# figure below is the plain `simulate` of the program (`spin_up_figures`). The baseline is
+# bang-off: full thrust while the swing moves the target's way, none while it swings back,
+# found for the first start.
+
+# %%
+from ltsf_jax.analyses.spin_up import SpinUpGoal, design_spin_up, pumping_schedule, spin_up_figures
+
+if SMOKE:
+    goal = SpinUpGoal(target_spin=-2.5, max_force_N=500.0, knots=3, starts=((0.0, 0.0),), coast_orbits=0.05)
+    design = design_spin_up(params, goal, iterations=3, initial_orbits=0.4, progress=False)
+    programs = {"designed": design.schedule}
+else:
+    goal = SpinUpGoal()
+    design = design_spin_up(params, goal, iterations=400, progress=False)
+    programs = {"designed": design.schedule, "bang-off baseline": pumping_schedule(params, goal)}
+rows = {name: spin_up_figures(params, sched, goal) for name, sched in programs.items()}
+display(pd.DataFrame(rows).T[["time_orbits", "peak_force_N", "least_strain", "final_spins", "spin_error", "worst_spin_error"]])
+
+# %%
+W = params.orbit_rate_rad_s
+runs = {name: lj.simulate(params, 1, *goal.starts[0], orbits=sched.duration_s * W / (2 * math.pi) + goal.coast_orbits,
+                          thrust=sched, prestretch=True) for name, sched in programs.items()}
+axes = plotting.spin_up(runs, target=goal.target_spin)
+axes[0].set_title(f"start {goal.starts[0]}, |F| <= {goal.max_force_N:g} N; loss {design.history['loss'][0]:.2f} -> {design.history['loss'].min():.2f}")
+show("spin_up")
 
 # %%
 print(f"notebook total: {time.perf_counter() - T0:.0f} s (SMOKE = {SMOKE})")

@@ -38,6 +38,16 @@ def test_the_reel_interpolant_is_scipys_pchip_and_holds_outside_its_knots():
     np.testing.assert_allclose(rates[:, 0], 10.0 * np.asarray(reel.rate(at, 0)), rtol=1e-13, atol=1e-12)
 
 
+def test_the_s_curve_is_its_closed_form_and_starts_and_stops_at_rest():
+    T = 3000.0
+    sched = ReelSchedule.smooth(0.5 * L0, L0, T)
+    t = np.linspace(0.0, T, 1001)
+    lengths, rates = sched.evaluate(t)
+    np.testing.assert_allclose(lengths[:, 0], L0 * (0.75 - 0.25 * np.cos(np.pi * t / T)), rtol=3e-4)  # PCHIP, 33 knots: 0.9 m
+    assert np.all(np.abs(rates[[0, -1], 0]) < 1e-3 * sched.peak_rate_m_s)  # measured 4.5e-4
+    np.testing.assert_allclose(sched.peak_rate_m_s, np.pi * 0.5 * L0 / (2 * T), rtol=1e-3)
+
+
 def test_a_reel_against_the_bodies_integrated_in_an_inertial_frame():
     """Retrieval to 0.9 L0 and deployment back along a four-knot schedule (mother free,
     spinning): every body within 1 µm of an inertial integration whose tethers follow SciPy's

@@ -75,7 +75,7 @@ class SpinUpGoal(eqx.Module):
     knots: int = 8
     starts: tuple[tuple[float, float], ...] = ((0.0, 0.0), (0.2, 0.3), (-0.2, -0.3))
     weight_spin: float = 20.0
-    weight_slack: float = 1e6
+    weight_slack: float = 1e7
     coast_orbits: float = 0.5
     mother: str = "free"
 
@@ -126,7 +126,7 @@ def design_record(params: FormationParams, goal: SpinUpGoal) -> RunRecord:
     return resolve_diffrax(params, 1, None, settings, defaults={}, time_varying=True)
 
 
-def loss_terms(design, record: RunRecord, goal: SpinUpGoal, unit_N: float, n_save: int = 64) -> dict:
+def loss_terms(design, record: RunRecord, goal: SpinUpGoal, unit_N: float, n_save: int = 256) -> dict:
     """The loss of the module docstring, its terms, and each start's ``w(T)`` (``final_spin``)."""
     thrust, T = program(design, goal, unit_N)
     model = eqx.tree_at(lambda m: m.thrust, record.model, thrust, is_leaf=lambda x: x is None)

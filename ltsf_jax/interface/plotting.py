@@ -16,6 +16,8 @@ from matplotlib.patches import Patch
 
 from ..analyses.classify import Motion
 from ..analyses.lambda_max import LambdaMaxCurve
+from ..analyses.spin_up import equivalent_spin
+from ..physics.thrust import thrust_directions
 from .animation import Animation, animate
 
 __all__ = [
@@ -28,6 +30,7 @@ __all__ = [
     "domain_map",
     "lambda_max_curve",
     "plane_km",
+    "spin_up",
     "to_html",
     "trajectory_plane",
     "trajectory_summary",
@@ -115,6 +118,35 @@ def distances_and_spin(traj, axes=None):
     axes[1].plot(nu, np.asarray(traj.spin_ratio), lw=0.7)
     axes[1].set_ylabel(r"$\omega/\Omega$")
     axes[1].set_xlabel(r"true anomaly $\nu = \Omega t$ (rad)")
+    return axes
+
+
+def spin_up(runs: dict, target: float | None = None, axes=None):
+    """Spin-ups by thrust (docs/model.md §12): for each ``label: Trajectory`` of ``runs``, the
+    tangential thrust on S1 (N), the rigid line's invariant ``w`` (`ltsf_jax.analyses.spin_up`;
+    ``target`` drawn dashed) and the least tether strain, against orbits."""
+    if axes is None:
+        _, axes = plt.subplots(3, 1, figsize=(6.4, 6.6), sharex=True, constrained_layout=True)
+    for label, traj in runs.items():
+        orbits = np.asarray(traj.t_s) * traj.orbit_rate_rad_s / (2.0 * np.pi)
+        sep = np.asarray(traj.separations_m[:, 0])
+        e_t = np.stack(thrust_directions(tuple(sep[:, k] for k in range(3)), traj.situation)[1], -1)
+        force = (
+            np.zeros_like(orbits)
+            if traj.thrust_N is None
+            else np.sum(np.asarray(traj.thrust_N[:, 0]) * e_t, -1)
+        )
+        axes[0].plot(orbits, force, lw=0.8, label=label)
+        axes[1].plot(orbits, np.asarray(equivalent_spin(traj.angle_rad, traj.spin_ratio)), lw=0.8)
+        axes[2].plot(orbits, np.min(np.asarray(traj.segment_strains), axis=-1), lw=0.6)
+    if target is not None:
+        axes[1].axhline(target, color="k", ls="--", lw=0.6)
+    axes[0].set_ylabel("tangential thrust\non S1 (N)")
+    axes[0].legend(fontsize="small")
+    axes[1].set_ylabel(r"$w$ ($\Omega$)")
+    axes[2].axhline(0.0, color="k", lw=0.5)
+    axes[2].set_ylabel("least strain")
+    axes[2].set_xlabel("orbits")
     return axes
 
 

@@ -217,6 +217,21 @@ class ReelSchedule(eqx.Module):
         return cls(np.log(lengths / start_m) / c, lengths, **fields)
 
     @classmethod
+    def smooth(
+        cls, start_m: float, final_m: float, duration_s: float, *, knots: int = 33, **fields
+    ) -> ReelSchedule:
+        """The S-curve ``L = L_a + (L_b - L_a) (1 - cos(pi t/T)) / 2`` from ``start_m`` to ``final_m``
+        over ``duration_s`` (``T``), then held: the reel starts and stops at rest, its peak rate
+        ``pi |L_b - L_a| / (2 T)`` at ``T/2``. Sampled at ``knots`` evenly spaced times (PCHIP: within
+        3e-4 of the curve, its rate at either end below 1e-3 of the peak at 33 knots)."""
+        start_m, final_m = check_positive("start_m", start_m), check_positive("final_m", final_m)
+        T = check_positive("duration_s", duration_s)
+        if start_m == final_m:
+            raise ValueError("smooth needs final_m != start_m")
+        t = np.linspace(0.0, T, knots)
+        return cls(t, start_m + (final_m - start_m) * 0.5 * (1.0 - np.cos(np.pi * t / T)), **fields)
+
+    @classmethod
     def bang_bang(cls, start_m: float, final_m: float, rate_m_s: float, **fields) -> ReelSchedule:
         """The reel at ``|rate_m_s|`` (m/s) from ``start_m`` to ``final_m``, then held: the
         time-optimal profile under a rate bound (piecewise linear)."""
