@@ -208,3 +208,31 @@ def test_write_or_rescue_keeps_the_result(tmp_path):
     where, problem = outputs.write_or_rescue(write, tmp_path / "a.txt", "--out")
     assert where.read_text() == "result" and where.name == "a.txt" and "Permission denied" in problem
     assert outputs.write_or_rescue(write, tmp_path / "b.txt", "--out") == (tmp_path / "b.txt", None)
+
+
+def test_reel_and_thrust_flags_build_the_schedules(capsys):
+    """``--reel``, ``--reel-smooth``, ``--thrust`` and ``--max-force`` parse (numbers, never
+    code) into the schedules of `RunOptions`; bad knots are one-line argument errors."""
+    from ltsf_jax.interface import flags
+    from ltsf_jax.physics.reel import ReelSchedule
+    from ltsf_jax.physics.thrust import ThrustSchedule
+
+    parser = cli.build_parser()
+    args = parser.parse_args(["simulate", "--reel", "0:5000,600:1e4", "--thrust", "0:0:-300,900:10:-300", "--max-force", "400"])
+    made = flags.schedules_of(args)
+    assert made["reel"] == ReelSchedule((0.0, 600.0), (5000.0, 1e4))
+    assert made["thrust"] == ThrustSchedule((0.0, 900.0), [(0.0, -300.0), (10.0, -300.0)], max_force_N=400.0)
+    args = parser.parse_args(["domain", "--reel-smooth", "10000:5000:3000"])
+    assert flags.schedules_of(args) == {"reel": ReelSchedule.smooth(1e4, 5e3, 3000.0)}
+    for bad, match in [
+        (["simulate", "--reel", "0:1,0:2"], "reel times must be strictly increasing"),
+        (["simulate", "--thrust", "0:1"], "thrust must be knots TIME_S:RADIAL_N:TANGENTIAL_N"),
+        (["table", "--reel", "0:1,1:__import__"], "reel LENGTH_M must be a number"),
+        (["domain", "--reel", "0:1,1:2", "--reel-smooth", "1:2:3"], "not allowed with argument"),
+    ]:
+        with pytest.raises(SystemExit):
+            parser.parse_args(bad)
+        assert match in capsys.readouterr().err
+    assert cli.main(["simulate", "--orbits", "0.02", "--omega", "0", "--thrust", "0:0:-500,100:0:-500"]) == 0
+    out = capsys.readouterr().out
+    assert "the thrust's work" in out and "motion class: not judged" in out

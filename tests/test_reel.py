@@ -78,7 +78,7 @@ def test_a_constant_schedule_is_the_run_without_a_reel_bit_for_bit():
     np.testing.assert_array_equal(np.asarray(a.reel_rate_m_s), 0.0)
 
 
-@pytest.mark.parametrize("mother", ["free", "held"])
+@pytest.mark.parametrize("mother", ["free", pytest.param("held", marks=pytest.mark.slow)])  # held: 4 s more
 def test_the_jacobi_integral_changes_by_the_reels_work(mother):
     """Exponential deployment (Kissel's rate law) from half length: ``J(t) - J(0)`` against
     minus the reel's work ``int P dt / m`` by quadrature of the saved samples."""

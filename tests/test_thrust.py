@@ -66,7 +66,7 @@ def test_a_zero_program_is_the_run_without_thrust_bit_for_bit():
     np.testing.assert_array_equal(np.asarray(a.thrust_N), 0.0)
 
 
-@pytest.mark.parametrize("mother", ["free", "held"])
+@pytest.mark.parametrize("mother", ["free", pytest.param("held", marks=pytest.mark.slow)])  # held: 2 s more
 def test_the_jacobi_integral_changes_by_the_thrusts_work(mother):
     """A tangential ramp above the gravity gradient's torque spins the formation up from rest:
     ``J(t) - J(0)`` against the thrust's work ``int F.v dt / m`` by quadrature of the samples."""

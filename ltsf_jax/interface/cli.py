@@ -23,6 +23,7 @@ from ..core import validation
 from .commands import Saved, domain, simulate, table
 from .flags import (
     add_class_flags,
+    add_reel_flags,
     add_run_flags,
     add_tether_flags,
     angle_grid,
@@ -56,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_run_flags(p)
     add_tether_flags(p)
+    add_reel_flags(p)
     p.add_argument(
         "--theta0",
         type=angle_grid,
@@ -157,6 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--prestretch", action="store_true", help="start at the static equilibrium length")
     add_tether_flags(p)
+    add_reel_flags(p, thrust=True)
     p.add_argument(
         "--plot", help="write trajectory, distances and spin rate to this figure file (.png, .pdf, .svg, ...)"
     )
@@ -183,6 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_run_flags(p)
     add_tether_flags(p)
+    add_reel_flags(p)
     add_class_flags(p)
     p.add_argument(
         "--theta0",

@@ -167,13 +167,21 @@ def simulate(args):
         f"  min d01 = {d[:, 0].min():.1f} m, min d02 = {d[:, 1].min():.1f} m, max = {d.max():.1f} m (L0 = "
         f"{params.length_unit_m:g} m)"
     )
-    if params.eccentricity == 0.0:
+    worked = [name for name in ("reel", "thrust") if getattr(options, name) is not None]
+    if params.eccentricity != 0.0:
+        print("  Jacobi integral: none on an eccentric orbit (docs/model.md §9)")
+    elif worked:
+        print(
+            f"  Jacobi integral: changed by {(J[-1] - J[0]) / abs(J[0]):+.3e} of J(0), the "
+            f"{' and '.join(worked)}'s work (docs/model.md §11, §12)"
+        )
+    else:
         print(
             f"  Jacobi integral drift (max over samples, relative): {np.abs(J - J[0]).max() / abs(J[0]):.2e}"
         )
-    else:
-        print("  Jacobi integral: none on an eccentric orbit (docs/model.md §9)")
-    if args.model == "full":
+    if options.thrust is not None:
+        print("  motion class: not judged (the batched loop that classifies runs has no thrust)")
+    elif args.model == "full":
         diag = diagnose(params, args.situation, args.theta0, args.omega, options.replace(model=None))
         print(f"  motion class (docs/model.md §7): {Motion(int(classify(diag))).label}")
     if args.plot:

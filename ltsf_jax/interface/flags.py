@@ -227,6 +227,86 @@ def add_tether_flags(p: argparse.ArgumentParser) -> None:
     )
 
 
+def knots(name: str, columns: tuple[str, ...], timed: bool = True):
+    """An argparse ``type`` for a schedule's knots ``A:B,A:B,...`` (one entry of ``len(columns)``
+    numbers per knot, each parsed by `ltsf_jax.core.validation.parse_number`, never evaluated;
+    with ``timed``, the first column the knot times, judged by
+    `ltsf_jax.core.validation.check_knot_times`)."""
+
+    def parse(text: str):
+        rows = [part.split(":") for part in text.split(",")]
+        shape = ":".join(columns)
+        try:
+            if any(len(r) != len(columns) for r in rows):
+                raise ValueError(f"{name} must be knots {shape},{shape},..., got {text!r}")
+            table = [
+                tuple(validation.parse_number(f"{name} {c}", v) for c, v in zip(columns, r)) for r in rows
+            ]
+            if timed:
+                validation.check_knot_times(f"{name} times", [r[0] for r in table])
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
+        return tuple(table)
+
+    return parse
+
+
+def add_reel_flags(p: argparse.ArgumentParser, thrust: bool = False) -> None:
+    """The reel's flags (docs/model.md §11) and, with ``thrust``, the thrust's (§12)."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "--reel",
+        type=knots("reel", ("TIME_S", "LENGTH_M")),
+        default=None,
+        metavar="T:L,...",
+        help="both tethers' rest length over time: knots in s and m, PCHIP between them, held after "
+        "(docs/model.md §11)",
+    )
+    g.add_argument(
+        "--reel-smooth",
+        type=knots("reel-smooth", ("START_M", "FINAL_M", "SECONDS"), timed=False),
+        default=None,
+        metavar="START_M:FINAL_M:SECONDS",
+        help="a deployment or retrieval along the S-curve that starts and stops at rest, then held",
+    )
+    if not thrust:
+        return
+    p.add_argument(
+        "--thrust",
+        type=knots("thrust", ("TIME_S", "RADIAL_N", "TANGENTIAL_N")),
+        default=None,
+        metavar="T:FR:FT,...",
+        help="force on both sub-satellites over time, along and across their tethers: knots in s and N, "
+        "PCHIP between them, off after the last (docs/model.md §12)",
+    )
+    p.add_argument(
+        "--max-force",
+        type=checked(validation.check_positive, "max_force_N"),
+        default=None,
+        metavar="N",
+        help="the thrusters' bound on each component, N (default: none)",
+    )
+
+
+def schedules_of(args) -> dict:
+    """``reel`` and ``thrust`` of `RunOptions` from the flags of `add_reel_flags` (those set)."""
+    # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
+    from ..physics.reel import ReelSchedule
+    from ..physics.thrust import ThrustSchedule
+
+    out = {}
+    if getattr(args, "reel", None):
+        out["reel"] = ReelSchedule([t for t, _ in args.reel], [length for _, length in args.reel])
+    if getattr(args, "reel_smooth", None):
+        if len(args.reel_smooth) != 1:
+            raise ValueError(f"--reel-smooth takes one START_M:FINAL_M:SECONDS, got {len(args.reel_smooth)}")
+        out["reel"] = ReelSchedule.smooth(*args.reel_smooth[0])
+    if getattr(args, "thrust", None):
+        forces = [(fr, ft) for _, fr, ft in args.thrust]
+        out["thrust"] = ThrustSchedule([k[0] for k in args.thrust], forces, max_force_N=args.max_force)
+    return out
+
+
 def add_class_flags(p: argparse.ArgumentParser) -> None:
     """Flags of the commands that classify batches of runs (``domain``, ``table``)."""
     p.add_argument(
@@ -288,6 +368,7 @@ def options_of(args, **extra):
         tilt0_rad=args.tilt0,
         tilt_rate0=args.tilt_rate0,
         control=args.control,
+        **schedules_of(args),
         **extra,
     )
 
