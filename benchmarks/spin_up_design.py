@@ -42,14 +42,14 @@ from ltsf_jax.analyses.spin_up import (  # noqa: E402
     loss_terms,
     pumping_schedule,
     spin_up_figures,
-    unit_force_N,
+    unit_forces_N,
 )
 from ltsf_jax.physics.thrust import ThrustSchedule  # noqa: E402
 
 
 def gradient_check(p, goal, design):
     """Largest relative difference between the reverse-mode gradient and central differences."""
-    record, unit = design_record(p, goal), unit_force_N(p)
+    record, unit = design_record(p, goal), unit_forces_N(p)
     loss = jax.jit(lambda x: loss_terms(x, record, goal, unit)["loss"])
     grad = np.asarray(jax.jit(jax.grad(lambda x: loss_terms(x, record, goal, unit)["loss"]))(jnp.asarray(design)))
     x, h = jnp.asarray(design), 1e-5

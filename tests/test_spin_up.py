@@ -20,7 +20,7 @@ from ltsf_jax.analyses.spin_up import (
     pumping_schedule,
     schedule_of,
     spin_up_figures,
-    unit_force_N,
+    unit_forces_N,
 )
 
 P = lj.FormationParams()
@@ -34,7 +34,7 @@ def small_design():
 
 
 def test_the_designs_gradient_is_central_finite_differences():
-    record, unit = design_record(P, SMALL), unit_force_N(P)
+    record, unit = design_record(P, SMALL), unit_forces_N(P)
     loss = jax.jit(lambda x: loss_terms(x, record, SMALL, unit)["loss"])
     grad = np.asarray(jax.jit(jax.grad(lambda x: loss_terms(x, record, SMALL, unit)["loss"]))(small_design()))
     x, h = small_design(), 1e-5
@@ -47,7 +47,7 @@ def test_the_designs_figure_is_the_plain_simulation_of_its_program():
     """``w(T)`` of the differentiable solve (rtol 1e-7) against `simulate` of the program as an SI
     `ThrustSchedule` (rtol 1e-8, the same static-stretch start)."""
     x = small_design()
-    spin = float(loss_terms(x, design_record(P, SMALL), SMALL, unit_force_N(P))["final_spin"][0])
+    spin = float(loss_terms(x, design_record(P, SMALL), SMALL, unit_forces_N(P))["final_spin"][0])
     sched = schedule_of(x, SMALL, P)
     T = sched.duration_s * P.orbit_rate_rad_s / (2.0 * math.pi)
     tr = lj.simulate(P, 1, *SMALL.starts[0], orbits=T, thrust=sched, prestretch=True, n_save=11)

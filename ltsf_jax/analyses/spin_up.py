@@ -100,35 +100,37 @@ class SpinUpGoal(eqx.Module):
             raise ValueError(f"mother must be one of 'free', 'held', got {self.mother!r}")
 
 
-def unit_force_N(params: FormationParams) -> float:
-    """``m1 Omega^2 L0``, N: the force that accelerates S1 by the model's unit."""
-    return params.masses_kg[1] * params.orbit_rate_rad_s**2 * params.length_unit_m
+def unit_forces_N(params: FormationParams) -> np.ndarray:
+    """``m_i Omega^2 L0`` of S1 and S2, N: the forces that accelerate each by the model's unit."""
+    return np.asarray(params.masses_kg[1:3], dtype=float) * params.orbit_rate_rad_s**2 * params.length_unit_m
 
 
-def program(design: Float[Array, " n"], goal: SpinUpGoal, unit_N: float) -> tuple[Thrust, Array]:
+def program(design: Float[Array, " n"], goal: SpinUpGoal, units_N) -> tuple[Thrust, Array]:
     """``(thrust, T)`` of a design vector ``(log T, z_0 .. z_knots)`` (module docstring), in the
-    model's units (``T`` in ``tau``; forces over ``unit_N``)."""
+    model's units: ``T`` in ``tau``, the force ``F_max tanh(z_k)`` on each sub-satellite over its
+    ``units_N`` (`unit_forces_N`)."""
     T = jnp.exp(design[0])
-    a = (goal.max_force_N / unit_N) * jnp.tanh(design[1:])
-    pair = jnp.stack([jnp.zeros_like(a), a], axis=-1)
-    return Thrust.of(T * jnp.linspace(0.0, 1.0, goal.knots + 1), jnp.stack([pair, pair], axis=1)), T
+    force = goal.max_force_N * jnp.tanh(design[1:])
+    per_body = [jnp.stack([jnp.zeros_like(force), force / u], axis=-1) for u in units_N]
+    return Thrust.of(T * jnp.linspace(0.0, 1.0, goal.knots + 1), jnp.stack(per_body, axis=1)), T
 
 
 def initial_design(goal: SpinUpGoal, orbits: float = 1.0) -> Array:
-    """Thrust at ``tanh(-2) = 0.96`` of the bound toward the target's sign, over ``orbits``."""
+    """Thrust at ``tanh(2) = 0.96`` of the bound toward the target's sign, over ``orbits``."""
     z = 2.0 * math.copysign(1.0, goal.target_spin) * jnp.ones(goal.knots + 1)  # F_t < 0 spins to omega < 0
     return jnp.concatenate([jnp.log(jnp.asarray([2.0 * math.pi * orbits])), z])
 
 
 def design_record(params: FormationParams, goal: SpinUpGoal) -> RunRecord:
-    """The run record of the design's solves (situation 1, `DESIGN_SETTINGS`, static stretch)."""
+    """The run record of the design's solves (situation 1, `DESIGN_SETTINGS`, static stretch; a
+    step budget for programs of up to 4 orbits, beyond which a solve fails and the design stops)."""
     settings = dict(DESIGN_SETTINGS, prestretch=True, mother=goal.mother, orbits=4.0)
     return resolve_diffrax(params, 1, None, settings, defaults={}, time_varying=True)
 
 
-def loss_terms(design, record: RunRecord, goal: SpinUpGoal, unit_N: float, n_save: int = 256) -> dict:
+def loss_terms(design, record: RunRecord, goal: SpinUpGoal, units_N, n_save: int = 256) -> dict:
     """The loss of the module docstring, its terms, and each start's ``w(T)`` (``final_spin``)."""
-    thrust, T = program(design, goal, unit_N)
+    thrust, T = program(design, goal, units_N)
     model = eqx.tree_at(lambda m: m.thrust, record.model, thrust, is_leaf=lambda x: x is None)
     config = record.solve
     assert config is not None  # a record of resolve_diffrax
@@ -156,7 +158,7 @@ def loss_terms(design, record: RunRecord, goal: SpinUpGoal, unit_N: float, n_sav
 
 class SpinUpDesign(eqx.Module):
     """A designed program: ``schedule`` (SI, PCHIP through its knots), ``design`` (the vector of
-    `program`), ``history`` (each iteration's loss terms, arrays over iterations)."""
+    `program`), ``history`` (``loss`` and the program's ``time_orbits`` at each iteration)."""
 
     schedule: ThrustSchedule
     design: np.ndarray
@@ -167,7 +169,7 @@ def design_spin_up(
     params: FormationParams,
     goal: SpinUpGoal | None = None,
     *,
-    iterations: int = 300,
+    iterations: int = 400,
     learning_rate: float = 0.05,
     initial_orbits: float = 1.0,
     progress: bool = True,
@@ -175,8 +177,8 @@ def design_spin_up(
     """Minimise the spin-up loss with ``optax.adam`` from `initial_design` over ``initial_orbits``;
     the best iterate's program as a `SpinUpDesign`. ``progress``: a tqdm bar."""
     goal = SpinUpGoal() if goal is None else goal
-    record, unit = design_record(params, goal), unit_force_N(params)
-    value_and_grad = eqx.filter_jit(jax.value_and_grad(lambda x: loss_terms(x, record, goal, unit)["loss"]))
+    record, units = design_record(params, goal), unit_forces_N(params)
+    value_and_grad = eqx.filter_jit(jax.value_and_grad(lambda x: loss_terms(x, record, goal, units)["loss"]))
     x = initial_design(goal, check_positive("initial_orbits", initial_orbits))
     opt = optax.adam(check_positive("learning_rate", learning_rate))
     state = opt.init(x)
@@ -196,10 +198,10 @@ def design_spin_up(
 
 def schedule_of(design, goal: SpinUpGoal, params: FormationParams) -> ThrustSchedule:
     """The program of ``design`` as an SI `ThrustSchedule` (PCHIP, bound ``goal.max_force_N``)."""
-    thrust, _ = program(jnp.asarray(design), goal, unit_force_N(params))
-    force = np.asarray(thrust.accel[:, 0, :]) * unit_force_N(params)
-    tau = np.asarray(thrust.tau)
-    return ThrustSchedule(tau / params.orbit_rate_rad_s, force, max_force_N=goal.max_force_N)
+    design = np.asarray(design, dtype=float)
+    force = goal.max_force_N * np.tanh(design[1:])
+    times = math.exp(design[0]) / params.orbit_rate_rad_s * np.linspace(0.0, 1.0, goal.knots + 1)
+    return ThrustSchedule(times, np.stack([np.zeros_like(force), force], -1), max_force_N=goal.max_force_N)
 
 
 def pumping_schedule(

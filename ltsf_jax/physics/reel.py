@@ -113,6 +113,12 @@ class Reel(eqx.Module):
         return float(np.min(np.asarray(self.lengths)))
 
 
+def dense_times(times, per_interval: int) -> np.ndarray:
+    """``per_interval + 1`` evenly spaced times in each interval of the knots ``times`` (ends included)."""
+    t, s = np.asarray(times, dtype=float), np.linspace(0.0, 1.0, per_interval + 1)
+    return np.concatenate([a + s * (b - a) for a, b in zip(t[:-1], t[1:])])
+
+
 def length_table(name: str, lengths) -> np.ndarray:
     """``lengths`` as a (k, 2) float array of finite values > 0, or a one-line error."""
     a = np.asarray(lengths, dtype=float)
@@ -193,10 +199,7 @@ class ReelSchedule(eqx.Module):
     @property
     def peak_rate_m_s(self) -> float:
         """The schedule's largest ``|L'|``, m/s, over both tethers (read on `RATE_SAMPLES` per interval)."""
-        t = np.asarray(self.times_s)
-        s = np.linspace(0.0, 1.0, RATE_SAMPLES + 1)
-        dense = np.concatenate([a + s * (b - a) for a, b in zip(t[:-1], t[1:])])
-        return float(np.max(np.abs(self.evaluate(dense)[1])))
+        return float(np.max(np.abs(self.evaluate(dense_times(self.times_s, RATE_SAMPLES))[1])))
 
     @classmethod
     def exponential(

@@ -29,7 +29,7 @@ from jaxtyping import Array, Float
 
 from ..control.pwpf import PWPF, simulate_pwpf
 from ..core.validation import check_choice, check_knot_times, check_positive
-from .reel import hermite, pchip_slopes
+from .reel import dense_times, hermite, pchip_slopes
 
 INTERPOLATIONS = ("pchip", "linear", "hold")
 THRUSTED_BODIES = (1, 2)
@@ -199,10 +199,7 @@ class ThrustSchedule(eqx.Module):
         """The program's largest ``|F_r|`` or ``|F_t|``, N (a cubic read on `PEAK_SAMPLES` per interval)."""
         if self.interpolation != "pchip":
             return float(np.max(np.abs(self.table())))
-        t = np.asarray(self.times_s)
-        s = np.linspace(0.0, 1.0, PEAK_SAMPLES + 1)
-        dense = np.concatenate([a + s * (b - a) for a, b in zip(t[:-1], t[1:])])
-        return float(np.max(np.abs(self.evaluate(dense))))
+        return float(np.max(np.abs(self.evaluate(dense_times(self.times_s, PEAK_SAMPLES)))))
 
     def to_thrust(self, masses_kg, length_unit_m: float, orbit_rate_rad_s: float) -> Thrust:
         """The `Thrust` in the model's units: ``tau = Omega t``, force over ``m_i Omega^2 L0``."""
