@@ -37,21 +37,27 @@ import numpy as np  # noqa: E402
 import ltsf_jax as lj  # noqa: E402
 from ltsf_jax.analyses.spin_up import (  # noqa: E402
     SpinUpGoal,
-    design_record,
     design_spin_up,
+    initial_design,
     loss_terms,
     pumping_schedule,
     spin_up_figures,
     unit_forces_N,
 )
 from ltsf_jax.physics.thrust import ThrustSchedule  # noqa: E402
+from ltsf_jax.solvers.record import resolve_diffrax  # noqa: E402
 
 
 def gradient_check(p, goal, design):
-    """Largest relative difference between the reverse-mode gradient and central differences."""
-    record, unit = design_record(p, goal), unit_forces_N(p)
-    loss = jax.jit(lambda x: loss_terms(x, record, goal, unit)["loss"])
-    grad = np.asarray(jax.jit(jax.grad(lambda x: loss_terms(x, record, goal, unit)["loss"]))(jnp.asarray(design)))
+    """Largest difference between the reverse-mode gradient and central differences (h = 1e-5),
+    over the largest central difference, with the solves at rtol 1e-10: at the design's rtol
+    1e-7 the differences near an optimum, where the gradient is small, are mostly the solve's
+    noise (they change by half with the step)."""
+    settings = dict(model="full", solver="tsit5", rtol=1e-10, atol=1e-11, prestretch=True, orbits=4.0)
+    record = resolve_diffrax(p, 1, None, settings, defaults={}, time_varying=True)
+    units = unit_forces_N(p)
+    loss = jax.jit(lambda x: loss_terms(x, record, goal, units)["loss"])
+    grad = np.asarray(jax.jit(jax.grad(lambda x: loss_terms(x, record, goal, units)["loss"]))(jnp.asarray(design)))
     x, h = jnp.asarray(design), 1e-5
     fd = np.array([(loss(x.at[i].add(h)) - loss(x.at[i].add(-h))) / (2 * h) for i in range(x.size)])
     return float(np.max(np.abs(grad - fd)) / np.max(np.abs(fd)))
@@ -74,8 +80,9 @@ def main():
     seconds = time.perf_counter() - t0
     print(f"design: {args.iterations} Adam steps in {seconds:.0f} s; loss {design.history['loss'][0]:.3f} -> "
           f"{design.history['loss'].min():.3f}")
-    print(f"gradient against central differences (h = 1e-5): {gradient_check(p, goal, design.design):.1e} "
-          "largest relative difference")
+    for where, x in (("the start", initial_design(goal, 0.4 if args.smoke else 1.0)), ("the design", design.design)):
+        print(f"gradient against central differences (h = 1e-5, rtol 1e-10) at {where}: "
+              f"{gradient_check(p, goal, x):.1e} largest relative difference")
     modulator = lj.pwpf.PWPF(time_constant_s=20.0)
     rows = {"designed (continuous)": design.schedule}
     rows["designed, PWPF pulses"] = design.schedule.pulsed(modulator, goal.max_force_N, 1.0)

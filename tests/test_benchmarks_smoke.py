@@ -274,3 +274,16 @@ def test_adaptive_map_smoke():
 def test_deployment_baselines_smoke():
     out = _run_smoke("deployment_baselines.py")
     assert "| law | time (orbits) |" in out and "| bang-bang at 5 L0 Omega |" in out
+
+
+@pytest.mark.slow  # one coarse search with a reel, compiled
+def test_deployment_critical_smoke():
+    out = _run_smoke("deployment_critical.py")
+    assert "pendulum limit" in out and "deploy 0.9 -> 1 L0 in 0.2 orbit" in out
+
+
+@pytest.mark.slow  # three steps of a small design, its gradient check and three programs' figures
+def test_spin_up_design_smoke(tmp_path):
+    out = _run_smoke("spin_up_design.py", "--plot", str(tmp_path / "spin_up.png"))
+    assert "| designed (continuous) |" in out and "| constant full thrust |" in out
+    assert "gradient against central differences" in out and (tmp_path / "spin_up.png").exists()
