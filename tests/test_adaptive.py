@@ -152,6 +152,7 @@ def test_an_adaptive_map_refuses_another_threshold(refined_map):
     np.testing.assert_array_equal(lj.reclassify(refined_map, 0.95).values, refined_map.motion.values)
 
 
+@pytest.mark.slow  # 9 s; the adaptive map runs in the default set above, and a store's resumption in test_storage
 def test_an_adaptive_store_resumes_to_the_uninterrupted_one(tmp_path):
     """Stopped after its third batch (an exception in ``on_chunk``), the rerun reads the three
     batches it has and computes the others: the store equals the uninterrupted one, cell for

@@ -62,7 +62,9 @@ def reference_crossings(params, s0, orbits, direction=-1):
     return t_ev[keep], s_ev[keep][:, [2, 1, 3]]  # (x', z, z')
 
 
-@pytest.mark.parametrize("prestretch, tol", [(False, 1e-5), (True, 1e-9)])
+@pytest.mark.parametrize(
+    "prestretch, tol", [pytest.param(False, 1e-5, marks=pytest.mark.slow), (True, 1e-9)]  # False: 9 s, a grazing start
+)
 def test_crossings_match_independent_reference(params, prestretch, tol):
     """Situation 1, reduced model, 2 orbits, against scipy DOP853 events at rtol 1e-13.
 

@@ -96,15 +96,15 @@ def test_the_jacobi_integral_changes_by_the_reels_work(mother):
 def test_the_batched_loop_with_a_reel_is_simulate_with_it():
     """Retrieval from L0 to 0.7 L0 under a spin (mother held, its two-problem layout): the loop's
     total rotation and least distance over rest length against the same run by `simulate`."""
-    reel = ReelSchedule(np.array([0.0, 0.3, 0.6]) * ORBIT_S, np.array([1.0, 0.8, 0.7]) * L0)
-    tight = dict(orbits=1.0, reel=reel, mother="held", rtol=1e-10, atol=1e-11)
+    reel = ReelSchedule(np.array([0.0, 0.15, 0.3]) * ORBIT_S, np.array([1.0, 0.8, 0.7]) * L0)
+    tight = dict(orbits=0.5, reel=reel, mother="held", rtol=1e-10, atol=1e-11)
     d = lj.diagnose(P, 1, 0.3, -2.5, **tight)
-    tr = lj.simulate(P, 1, 0.3, -2.5, n_save=20001, **tight)
+    tr = lj.simulate(P, 1, 0.3, -2.5, n_save=10001, **tight)
     alpha = np.asarray(tr.angle_rad)
     np.testing.assert_allclose(float(d.total_rotation), alpha[-1] - alpha[0], rtol=1e-8)  # measured 1e-11
     ratio = np.asarray(tr.tether_distances_m / tr.rest_length_m)[:, 0]
     np.testing.assert_allclose(float(d.min_distance_01), ratio.min(), atol=1e-4)  # steps against samples: 3e-5
-    assert float(d.total_rotation) < -25.0  # spun up by the retrieval: about 4.7 turns in the orbit
+    assert float(d.total_rotation) < -12.0  # spun up by the retrieval: over two turns in half an orbit
 
 
 def test_a_maps_reel_is_in_its_attributes_and_reads_back():

@@ -327,7 +327,8 @@ def test_matches_dop853_short_horizon_unstretched(params, theta0, omega, half_to
 @pytest.mark.parametrize(
     "mother, solver, dtype, bound_m, bound_m_s",
     [("free", "tsit5", "float64", 1e-3, 1e-5), ("held", "tsit5", "float64", 1e-3, 1e-5),  # 12 in-plane / 2 x 4 held-pair
-     ("free", "blanes_moan4", "float64", 1e-3, 1e-5), ("free", "tsit5", "float32", 0.2, 3e-3),
+     ("free", "blanes_moan4", "float64", 1e-3, 1e-5),
+     pytest.param("free", "tsit5", "float32", 0.2, 3e-3, marks=pytest.mark.slow),  # 9 s; float32's accuracy: test_float32
      pytest.param("held", "tsit5", "float32", 0.2, 3e-3, marks=pytest.mark.slow),
      pytest.param("free", "blanes_moan4", "float32", 0.2, 3e-3, marks=pytest.mark.slow)],
 )

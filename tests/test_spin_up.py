@@ -33,21 +33,28 @@ def small_design():
     return x.at[1:].set(jnp.asarray([-1.2, -0.4, -1.6, 0.3]))
 
 
-def test_the_designs_gradient_is_central_finite_differences():
-    record, unit = design_record(P, SMALL), unit_forces_N(P)
-    loss = jax.jit(lambda x: loss_terms(x, record, SMALL, unit)["loss"])
-    grad = np.asarray(jax.jit(jax.grad(lambda x: loss_terms(x, record, SMALL, unit)["loss"]))(small_design()))
+@pytest.fixture(scope="module")
+def compiled():
+    """The small design's loss terms and the loss's gradient, each compiled once."""
+    record, units = design_record(P, SMALL), unit_forces_N(P)
+    terms = jax.jit(lambda x: loss_terms(x, record, SMALL, units))
+    return terms, jax.jit(jax.grad(lambda x: loss_terms(x, record, SMALL, units)["loss"]))
+
+
+def test_the_designs_gradient_is_central_finite_differences(compiled):
+    terms, gradient = compiled
     x, h = small_design(), 1e-5
-    fd = np.array([(loss(x.at[i].add(h)) - loss(x.at[i].add(-h))) / (2 * h) for i in range(x.size)])
-    np.testing.assert_allclose(grad, fd, rtol=1e-4, atol=1e-6 * np.abs(fd).max())  # measured within 3e-7
+    grad = np.asarray(gradient(x))
+    fd = np.array([(terms(x.at[i].add(h))["loss"] - terms(x.at[i].add(-h))["loss"]) / (2 * h) for i in range(x.size)])
+    np.testing.assert_allclose(grad, fd, rtol=1e-4, atol=1e-6 * np.abs(fd).max())  # measured: 2.6e-6 relative, 3e-7 of the largest
     assert np.abs(fd).min() > 1e-3  # every variable moves the loss
 
 
-def test_the_designs_figure_is_the_plain_simulation_of_its_program():
+def test_the_designs_figure_is_the_plain_simulation_of_its_program(compiled):
     """``w(T)`` of the differentiable solve (rtol 1e-7) against `simulate` of the program as an SI
     `ThrustSchedule` (rtol 1e-8, the same static-stretch start)."""
     x = small_design()
-    spin = float(loss_terms(x, design_record(P, SMALL), SMALL, unit_forces_N(P))["final_spin"][0])
+    spin = float(compiled[0](x)["final_spin"][0])
     sched = schedule_of(x, SMALL, P)
     T = sched.duration_s * P.orbit_rate_rad_s / (2.0 * math.pi)
     tr = lj.simulate(P, 1, *SMALL.starts[0], orbits=T, thrust=sched, prestretch=True, n_save=11)

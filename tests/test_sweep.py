@@ -143,7 +143,8 @@ def test_cli_domain_writes_store_and_plot(tmp_path):
     assert xr.open_zarr(out)["motion"].shape == (2, 2)
 
 
-@pytest.mark.parametrize("situation", [2, pytest.param(3, marks=pytest.mark.slow)])
+# 11 s each; the held-pair layout runs against simulate in the default set (test_reel's loop with a reel)
+@pytest.mark.parametrize("situation", [pytest.param(2, marks=pytest.mark.slow), pytest.param(3, marks=pytest.mark.slow)])
 def test_held_mother_pair_reduction_equals_full(params, situation):
     """Mother held, ideal constraint: two 4-state problems give the 18-state classes and diagnostics.
 
@@ -170,7 +171,9 @@ def test_held_mother_pair_reduction_equals_full(params, situation):
     np.testing.assert_allclose(pair.total_rotation, full.total_rotation, rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("situation, mother", [(1, "free"), pytest.param(2, "free", marks=pytest.mark.slow),
+# 14 s each; the in-plane layout (situation 1, free mother) runs against DOP853 in the default set (test_simulate)
+@pytest.mark.parametrize("situation, mother", [pytest.param(1, "free", marks=pytest.mark.slow),
+                                               pytest.param(2, "free", marks=pytest.mark.slow),
                                                pytest.param(3, "held", marks=pytest.mark.slow)])
 def test_in_plane_reduction_equals_full(params, situation, mother):
     """The 12 in-plane components give the 18-state loop's steps and diagnostics.
