@@ -59,12 +59,12 @@ class StateLayout(NamedTuple):
     """
 
     field: Callable
-    # (tau, y) -> (alpha, alpha', (d01/L1, d02/L2), tilt, slack): rad, Omega, each tether's rest length at
-    # tau (a reel's, docs/model.md §11), the
-    # larger |sin| of the tethers' angles out of the plane (the Python 0.0 for a layout that keeps the
-    # plane), and whether a tether is slack (massless: d < L; with beads: any of its segments)
+    # (tau, y) -> (alpha, alpha', (d01/L1, d02/L2), tilt, slack): rad, Omega, each tether's rest length
+    # at tau (a reel's, docs/model.md §11), the larger |sin| of the tethers' angles out of the plane (the
+    # Python 0.0 for a layout that keeps the plane), and whether a tether is slack (massless: d < L; with
+    # beads: any of its segments)
     observe: Callable
-    jacobi: Callable
+    jacobi: Callable  # (tau, y) -> the Jacobi integral, each tether at its rest length at tau
     state: Callable  # full (2, 3, 3) state (a graph's (2, n, 3)) -> the loop's component tuple
     accelerations: tuple
     copies: dict
