@@ -13,6 +13,7 @@ from scipy.optimize import brentq
 
 import ltsf_jax as lj
 from ltsf_jax.analyses.spin_up import equivalent_spin
+from ltsf_jax.physics.reel import ReelSchedule
 from ltsf_jax.physics.thrust import ThrustSchedule
 from test_beads import inertial_chain
 from test_eccentric import kepler_reference, to_inertial
@@ -55,6 +56,35 @@ def test_thrust_against_the_bodies_integrated_in_an_inertial_frame():
     moved = np.max(np.abs(np.asarray(lj.simulate(P, 1, 0.3, 0.5, orbits=0.05, n_save=26).positions_m) - ref))
     assert moved > 1e3 * max(err, 1e-9)  # the thrust moves the bodies far more than the agreement
     np.testing.assert_allclose(np.linalg.norm(np.asarray(tr.thrust_N[5, 1])), np.hypot(curves[1][0](t[5]), curves[1][1](t[5])), rtol=1e-12)
+
+
+@pytest.mark.slow  # 8 s; thrust and the reel each against the inertial frame on a circular orbit run in the default set
+def test_thrust_and_a_reel_together_on_an_eccentric_orbit_against_the_inertial_frame():
+    """The terms compose: a tangential PCHIP program and a retrieval at once, from perigee of an
+    orbit of eccentricity 0.05, against the inertial integration with the same forces and lengths."""
+    e = 0.05
+    p = lj.FormationParams(eccentricity=e)
+    times = np.array([0.0, 0.01, 0.03, 0.05]) * ORBIT_S
+    lengths, pushes = np.array([1.0, 0.97, 0.9, 0.95]) * L0, np.array([300.0, -200.0, 400.0, 0.0])
+    reel = ReelSchedule(times, lengths)
+    thrust = ThrustSchedule(times, np.stack([np.zeros(4), pushes], -1))
+    tr = lj.simulate(p, 1, 0.3, 2.0, orbits=0.05, reel=reel, thrust=thrust, rtol=1e-12, atol=1e-13, n_save=26)
+    tangential, rest = PchipInterpolator(times, pushes), PchipInterpolator(times, lengths)
+
+    def push(t, q):
+        out = np.zeros((3, 3))
+        for b in (1, 2):
+            e_r = (q[b] - q[0]) / np.linalg.norm(q[b] - q[0])
+            e_t = np.cross(NORMAL, e_r) / np.linalg.norm(np.cross(NORMAL, e_r))
+            out[b] = (tangential(t) if t <= times[-1] else 0.0) * e_t
+        return out
+
+    t = np.asarray(tr.t_s)
+    r0, v0 = to_inertial(np.asarray(tr.positions_m[0]), np.asarray(tr.velocities_m_s[0]), kepler_reference(0.0, e)[0], e)
+    segments = [(0, b, rest, P.axial_stiffness_N) for b in (1, 2)]
+    ref = inertial_chain(r0, v0, t, np.full(3, M), segments, e=e, push=push)
+    err = np.max(np.abs(np.asarray(tr.positions_m) - ref))
+    assert err < 1e-6, err  # metres; measured 4.0e-8
 
 
 def test_a_zero_program_is_the_run_without_thrust_bit_for_bit():
