@@ -78,6 +78,21 @@ def test_a_constant_schedule_is_the_run_without_a_reel_bit_for_bit():
     np.testing.assert_array_equal(np.asarray(a.reel_rate_m_s), 0.0)
 
 
+
+def test_the_static_stretch_start_of_a_short_reel_is_the_closed_form_and_rings_nothing():
+    """Held at 5 % of L0 on the local vertical at rest: the tension balances the gravity
+    gradient, ``kappa (d/l - 1) = 3 d``, so ``d = l / (1 - 3 l/kappa)`` (docs/model.md §4, §11);
+    from there the strain holds, while the unstretched start swings through the whole static
+    strain on the axial mode."""
+    short = ReelSchedule((0.0, ORBIT_S), (0.05 * L0, 0.05 * L0))
+    l, kappa = 0.05, P.kappa
+    static = 1.0 / (1.0 - 3.0 * l / kappa) - 1.0  # the static strain, about 2.4e-5
+    runs = {pre: lj.simulate(P, 1, 0.0, 0.0, orbits=0.01, reel=short, prestretch=pre, n_save=401) for pre in (1, 0)}
+    strain = {pre: np.asarray(tr.segment_strains)[:, 0] for pre, tr in runs.items()}
+    np.testing.assert_allclose(strain[1][0], static, rtol=3e-4)  # 7e-5: gravity exact, not Hill's 3d (O(d/R))
+    assert np.ptp(strain[1]) < 1e-2 * static  # measured: 7e-4 of it, the solve's rtol 1e-8 on d
+    assert np.ptp(strain[0]) > 1.5 * static  # the unstretched start rings: about twice it
+
 @pytest.mark.parametrize("mother", ["free", pytest.param("held", marks=pytest.mark.slow)])  # held: 4 s more
 def test_the_jacobi_integral_changes_by_the_reels_work(mother):
     """Exponential deployment (Kissel's rate law) from half length: ``J(t) - J(0)`` against

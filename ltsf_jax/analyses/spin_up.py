@@ -5,12 +5,8 @@ formation swings like a pendulum at full length, from a batch of perturbed start
 ``(theta0, omega0/Omega)``, each at its static stretch (``prestretch``), and tangential
 thrust of at most ``F_max`` on both sub-satellites (`ltsf_jax.physics.thrust`) should carry
 it into a steady spin at ``omega/Omega = target`` in minimum time, the tethers taut
-throughout. The spin is judged by the rigid line's invariant of docs/model.md §7.1,
-
-    w = sign(alpha') sqrt(alpha'^2 + 3 sin^2(alpha))      (units Omega)
-
-the rate at which a conservative spin of the same energy ``alpha'^2/2 - (3/2) cos^2(alpha)``
-passes the local vertical; once the thrust stops, ``w`` holds (up to the tethers' stretch and
+throughout. The spin is judged by the rigid line's invariant ``w``
+(`ltsf_jax.analyses.design`); once the thrust stops, ``w`` holds (up to the tethers' stretch and
 the Coriolis coupling of a free mother). A thrust below the gravity gradient's largest torque
 (``F_max < (3/2) m Omega^2 L0``) cannot turn the line over at once: it must pump the swing.
 
@@ -35,9 +31,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 from jaxtyping import Array, Float
-from tqdm.auto import tqdm
 
 from ..core.validation import check_finite, check_int, check_non_negative, check_positive
 from ..physics.beads import formation_start
@@ -45,18 +39,16 @@ from ..physics.params import FormationParams
 from ..physics.thrust import Thrust, ThrustSchedule
 from ..solvers.integrate import simulate, solve
 from ..solvers.record import RunRecord, resolve_diffrax
-
-DESIGN_SETTINGS = dict(model="full", solver="tsit5", rtol=1e-7, atol=1e-8)
-"""The design's solves: looser than `simulate`'s, since the figures come from re-simulating."""
-SEPARATRIX = math.sqrt(3.0)
-"""The rigid line's in-plane separatrix, ``|w| = sqrt(3)`` (docs/model.md §7.1)."""
-
-
-def equivalent_spin(alpha, rate, smoothing: float = 0.0):
-    """``w = rate sqrt(1 + 3 sin^2(alpha) / (rate^2 + smoothing))`` (units ``Omega``; module
-    docstring): with ``smoothing = 0`` exactly ``sign(rate) sqrt(rate^2 + 3 sin^2(alpha))``;
-    a small ``smoothing > 0`` keeps its derivative finite where the rate passes 0."""
-    return rate * jnp.sqrt(1.0 + 3.0 * jnp.sin(alpha) ** 2 / (rate * rate + smoothing))
+from .design import (
+    DESIGN_SETTINGS,
+    SEPARATRIX,
+    batch_over,
+    check_starts,
+    equivalent_spin,
+    final_spin,
+    minimise,
+    slack_penalty,
+)
 
 
 class SpinUpGoal(eqx.Module):
@@ -88,11 +80,7 @@ class SpinUpGoal(eqx.Module):
             )
         check_positive("max_force_N", self.max_force_N)
         check_int("knots", self.knots, 2)
-        if not self.starts or any(len(s) != 2 for s in self.starts):
-            raise ValueError(f"starts must be one or more (theta0, omega0/Omega) pairs, got {self.starts!r}")
-        for k, (theta0, omega0) in enumerate(self.starts):
-            check_finite(f"starts[{k}] theta0", theta0)
-            check_finite(f"starts[{k}] omega0/Omega", omega0)
+        check_starts(self.starts)
         check_non_negative("weight_spin", self.weight_spin)
         check_non_negative("weight_slack", self.weight_slack)
         check_positive("coast_orbits", self.coast_orbits)
@@ -139,14 +127,9 @@ def loss_terms(design, record: RunRecord, goal: SpinUpGoal, units_N, n_save: int
         y0 = formation_start(model, theta0, omega0, record.start, False)
         ys = solve(model, y0, T, n_save, config, reduced=False).ys
         assert ys is not None
-        eps = jnp.linalg.norm(ys[:, 0, 1:] - ys[:, 0, :1], axis=-1) - 1.0
-        rel = ys[-1, :, 1] - ys[-1, :, 0]  # S1 - S0 at T: (position/velocity, xyz)
-        a, b = rel[0, 0], rel[0, 2]  # situation 1: alpha = atan2(x, z)
-        rate = (b * rel[1, 0] - a * rel[1, 2]) / (a * a + b * b)
-        return equivalent_spin(jnp.arctan2(a, b), rate, 1e-3), jnp.mean(jnp.maximum(-eps, 0.0) ** 2)
+        return final_spin(ys[-1]), slack_penalty(ys, 1.0)
 
-    starts = jnp.asarray(goal.starts, dtype=float)
-    spins, slack = jax.vmap(one)(starts[:, 0], starts[:, 1])
+    spins, slack = batch_over(one, goal.starts)
     terms = dict(
         time=T / (2.0 * math.pi),
         spin=jnp.mean(((spins - goal.target_spin) / goal.target_spin) ** 2),
@@ -179,21 +162,16 @@ def design_spin_up(
     goal = SpinUpGoal() if goal is None else goal
     record, units = design_record(params, goal), unit_forces_N(params)
     value_and_grad = eqx.filter_jit(jax.value_and_grad(lambda x: loss_terms(x, record, goal, units)["loss"]))
-    x = initial_design(goal, check_positive("initial_orbits", initial_orbits))
-    opt = optax.adam(check_positive("learning_rate", learning_rate))
-    state = opt.init(x)
-    losses, best = [], (math.inf, x)
-    for _ in tqdm(range(check_int("iterations", iterations)), desc="spin-up design", disable=not progress):
-        loss, g = value_and_grad(x)
-        if not bool(jnp.isfinite(loss) & jnp.all(jnp.isfinite(g))):
-            break  # a failed solve: keep the best program so far
-        losses.append((float(loss), float(jnp.exp(x[0])) / (2.0 * math.pi)))
-        if float(loss) < best[0]:
-            best = (float(loss), x)
-        updates, state = opt.update(g, state)
-        x = jnp.asarray(optax.apply_updates(x, updates))
-    history = dict(loss=np.array([v[0] for v in losses]), time_orbits=np.array([v[1] for v in losses]))
-    return SpinUpDesign(schedule_of(best[1], goal, params), np.asarray(best[1]), history)
+    x0 = initial_design(goal, check_positive("initial_orbits", initial_orbits))
+    best, history = minimise(
+        value_and_grad,
+        x0,
+        iterations=iterations,
+        learning_rate=learning_rate,
+        desc="spin-up design",
+        progress=progress,
+    )
+    return SpinUpDesign(schedule_of(best, goal, params), np.asarray(best), history)
 
 
 def schedule_of(design, goal: SpinUpGoal, params: FormationParams) -> ThrustSchedule:

@@ -16,7 +16,7 @@ from matplotlib.patches import Patch
 
 from ..analyses.classify import Motion
 from ..analyses.lambda_max import LambdaMaxCurve
-from ..analyses.spin_up import equivalent_spin
+from ..analyses.design import equivalent_spin
 from ..physics.thrust import thrust_directions
 from .animation import Animation, animate
 
@@ -26,6 +26,7 @@ __all__ = [
     "animate",
     "asymmetry",
     "boundary_overlay",
+    "deployment",
     "distances_and_spin",
     "domain_map",
     "lambda_max_curve",
@@ -123,7 +124,7 @@ def distances_and_spin(traj, axes=None):
 
 def spin_up(runs: dict, target: float | None = None, axes=None):
     """Spin-ups by thrust (docs/model.md §12): for each ``label: Trajectory`` of ``runs``, the
-    tangential thrust on S1 (N), the rigid line's invariant ``w`` (`ltsf_jax.analyses.spin_up`;
+    tangential thrust on S1 (N), the rigid line's invariant ``w`` (`ltsf_jax.analyses.design`;
     ``target`` drawn dashed) and the least tether strain, against orbits."""
     if axes is None:
         _, axes = plt.subplots(3, 1, figsize=(6.4, 6.6), sharex=True, constrained_layout=True)
@@ -147,6 +148,31 @@ def spin_up(runs: dict, target: float | None = None, axes=None):
     axes[2].axhline(0.0, color="k", lw=0.5)
     axes[2].set_ylabel("least strain")
     axes[2].set_xlabel("orbits")
+    return axes
+
+
+def deployment(runs: dict, target: float | None = None, axes=None):
+    """Deployments by reel (docs/model.md §11): for each ``label: Trajectory`` of ``runs``, the
+    rest length of tether 1 (m), the peak tether tension (N), the rigid line's invariant ``w``
+    (`ltsf_jax.analyses.design`; ``target`` drawn dashed) and the least tether strain, against orbits."""
+    if axes is None:
+        _, axes = plt.subplots(4, 1, figsize=(6.4, 8.0), sharex=True, constrained_layout=True)
+    for label, traj in runs.items():
+        orbits = np.asarray(traj.t_s) * traj.orbit_rate_rad_s / (2.0 * np.pi)
+        axes[0].plot(orbits, np.asarray(traj.rest_length_m[:, 0]), lw=0.9, label=label)
+        axes[1].plot(orbits, np.max(np.asarray(traj.segment_tensions_N), axis=-1), lw=0.6)
+        axes[2].plot(orbits, np.asarray(equivalent_spin(traj.angle_rad, traj.spin_ratio)), lw=0.8)
+        axes[3].plot(orbits, np.min(np.asarray(traj.segment_strains), axis=-1), lw=0.6)
+    if target is not None:
+        axes[2].axhline(target, color="k", ls="--", lw=0.6)
+    axes[0].set_ylabel("rest length (m)")
+    axes[0].legend(fontsize="small")
+    axes[1].set_ylabel("peak tension (N)")
+    axes[1].set_yscale("symlog", linthresh=100.0)
+    axes[2].set_ylabel(r"$w$ ($\Omega$)")
+    axes[3].axhline(0.0, color="k", lw=0.5)
+    axes[3].set_ylabel("least strain")
+    axes[3].set_xlabel("orbits")
     return axes
 
 

@@ -25,7 +25,8 @@ from .dynamics import Model, embed_in_plane, frame_components, reduced_to_full, 
 
 def equilibrium_length(model: Model, theta0, omega_ratio, iterations: int = 6) -> Float[Array, ""]:
     """Static stretch ``d0`` (units of L0) of the paper's formation, solving
-    ``kappa (d-1) = d w^2 + u.(gravity and frame)`` on S1's side (S2 mirrors it).
+    ``kappa (d/l - 1) = d w^2 + u.(gravity and frame)`` on S1's side (S2 mirrors it), with
+    ``l`` the rest length at the start (1, or a reel's length at ``t = 0``, §11).
 
     ``u`` is the tether direction, ``w = omega_ratio``, and gravity and the frame's
     accelerations are those at ``tau = 0`` (`ltsf_jax.physics.dynamics.frame_components`);
@@ -37,12 +38,13 @@ def equilibrium_length(model: Model, theta0, omega_ratio, iterations: int = 6) -
     theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)
     u = embed_in_plane(jnp.sin(theta0), jnp.cos(theta0), model.situation)
     t = embed_in_plane(jnp.cos(theta0), -jnp.sin(theta0), model.situation)
-    d = jnp.ones_like(theta0)
+    rest = tether_constants(model, 0)[1]
+    d = rest * jnp.ones_like(theta0)
     for _ in range(iterations):
         acc = frame_components(
             0.0, tuple(d * u[k] for k in range(3)), tuple(w * d * t[k] for k in range(3)), model
         )
-        d = 1.0 + (w * w * d + sum(u[k] * acc[k] for k in range(3))) / model.kappa
+        d = rest * (1.0 + (w * w * d + sum(u[k] * acc[k] for k in range(3))) / model.kappa)
     return d
 
 

@@ -95,7 +95,8 @@ class RunOptions(eqx.Module):
       situation's default (docs/model.md §3).
     - ``control``: out-of-plane suppression ``"ideal"``, ``"pd"`` or ``"none"``.
     - ``gains``: ``(kp, kd)`` of the ``"pd"`` control, units of ``Omega^2`` and ``Omega``.
-    - ``prestretch``: start at the static equilibrium length instead of ``L0`` (§4).
+    - ``prestretch``: start at the static equilibrium length instead of ``L0`` (§4; with a reel,
+      the static stretch of the schedule's length at ``t = 0``, §11).
     - ``smoothing``: softplus width of the tension switch, a strain (0: exact law, §1).
     - ``model``: ``"full"`` (18 states) or ``"reduced"`` (4 states, mother held, §5).
     - ``solver``: one of `SOLVERS` (a diffrax Tsit5/Dopri5/Dopri8 instance is taken by
@@ -213,10 +214,10 @@ class RunOptions(eqx.Module):
 
         if self.reel is not None and not isinstance(self.reel, ReelSchedule):
             raise ValueError(f"reel must be a ReelSchedule or None, got {type(self.reel).__name__}")
-        if self.reel is not None and (self.beads or self.model == "reduced" or self.prestretch):
+        if self.reel is not None and (self.beads or self.model == "reduced"):
             raise ValueError(
                 "reel varies the rest length of massless tethers in the full model, from the schedule's "
-                "length at t = 0 (docs/model.md §11): use beads=0, model='full' and prestretch=False"
+                "length at t = 0 (docs/model.md §11): use beads=0 and model='full'"
             )
         if self.thrust is not None and not isinstance(self.thrust, ThrustSchedule):
             raise ValueError(f"thrust must be a ThrustSchedule or None, got {type(self.thrust).__name__}")
