@@ -28,6 +28,9 @@
 # 7. Spin-up by thrust, designed by gradient (`ltsf_jax.analyses.spin_up`, docs/model.md
 #    §12.1): a tangential thrust program below the gravity gradient's torque that pumps the
 #    swing into a spin, found by `optax` through the solve, against the bang-off baseline.
+# 8. Deployment by reel, designed by gradient (`ltsf_jax.analyses.deployment`, docs/model.md
+#    §11.3): a payout from 5 % of `L0` that arrives at rest with the tethers taut, against
+#    Kissel's exponential law and bang-bang at the same rate bound.
 #
 # **Sizes.** `SMOKE` (env `LTSF_SMOKE`, default `1`): 2-orbit horizon, 3 points on the
 # boundary curve, a 5 x 13 map, 3 design steps of a small spin-up (500 N, to -2.5). Full size (`LTSF_SMOKE=0 python notebooks/run.py 03`):
@@ -311,6 +314,38 @@ runs = {name: lj.simulate(params, 1, *goal.starts[0], orbits=sched.duration_s * 
 axes = plotting.spin_up(runs, target=goal.target_spin)
 axes[0].set_title(f"start {goal.starts[0]}, |F| <= {goal.max_force_N:g} N; loss {design.history['loss'][0]:.2f} -> {design.history['loss'].min():.2f}")
 show("spin_up")
+
+# %% [markdown]
+# ## 8. Deployment by reel, designed by gradient
+#
+# The formation starts at 5 % of its length near the local vertical (three perturbed starts,
+# each at its static stretch), and the reels, at most 5 m/s, should pay it out to `L0` in
+# minimum time, arriving at rest on the local vertical (`w = 0`) with the tethers taut.
+# `design_deployment` minimises time + final swing + slack + rate excess with Adam through the
+# differentiable solve, starting from an S-curve over two orbits; every figure below is the plain
+# `simulate` of the program (`deployment_figures`). The baselines at the same bound, Kissel's
+# exponential law `L' = c L` and bang-bang, both stop at speed: the undamped tethers then snap
+# slack and taut, and the formation swings.
+
+# %%
+from ltsf_jax.analyses.deployment import DeploymentGoal, baselines, deployment_figures, design_deployment
+
+if SMOKE:
+    goal = DeploymentGoal(start_fraction=0.5, knots=4, starts=((0.0, 0.0),), coast_orbits=0.05, max_rate_m_s=8.0)
+    design = design_deployment(params, goal, iterations=3, initial_orbits=0.5, progress=False)
+else:
+    goal = DeploymentGoal()
+    design = design_deployment(params, goal, iterations=300, progress=False)
+programs = {"designed": design.schedule, **baselines(params, goal)}
+rows = {name: deployment_figures(params, sched, goal) for name, sched in programs.items()}
+display(pd.DataFrame(rows).T[["time_orbits", "peak_rate_m_s", "peak_tension_N", "least_strain", "slack_share", "spin_error"]])
+
+# %%
+runs = {name: lj.simulate(params, 1, *goal.starts[0], orbits=sched.duration_s * W / (2 * math.pi) + goal.coast_orbits,
+                          reel=sched, prestretch=True) for name, sched in programs.items()}
+axes = plotting.deployment(runs, target=goal.target_spin)
+axes[0].set_title(f"start {goal.starts[0]}, |L'| <= {goal.max_rate_m_s:g} m/s; loss {design.history['loss'][0]:.2f} -> {design.history['loss'].min():.2f}")
+show("deployment")
 
 # %%
 print(f"notebook total: {time.perf_counter() - T0:.0f} s (SMOKE = {SMOKE})")

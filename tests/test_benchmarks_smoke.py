@@ -287,3 +287,10 @@ def test_spin_up_design_smoke(tmp_path):
     out = _run_smoke("spin_up_design.py", "--plot", str(tmp_path / "spin_up.png"))
     assert "| designed (continuous) |" in out and "| constant full thrust |" in out
     assert "gradient against central differences" in out and (tmp_path / "spin_up.png").exists()
+
+
+@pytest.mark.slow  # three steps of a small design, its gradient check and four programs' figures
+def test_deployment_design_smoke(tmp_path):
+    out = _run_smoke("deployment_design.py", "--plot", str(tmp_path / "deployment.png"))
+    assert "| designed |" in out and "| Kissel's exponential law |" in out and "| bang-bang |" in out
+    assert "gradient against central differences" in out and (tmp_path / "deployment.png").exists()

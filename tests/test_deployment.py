@@ -32,9 +32,9 @@ SMALL = DeploymentGoal(start_fraction=0.5, knots=4, starts=((0.1, 0.05),), coast
 
 
 def small_design():
-    """A payout over 0.5 orbit with uneven increments (not a symmetric point of the loss)."""
-    x = initial_design(SMALL, 0.5)
-    return x.at[1:].set(jnp.asarray([-1.3, 0.2, -0.1, -0.9]))
+    """A payout over 0.5 orbit with uneven increments (not a symmetric point of the loss), the
+    tethers taut throughout."""
+    return initial_design(SMALL, 0.5) + jnp.asarray([0.0, 0.3, -0.2, 0.1, -0.3])
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +68,9 @@ def test_the_designs_gradient_is_central_finite_differences(compiled):
     x, h = small_design(), 1e-5
     grad = np.asarray(gradient(x))
     fd = np.array([(terms(x.at[i].add(h))["loss"] - terms(x.at[i].add(-h))["loss"]) / (2 * h) for i in range(x.size)])
-    np.testing.assert_allclose(grad, fd, rtol=1e-3, atol=1e-5 * np.abs(fd).max())
+    # taut, the tension near its margin or above (where slack snaps, the loss is rough: §11.1, §11.3)
+    assert float(terms(x)["slack"]) < 1e-4
+    np.testing.assert_allclose(grad, fd, rtol=1e-3, atol=1e-5 * np.abs(fd).max())  # measured: 1.3e-5 of the largest
     assert np.abs(fd).min() > 1e-3  # every variable moves the loss
 
 

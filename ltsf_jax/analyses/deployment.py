@@ -15,12 +15,16 @@ more knot a further ``T/knots`` on holds ``L_b``, so the reel stops at rest (PCH
 secant gives a zero slope). ``log T`` and the ``z_k`` are the design variables. The loss,
 averaged over the starts, is
 
-    T / (2 pi) + w_spin (w(T + coast) - target)^2 + w_slack mean(max(-eps, 0)^2)
+    T / (2 pi) + w_spin (w(T + coast) - target)^2
+               + w_slack mean(max(margin - kappa eps / (3 l), 0)^2)
                + w_rate mean(max(|L'| / L'_max - 1, 0)^2)
 
-(``eps`` each tether's strain over its current rest length at the saved samples, ``L'`` on 40
-points per interval). `design_deployment` minimises it with ``optax.adam`` through the
-differentiable diffrax solve (reverse mode); `deployment_figures` measures any schedule (the
+(``eps`` each tether's strain over its current rest length ``l`` at the saved samples, so
+``kappa eps / (3 l)`` is its tension over the gravity gradient's pull at rest on the vertical,
+``3 m Omega^2 l``; ``L'`` on 40 points per interval). The margin keeps the design away from
+the slack switch, where the undamped tethers snap and the loss is rough (docs/model.md §11.1).
+`design_deployment` minimises the loss with ``optax.adam`` through the differentiable diffrax
+solve (reverse mode); `deployment_figures` measures any schedule (the
 designed one, Kissel's exponential law and the bang-bang profile at the same bound, `baselines`)
 by the plain `ltsf_jax.simulate`.
 """
@@ -59,9 +63,11 @@ class DeploymentGoal(eqx.Module):
     end over ``L0`` (``0 < start < final``); ``target_spin``: ``w`` wanted at the end (units
     ``Omega``; 0: at rest on the local vertical); ``max_rate_m_s``: the reel's rate bound, m/s;
     ``knots``: intervals of the program (>= 2); ``starts``: the batch of perturbed
-    ``(theta0, omega0/Omega)``; ``weight_spin``, ``weight_slack``, ``weight_rate``: the loss's
-    weights; ``coast_orbits``: orbits after the payout at whose end the loss judges ``w`` (and
-    over which `deployment_figures` averages it); ``mother``: ``"free"`` or ``"held"``.
+    ``(theta0, omega0/Omega)``; ``tension_margin``: the least tension wanted over the gravity
+    gradient's pull at rest, ``3 m Omega^2 l`` (>= 0); ``weight_spin``, ``weight_slack``,
+    ``weight_rate``: the loss's weights; ``coast_orbits``: orbits after the payout at whose end
+    the loss judges ``w`` (and over which `deployment_figures` averages it); ``mother``:
+    ``"free"`` or ``"held"``.
     """
 
     start_fraction: float = 0.05
@@ -70,8 +76,9 @@ class DeploymentGoal(eqx.Module):
     max_rate_m_s: float = 5.0
     knots: int = 12
     starts: tuple[tuple[float, float], ...] = ((0.0, 0.0), (0.1, 0.05), (-0.1, -0.05))
+    tension_margin: float = 0.5
     weight_spin: float = 20.0
-    weight_slack: float = 1e7
+    weight_slack: float = 100.0
     weight_rate: float = 100.0
     coast_orbits: float = 0.25
     mother: str = "free"
@@ -87,7 +94,7 @@ class DeploymentGoal(eqx.Module):
         check_positive("max_rate_m_s", self.max_rate_m_s)
         check_int("knots", self.knots, 2)
         check_starts(self.starts)
-        for name in ("weight_spin", "weight_slack", "weight_rate"):
+        for name in ("tension_margin", "weight_spin", "weight_slack", "weight_rate"):
             check_non_negative(name, getattr(self, name))
         check_positive("coast_orbits", self.coast_orbits)
         if self.mother not in ("free", "held"):
@@ -121,7 +128,7 @@ def design_record(params: FormationParams, goal: DeploymentGoal) -> RunRecord:
     return resolve_diffrax(params, 1, None, settings, defaults={}, time_varying=True)
 
 
-def loss_terms(design, record: RunRecord, goal: DeploymentGoal, rate_unit: float, n_save: int = 256) -> dict:
+def loss_terms(design, record: RunRecord, goal: DeploymentGoal, rate_unit: float, n_save: int = 2048) -> dict:
     """The loss of the module docstring, its terms, and each start's ``w`` at the end
     (``final_spin``); ``rate_unit``: ``L0 Omega`` in m/s (the bound over it is ``L'_max``)."""
     reel, T = program(design, goal)
@@ -134,7 +141,9 @@ def loss_terms(design, record: RunRecord, goal: DeploymentGoal, rate_unit: float
         y0 = formation_start(model, theta0, omega0, record.start, False)
         sol = solve(model, y0, end, n_save, config, reduced=False)
         assert sol.ys is not None
-        return final_spin(sol.ys[-1]), slack_penalty(sol.ys, reel.length(sol.ts, 0))
+        rest = reel.length(sol.ts, 0)
+        pull = 3.0 * rest / model.kappa  # the static strain at rest on the vertical
+        return final_spin(sol.ys[-1]), slack_penalty(sol.ys, rest, goal.tension_margin * pull, 1.0 / pull)
 
     spins, slack = batch_over(one, goal.starts)
     rate = reel.rate(T * jnp.linspace(0.0, 1.0, 40 * goal.knots + 1), 0)

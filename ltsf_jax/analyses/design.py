@@ -46,12 +46,17 @@ def final_spin(y: Float[Array, "2 3 3"]) -> Array:
     return equivalent_spin(jnp.arctan2(a, b), rate, 1e-3)
 
 
-def slack_penalty(ys: Float[Array, "n 2 3 3"], rest) -> Array:
-    """``mean(max(-eps, 0)^2)`` over the samples ``ys`` and both tethers, with the strain
-    ``eps = |r_i - r_0| / l_i - 1`` over the rest length ``rest`` (a scalar, or one per sample)."""
+def slack_penalty(ys: Float[Array, "n 2 3 3"], rest, floor=0.0, scale=1.0) -> Array:
+    """``mean((max(floor - eps, 0) scale)^2)`` over the samples ``ys`` and both tethers, with the
+    strain ``eps = |r_i - r_0| / l_i - 1`` over the rest length ``rest``; ``rest``, ``floor`` (the
+    least strain wanted) and ``scale``: scalars, or one per sample."""
     d = jnp.linalg.norm(ys[:, 0, 1:] - ys[:, 0, :1], axis=-1)
-    eps = d / jnp.reshape(jnp.asarray(rest, dtype=float), (-1, 1)) - 1.0
-    return jnp.mean(jnp.maximum(-eps, 0.0) ** 2)
+
+    def column(v):
+        return jnp.reshape(jnp.asarray(v, dtype=float), (-1, 1))
+
+    eps = d / column(rest) - 1.0
+    return jnp.mean((jnp.maximum(column(floor) - eps, 0.0) * column(scale)) ** 2)
 
 
 def minimise(

@@ -15,8 +15,8 @@ from matplotlib.colors import BoundaryNorm, ListedColormap
 from matplotlib.patches import Patch
 
 from ..analyses.classify import Motion
-from ..analyses.lambda_max import LambdaMaxCurve
 from ..analyses.design import equivalent_spin
+from ..analyses.lambda_max import LambdaMaxCurve
 from ..physics.thrust import thrust_directions
 from .animation import Animation, animate
 

@@ -25,8 +25,10 @@ from .dynamics import Model, embed_in_plane, frame_components, reduced_to_full, 
 
 def equilibrium_length(model: Model, theta0, omega_ratio, iterations: int = 6) -> Float[Array, ""]:
     """Static stretch ``d0`` (units of L0) of the paper's formation, solving
-    ``kappa (d/l - 1) = d w^2 + u.(gravity and frame)`` on S1's side (S2 mirrors it), with
-    ``l`` the rest length at the start (1, or a reel's length at ``t = 0``, §11).
+    ``kappa (d/l - 1) = d w^2 + u.(gravity and frame) - L''`` on S1's side (S2 mirrors it),
+    with ``l`` the rest length at the start (1, or a reel's length at ``t = 0``, §11) and
+    ``L''`` the reel's acceleration there, which a sub-satellite following its tether needs
+    (0 without a reel; `reel_accelerations`).
 
     ``u`` is the tether direction, ``w = omega_ratio``, and gravity and the frame's
     accelerations are those at ``tau = 0`` (`ltsf_jax.physics.dynamics.frame_components`);
@@ -38,13 +40,13 @@ def equilibrium_length(model: Model, theta0, omega_ratio, iterations: int = 6) -
     theta0, w = jnp.asarray(theta0, float), jnp.asarray(omega_ratio, float)
     u = embed_in_plane(jnp.sin(theta0), jnp.cos(theta0), model.situation)
     t = embed_in_plane(jnp.cos(theta0), -jnp.sin(theta0), model.situation)
-    rest = tether_constants(model, 0)[1]
+    rest, follow = tether_constants(model, 0)[1], reel_accelerations(model)[0]
     d = rest * jnp.ones_like(theta0)
     for _ in range(iterations):
         acc = frame_components(
             0.0, tuple(d * u[k] for k in range(3)), tuple(w * d * t[k] for k in range(3)), model
         )
-        d = rest * (1.0 + (w * w * d + sum(u[k] * acc[k] for k in range(3))) / model.kappa)
+        d = rest * (1.0 + (w * w * d + sum(u[k] * acc[k] for k in range(3)) - follow) / model.kappa)
     return d
 
 
@@ -58,12 +60,13 @@ def equilibrium_lengths(model: Model, theta0, omega_ratio, iterations: int = 8) 
     radial acceleration, the mother's recoil included::
 
         T_1 (1/mu_1 + 1/mu_0) - T_2/mu_0 = R_1,     T_2 (1/mu_2 + 1/mu_0) - T_1/mu_0 = R_2
-        R_i = w^2 d_i + u_i . (a(r_i, v_i) - a(r_0, v_0))
+        R_i = w^2 d_i + u_i . (a(r_i, v_i) - a(r_0, v_0)) - L_i''
 
     with ``u_i`` the outward direction of tether ``i``, ``a`` gravity and the frame's
     accelerations at ``tau = 0`` and ``mu_b = m_b/m1``; a held mother has no recoil
     (``1/mu_0 -> 0``). The fixed-point map (lengths -> ``R`` -> tensions -> lengths)
-    contracts by ``O(w^2/kappa)``.
+    contracts by ``O(w^2/kappa)``. ``L_i''``: a reel's acceleration at the start (§11), which a
+    sub-satellite following its tether needs (0 without a reel).
     """
     b = model.bodies
     assert b is not None, "equilibrium_lengths is for an asymmetric formation (model.bodies)"
@@ -71,6 +74,7 @@ def equilibrium_lengths(model: Model, theta0, omega_ratio, iterations: int = 8) 
     u = embed_in_plane(jnp.sin(theta0), jnp.cos(theta0), model.situation)
     t = embed_in_plane(jnp.cos(theta0), -jnp.sin(theta0), model.situation)
     (k1, l1), (k2, l2) = (tether_constants(model, i) for i in range(2))
+    follow = reel_accelerations(model)
     inv0 = 0.0 if model.mother_held else 1.0 / b.mass[0]
     inv1, inv2 = 1.0 / b.mass[1], 1.0 / b.mass[2]
     d1, d2 = l1 * jnp.ones_like(theta0), l2 * jnp.ones_like(theta0)
@@ -84,7 +88,7 @@ def equilibrium_lengths(model: Model, theta0, omega_ratio, iterations: int = 8) 
             for s_b in s
         ]
         rel = [sum(u[k] * (acc[b_][k] - acc[0][k]) for k in range(3)) for b_ in (1, 2)]
-        r1, r2 = w * w * d1 + rel[0], w * w * d2 - rel[1]
+        r1, r2 = w * w * d1 + rel[0] - follow[0], w * w * d2 - rel[1] - follow[1]
         a11, a22 = inv1 + inv0, inv2 + inv0
         det = a11 * a22 - inv0 * inv0
         T1, T2 = (a22 * r1 + inv0 * r2) / det, (a11 * r2 + inv0 * r1) / det
@@ -105,6 +109,12 @@ def initial_reduced(
         u = reel_rates(model)[0]
         return jnp.stack([d * s, w * d * c + u * s, d * c, -w * d * s + u * c])
     return jnp.stack([d * s, w * d * c, d * c, -w * d * s])
+
+
+def reel_accelerations(model: Model) -> tuple:
+    """Each tether's reel acceleration ``d^2L/dtau^2`` just after the start (§11), which a
+    sub-satellite following its tether needs: Python 0.0s without a reel."""
+    return (0.0, 0.0) if model.reel is None else tuple(model.reel.start_acceleration(i) for i in range(2))
 
 
 def reel_rates(model: Model) -> tuple:
@@ -167,6 +177,7 @@ def line_balance(model: Model, u, q, tether: int = 0, iterations: int = 6):
     O (units of L0): ``kappa_i (d/l_i - 1)/mu_i = d |q|^2 + u . (gravity and frame)``, the
     balance of `equilibrium_length` along a tilted line."""
     stiffness, rest = tether_constants(model, tether)
+    follow = reel_accelerations(model)[tether]
     if model.bodies is not None:
         stiffness = stiffness / model.bodies.mass[tether + 1]
     speed2 = sum(qk * qk for qk in q)
@@ -174,7 +185,7 @@ def line_balance(model: Model, u, q, tether: int = 0, iterations: int = 6):
     for _ in range(iterations):
         r, v = tuple(d * u[k] for k in range(3)), tuple(d * q[k] for k in range(3))
         acc = frame_components(0.0, r, v, model)
-        d = rest * (1.0 + (speed2 * d + sum(u[k] * acc[k] for k in range(3))) / stiffness)
+        d = rest * (1.0 + (speed2 * d + sum(u[k] * acc[k] for k in range(3)) - follow) / stiffness)
     return d
 
 

@@ -107,6 +107,17 @@ class Reel(eqx.Module):
         """``dL/dtau`` of tether ``tether`` at ``tau`` over ``L0`` (0 outside the knots)."""
         return hermite(self.tau, self.lengths[:, tether], self.slopes[:, tether], tau, self.linear)[1]
 
+    def start_acceleration(self, tether: int) -> Array:
+        """``d^2L/dtau^2`` of tether ``tether`` just after ``tau = 0`` over ``L0`` (the cubic's
+        ``(6 (y1 - y0) - 4 h m0 - 2 h m1) / h^2`` when the first knot is at 0; 0 when the
+        schedule holds there, or is piecewise linear)."""
+        if self.linear:
+            return jnp.zeros(())
+        t, y, m = self.tau, self.lengths[:, tether], self.slopes[:, tether]
+        h = t[1] - t[0]
+        curvature = (6.0 * (y[1] - y[0]) - 4.0 * h * m[0] - 2.0 * h * m[1]) / (h * h)
+        return jnp.where(t[0] <= 0.0, curvature, 0.0)
+
     def shortest(self) -> float:
         """The least rest length over ``L0`` the reel reaches (a knot's: the interpolants stay
         within their knots)."""
