@@ -47,6 +47,7 @@ from ..solvers.integrate import simulate, solve
 from ..solvers.record import RunRecord, resolve_diffrax
 from .design import (
     DESIGN_SETTINGS,
+    DesignedProgram,
     batch_over,
     check_starts,
     equivalent_spin,
@@ -163,15 +164,6 @@ def loss_terms(design, record: RunRecord, goal: DeploymentGoal, rate_unit: float
     return dict(terms, final_spin=spins)
 
 
-class DeploymentDesign(eqx.Module):
-    """A designed program: ``schedule`` (SI, PCHIP through its knots), ``design`` (the vector of
-    `program`), ``history`` (``loss`` and the program's ``time_orbits`` at each iteration)."""
-
-    schedule: ReelSchedule
-    design: np.ndarray
-    history: dict
-
-
 def design_deployment(
     params: FormationParams,
     goal: DeploymentGoal | None = None,
@@ -180,23 +172,23 @@ def design_deployment(
     learning_rate: float = 0.05,
     initial_orbits: float = 2.0,
     progress: bool = True,
-) -> DeploymentDesign:
+) -> DesignedProgram:
     """Minimise the deployment loss with ``optax.adam`` from `initial_design` over
-    ``initial_orbits``; the best iterate's program as a `DeploymentDesign`. ``progress``: a tqdm bar."""
+    ``initial_orbits``; the best iterate's program as a `DesignedProgram`. ``progress``: a tqdm bar."""
     goal = DeploymentGoal() if goal is None else goal
     record = design_record(params, goal)
     unit = params.length_unit_m * params.orbit_rate_rad_s
-    value_and_grad = eqx.filter_jit(jax.value_and_grad(lambda x: loss_terms(x, record, goal, unit)["loss"]))
+    loss = lambda x: loss_terms(x, record, goal, unit)["loss"]
     x0 = initial_design(goal, check_positive("initial_orbits", initial_orbits))
     best, history = minimise(
-        value_and_grad,
+        loss,
         x0,
         iterations=iterations,
         learning_rate=learning_rate,
         desc="deployment design",
         progress=progress,
     )
-    return DeploymentDesign(schedule_of(best, goal, params), np.asarray(best), history)
+    return DesignedProgram(schedule_of(best, goal, params), np.asarray(best), history)
 
 
 def schedule_of(design, goal: DeploymentGoal, params: FormationParams) -> ReelSchedule:

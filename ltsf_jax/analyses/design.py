@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -59,30 +61,41 @@ def slack_penalty(ys: Float[Array, "n 2 3 3"], rest, floor=0.0, scale=1.0) -> Ar
     return jnp.mean((jnp.maximum(column(floor) - eps, 0.0) * column(scale)) ** 2)
 
 
+class DesignedProgram(eqx.Module):
+    """A program designed by gradient: ``schedule`` (SI, a `ReelSchedule` or `ThrustSchedule`),
+    ``design`` (its design vector), ``history`` (``loss`` and the program's ``time_orbits`` at
+    each iteration)."""
+
+    schedule: Any
+    design: np.ndarray
+    history: dict
+
+
 def minimise(
-    value_and_grad: Callable,
+    loss: Callable,
     x0: Array,
     *,
     iterations: int,
     learning_rate: float,
     desc: str,
     progress: bool,
-    time_orbits: Callable = lambda x: float(jnp.exp(x[0])) / (2.0 * math.pi),
 ) -> tuple[Array, dict]:
-    """``optax.adam`` on ``value_and_grad(x) -> (loss, gradient)`` from ``x0``; the best iterate
-    and the history (``loss`` and ``time_orbits(x)`` at each iteration). A loss or gradient that
-    is not finite (a failed solve) stops the loop, keeping the best iterate so far.
-    ``progress``: a tqdm bar named ``desc``."""
+    """``optax.adam`` on ``loss(x)`` (its gradient by reverse mode, compiled once) from ``x0``,
+    whose first entry is ``log T`` (``T`` the program's duration in ``tau``); the best iterate and
+    the history (``loss`` and ``time_orbits`` at each iteration). A loss or gradient that is not
+    finite (a failed solve) stops the loop, keeping the best iterate so far. ``progress``: a tqdm
+    bar named ``desc``."""
+    value_and_grad = eqx.filter_jit(jax.value_and_grad(loss))
     opt = optax.adam(check_positive("learning_rate", learning_rate))
     x, state = x0, opt.init(x0)
     losses, best = [], (math.inf, x0)
     for _ in tqdm(range(check_int("iterations", iterations)), desc=desc, disable=not progress):
-        loss, g = value_and_grad(x)
-        if not bool(jnp.isfinite(loss) & jnp.all(jnp.isfinite(g))):
+        value, g = value_and_grad(x)
+        if not bool(jnp.isfinite(value) & jnp.all(jnp.isfinite(g))):
             break
-        losses.append((float(loss), time_orbits(x)))
-        if float(loss) < best[0]:
-            best = (float(loss), x)
+        losses.append((float(value), float(jnp.exp(x[0])) / (2.0 * math.pi)))
+        if float(value) < best[0]:
+            best = (float(value), x)
         updates, state = opt.update(g, state)
         x = jnp.asarray(optax.apply_updates(x, updates))
     history = dict(loss=np.array([v[0] for v in losses]), time_orbits=np.array([v[1] for v in losses]))

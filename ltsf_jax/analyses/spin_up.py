@@ -28,7 +28,6 @@ from __future__ import annotations
 import math
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -42,6 +41,7 @@ from ..solvers.record import RunRecord, resolve_diffrax
 from .design import (
     DESIGN_SETTINGS,
     SEPARATRIX,
+    DesignedProgram,
     batch_over,
     check_starts,
     equivalent_spin,
@@ -139,15 +139,6 @@ def loss_terms(design, record: RunRecord, goal: SpinUpGoal, units_N, n_save: int
     return dict(terms, final_spin=spins)
 
 
-class SpinUpDesign(eqx.Module):
-    """A designed program: ``schedule`` (SI, PCHIP through its knots), ``design`` (the vector of
-    `program`), ``history`` (``loss`` and the program's ``time_orbits`` at each iteration)."""
-
-    schedule: ThrustSchedule
-    design: np.ndarray
-    history: dict
-
-
 def design_spin_up(
     params: FormationParams,
     goal: SpinUpGoal | None = None,
@@ -156,22 +147,22 @@ def design_spin_up(
     learning_rate: float = 0.05,
     initial_orbits: float = 1.0,
     progress: bool = True,
-) -> SpinUpDesign:
+) -> DesignedProgram:
     """Minimise the spin-up loss with ``optax.adam`` from `initial_design` over ``initial_orbits``;
-    the best iterate's program as a `SpinUpDesign`. ``progress``: a tqdm bar."""
+    the best iterate's program as a `DesignedProgram`. ``progress``: a tqdm bar."""
     goal = SpinUpGoal() if goal is None else goal
     record, units = design_record(params, goal), unit_forces_N(params)
-    value_and_grad = eqx.filter_jit(jax.value_and_grad(lambda x: loss_terms(x, record, goal, units)["loss"]))
+    loss = lambda x: loss_terms(x, record, goal, units)["loss"]
     x0 = initial_design(goal, check_positive("initial_orbits", initial_orbits))
     best, history = minimise(
-        value_and_grad,
+        loss,
         x0,
         iterations=iterations,
         learning_rate=learning_rate,
         desc="spin-up design",
         progress=progress,
     )
-    return SpinUpDesign(schedule_of(best, goal, params), np.asarray(best), history)
+    return DesignedProgram(schedule_of(best, goal, params), np.asarray(best), history)
 
 
 def schedule_of(design, goal: SpinUpGoal, params: FormationParams) -> ThrustSchedule:
