@@ -39,10 +39,15 @@ def small_design():
 
 @pytest.fixture(scope="module")
 def compiled():
-    """The small design's loss terms and the loss's gradient, each compiled once."""
+    """``x -> (loss terms, gradient of the loss)`` of the small design, compiled once."""
     record = design_record(P, SMALL)
-    terms = jax.jit(lambda x: loss_terms(x, record, SMALL, UNIT))
-    return terms, jax.jit(jax.grad(lambda x: loss_terms(x, record, SMALL, UNIT)["loss"]))
+
+    def loss(x):
+        terms = loss_terms(x, record, SMALL, UNIT)
+        return terms["loss"], terms
+
+    both = jax.jit(jax.grad(loss, has_aux=True))
+    return lambda x: both(x)[::-1]
 
 
 def test_the_program_pays_out_monotonically_and_stops_at_rest():
@@ -64,12 +69,12 @@ def test_the_program_pays_out_monotonically_and_stops_at_rest():
 
 
 def test_the_designs_gradient_is_central_finite_differences(compiled):
-    terms, gradient = compiled
     x, h = small_design(), 1e-5
-    grad = np.asarray(gradient(x))
-    fd = np.array([(terms(x.at[i].add(h))["loss"] - terms(x.at[i].add(-h))["loss"]) / (2 * h) for i in range(x.size)])
+    terms, grad = compiled(x)
+    loss = lambda y: compiled(y)[0]["loss"]  # noqa: E731
+    fd = np.array([(loss(x.at[i].add(h)) - loss(x.at[i].add(-h))) / (2 * h) for i in range(x.size)])
     # taut, the tension near its margin or above (where slack snaps, the loss is rough: §11.1, §11.3)
-    assert float(terms(x)["slack"]) < 1e-4
+    assert float(terms["slack"]) < 1e-4
     np.testing.assert_allclose(grad, fd, rtol=1e-3, atol=1e-5 * np.abs(fd).max())  # measured: 1.3e-5 of the largest
     assert np.abs(fd).min() > 1e-3  # every variable moves the loss
 
@@ -78,7 +83,7 @@ def test_the_designs_figure_is_the_plain_simulation_of_its_program(compiled):
     """``w`` at the end of the differentiable solve (rtol 1e-7) against `simulate` of the program
     as an SI `ReelSchedule` (rtol 1e-8, the same static-stretch start)."""
     x = small_design()
-    spin = float(compiled[0](x)["final_spin"][0])
+    spin = float(compiled(x)[0]["final_spin"][0])
     sched = schedule_of(x, SMALL, P)
     T = sched.duration_s * P.orbit_rate_rad_s / (2.0 * math.pi) + SMALL.coast_orbits
     tr = lj.simulate(P, 1, *SMALL.starts[0], orbits=T, reel=sched, prestretch=True, n_save=11)
