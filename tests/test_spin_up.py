@@ -41,6 +41,7 @@ def compiled():
     return terms, jax.jit(jax.grad(lambda x: loss_terms(x, record, SMALL, units)["loss"]))
 
 
+@pytest.mark.slow  # 23 s; the deployment design's gradient check (test_deployment) runs in the default set
 def test_the_designs_gradient_is_central_finite_differences(compiled):
     terms, gradient = compiled
     x, h = small_design(), 1e-5
