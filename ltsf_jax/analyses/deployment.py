@@ -43,14 +43,14 @@ from ..core.validation import check_finite, check_int, check_non_negative, check
 from ..physics.beads import formation_start
 from ..physics.params import FormationParams
 from ..physics.reel import Reel, ReelSchedule
-from ..solvers.integrate import simulate, solve
+from ..solvers.integrate import solve
 from ..solvers.record import RunRecord, resolve_diffrax
 from .design import (
     DESIGN_SETTINGS,
     DesignedProgram,
     batch_over,
     check_starts,
-    equivalent_spin,
+    coast_runs,
     final_spin,
     minimise,
     slack_penalty,
@@ -234,24 +234,17 @@ def deployment_figures(
     the vertical, its amplitude's measure), ``worst_spin_error`` (the largest start's)."""
     goal = DeploymentGoal() if goal is None else goal
     W = params.orbit_rate_rad_s
-    orbits = schedule.duration_s * W / (2.0 * math.pi) + goal.coast_orbits
-    n_save = int(n_save_per_orbit * orbits) + 1
     rows = []
-    for theta0, omega0 in goal.starts:
-        tr = simulate(
-            params,
-            1,
-            theta0,
-            omega0,
-            orbits=orbits,
-            reel=schedule,
-            prestretch=True,
-            mother=goal.mother,
-            n_save=n_save,
-        )
-        t, strain = np.asarray(tr.t_s), np.asarray(tr.segment_strains)
-        w = np.asarray(equivalent_spin(jnp.asarray(tr.angle_rad), jnp.asarray(tr.spin_ratio)))
-        coast = w[t > schedule.duration_s]
+    for tr, coast in coast_runs(
+        params,
+        goal.starts,
+        goal.mother,
+        schedule.duration_s,
+        goal.coast_orbits,
+        n_save_per_orbit,
+        reel=schedule,
+    ):
+        strain = np.asarray(tr.segment_strains)
         rows.append(
             dict(
                 success=bool(tr.success),

@@ -25,6 +25,7 @@ from jaxtyping import Array, Float
 from tqdm.auto import tqdm
 
 from ..core.validation import check_finite, check_int, check_positive
+from ..solvers.integrate import simulate
 
 DESIGN_SETTINGS = dict(model="full", solver="tsit5", rtol=1e-7, atol=1e-8)
 """The designs' solves: looser than `simulate`'s, since the figures come from re-simulating."""
@@ -115,3 +116,30 @@ def check_starts(starts) -> None:
     for k, (theta0, omega0) in enumerate(starts):
         check_finite(f"starts[{k}] theta0", theta0)
         check_finite(f"starts[{k}] omega0/Omega", omega0)
+
+
+def coast_runs(
+    params, starts, mother: str, duration_s: float, coast_orbits: float, n_save_per_orbit: int, **setting
+) -> list:
+    """``(trajectory, w over the coast)`` of each start ``(theta0, omega0/Omega)``, run by the plain
+    `ltsf_jax.simulate` (its default tolerances, static stretch, ``mother``, the program's
+    ``setting``: ``reel=`` or ``thrust=``) to ``duration_s`` plus ``coast_orbits``, with
+    ``n_save_per_orbit`` samples per orbit; ``w`` (`equivalent_spin`) at the samples after
+    ``duration_s``."""
+    orbits = duration_s * params.orbit_rate_rad_s / (2.0 * math.pi) + coast_orbits
+    runs = []
+    for theta0, omega0 in starts:
+        tr = simulate(
+            params,
+            1,
+            theta0,
+            omega0,
+            orbits=orbits,
+            prestretch=True,
+            mother=mother,
+            n_save=int(n_save_per_orbit * orbits) + 1,
+            **setting,
+        )
+        w = np.asarray(equivalent_spin(jnp.asarray(tr.angle_rad), jnp.asarray(tr.spin_ratio)))
+        runs.append((tr, w[np.asarray(tr.t_s) > duration_s]))
+    return runs

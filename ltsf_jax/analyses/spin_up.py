@@ -44,6 +44,7 @@ from .design import (
     DesignedProgram,
     batch_over,
     check_starts,
+    coast_runs,
     equivalent_spin,
     final_spin,
     minimise,
@@ -252,25 +253,16 @@ def spin_up_figures(
     ``worst_spin_error``, ``spin_ripple`` (the largest spread of ``w`` over a coast)."""
     goal = SpinUpGoal() if goal is None else goal
     W = params.orbit_rate_rad_s
-    orbits = schedule.duration_s * W / (2.0 * math.pi) + goal.coast_orbits
-    n_save = int(n_save_per_orbit * orbits) + 1
     rows = []
-    for theta0, omega0 in goal.starts:
-        tr = simulate(
-            params,
-            1,
-            theta0,
-            omega0,
-            orbits=orbits,
-            thrust=schedule,
-            prestretch=True,
-            mother=goal.mother,
-            n_save=n_save,
-        )
-        t = np.asarray(tr.t_s)
-        w = np.asarray(equivalent_spin(jnp.asarray(tr.angle_rad), jnp.asarray(tr.spin_ratio)))[
-            t > schedule.duration_s
-        ]
+    for tr, w in coast_runs(
+        params,
+        goal.starts,
+        goal.mother,
+        schedule.duration_s,
+        goal.coast_orbits,
+        n_save_per_orbit,
+        thrust=schedule,
+    ):
         rows.append(
             dict(
                 success=bool(tr.success),
