@@ -113,7 +113,9 @@ def test_a_few_optimiser_steps_lower_the_loss_and_the_figures_follow():
     loss = design.history["loss"]
     assert loss.size == 10 and loss.min() < loss[0], loss
     figures = deployment_figures(P, design.schedule, SMALL)
-    assert figures["success"] and figures["time_orbits"] < 0.5
+    best = int(np.argmin(loss))  # the figures are the best iterate's program's
+    assert figures["success"] and figures["time_orbits"] == pytest.approx(design.history["time_orbits"][best], rel=1e-9)
+    assert figures["peak_rate_m_s"] <= SMALL.max_rate_m_s
 
 
 @pytest.mark.slow  # about 30 s: two laws from 5 % of L0, three starts each

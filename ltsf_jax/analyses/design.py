@@ -97,7 +97,8 @@ def minimise(
         losses.append((float(value), float(jnp.exp(x[0])) / (2.0 * math.pi)))
         if float(value) < best[0]:
             best = (float(value), x)
-        updates, state = opt.update(g, state)
+        with jax.numpy_dtype_promotion("standard"):  # Adam raises its int32 step count to float powers
+            updates, state = opt.update(g, state)
         x = jnp.asarray(optax.apply_updates(x, updates))
     history = dict(loss=np.array([v[0] for v in losses]), time_orbits=np.array([v[1] for v in losses]))
     return best[1], history
