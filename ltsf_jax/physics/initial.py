@@ -174,8 +174,8 @@ def tilted_line(model: Model, theta0, omega_ratio, tilt0, tilt_rate0) -> tuple[l
 
 def line_balance(model: Model, u, q, tether: int = 0, iterations: int = 6):
     """Static stretch ``d`` of a line of direction ``u`` moving at ``d q`` with S0 at rest at
-    O (units of L0): ``kappa_i (d/l_i - 1)/mu_i = d |q|^2 + u . (gravity and frame)``, the
-    balance of `equilibrium_length` along a tilted line."""
+    O (units of L0): ``kappa_i (d/l_i - 1)/mu_i = d |q|^2 + u . (gravity and frame) - L_i''``,
+    the balance of `equilibrium_length` along a tilted line (``L_i''``: `reel_accelerations`)."""
     stiffness, rest = tether_constants(model, tether)
     follow = reel_accelerations(model)[tether]
     if model.bodies is not None:
