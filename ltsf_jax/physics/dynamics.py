@@ -38,6 +38,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ..core.validation import check_choice, check_eccentricity, check_finite, check_non_negative
+from .environment import Environment
 from .graph import Graph
 from .gravity import tidal_components
 from .orbit import frame_motion, kepler_iterations, mean_of_true
@@ -114,7 +115,8 @@ class Model(eqx.Module):
     for massless tethers (§10). ``reel``: the tethers' rest lengths over time (§11);
     ``tension_law``: a reel on a tension servo, its lengths a state of the run (§11.4,
     `ltsf_jax.physics.reeled`); ``thrust``: the force program on the sub-satellites (§12);
-    ``None`` for none of them.
+    ``None`` for none of them. ``environment``: J2 and drag, with O's orbit a state of the run
+    (§13, `ltsf_jax.physics.local_frame`); ``None``: the Kepler frame.
     """
 
     rho: Float[Array, ""]
@@ -134,6 +136,7 @@ class Model(eqx.Module):
     reel: Reel | None = None
     thrust: Thrust | None = None
     tension_law: TensionFeedback | None = None
+    environment: Environment | None = None
 
     def __check_init__(self):
         check_choice("control", self.control, CONTROLS)
@@ -154,6 +157,11 @@ class Model(eqx.Module):
             raise ValueError(
                 "thrust acts on the sub-satellites of massless tethers (beads are not modelled with it)"
             )
+        if self.environment is not None and (self.graph is not None or self.tension_law is not None):
+            raise ValueError(
+                "J2 and drag (docs/model.md §13) act on massless tethers without a tension law: beads and "
+                "TensionLaw reels are not modelled with them (a ReelSchedule is)"
+            )
 
 
 def make_model(
@@ -172,6 +180,7 @@ def make_model(
     reel: Reel | None = None,
     thrust: Thrust | None = None,
     tension_law: TensionFeedback | None = None,
+    environment: Environment | None = None,
 ) -> Model:
     """Build a `Model`; ``mother=None`` takes the situation's default of docs/model.md §3.
 
@@ -185,6 +194,7 @@ def make_model(
     schedule per tether, equal bodies and tethers take the asymmetric form's arrays, ratios 1).
     ``thrust``: the force program on the sub-satellites (`ltsf_jax.physics.thrust.Thrust`, §12).
     ``tension_law``: a reel on a tension servo (`ltsf_jax.physics.tension_law.TensionFeedback`, §11.4).
+    ``environment``: J2 and drag (`ltsf_jax.physics.environment.environment_of`, §13).
     """
     sit = get_situation(situation)
     mother = sit.default_mother if mother is None else check_choice("mother", mother, MOTHER_MODES)
@@ -211,6 +221,7 @@ def make_model(
         reel,
         thrust,
         tension_law,
+        environment,
     )
 
 
@@ -256,12 +267,17 @@ def stack_full(c: tuple) -> Float[Array, "... 2 3 3"]:
     return jnp.stack([jnp.stack(rows[:3], axis=-2), jnp.stack(rows[3:], axis=-2)], axis=-3)
 
 
-def full_field_components(tau, c: tuple, model: Model, rest: tuple | None = None) -> tuple:
+def full_field_components(tau, c: tuple, model: Model, rest: tuple | None = None, frame=None) -> tuple:
     """`full_vector_field` on the flat component tuple of `full_components` (docs/model.md §1, §3);
-    ``rest``: the tethers' rest lengths (a tension law's state, §11.4) in place of the model's."""
+    ``rest``: the tethers' rest lengths (a tension law's state, §11.4) in place of the model's;
+    ``frame``: ``(body, r, v) -> acceleration`` but for tethers and control, in place of
+    `frame_components` (the local frame of an integrated orbit, §13)."""
     r = [c[3 * b : 3 * b + 3] for b in range(3)]
     v = [c[9 + 3 * b : 12 + 3 * b] for b in range(3)]
-    acc = [frame_components(tau, r[b], v[b], model) for b in range(3)]
+    if frame is None:
+        acc = [frame_components(tau, r[b], v[b], model) for b in range(3)]
+    else:
+        acc = [list(frame(b, r[b], v[b])) for b in range(3)]
     bodies = model.bodies
     for b in (1, 2):  # tethers S0-S1, S0-S2 (P3, P4); unequal bodies and tethers: §9.2
         kappa_b, rest_b = tether_constants(model, b - 1, tau)

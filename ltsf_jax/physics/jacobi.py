@@ -14,9 +14,10 @@ from .tether import elastic_energy_components
 
 
 def not_conserved(value, model: Model) -> Array:
-    """``value``, or NaN (not available) where the frame's orbit is eccentric: the system is
-    then time-periodic and has no Jacobi integral (docs/model.md §9)."""
-    return value * jnp.nan if model.eccentric else value
+    """``value``, or NaN (not available) where the frame's orbit is eccentric (the system is
+    then time-periodic and has no Jacobi integral, docs/model.md §9) or under J2 or drag (O's
+    frame turns unevenly and drag takes energy, §13.4)."""
+    return value * jnp.nan if model.eccentric or model.environment is not None else value
 
 
 def jacobi_components(c: tuple, model: Model, tau: ArrayLike = 0.0, rest: tuple | None = None):

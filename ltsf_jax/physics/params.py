@@ -15,7 +15,20 @@ name                meaning                                      unit
 ``mu_m3_s2``        gravitational parameter ``mu``               m^3/s^2
 ``eccentricity``    eccentricity ``e`` of the orbit of O (§9)    --
 ``orbit_radius_m``  ``r_O = (mu/Omega^2)^(1/3)``                 m
+``altitude_m``      ``r_O - R_E`` (equatorial radius)            m
+``drag_area_m2``    each body's area facing the flow (§13.2)     m^2
+``drag_coefficient``  each body's drag coefficient ``C_D``       --
+``j2``              the Earth's oblateness acts (§13.1)          --
+``inclination_rad``  O's orbit's inclination (§13.3)             rad
+``argument_of_latitude_rad``  O's start from the ascending node  rad
+``atmosphere``      the density model of the drag (§13.2)        --
 ==================  ===========================================  ============
+
+J2 and drag (docs/model.md §13) are off by default (``j2=False``, ``drag_area_m2=0``): the run
+is then the paper's, computed as it always was. With either on, O's orbit is integrated with
+the formation and starts circular (``eccentricity`` must be 0) at ``altitude_m``: the altitude
+follows from ``orbit_rate_rad_s`` (``r_O = (mu/Omega^2)^(1/3)``), or give it with
+`FormationParams.at_altitude`.
 
 On an eccentric orbit (``e > 0``, docs/model.md §9) ``Omega`` is the mean motion ``n``
 and ``orbit_radius_m`` the semi-major axis ``a``; the period ``2 pi/Omega`` is the same.
@@ -39,26 +52,37 @@ from collections.abc import Callable
 from typing import Any, cast
 
 import equinox as eqx
+import numpy as np
 
 from ..core.display import fields_repr
 from ..core.validation import (
+    EARTH_MU_M3_S2,
+    EARTH_RADIUS_M,
     MAX_TETHER_FREQUENCY,
     MAX_TETHER_OVER_ORBIT,
     check_eccentricity,
+    check_finite,
     check_formation,
     check_non_negative,
     check_per_entry,
     check_positive,
 )
 from . import paper
+from .atmosphere import MIN_DRAG_ALTITUDE_M, ExponentialAtmosphere, Msis
 
 PER_ENTRY = {
     "mass_kg": (3, "body S0, S1, S2"),
     "rest_length_m": (2, "tether S0-S1, S0-S2"),
     "axial_stiffness_N": (2, "tether S0-S1, S0-S2"),
     "tether_mass_kg": (2, "tether S0-S1, S0-S2"),
+    "drag_area_m2": (3, "body S0, S1, S2"),
+    "drag_coefficient": (3, "body S0, S1, S2"),
 }
 """The fields that take one value per body or per tether: (count, what each entry is)."""
+MAY_BE_ZERO = ("tether_mass_kg", "drag_area_m2", "drag_coefficient")
+"""The `PER_ENTRY` fields that may be 0 (each entry finite and ``>= 0``)."""
+ENVIRONMENT = ("j2", "inclination_rad", "argument_of_latitude_rad", "atmosphere")
+"""The fields of the environment (docs/model.md §13) that are not per body."""
 RATIOS = ("m0_over_m1", "m2_over_m1", "L2_over_L1", "EA2_over_EA1")
 """The dimensionless ratios of an asymmetric formation (docs/model.md §9.2), in this order."""
 
@@ -69,7 +93,7 @@ def per_entry(name: str) -> Callable[[Any], Any]:
     count, what = PER_ENTRY[name]
 
     def convert(value):
-        check = check_non_negative if name == "tether_mass_kg" else None  # a massless tether: 0
+        check = check_non_negative if name in MAY_BE_ZERO else None  # a massless tether, no drag: 0
         checked = check_per_entry(name, value, count, what, check)
         return checked[0] if isinstance(checked, tuple) and len(set(checked)) == 1 else checked
 
@@ -116,12 +140,23 @@ class FormationParams(eqx.Module):
     tether_mass_kg: float | tuple[float, float] = eqx.field(
         default=0.0, converter=per_entry("tether_mass_kg")
     )
+    drag_area_m2: float | tuple[float, float, float] = eqx.field(
+        default=0.0, converter=per_entry("drag_area_m2")
+    )
+    drag_coefficient: float | tuple[float, float, float] = eqx.field(
+        default=2.2, converter=per_entry("drag_coefficient")
+    )
+    j2: bool = False
+    inclination_rad: float = 0.0
+    argument_of_latitude_rad: float = 0.0
+    atmosphere: ExponentialAtmosphere | Msis = eqx.field(default_factory=ExponentialAtmosphere)
 
     def __check_init__(self):
         for f in dataclasses.fields(self):
-            if f.name != "eccentricity" and f.name not in PER_ENTRY:
+            if f.name != "eccentricity" and f.name not in PER_ENTRY and f.name not in ENVIRONMENT:
                 check_positive(f.name, getattr(self, f.name))
         check_eccentricity(self.eccentricity)
+        check_environment(self)
         check_formation(
             self.masses_kg,
             self.rest_lengths_m,
@@ -168,12 +203,47 @@ class FormationParams(eqx.Module):
             return None
         return (m0 / m1, m2 / m1, L2 / L1, E2 / E1)
 
+    @property
+    def drag_areas_m2(self) -> tuple[float, float, float]:
+        """``(A0, A1, A2)``, m^2."""
+        A = self.drag_area_m2
+        return A if isinstance(A, tuple) else (A, A, A)
+
+    @property
+    def drag_coefficients(self) -> tuple[float, float, float]:
+        """``(C_D0, C_D1, C_D2)``."""
+        C = self.drag_coefficient
+        return C if isinstance(C, tuple) else (C, C, C)
+
+    @property
+    def drag(self) -> bool:
+        """Drag acts on some body (an area and a coefficient above 0)."""
+        return any(a * c > 0.0 for a, c in zip(self.drag_areas_m2, self.drag_coefficients))
+
+    @property
+    def perturbed(self) -> bool:
+        """J2 or drag acts (docs/model.md §13): O's orbit is integrated with the formation."""
+        return bool(self.j2) or self.drag
+
+    @classmethod
+    def at_altitude(cls, altitude_m: float, **fields) -> FormationParams:
+        """The formation with O at ``altitude_m`` above the equatorial radius, m: its
+        ``orbit_rate_rad_s = sqrt(mu/(R_E + h)^3)``; ``fields``: any other field."""
+        h = check_positive("altitude_m", altitude_m)
+        mu = fields.get("mu_m3_s2", paper.MU_M3_S2)
+        return cls(orbit_rate_rad_s=math.sqrt(mu / (EARTH_RADIUS_M + h) ** 3), **fields)
+
     # --- derived SI quantities -------------------------------------------------------
     @property
     def orbit_radius_m(self) -> float:
         """Circular-orbit radius ``r_O = (mu/Omega^2)^(1/3)`` (docs/model.md §1), m; the
         semi-major axis ``a`` on an eccentric orbit (§9)."""
         return (self.mu_m3_s2 / self.orbit_rate_rad_s**2) ** (1.0 / 3.0)
+
+    @property
+    def altitude_m(self) -> float:
+        """O's altitude above the equatorial radius ``r_O - R_E``, m (the mean on an eccentric orbit)."""
+        return self.orbit_radius_m - EARTH_RADIUS_M
 
     @property
     def reference_length_m(self) -> float:
@@ -238,6 +308,37 @@ class FormationParams(eqx.Module):
     def length_unit_m(self) -> float:
         """Internal length unit (``L0``; ``L1`` of an asymmetric formation), m."""
         return self.rest_lengths_m[0]
+
+
+def check_environment(p: FormationParams) -> None:
+    """Refuse an environment (docs/model.md §13) the model does not describe, naming the field."""
+    if not isinstance(p.j2, (bool, np.bool_)):
+        raise ValueError(f"j2 must be True or False, got {p.j2!r}")
+    i = check_finite("inclination_rad", p.inclination_rad)
+    if not 0.0 <= i <= math.pi:
+        raise ValueError(f"inclination_rad must be in [0, pi] (allowed range [0, 3.1416]), got {i!r}")
+    check_finite("argument_of_latitude_rad", p.argument_of_latitude_rad)
+    if not isinstance(p.atmosphere, (ExponentialAtmosphere, Msis)):
+        raise ValueError(
+            f"atmosphere must be ExponentialAtmosphere() or Msis(...), got {type(p.atmosphere).__name__}"
+        )
+    if not p.perturbed:
+        return
+    if p.mu_m3_s2 != EARTH_MU_M3_S2:
+        raise ValueError(
+            f"J2 and drag are the Earth's: mu_m3_s2 must be the Earth's {EARTH_MU_M3_S2:g}, got {p.mu_m3_s2!r}"
+        )
+    if p.eccentricity != 0.0:
+        raise ValueError(
+            f"under J2 or drag O starts on a circular orbit: eccentricity must be 0, got {p.eccentricity!r}"
+        )
+    lowest = p.altitude_m - max(p.rest_lengths_m)
+    if p.drag and lowest < MIN_DRAG_ALTITUDE_M:
+        raise ValueError(
+            f"altitude_m = {p.altitude_m:.6g} m puts the lowest body {lowest / 1e3:.4g} km up; under drag "
+            f"every body must fly at least {MIN_DRAG_ALTITUDE_M / 1e3:g} km up (altitude_m >= "
+            f"{MIN_DRAG_ALTITUDE_M + max(p.rest_lengths_m):.6g} m)"
+        )
 
 
 class DimensionlessGroups(eqx.Module):

@@ -34,6 +34,7 @@ from ..physics.dynamics import (
 )
 from ..physics.initial import normal_axis
 from ..physics.jacobi import jacobi_integral
+from ..physics.local_frame import orbiting_vector_field
 from ..physics.orbit import mean_of_true, true_anomaly
 from ..physics.params import DimensionlessGroups, FormationParams
 from ..physics.reel import ReelSchedule
@@ -66,7 +67,8 @@ class Trajectory(eqx.Module):
     ``rest_length_m`` (n, 2) each tether's rest length over time, m, and ``reel_rate_m_s``
     (n, 2) its rate, m/s (a reel, docs/model.md §11; constant and 0 without one);
     ``thrust_N`` (n, 2, 3) the thrust on S1 and S2 in the orbital frame, N (docs/model.md §12;
-    0 without thrust);
+    0 without thrust); ``orbit_position_m``, ``orbit_velocity_m_s`` (n, 3): O's inertial state
+    under J2 or drag (§13, the Earth's axis along z; ``None`` on a Kepler orbit);
     ``situation``; ``model`` ("full" or "reduced": a reduced run fills S0 = 0 and S2 = -S1);
     ``eccentricity`` and ``true_anomaly0_rad``: O's orbit and where on it the run started
     (docs/model.md §9); ``options``: the run's `RunOptions`, every setting resolved
@@ -91,6 +93,8 @@ class Trajectory(eqx.Module):
     rest_length_m: Float[Array, "n 2"] | None = None
     reel_rate_m_s: Float[Array, "n 2"] | None = None
     thrust_N: Float[Array, "n 2 3"] | None = None
+    orbit_position_m: Float[Array, "n 3"] | None = None
+    orbit_velocity_m_s: Float[Array, "n 3"] | None = None
 
     @property
     def true_anomaly(self) -> Float[Array, " n"]:
@@ -180,10 +184,12 @@ class Trajectory(eqx.Module):
 
     def jacobi_m2_s2(self, params: FormationParams) -> Float[Array, " n"]:
         """Jacobi integral per unit mass (docs/model.md §6), m^2/s^2; NaN on an eccentric
-        orbit, which has none (§9). With a reel it changes by the reel's work: ``m1 dJ/dt``
+        orbit, which has none (§9), and under J2 or drag (§13.4). With a reel it changes by the reel's work: ``m1 dJ/dt``
         is minus the total `reel_power_W` (§11); with thrust, plus the total `thrust_power_W` (§12)."""
         L0, W = params.length_unit_m, params.orbit_rate_rad_s
         y = jnp.stack([self.positions_m / L0, self.velocities_m_s / (L0 * W)], axis=1)
+        if self.orbit_position_m is not None:  # J2 and drag: none is conserved (§13.4)
+            return jnp.full(self.t_s.shape, jnp.nan)
         if self.options is not None and self.options.beads:  # tethers with mass (§10)
             return graph_jacobi(y, run_model(params, self.situation, self.options)) * (W * L0) ** 2
         if self.options is not None and self.options.reel is not None:  # the lengths of each sample (§11)
@@ -219,6 +225,8 @@ def solve(
         field = reduced_vector_field
     elif model.tension_law is not None:
         field, state = reeled_vector_field, (y0, jnp.stack([model.tension_law.start] * 2))
+    elif model.environment is not None:
+        field, state = orbiting_vector_field, (y0, model.environment.orbit0)
     else:
         field = full_vector_field if model.graph is None else graph_vector_field
     saveat = diffrax.SaveAt(ts=jnp.linspace(0.0, tau1, n_save))
@@ -230,8 +238,9 @@ def solve(
 
 
 def _run(record: RunRecord, theta0, omega_ratio, n_save):
-    """Validate the start, solve in the L0 unit and return ``(solution, full states, rest
-    lengths)``: the lengths (n, 2) in units of ``L0`` under a tension law (§11.4), else ``None``."""
+    """Validate the start, solve in the L0 unit and return ``(solution, full states, extra)``:
+    the rest lengths (n, 2) in units of ``L0`` under a tension law (§11.4), O's inertial states
+    (n, 2, 3) under J2 or drag (§13), else ``None``."""
     theta0 = check_finite("theta0", theta0)
     omega_ratio = check_spin("omega_ratio", omega_ratio)
     n_save = (
@@ -249,7 +258,7 @@ def _run(record: RunRecord, theta0, omega_ratio, n_save):
     sol = solve(record.model, y0, jnp.asarray(record.tau1), n_save, record.solve, reduced=record.reduced)
     _, ys = saved(sol)
     lengths = None
-    if record.model.tension_law is not None:
+    if record.model.tension_law is not None or record.model.environment is not None:
         ys, lengths = ys
     ys = reduced_to_full(ys, record.situation) if record.reduced else ys
     return sol, ys, lengths
@@ -283,7 +292,9 @@ def simulate(
     - ``n_save``: evenly spaced samples (default 400 per orbit, endpoints included).
     """
     record = resolve_diffrax(params, situation, options, settings, defaults=DEFAULTS, time_varying=True)
-    sol, ys, lengths = _run(record, theta0, omega_ratio, n_save)
+    sol, ys, extra = _run(record, theta0, omega_ratio, n_save)
+    lengths = extra if record.model.tension_law is not None else None
+    orbit = extra if record.model.environment is not None else None
     L0, W = params.length_unit_m, params.orbit_rate_rad_s
     t_s = saved(sol)[0] / W
     reel = record.options.reel
@@ -312,6 +323,8 @@ def simulate(
         rest_length_m=rest,
         reel_rate_m_s=rate,
         thrust_N=thrust_vectors(record.options.thrust, ys[:, 0], t_s, record.situation),
+        orbit_position_m=None if orbit is None else orbit[:, 0] * L0,
+        orbit_velocity_m_s=None if orbit is None else orbit[:, 1] * (L0 * W),
         **body_graph(params, record.model),
     )
 

@@ -9,7 +9,9 @@ observables, Jacobi integral and the maps to and from the full ``(2, 3, 3)`` sta
   situation's plane (situation 1, or the ideal constraint);
 - `held_pair_layout`: with the mother held and the ideal constraint, S1 and S2 as two
   independent reduced problems (docs/model.md §5), exact;
-- `graph_layout`: tethers with mass, every body of the formation's graph (docs/model.md §10).
+- `graph_layout`: tethers with mass, every body of the formation's graph (docs/model.md §10);
+- `orbiting_layout`: under J2 or drag, the full model's 18 components and O's inertial
+  position and velocity, integrated with them (docs/model.md §13).
 
 `layout_for` picks the smallest exact one. `splitting_parts` builds the kicks and exact
 Coriolis flights of `ltsf_jax.solvers.stepper.splitting_step` for a layout.
@@ -35,6 +37,7 @@ from ..physics.dynamics import (
     stack_full,
 )
 from ..physics.jacobi import jacobi_components, reduced_jacobi_components
+from ..physics.local_frame import orbiting_field_components
 from ..physics.tether import in_dtype_of
 from .backend import OwnBuffer
 from .elementary import arctan2
@@ -258,6 +261,29 @@ def graph_layout(model: Model, in_plane: bool) -> StateLayout:
     )
 
 
+def orbiting_layout(model: Model) -> StateLayout:
+    """The full model's 18 components then O's inertial ``R``, ``V`` (docs/model.md §13,
+    `ltsf_jax.physics.local_frame`): no reduction is exact once the frame turns out of the plane."""
+    env = model.environment
+    assert env is not None, "orbiting_layout needs a model with an environment"
+    full = full_layout(model)
+    start = tuple(env.orbit0.reshape(-1))
+
+    def state(y0):
+        c = full_components(y0)
+        return c + tuple(jnp.zeros_like(c[0]) + u for u in start)
+
+    return StateLayout(
+        orbiting_field_components,
+        lambda tau, c: full.observe(tau, c[:18]),
+        lambda tau, c: full.jacobi(tau, c[:18]),  # NaN: nothing is conserved (§13.4)
+        state,
+        tuple(range(9, 18)) + (21, 22, 23),
+        {i: i + 9 for i in range(9)} | {18: 21, 19: 22, 20: 23},
+        full=lambda c: stack_full(c[:18]),
+    )
+
+
 def layout_for(model: Model, *, reduce_held: bool, reduce_plane: bool, stacked: bool) -> StateLayout:
     """The layout for ``model``; ``stacked``: one ``(n_state,)`` array instead of a tuple.
 
@@ -265,7 +291,9 @@ def layout_for(model: Model, *, reduce_held: bool, reduce_plane: bool, stacked: 
     for one unbatched run the stacked array keeps the kernels few (`benchmarks/README.md`).
     """
     ideal = model.control == "ideal" or model.situation.suppressed_axis is None
-    if model.graph is not None:
+    if model.environment is not None:
+        layout = orbiting_layout(model)
+    elif model.graph is not None:
         layout = graph_layout(model, in_plane=reduce_plane and ideal)
     elif reduce_held and model.mother_held and ideal:
         layout = held_pair_layout(model)

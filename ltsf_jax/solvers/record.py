@@ -30,6 +30,7 @@ import numpy as np
 
 from ..core.validation import check_choice, require_float64
 from ..physics.dynamics import Model, make_model, require_symmetric
+from ..physics.environment import environment_of
 from ..physics.graph import Graph, bead_chain
 from ..physics.initial import Start
 from ..physics.params import DimensionlessGroups, FormationParams
@@ -140,6 +141,11 @@ def check_solver(model: Model, settings: LoopSettings) -> None:
             "frame's constant rate, which varies on an eccentric orbit (docs/model.md §9); "
             f"use an adaptive solver, one of {tuple(ADAPTIVE_SOLVERS)}"
         )
+    if model.environment is not None and (settings.fixed_step or settings.dtype == "float32"):
+        raise ValueError(
+            "J2 and drag (docs/model.md §13) run in the batched loop with an adaptive solver in float64: "
+            f"use solver one of {tuple(ADAPTIVE_SOLVERS)} and dtype='float64'"
+        )
     if model.reel is not None and (settings.fixed_step or settings.dtype == "float32"):
         raise ValueError(
             "a reel (docs/model.md §11) runs in the batched loop with an adaptive solver in float64: use "
@@ -227,6 +233,7 @@ def run_model(
         reel=run_reel(params, options.reel) if isinstance(options.reel, ReelSchedule) else None,
         thrust=None if options.thrust is None else run_thrust(params, options.thrust),
         tension_law=run_tension_law(params, options.reel) if isinstance(options.reel, TensionLaw) else None,
+        environment=environment_of(params),
     )
     if options.model == "reduced":
         require_symmetric(model, "model='reduced'", "its 4 states are S1's, with S2 its mirror image")
