@@ -58,6 +58,8 @@ _PUBLIC = {  # name -> the module (below this package) that defines it
     "Model": "physics.dynamics",
     "full_vector_field": "physics.dynamics",
     "jacobi_integral": "physics.jacobi",
+    "ExponentialAtmosphere": "physics.atmosphere",
+    "Msis": "physics.atmosphere",
     "make_model": "physics.dynamics",
     "reduced_vector_field": "physics.dynamics",
     "true_anomaly": "physics.orbit",
@@ -145,6 +147,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .control import pwpf
     from .interface import plotting
     from .interface.explorer import Explorer, explore
+    from .physics.atmosphere import ExponentialAtmosphere, Msis
     from .physics.dynamics import Model, full_vector_field, make_model, reduced_vector_field
     from .physics.initial import initial_full, initial_reduced
     from .physics.jacobi import jacobi_integral

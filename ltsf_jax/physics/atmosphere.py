@@ -159,7 +159,9 @@ class Msis(eqx.Module):
         ``(..., 3)``) and times after the epoch (s), all broadcast: plain NumPy, outside JAX."""
         pymsis = require_pymsis()
         h, R, t = np.broadcast_arrays(
-            np.asarray(altitude_m, float)[..., None], np.asarray(position_m, float), np.asarray(t_s, float)[..., None]
+            np.asarray(altitude_m, float)[..., None],
+            np.asarray(position_m, float),
+            np.asarray(t_s, float)[..., None],
         )
         h, t = h[..., 0].ravel(), t[..., 0].ravel()
         R = R.reshape(-1, 3)
@@ -186,7 +188,13 @@ class Msis(eqx.Module):
 
     def describe(self) -> dict:
         """The atmosphere as plain JSON types (a dataset attribute, read back by `atmosphere_of`)."""
-        return {"model": "nrlmsis", "epoch_utc": self.epoch_utc, "f107": self.f107, "f107a": self.f107a, "ap": self.ap}
+        return {
+            "model": "nrlmsis",
+            "epoch_utc": self.epoch_utc,
+            "f107": self.f107,
+            "f107a": self.f107a,
+            "ap": self.ap,
+        }
 
 
 def callback_density(model: Msis, h, R, t):

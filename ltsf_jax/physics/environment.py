@@ -43,7 +43,7 @@ class Environment(eqx.Module):
     mu: Float[Array, ""]
     j2: Float[Array, ""]
     earth_radius: Float[Array, ""]
-    ballistic: Float[Array, "3"]
+    ballistic: Float[Array, 3]
     ballistic_orbit: Float[Array, ""]
     earth_rate: Float[Array, ""]
     orbit0: Float[Array, "2 3"]

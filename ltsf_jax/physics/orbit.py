@@ -111,7 +111,11 @@ SECTION_NEEDS_CIRCULAR = (
 
 def require_circular(params, entry: str, why: str = SECTION_NEEDS_CIRCULAR) -> None:
     """Refuse an eccentric orbit (``params.eccentricity > 0``): ``entry`` needs a circular one,
-    because ``why``."""
+    because ``why``; and O's orbit under J2 or drag (docs/model.md §13), which is not one."""
+    if getattr(params, "perturbed", False):
+        raise ValueError(
+            f"{entry} needs a circular Kepler orbit, and J2 or drag (docs/model.md §13) perturb it: {why}"
+        )
     if params.eccentricity != 0.0:
         raise ValueError(
             f"{entry} needs a circular orbit (eccentricity 0), got eccentricity={params.eccentricity!r}: "

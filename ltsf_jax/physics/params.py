@@ -326,7 +326,8 @@ def check_environment(p: FormationParams) -> None:
         return
     if p.mu_m3_s2 != EARTH_MU_M3_S2:
         raise ValueError(
-            f"J2 and drag are the Earth's: mu_m3_s2 must be the Earth's {EARTH_MU_M3_S2:g}, got {p.mu_m3_s2!r}"
+            f"J2 and drag are the Earth's: mu_m3_s2 must be the Earth's {EARTH_MU_M3_S2:g}, "
+            f"got {p.mu_m3_s2!r}"
         )
     if p.eccentricity != 0.0:
         raise ValueError(

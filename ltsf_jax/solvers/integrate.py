@@ -184,8 +184,9 @@ class Trajectory(eqx.Module):
 
     def jacobi_m2_s2(self, params: FormationParams) -> Float[Array, " n"]:
         """Jacobi integral per unit mass (docs/model.md §6), m^2/s^2; NaN on an eccentric
-        orbit, which has none (§9), and under J2 or drag (§13.4). With a reel it changes by the reel's work: ``m1 dJ/dt``
-        is minus the total `reel_power_W` (§11); with thrust, plus the total `thrust_power_W` (§12)."""
+        orbit, which has none (§9), and under J2 or drag (§13.4). With a reel it changes by the
+        reel's work: ``m1 dJ/dt`` is minus the total `reel_power_W` (§11); with thrust, plus the
+        total `thrust_power_W` (§12)."""
         L0, W = params.length_unit_m, params.orbit_rate_rad_s
         y = jnp.stack([self.positions_m / L0, self.velocities_m_s / (L0 * W)], axis=1)
         if self.orbit_position_m is not None:  # J2 and drag: none is conserved (§13.4)
@@ -291,7 +292,9 @@ def simulate(
       ``L0`` and ``Omega L0``), a budget of `default_max_steps`.
     - ``n_save``: evenly spaced samples (default 400 per orbit, endpoints included).
     """
-    record = resolve_diffrax(params, situation, options, settings, defaults=DEFAULTS, time_varying=True)
+    record = resolve_diffrax(
+        params, situation, options, settings, defaults=DEFAULTS, time_varying=True, environment=True
+    )
     sol, ys, extra = _run(record, theta0, omega_ratio, n_save)
     lengths = extra if record.model.tension_law is not None else None
     orbit = extra if record.model.environment is not None else None

@@ -416,13 +416,15 @@ def resolve_diffrax(
     horizon_orbits: float | None = None,
     budget: int = 1,
     time_varying: bool = False,
+    environment: bool = False,
 ) -> RunRecord:
     """The `RunRecord` of diffrax solves: the entry point's ``defaults`` for the fields left
     ``None``, the model, and the `SolveConfig` whose step budget (``max_steps=None``) is
     ``budget`` times `default_max_steps` of ``horizon_orbits`` (default the run's
     horizon), grown for the fastest tether. ``force``: as in `resolve_loop`. ``time_varying``:
     the entry point integrates a field that varies in time (a reel or thrust, docs/model.md §11,
-    §12); the others, whose maps assume an autonomous field, refuse them.
+    §12); the others, whose maps assume an autonomous field, refuse them. ``environment``: the
+    entry point integrates O's orbit with the bodies (J2 and drag, §13); the others refuse them.
     """
     options = merge_options(options, settings).replace(**(force or {})).with_defaults(**defaults)
     if options.early_exit:
@@ -434,6 +436,12 @@ def resolve_diffrax(
         raise ValueError(
             f"the field varies in time with {' and '.join(time_varying_settings(options))} (docs/model.md "
             "§11, §12), and this analysis assumes an autonomous field: use simulate"
+        )
+    if getattr(params, "perturbed", False) and not environment:
+        raise ValueError(
+            "J2 or drag (docs/model.md §13) make the field vary from orbit to orbit (O's orbit decays, its "
+            "plane turns), and this analysis assumes an autonomous or periodic one: use simulate, or the "
+            "batched loop's diagnose, sweep and critical values"
         )
     sit = get_situation(situation)
     model = run_model(params, sit, options)

@@ -23,7 +23,7 @@ import xarray as xr
 from ..analyses import schema
 from ..analyses.adaptive import Refinement, as_refinement
 from ..core.validation import MAX_SPIN_RATIO, check_fraction, check_grid, check_int
-from ..physics.params import FormationParams
+from ..physics.params import ENVIRONMENT, FormationParams
 from ..physics.situations import get_situation
 from ..solvers.options import RunOptions
 from ..solvers.record import RunRecord, on_host, resolve_loop
@@ -36,7 +36,12 @@ PARAM_ALIASES = {
     "Omega": "orbit_rate_rad_s",
     "mu": "mu_m3_s2",
 }
-PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(FormationParams))
+PARAM_FIELDS = tuple(
+    f.name
+    for f in dataclasses.fields(FormationParams)
+    if f.name not in ENVIRONMENT and f.name not in ("drag_area_m2", "drag_coefficient")
+)
+"""The fields a parameter axis may sweep: the formation's numbers, not the environment's (§13)."""
 
 
 def default_store_chunk(runs: int) -> int:
@@ -120,6 +125,11 @@ class SweepSpec:
                 )
             refinement.stride((th.size, om.size))
         axes = []
+        if param_axes and params.perturbed:
+            raise ValueError(
+                "parameter axes need a Kepler frame (each lane carries one rho and kappa); under J2 or drag "
+                "(docs/model.md §13) O's orbit is integrated once per parameter point: one sweep per value"
+            )
         if param_axes and params.ratios is not None:
             raise ValueError(
                 "parameter axes need equal bodies and tethers (each lane carries one rho and kappa); for an "
