@@ -26,9 +26,16 @@ from scipy.optimize import brentq
 
 import ltsf_jax as lj
 from ltsf_jax.physics.dynamics import full_vector_field
-from ltsf_jax.physics.orbit import eccentric_anomaly, frame_motion, kepler_iterations, mean_of_true, true_anomaly
+from ltsf_jax.physics.orbit import (
+    eccentric_anomaly,
+    frame_motion,
+    kepler_iterations,
+    mean_of_true,
+    true_anomaly,
+)
+from ltsf_jax.solvers.assembly import run_model
 from ltsf_jax.solvers.integrate import solve
-from ltsf_jax.solvers.record import run_model, solve_config
+from ltsf_jax.solvers.record import solve_config
 
 P = lj.FormationParams()
 MU, N = P.mu_m3_s2, P.orbit_rate_rad_s

@@ -18,8 +18,8 @@ from ltsf_jax.physics.dynamics import full_field_components
 from ltsf_jax.physics.environment import orbit_start
 from ltsf_jax.physics.local_frame import orbiting_field_components
 from ltsf_jax.physics.situations import get_situation
+from ltsf_jax.solvers.assembly import run_model
 from ltsf_jax.solvers.options import RunOptions
-from ltsf_jax.solvers.record import run_model
 
 MU, RE, J2, WE, FLAT = 3.986004418e14, 6378137.0, 1.08262668e-3, 7.292115e-5, 1.0 / 298.257223563
 ISS = math.radians(51.6)
@@ -102,14 +102,25 @@ def inertial_reference(p: lj.FormationParams, tr: lj.Trajectory, t_eval):
 
 def compare_with_inertial(p, orbits=0.15):
     tr = lj.simulate(
-        p, 1, 0.3, 0.5, orbits=orbits, mother="free", control="none", solver="dopri8", rtol=1e-12,
-        atol=1e-13, n_save=7,
+        p,
+        1,
+        0.3,
+        0.5,
+        orbits=orbits,
+        mother="free",
+        control="none",
+        solver="dopri8",
+        rtol=1e-12,
+        atol=1e-13,
+        n_save=7,
     )
     assert bool(tr.success)
     t = np.asarray(tr.t_s)
     R_ref, q_ref = inertial_reference(p, tr, t)
     R, V = np.asarray(tr.orbit_position_m), np.asarray(tr.orbit_velocity_m_s)
-    q = np.stack([np.asarray(tr.positions_m[k]) @ frame_of(R[k], V[k], np.zeros(3))[0].T for k in range(len(t))])
+    q = np.stack(
+        [np.asarray(tr.positions_m[k]) @ frame_of(R[k], V[k], np.zeros(3))[0].T for k in range(len(t))]
+    )
     return tr, np.abs(R - R_ref).max(), np.abs(q - q_ref).max()
 
 
@@ -133,7 +144,14 @@ def test_against_an_inertial_integration(case):
     tr, err_O, err_bodies = compare_with_inertial(p)
     assert err_O < 1e-5 and err_bodies < 1e-5, (err_O, err_bodies)  # m
     kepler = lj.simulate(
-        lj.FormationParams.at_altitude(altitude), 1, 0.3, 0.5, orbits=0.15, mother="free", control="none", n_save=7
+        lj.FormationParams.at_altitude(altitude),
+        1,
+        0.3,
+        0.5,
+        orbits=0.15,
+        mother="free",
+        control="none",
+        n_save=7,
     )
     assert np.abs(np.asarray(kepler.positions_m - tr.positions_m)).max() > 1.0  # J2 and drag act: metres
 
@@ -148,17 +166,26 @@ def test_off_is_todays_model():
     model = run_model(p, get_situation(1), RunOptions(mother="free", control="none"))
     env = model.environment
     zero = eqx.tree_at(lambda e: (e.j2, e.ballistic, e.ballistic_orbit), env, (0.0, 0.0 * env.ballistic, 0.0))
-    zero = eqx.tree_at(lambda e: e.orbit0, zero, orbit_start(zero, model.rho, 0.9, 0.4))  # circular: speed rho
+    zero = eqx.tree_at(
+        lambda e: e.orbit0, zero, orbit_start(zero, model.rho, 0.9, 0.4)
+    )  # circular: speed rho
     model = eqx.tree_at(lambda m: m.environment, model, zero)
     c = tuple(jnp.asarray(u) for u in np.random.default_rng(0).normal(size=18))
     kepler = full_field_components(0.0, c, model)
     local = orbiting_field_components(0.0, c + tuple(zero.orbit0.reshape(-1)), model)
-    assert max(abs(float(x - y)) for x, y in zip(kepler, local[:18])) < 1e-12 * max(abs(float(x)) for x in kepler)
+    assert max(abs(float(x - y)) for x, y in zip(kepler, local[:18])) < 1e-12 * max(
+        abs(float(x)) for x in kepler
+    )
 
 
 def test_exponential_atmosphere_is_its_closed_form():
     """Vallado's bands typed out here (base km, kg/m^3, scale height km), at their bases and inside."""
-    rows = {(250, 7.248e-11, 45.546), (300, 2.418e-11, 53.628), (400, 3.725e-12, 58.515), (600, 1.454e-13, 71.835)}
+    rows = {
+        (250, 7.248e-11, 45.546),
+        (300, 2.418e-11, 53.628),
+        (400, 3.725e-12, 58.515),
+        (600, 1.454e-13, 71.835),
+    }
     atmosphere = ExponentialAtmosphere()
     for base, rho, scale in rows:
         for dh in (0.0, 17.3, 49.9):
@@ -204,7 +231,9 @@ def test_missing_extra_and_bad_input(monkeypatch):
 def test_loop_against_simulate_and_refusals():
     """The batched loop (sweeps, critical values) integrates O with the bodies as `simulate`
     does; the autonomous analyses refuse; nothing is conserved (NaN Jacobi)."""
-    p = lj.FormationParams.at_altitude(320e3, j2=True, inclination_rad=ISS, drag_area_m2=(400.0, 200.0, 800.0))
+    p = lj.FormationParams.at_altitude(
+        320e3, j2=True, inclination_rad=ISS, drag_area_m2=(400.0, 200.0, 800.0)
+    )
     tr = lj.simulate(p, 1, 0.3, 0.5, orbits=0.5, rtol=1e-10, atol=1e-11)
     d = lj.diagnose(p, 1, 0.3, 0.5, orbits=0.5, rtol=1e-10, atol=1e-11)
     np.testing.assert_allclose(

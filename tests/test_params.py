@@ -99,7 +99,7 @@ def test_repr_shows_every_value():
     text = repr(p)
     for f in ("mass_kg=20000.0", "rest_length_m=10000.0", "axial_stiffness_N=2000000.0", "orbit_rate_rad_s=0.00109", "mu_m3_s2="):
         assert f in text, text
-    assert eval(text, {"FormationParams": lj.FormationParams}) == p
+    assert eval(text, {"FormationParams": lj.FormationParams, "ExponentialAtmosphere": lj.ExponentialAtmosphere}) == p
     assert "rtol=None" in repr(lj.RunOptions()) and "orbits=10.0" in repr(lj.RunOptions())
 
 

@@ -18,6 +18,7 @@ import numpy as np
 import xarray as xr
 
 from ..core.version import __version__
+from ..physics.atmosphere import ExponentialAtmosphere, Msis, atmosphere_of
 from ..physics.params import FormationParams
 from ..physics.reel import ReelSchedule
 from ..solvers.diagnostics import SolveStatus
@@ -159,11 +160,8 @@ def attributes(
     JSON types, so that they read back from zarr unchanged."""
     swept = {name for name, _ in param_axes}
     params, o = record.params, record.options
-    value = lambda v: (
-        [float(u) for u in v] if isinstance(v, tuple) else float(v)
-    )  # one per body or tether (§9.2), or one
     out = {
-        f"param_{f.name}": value(getattr(params, f.name))
+        f"param_{f.name}": param_attr(getattr(params, f.name))
         for f in dataclasses.fields(params)
         if f.name not in swept
     }
@@ -197,6 +195,28 @@ def attributes(
         | (refinement or {"adaptive": 0})
         | ({"reel": reel_attr(o.reel)} if isinstance(o.reel, ReelSchedule) else {})
     )
+
+
+def param_attr(value):
+    """A parameter as plain JSON types: one number, one per body or tether (§9.2), a flag (J2) as
+    0 or 1, an atmosphere as the JSON text of its settings (§13.2, read back by `map_settings`)."""
+    if isinstance(value, tuple):
+        return [float(u) for u in value]
+    if isinstance(value, (bool, np.bool_)):
+        return int(value)
+    if isinstance(value, (ExponentialAtmosphere, Msis)):
+        return json.dumps(value.describe())
+    return float(value)
+
+
+def read_param(name: str, value):
+    """A parameter attribute written by `param_attr`, back as the `FormationParams` field ``name``
+    takes it (parsed, never evaluated)."""
+    if name == "atmosphere":
+        return atmosphere_of(json.loads(value))
+    if name == "j2":
+        return bool(value)
+    return tuple(float(u) for u in value) if isinstance(value, (list, tuple, np.ndarray)) else float(value)
 
 
 def reel_attr(reel: ReelSchedule) -> str:
@@ -267,10 +287,9 @@ def map_settings(ds, who: str) -> MapSettings:
             f"{ds['motion'].dims} (a paired or parameter sweep)"
         )
     attrs = ds.attrs
-    per = lambda v: tuple(float(u) for u in v) if isinstance(v, (list, tuple, np.ndarray)) else float(v)
     fields = {f.name for f in dataclasses.fields(FormationParams)}
     stored: dict[str, Any] = {
-        k[6:]: per(v) for k, v in attrs.items() if k.startswith("param_") and k[6:] in fields
+        k[6:]: read_param(k[6:], v) for k, v in attrs.items() if k.startswith("param_") and k[6:] in fields
     }
     params = FormationParams(**stored)
     kw = {name: attrs[name] for name in OPTION_ATTRS if name in attrs}

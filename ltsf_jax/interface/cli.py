@@ -21,6 +21,7 @@ import threading
 
 from ..core import validation
 from .commands import Saved, domain, simulate, table
+from .environment_flags import add_environment_flags
 from .flags import (
     add_class_flags,
     add_reel_flags,
@@ -57,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_run_flags(p)
     add_tether_flags(p)
+    add_environment_flags(p)
     add_reel_flags(p)
     p.add_argument(
         "--theta0",
@@ -159,6 +161,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--prestretch", action="store_true", help="start at the static equilibrium length")
     add_tether_flags(p)
+    add_environment_flags(p)
     add_reel_flags(p, thrust=True)
     p.add_argument(
         "--plot", help="write trajectory, distances and spin rate to this figure file (.png, .pdf, .svg, ...)"
@@ -186,6 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_run_flags(p)
     add_tether_flags(p)
+    add_environment_flags(p)
     add_reel_flags(p)
     add_class_flags(p)
     p.add_argument(

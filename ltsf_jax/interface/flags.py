@@ -358,8 +358,9 @@ def params_of(args):
     """The `ltsf_jax.FormationParams` of the formation flags."""
     # imported after parsing: `ltsf --help` and argument errors answer without loading JAX
     from ..physics.params import FormationParams
+    from .environment_flags import environment_fields
 
-    return FormationParams(
+    fields = dict(
         mass_kg=args.mass_kg,
         rest_length_m=args.rest_length_m,
         axial_stiffness_N=args.axial_stiffness_N,
@@ -367,6 +368,7 @@ def params_of(args):
         eccentricity=args.eccentricity,
         tether_mass_kg=args.tether_mass_kg,  # `add_tether_flags` (docs/model.md §10)
     )
+    return FormationParams(**(fields | environment_fields(args)))  # J2 and drag (§13)
 
 
 def options_of(args, **extra):

@@ -103,7 +103,7 @@ class ExponentialAtmosphere(eqx.Module):
 def require_pymsis():
     """The ``pymsis`` module, or a one-line ``ImportError`` saying which extra to install."""
     try:
-        import pymsis
+        import pymsis  # the optional extra: imported where an NRLMSIS atmosphere is asked for
     except ImportError:
         raise ImportError(MSIS_EXTRA) from None
     return pymsis

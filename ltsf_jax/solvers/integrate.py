@@ -41,8 +41,9 @@ from ..physics.reel import ReelSchedule
 from ..physics.reeled import reel_law_rates, reeled_vector_field
 from ..physics.situations import Situation
 from ..physics.thrust import ThrustSchedule, push_components
+from .assembly import run_model
 from .options import RunOptions
-from .record import RunRecord, resolve_diffrax, resolved_field, run_model
+from .record import RunRecord, resolve_diffrax, resolved_field
 from .solve import SolveConfig, saved
 
 SAVES_PER_ORBIT = 400
