@@ -58,6 +58,13 @@ def equilibrium(p: lj.FormationParams, orbits: float) -> dict:
     )
 
 
+def cell(b) -> str:
+    """A critical value as a table cell: the value, or a fragmented fringe's onset interval."""
+    if b.fragmented:
+        return f"fragmented [{b.interval[0]:.4f}, {b.interval[1]:.4f}]"
+    return "none" if math.isnan(b.value) else f"{b.value:.4f}"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--orbits", type=float, default=10.0)
@@ -76,7 +83,7 @@ def main(argv=None):
             row = dict(km=km, name=name, **equilibrium(p, args.orbits))
             if not args.no_critical:
                 c = lj.critical_values(p, 1, orbits=args.orbits, theta0=0.0, sign=-1)
-                row |= dict(pendulum=c.pendulum_limit, spinning=c.spinning_onset)
+                row |= dict(pendulum=cell(c.pendulum), spinning=cell(c.spinning))
             rows.append(row)
             print(f"{km:g} km, {name}: {time.perf_counter() - t:.0f} s", file=sys.stderr, flush=True)
     print(
@@ -87,7 +94,7 @@ def main(argv=None):
           "pendulum limit | spinning onset |")
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
-        crit = (f"{r['pendulum']:.4f} | {r['spinning']:.4f}" if "pendulum" in r else "– | –")
+        crit = f"{r['pendulum']} | {r['spinning']}" if "pendulum" in r else "– | –"
         drop = "–" if math.isnan(r["drop"]) else f"{r['drop']:.1f}"
         print(f"| {r['km']:g} km | {r['name']} | {1e3 * r['tilt']:+.4f} | [{1e3 * r['tilt_lo']:+.3f}, "
               f"{1e3 * r['tilt_hi']:+.3f}] | {r['strain']:.5e} | {drop} | {crit} |" + ("" if r["ok"] else " failed"))

@@ -13,6 +13,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import ltsf_jax as lj
+from ltsf_jax.analyses.schema import map_settings
 from ltsf_jax.physics.atmosphere import ExponentialAtmosphere, Msis, altitude_m
 from ltsf_jax.physics.dynamics import full_field_components
 from ltsf_jax.physics.environment import orbit_start
@@ -228,18 +229,24 @@ def test_missing_extra_and_bad_input(monkeypatch):
         lj.FormationParams.at_altitude(105e3, drag_area_m2=1.0)
 
 
-def test_loop_against_simulate_and_refusals():
-    """The batched loop (sweeps, critical values) integrates O with the bodies as `simulate`
-    does; the autonomous analyses refuse; nothing is conserved (NaN Jacobi)."""
+def test_sweep_against_simulate_and_refusals():
+    """A sweep (the batched loop, as the critical values run it) integrates O with the bodies as
+    `simulate` does, and its attributes give the environment back; the autonomous analyses
+    refuse; nothing is conserved (NaN Jacobi)."""
     p = lj.FormationParams.at_altitude(
         320e3, j2=True, inclination_rad=ISS, drag_area_m2=(400.0, 200.0, 800.0)
     )
-    tr = lj.simulate(p, 1, 0.3, 0.5, orbits=0.5, rtol=1e-10, atol=1e-11)
-    d = lj.diagnose(p, 1, 0.3, 0.5, orbits=0.5, rtol=1e-10, atol=1e-11)
+    starts = dict(orbits=0.2, rtol=1e-10, atol=1e-11)
+    tr = lj.simulate(p, 1, 0.3, 0.5, **starts)
+    ds = lj.sweep(p, 1, np.array([0.3]), np.array([0.5, 1.0]), progress=False, **starts)
     np.testing.assert_allclose(
-        np.asarray(d.final_position) * p.rest_length_m, np.asarray(tr.positions_m[-1]), rtol=0, atol=1e-3
-    )
-    assert np.isnan(np.asarray(tr.jacobi_m2_s2(p))).all() and np.isnan(float(d.jacobi_drift))
+        np.asarray(ds["final_position"][0, 0]) * p.rest_length_m,
+        np.asarray(tr.positions_m[-1]),
+        rtol=0,
+        atol=1e-3,
+    )  # m; measured 2e-6
+    assert map_settings(ds, "test").params == p
+    assert np.isnan(np.asarray(tr.jacobi_m2_s2(p))).all() and np.isnan(ds["jacobi_drift"].values).all()
     with pytest.raises(ValueError, match="J2 or drag"):
         lj.poincare_map(p, 1, 0.3, 0.5)
     with pytest.raises(ValueError, match="float64"):

@@ -171,6 +171,12 @@ def simulate(args):
     worked = [name for name in ("reel", "thrust") if getattr(options, name) is not None]
     if params.eccentricity != 0.0:
         print("  Jacobi integral: none on an eccentric orbit (docs/model.md §9)")
+    elif traj.orbit_position_m is not None:
+        r = np.linalg.norm(np.asarray(traj.orbit_position_m), axis=1)
+        print(
+            f"  Jacobi integral: none under J2 or drag (docs/model.md §13.4); O's radius changed by "
+            f"{r[-1] - r[0]:+.1f} m"
+        )
     elif worked:
         print(
             f"  Jacobi integral: changed by {(J[-1] - J[0]) / abs(J[0]):+.3e} of J(0), the "
