@@ -251,3 +251,16 @@ def test_sweep_against_simulate_and_refusals():
         lj.poincare_map(p, 1, 0.3, 0.5)
     with pytest.raises(ValueError, match="float64"):
         lj.diagnose(p, 1, 0.3, 0.5, dtype="float32")
+
+
+def test_command_line(capsys):
+    """``ltsf simulate`` with the environment's flags; a bad value refused naming its flag's field."""
+    from ltsf_jax.interface import cli
+
+    assert cli.main(["simulate", "--orbits", "0.01", "--altitude-km", "400", "--j2", "--drag-area-m2", "20"]) == 0
+    assert "none under J2 or drag" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        cli.main(["simulate", "--drag-area-m2", "1,-1,1"])
+    assert "drag_area_m2" in capsys.readouterr().err
+    assert cli.main(["simulate", "--orbits", "0.01", "--altitude-km", "105", "--drag-area-m2", "1"]) == 2
+    assert "altitude_m" in capsys.readouterr().err
