@@ -257,10 +257,49 @@ def test_command_line(capsys):
     """``ltsf simulate`` with the environment's flags; a bad value refused naming its flag's field."""
     from ltsf_jax.interface import cli
 
-    assert cli.main(["simulate", "--orbits", "0.01", "--altitude-km", "400", "--j2", "--drag-area-m2", "20"]) == 0
+    assert (
+        cli.main(["simulate", "--orbits", "0.01", "--altitude-km", "400", "--j2", "--drag-area-m2", "20"])
+        == 0
+    )
     assert "none under J2 or drag" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         cli.main(["simulate", "--drag-area-m2", "1,-1,1"])
     assert "drag_area_m2" in capsys.readouterr().err
     assert cli.main(["simulate", "--orbits", "0.01", "--altitude-km", "105", "--drag-area-m2", "1"]) == 2
     assert "altitude_m" in capsys.readouterr().err
+
+
+def test_frame_rate_against_finite_differences():
+    """The local frame's ``omega`` and ``omega'`` against central differences of its axes and of
+    ``omega`` along O's orbit (SciPy steps O's field, J2 and drag, by +-h)."""
+    from ltsf_jax.physics.environment import orbit_acceleration
+    from ltsf_jax.physics.local_frame import local_frame
+
+    p = lj.FormationParams.at_altitude(
+        320e3, j2=True, inclination_rad=ISS, argument_of_latitude_rad=0.8, drag_area_m2=(400.0, 0.0, 0.0)
+    )
+    env = run_model(p, get_situation(1), RunOptions()).environment
+    flow = lambda t, s: np.concatenate(
+        [s[3:], np.array(orbit_acceleration(t, tuple(s[:3]), tuple(s[3:]), env))]
+    )
+    s0, h = np.asarray(env.orbit0).reshape(-1), 1e-4  # truncation h^2/6 |omega|^3: 1.7e-9
+    frames = []
+    for t in (-h, 0.0, h):
+        s = (
+            s0
+            if t == 0.0
+            else solve_ivp(flow, (0.0, t), s0, method="DOP853", rtol=1e-13, atol=1e-12).y[:, -1]
+        )
+        f = local_frame(t, tuple(s[:3]), tuple(s[3:]), env)
+        frames.append(
+            (
+                np.array([[float(u) for u in axis] for axis in f.axes]).T,
+                np.array([float(w) for w in f.omega]),
+                f,
+            )
+        )
+    (C_m, w_m, _), (C, w, f0), (C_p, w_p, _) = frames
+    skew = C.T @ (C_p - C_m) / (2 * h)  # C^T C' = [omega]_x in the frame's components
+    np.testing.assert_allclose([skew[2, 1], skew[0, 2], skew[1, 0]], w, rtol=0, atol=1e-8)
+    np.testing.assert_allclose((w_p - w_m) / (2 * h), [float(u) for u in f0.omega_dot], rtol=0, atol=1e-8)
+    assert abs(w[2]) > 1e-4 and abs(float(f0.omega_dot[2])) > 1e-4  # the plane turns, and not evenly

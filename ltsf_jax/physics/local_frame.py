@@ -27,7 +27,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array
 
 from .dynamics import Model, full_components, full_field_components, stack_full
 from .environment import Environment, cross, dot, orbit_acceleration, perturbation
@@ -117,26 +117,3 @@ def orbiting_vector_field(tau, state: tuple, model: Model) -> tuple:
     c = full_components(y) + tuple(orbit[0]) + tuple(orbit[1])
     out = orbiting_field_components(tau, c, model)
     return stack_full(out[:18]), jnp.stack([jnp.stack(out[18:21]), jnp.stack(out[21:24])])
-
-
-def inertial_bodies(
-    tau: Float[Array, " n"], y: Float[Array, "n 2 3 3"], orbit: Float[Array, "n 2 3"], model: Model
-) -> Float[Array, "n 2 3 3"]:
-    """The bodies' inertial positions and velocities (model units) of frame states ``y`` at
-    ``tau`` with O at ``orbit``: ``R + C r`` and ``V + C (r' + omega x r)``."""
-    env = model.environment
-    assert env is not None, "inertial_bodies needs a model with an environment"
-
-    def one(tau, y, orbit):
-        R, V = tuple(orbit[0]), tuple(orbit[1])
-        frame = local_frame(tau, R, V, env)
-        out = []
-        for b in range(3):
-            r, v = tuple(y[0, b]), tuple(y[1, b])
-            spin = cross(frame.omega, r)
-            pos = tuple(a + u for a, u in zip(R, to_inertial(frame, r)))
-            vel = tuple(a + u for a, u in zip(V, to_inertial(frame, [v[i] + spin[i] for i in range(3)])))
-            out.append((jnp.stack(pos), jnp.stack(vel)))
-        return jnp.stack([jnp.stack([p for p, _ in out]), jnp.stack([w for _, w in out])])
-
-    return jax.vmap(one)(tau, y, orbit)
