@@ -243,8 +243,8 @@ def test_sweep_against_simulate_and_refusals():
         np.asarray(ds["final_position"][0, 0]) * p.rest_length_m,
         np.asarray(tr.positions_m[-1]),
         rtol=0,
-        atol=1e-3,
-    )  # m; measured 2e-6
+        atol=1e-6,
+    )  # m; measured 1.8e-9
     assert map_settings(ds, "test").params == p
     assert np.isnan(np.asarray(tr.jacobi_m2_s2(p))).all() and np.isnan(ds["jacobi_drift"].values).all()
     with pytest.raises(ValueError, match="J2 or drag"):
@@ -254,18 +254,20 @@ def test_sweep_against_simulate_and_refusals():
 
 
 def test_command_line(capsys):
-    """``ltsf simulate`` with the environment's flags; a bad value refused naming its flag's field."""
+    """The environment's flags build the parameters (``--altitude-km`` sets Omega); a bad value is
+    refused naming its field, before anything runs."""
     from ltsf_jax.interface import cli
+    from ltsf_jax.interface.flags import params_of
 
-    assert (
-        cli.main(["simulate", "--orbits", "0.01", "--altitude-km", "400", "--j2", "--drag-area-m2", "20"])
-        == 0
+    flags = ["--altitude-km", "400", "--j2", "--inclination", "0.9", "--drag-area-m2", "20,10,10"]
+    p = params_of(cli.build_parser().parse_args(["simulate", *flags]))
+    assert p == lj.FormationParams.at_altitude(
+        400e3, j2=True, inclination_rad=0.9, drag_area_m2=(20.0, 10.0, 10.0)
     )
-    assert "none under J2 or drag" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         cli.main(["simulate", "--drag-area-m2", "1,-1,1"])
     assert "drag_area_m2" in capsys.readouterr().err
-    assert cli.main(["simulate", "--orbits", "0.01", "--altitude-km", "105", "--drag-area-m2", "1"]) == 2
+    assert cli.main(["simulate", "--altitude-km", "105", "--drag-area-m2", "1"]) == 2
     assert "altitude_m" in capsys.readouterr().err
 
 
@@ -303,3 +305,13 @@ def test_frame_rate_against_finite_differences():
     np.testing.assert_allclose([skew[2, 1], skew[0, 2], skew[1, 0]], w, rtol=0, atol=1e-8)
     np.testing.assert_allclose((w_p - w_m) / (2 * h), [float(u) for u in f0.omega_dot], rtol=0, atol=1e-8)
     assert abs(w[2]) > 1e-4 and abs(float(f0.omega_dot[2])) > 1e-4  # the plane turns, and not evenly
+
+
+@pytest.mark.slow  # 1-2 min: a gradient search through the solve with O's orbit
+def test_taut_boundary_by_gradient_under_j2_and_drag():
+    """`critical_omega` (Newton on the smooth indicator, forward mode through the solve with O's
+    orbit in the state) under J2 and drag: its root sits inside the class bracket it is checked
+    against, as in the Kepler frame."""
+    p = lj.FormationParams.at_altitude(400e3, j2=True, drag_area_m2=20.0, inclination_rad=ISS)
+    r = lj.critical_omega(p, 1, orbits=1.0, theta0=0.0, sign=-1, boundaries=("spinning",))
+    assert r.spinning.converged and 1.0 < r.spinning.value < 3.0, r

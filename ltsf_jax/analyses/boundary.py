@@ -108,6 +108,7 @@ def indicator(
     sol = solve(model, y0, tau1, n_save, settings.config(), reduced=False, adjoint=diffrax.ForwardMode())
     check_choice("boundary", boundary, BOUNDARIES)
     ts, ys = saved(sol)
+    ys = ys if model.environment is None else ys[0]  # the bodies, not O's orbit (docs/model.md §13)
     alpha, rate = angle_and_rate(in_plane(ys, model.situation))
     if boundary == "pendulum":
         other = 0.5 * math.pi - jnp.abs(jnp.unwrap(alpha))

@@ -71,6 +71,11 @@ def critical_sensitivities(
     require_symmetric(
         params, "critical_sensitivities", "its derivatives are with respect to one m, L0 and EA"
     )
+    if params.perturbed:
+        raise ValueError(
+            "critical_sensitivities differentiates with respect to rho and kappa, and under J2 or drag "
+            "(docs/model.md §13) Omega and L0 also set O's integrated orbit, which it does not follow"
+        )
     search, run = split_settings(search, settings)
     record = search_record(params, situation, options, run, search, prestretch=True)
     indicator = search.indicator.for_run(record)
