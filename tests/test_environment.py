@@ -315,3 +315,30 @@ def test_taut_boundary_by_gradient_under_j2_and_drag():
     p = lj.FormationParams.at_altitude(400e3, j2=True, drag_area_m2=20.0, inclination_rad=ISS)
     r = lj.critical_omega(p, 1, orbits=1.0, theta0=0.0, sign=-1, boundaries=("spinning",))
     assert r.spinning.converged and 1.0 < r.spinning.value < 3.0, r
+
+
+def test_orbit_decay_against_king_hele():
+    """O's loss of radius over one orbit at 320 km against the first-order decay of a circular
+    orbit, ``Delta a = -(2/n)(2 pi/n) B <rho |v_air| v_air,t>`` averaged over the orbit (the air's
+    turn and the ellipsoid's altitude included)."""
+    p = lj.FormationParams.at_altitude(320e3, drag_area_m2=20.0, inclination_rad=ISS)
+    tr = lj.simulate(p, 1, 0.0, 0.0, orbits=1.0, prestretch=True, n_save=3)
+    r = np.linalg.norm(np.asarray(tr.orbit_position_m), axis=1)
+    a, n, i = p.orbit_radius_m, p.orbit_rate_rad_s, ISS
+    v = a * n
+    u = np.linspace(0.0, 2 * np.pi, 721)[:-1]
+    R = a * np.stack([np.cos(u), np.cos(i) * np.sin(u), np.sin(i) * np.sin(u)], axis=1)
+    t_hat = np.stack([-np.sin(u), np.cos(i) * np.cos(u), np.sin(i) * np.cos(u)], axis=1)
+    air = v * t_hat - np.cross([0.0, 0.0, WE], R)
+    rho = np.array([density_300_350(x) for x in R])
+    B = p.drag_coefficient * 20.0 / (2 * p.mass_kg)
+    expected = (
+        -(2 / n)
+        * (2 * np.pi / n)
+        * B
+        * np.mean(rho * np.linalg.norm(air, axis=1) * np.sum(air * t_hat, axis=1))
+    )
+    assert r[-1] - r[0] == pytest.approx(expected, rel=1e-3), (
+        r[-1] - r[0],
+        expected,
+    )  # measured 8e-5: -8.4710 m
