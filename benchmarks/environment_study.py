@@ -6,9 +6,10 @@ presenting ``--area`` m^2 (default 20) at ``C_D = 2.2`` to Vallado's exponential
 this script
 
 - runs the equilibrium (``theta0 = 0``, ``omega0 = 0``, pre-stretched, the situation's defaults)
-  for ``--orbits`` orbits (default 10) with `ltsf_jax.simulate` and prints its mean tilt
-  ``alpha`` (S1's angle from the local vertical, mrad) with its range, the mean strain of the
-  two tethers, and O's loss of altitude (m);
+  for ``--orbits`` orbits (default 10) with `ltsf_jax.simulate` and prints the mean tilt of S1
+  from the local vertical at S0 (mrad) with its range, the mean strain of the two tethers,
+  S0's drift along the track from O (km: the start puts S0 at O with O's velocity, which is not
+  the free formation's orbit) and O's loss of altitude (m);
 - finds the critical values at ``theta0 = 0``, ``omega0 < 0`` over the same horizon
   (`ltsf_jax.critical_values`, the batched loop, brackets of 1e-3).
 
@@ -45,16 +46,17 @@ def environments(area: float) -> dict:
 
 
 def equilibrium(p: lj.FormationParams, orbits: float) -> dict:
+    """The run from the equilibrium: S1's tilt from the local vertical at S0 (the frame's ``z`` is
+    O's, and S0 drifts along the track from O), the mean strain, S0's drift and O's drop."""
     tr = lj.simulate(p, 1, 0.0, 0.0, orbits=orbits, prestretch=True, n_save=int(200 * orbits) + 1)
-    alpha = np.asarray(tr.angle_rad)
-    strain = np.asarray(tr.segment_strains)
-    drop = math.nan
-    if tr.orbit_position_m is not None:
-        r = np.linalg.norm(np.asarray(tr.orbit_position_m), axis=1)
-        drop = float(r[0] - r[-1])
+    free = tr.orbit_position_m is None
+    r = np.full(len(tr.t_s), p.orbit_radius_m) if free else np.linalg.norm(np.asarray(tr.orbit_position_m), axis=1)
+    x0, z0 = np.asarray(tr.positions_m[:, 0, 0]), np.asarray(tr.positions_m[:, 0, 2])
+    tilt = np.asarray(tr.angle_rad) + np.arctan2(x0, r - z0)  # S0's vertical is turned by -x0/r from O's
     return dict(
-        ok=bool(tr.success), tilt=float(alpha.mean()), tilt_lo=float(alpha.min()), tilt_hi=float(alpha.max()),
-        strain=float(strain.mean()), drop=drop,
+        ok=bool(tr.success), tilt=float(tilt.mean()), tilt_lo=float(tilt.min()), tilt_hi=float(tilt.max()),
+        strain=float(np.asarray(tr.segment_strains).mean()), drift=float(x0[-1]),
+        drop=math.nan if free else float(r[0] - r[-1]),
     )
 
 
@@ -90,14 +92,15 @@ def main(argv=None):
         f"{datetime.date.today()}: `python benchmarks/environment_study.py --orbits {args.orbits:g} "
         f"--area {args.area:g}`, situation 1, inclination 51.6 deg, C_D 2.2, exponential atmosphere\n"
     )
-    print("| altitude | environment | mean tilt (mrad) | tilt range (mrad) | mean strain | O's drop (m) | "
-          "pendulum limit | spinning onset |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| altitude | environment | mean tilt (mrad) | tilt range (mrad) | mean strain | S0's drift (km) | "
+          "O's drop (m) | pendulum limit | spinning onset |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         crit = f"{r['pendulum']} | {r['spinning']}" if "pendulum" in r else "– | –"
         drop = "–" if math.isnan(r["drop"]) else f"{r['drop']:.1f}"
         print(f"| {r['km']:g} km | {r['name']} | {1e3 * r['tilt']:+.4f} | [{1e3 * r['tilt_lo']:+.3f}, "
-              f"{1e3 * r['tilt_hi']:+.3f}] | {r['strain']:.5e} | {drop} | {crit} |" + ("" if r["ok"] else " failed"))
+              f"{1e3 * r['tilt_hi']:+.3f}] | {r['strain']:.5e} | {r['drift'] / 1e3:+.2f} | {drop} | {crit} |"
+              + ("" if r["ok"] else " failed"))
 
 
 if __name__ == "__main__":
