@@ -83,6 +83,14 @@ def test_eccentric_study_smoke(tmp_path):
     assert (tmp_path / "maps.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow  # 20 s: four 0.3-orbit runs, J2 and drag on and off
+def test_environment_study_smoke():
+    out = _run_smoke("environment_study.py")
+    rows = [ln for ln in out.splitlines() if ln.startswith("| 400 km")]
+    assert [r.split("|")[2].strip() for r in rows] == ["Kepler", "J2", "drag", "J2 + drag"], out
+    assert all(" failed" not in r for r in rows), out
+
+
 @pytest.mark.slow  # a minute or more of compiles on 2 cores
 def test_boundary_curves_smoke(tmp_path):
     """Situation 2 at 2 orbits: every curve continued from theta0 = 0 and on the class change of a sweep."""

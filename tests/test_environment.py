@@ -3,6 +3,8 @@ frame here (SciPy, J2 and the drag law written out again), the identity with tod
 both are off, the exponential atmosphere against its closed form, NRLMSIS against the values its
 own tests give, the batched loop against `simulate`, and the refusals."""
 
+import dataclasses
+import importlib.util
 import math
 import sys
 
@@ -10,10 +12,11 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import xarray as xr
 from scipy.integrate import solve_ivp
 
 import ltsf_jax as lj
-from ltsf_jax.analyses.schema import map_settings
+from ltsf_jax.analyses.schema import attributes, map_settings
 from ltsf_jax.physics.atmosphere import ExponentialAtmosphere, Msis, altitude_m
 from ltsf_jax.physics.dynamics import full_field_components
 from ltsf_jax.physics.environment import orbit_start
@@ -21,6 +24,7 @@ from ltsf_jax.physics.local_frame import orbiting_field_components
 from ltsf_jax.physics.situations import get_situation
 from ltsf_jax.solvers.assembly import run_model
 from ltsf_jax.solvers.options import RunOptions
+from ltsf_jax.solvers.record import resolve_loop
 
 MU, RE, J2, WE, FLAT = 3.986004418e14, 6378137.0, 1.08262668e-3, 7.292115e-5, 1.0 / 298.257223563
 ISS = math.radians(51.6)
@@ -132,7 +136,9 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize(
+    "case", [*(c for c in CASES if c != "both"), pytest.param("both", marks=pytest.mark.slow)]
+)  # both together: 6 s, slow; each alone in the default set
 def test_against_an_inertial_integration(case):
     """Inclined 51.6 deg (the turning air blows across the plane), free mother, spinning: the
     bodies relative to O and O itself within 10 um of SciPy's inertial integration over 0.15
@@ -229,24 +235,34 @@ def test_missing_extra_and_bad_input(monkeypatch):
         lj.FormationParams.at_altitude(105e3, drag_area_m2=1.0)
 
 
-def test_sweep_against_simulate_and_refusals():
-    """A sweep (the batched loop, as the critical values run it) integrates O with the bodies as
-    `simulate` does, and its attributes give the environment back; the autonomous analyses
-    refuse; nothing is conserved (NaN Jacobi)."""
+def test_loop_against_simulate_and_refusals():
+    """The batched loop (sweeps, critical values) integrates O with the bodies as `simulate`
+    does; a map's attributes give the environment back; the autonomous analyses refuse; nothing
+    is conserved (NaN Jacobi)."""
     p = lj.FormationParams.at_altitude(
-        320e3, j2=True, inclination_rad=ISS, drag_area_m2=(400.0, 200.0, 800.0)
+        320e3,
+        j2=True,
+        inclination_rad=ISS,
+        drag_area_m2=(400.0, 200.0, 800.0),
+        atmosphere=ExponentialAtmosphere(),
     )
     starts = dict(orbits=0.2, rtol=1e-10, atol=1e-11)
     tr = lj.simulate(p, 1, 0.3, 0.5, **starts)
-    ds = lj.sweep(p, 1, np.array([0.3]), np.array([0.5, 1.0]), progress=False, **starts)
+    d = lj.diagnose(p, 1, 0.3, 0.5, **starts)
     np.testing.assert_allclose(
-        np.asarray(ds["final_position"][0, 0]) * p.rest_length_m,
-        np.asarray(tr.positions_m[-1]),
-        rtol=0,
-        atol=1e-6,
-    )  # m; measured 1.8e-9
-    assert map_settings(ds, "test").params == p
-    assert np.isnan(np.asarray(tr.jacobi_m2_s2(p))).all() and np.isnan(ds["jacobi_drift"].values).all()
+        np.asarray(d.final_position) * p.rest_length_m, np.asarray(tr.positions_m[-1]), rtol=0, atol=1e-6
+    )  # m; measured 1.8e-9 (a sweep's lanes run the same loop, vmapped)
+    assert np.isnan(np.asarray(tr.jacobi_m2_s2(p))).all() and np.isnan(float(d.jacobi_drift))
+    record = resolve_loop(p, 1, RunOptions())
+    grid = xr.Dataset({"motion": (("theta0", "omega_ratio"), np.zeros((1, 1)))})
+    grid.attrs.update(attributes(record, collapse_threshold=0.95, paired=False))
+    assert map_settings(grid, "test").params == p
+    if importlib.util.find_spec("pymsis"):
+        msis = dataclasses.replace(p, atmosphere=Msis(f107=70.0, ap=12.0))
+        grid.attrs.update(
+            attributes(resolve_loop(msis, 1, RunOptions()), collapse_threshold=0.95, paired=False)
+        )
+        assert map_settings(grid, "test").params == msis
     with pytest.raises(ValueError, match="J2 or drag"):
         lj.poincare_map(p, 1, 0.3, 0.5)
     with pytest.raises(ValueError, match="float64"):
@@ -307,11 +323,10 @@ def test_frame_rate_against_finite_differences():
     assert abs(w[2]) > 1e-4 and abs(float(f0.omega_dot[2])) > 1e-4  # the plane turns, and not evenly
 
 
-@pytest.mark.slow  # 1-2 min: a gradient search through the solve with O's orbit
+@pytest.mark.slow  # 35 s: a gradient search through the solve with O's orbit
 def test_taut_boundary_by_gradient_under_j2_and_drag():
     """`critical_omega` (Newton on the smooth indicator, forward mode through the solve with O's
-    orbit in the state) under J2 and drag: its root sits inside the class bracket it is checked
-    against, as in the Kepler frame."""
+    orbit in the state) under J2 and drag converges, its root checked against the classes nearby."""
     p = lj.FormationParams.at_altitude(400e3, j2=True, drag_area_m2=20.0, inclination_rad=ISS)
     r = lj.critical_omega(p, 1, orbits=1.0, theta0=0.0, sign=-1, boundaries=("spinning",))
     assert r.spinning.converged and 1.0 < r.spinning.value < 3.0, r
