@@ -131,7 +131,12 @@ def compare_with_inertial(p, orbits=0.15):
 
 CASES = {
     "j2": dict(altitude=400e3, j2=True, argument_of_latitude_rad=0.3),
-    "drag": dict(altitude=320e3, drag_area_m2=(400.0, 200.0, 800.0), drag_coefficient=(2.2, 2.0, 2.4)),
+    "drag": dict(
+        altitude=320e3,
+        drag_area_m2=(400.0, 200.0, 800.0),
+        drag_coefficient=(2.2, 2.0, 2.4),
+        mass_kg=(20e3, 15e3, 25e3),  # unequal bodies: each its own ballistic factor, O the formation's
+    ),
     "both": dict(altitude=320e3, j2=True, argument_of_latitude_rad=1.0, drag_area_m2=(400.0, 200.0, 800.0)),
 }
 
@@ -142,7 +147,7 @@ CASES = {
 def test_against_an_inertial_integration(case):
     """Inclined 51.6 deg (the turning air blows across the plane), free mother, spinning: the
     bodies relative to O and O itself within 10 um of SciPy's inertial integration over 0.15
-    orbit (measured 1.2e-7 to 1.6e-7 m for the bodies, 1e-8 m for O), while J2 and drag move the
+    orbit (measured 1.2e-7 to 2.9e-7 m for the bodies, 1e-8 m for O), while J2 and drag move the
     bodies by metres from a Kepler frame's run. Drag at 320 km keeps every body in one band of
     Vallado's table, written out in the reference."""
     kw = dict(CASES[case])
@@ -151,7 +156,7 @@ def test_against_an_inertial_integration(case):
     tr, err_O, err_bodies = compare_with_inertial(p)
     assert err_O < 1e-5 and err_bodies < 1e-5, (err_O, err_bodies)  # m
     kepler = lj.simulate(
-        lj.FormationParams.at_altitude(altitude),
+        lj.FormationParams.at_altitude(altitude, mass_kg=p.mass_kg),
         1,
         0.3,
         0.5,
@@ -251,7 +256,7 @@ def test_loop_against_simulate_and_refusals():
     d = lj.diagnose(p, 1, 0.3, 0.5, **starts)
     np.testing.assert_allclose(
         np.asarray(d.final_position) * p.rest_length_m, np.asarray(tr.positions_m[-1]), rtol=0, atol=1e-6
-    )  # m; measured 1.8e-9 (a sweep's lanes run the same loop, vmapped)
+    )  # m; measured 1.9e-9 (a sweep of the same start, whose lanes run this loop vmapped: 1.8e-9)
     assert np.isnan(np.asarray(tr.jacobi_m2_s2(p))).all() and np.isnan(float(d.jacobi_drift))
     record = resolve_loop(p, 1, RunOptions())
     grid = xr.Dataset({"motion": (("theta0", "omega_ratio"), np.zeros((1, 1)))})
@@ -357,3 +362,23 @@ def test_orbit_decay_against_king_hele():
         r[-1] - r[0],
         expected,
     )  # measured 8e-5: -8.4710 m
+
+
+def test_held_mother_and_a_reel_under_j2_and_drag():
+    """With the mother held and a reel schedule, under J2 and drag, unequal bodies: S0 stays at O,
+    each tether's rest length follows the schedule, and the run differs from the Kepler frame's."""
+    from ltsf_jax.physics.reel import ReelSchedule
+
+    reel = ReelSchedule(times_s=(0.0, 2000.0), lengths_m=(9000.0, 10000.0))
+    kw = dict(orbits=0.3, mother="held", reel=reel, prestretch=True, n_save=5)
+    p = lj.FormationParams.at_altitude(
+        320e3, j2=True, inclination_rad=ISS, drag_area_m2=(0.0, 400.0, 100.0), mass_kg=(40e3, 20e3, 10e3)
+    )
+    tr = lj.simulate(p, 1, 0.2, 0.0, **kw)
+    assert bool(tr.success) and np.abs(np.asarray(tr.positions_m[:, 0])).max() == 0.0
+    t = np.asarray(tr.t_s)
+    np.testing.assert_allclose(
+        np.asarray(tr.rest_length_m[:, 0]), np.interp(t, (0.0, 2000.0), (9000.0, 1e4)), rtol=1e-12
+    )
+    kepler = lj.simulate(lj.FormationParams.at_altitude(320e3, mass_kg=p.mass_kg), 1, 0.2, 0.0, **kw)
+    assert np.abs(np.asarray(kepler.positions_m - tr.positions_m)).max() > 1.0
