@@ -36,13 +36,14 @@ from .gravity import tidal_components
 
 class LocalFrame(NamedTuple):
     """The frame at one instant: ``axes`` (x, y, z, each three inertial components), O's state
-    ``R``, ``V`` and acceleration ``a``, its radius ``r``, and ``omega``, ``omega_dot`` in the
-    frame's components (module docstring)."""
+    ``R``, ``V``, acceleration ``a`` and its part ``p`` beyond central gravity (J2 and drag), its
+    radius ``r``, and ``omega``, ``omega_dot`` in the frame's components (module docstring)."""
 
     axes: tuple
     R: tuple
     V: tuple
     a: tuple
+    p: tuple
     r: Array
     omega: tuple
     omega_dot: tuple
@@ -65,7 +66,8 @@ def local_frame(tau, R, V, env: Environment) -> LocalFrame:
     h = cross(R, V)
     r, H = jnp.sqrt(dot(R, R)), jnp.sqrt(dot(h, h))
     z_axis, y_axis = tuple(-u / r for u in R), tuple(-u / H for u in h)
-    return LocalFrame((cross(y_axis, z_axis), y_axis, z_axis), R, V, a, r, omega, omega_dot)
+    p = perturbation(tau, R, V, env.ballistic_orbit, env)
+    return LocalFrame((cross(y_axis, z_axis), y_axis, z_axis), R, V, a, p, r, omega, omega_dot)
 
 
 def to_inertial(frame: LocalFrame, u) -> tuple:
@@ -88,11 +90,10 @@ def body_frame_acceleration(tau, r, v, frame: LocalFrame, ballistic, env: Enviro
     acc = [acc[i] - 2.0 * coriolis[i] - euler[i] - centrifugal[i] for i in range(3)]
     if not (env.with_j2 or env.with_drag):
         return acc
+    spin = cross(w, r)
     R_i = tuple(a + b for a, b in zip(frame.R, to_inertial(frame, r)))
-    V_i = tuple(a + b for a, b in zip(frame.V, to_inertial(frame, [v[i] + cross(w, r)[i] for i in range(3)])))
-    p_i = perturbation(tau, R_i, V_i, ballistic, env)
-    p_O = perturbation(tau, frame.R, frame.V, env.ballistic_orbit, env)
-    diff = tuple(a - b for a, b in zip(p_i, p_O))
+    V_i = tuple(a + b for a, b in zip(frame.V, to_inertial(frame, [v[i] + spin[i] for i in range(3)])))
+    diff = tuple(a - b for a, b in zip(perturbation(tau, R_i, V_i, ballistic, env), frame.p))
     return [acc[i] + dot(diff, frame.axes[i]) for i in range(3)]
 
 
