@@ -67,6 +67,8 @@ EXPONENTIAL_TABLE = (
     (900.0, 5.245e-15, 181.05),
     (1000.0, 3.019e-15, 268.00),
 )
+EXPONENTIAL_TABLE_SI = np.asarray(EXPONENTIAL_TABLE) * np.array([1e3, 1.0, 1e3])
+"""`EXPONENTIAL_TABLE` in m, kg/m^3, m."""
 MSIS_EXTRA = "the NRLMSIS atmosphere needs the optional extra pymsis: pip install 'ltsf_jax[msis]'"
 
 
@@ -89,7 +91,7 @@ class ExponentialAtmosphere(eqx.Module):
     ) -> Float[Array, ...]:
         """``rho(h) = rho_i exp(-(h - h_i)/H_i)`` in the band of ``altitude_m``, kg/m^3 (the
         place and time are not used)."""
-        table = np.asarray(EXPONENTIAL_TABLE) * np.array([1e3, 1.0, 1e3])
+        table = EXPONENTIAL_TABLE_SI
         h = jnp.asarray(altitude_m)
         band = jnp.clip(jnp.searchsorted(jnp.asarray(table[:, 0]), h, side="right") - 1, 0, len(table) - 1)
         base, rho, scale = (jnp.asarray(table[:, k])[band] for k in range(3))

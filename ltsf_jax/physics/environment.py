@@ -97,12 +97,18 @@ def perturbation(tau, R, V, ballistic, env: Environment) -> tuple:
     return out
 
 
-def orbit_acceleration(tau, R, V, env: Environment) -> tuple:
-    """O's acceleration: central gravity, and J2 and the formation's drag (those on)."""
+def orbit_field(tau, R, V, env: Environment) -> tuple[tuple, tuple]:
+    """``(a, p)``: O's acceleration (central gravity, and J2 and the formation's drag, those on)
+    and its part ``p`` beyond central gravity."""
     r2 = dot(R, R)
     c = -env.mu / (r2 * jnp.sqrt(r2))
     extra = perturbation(tau, R, V, env.ballistic_orbit, env)
-    return tuple(c * x + p for x, p in zip(R, extra))
+    return tuple(c * x + p for x, p in zip(R, extra)), extra
+
+
+def orbit_acceleration(tau, R, V, env: Environment) -> tuple:
+    """O's acceleration (`orbit_field`'s first part)."""
+    return orbit_field(tau, R, V, env)[0]
 
 
 def orbit_start(env: Environment, rho, inclination_rad, argument_of_latitude_rad) -> Float[Array, "2 3"]:

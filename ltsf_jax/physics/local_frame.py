@@ -9,7 +9,7 @@ velocity, in its own components, is::
     omega = (0, -|h|/r^2, -r (a_O . h)/|h|^2)
 
 (the last term turns the orbit's plane: J2 and drag out of it), and ``omega'`` its time
-derivative, taken through O's acceleration ``a_O`` and its rate (``jax.jvp``). A body at ``r``
+derivative, taken through O's acceleration ``a_O`` and its rate (``jax.linearize``). A body at ``r``
 moving at ``r'`` in the frame then obeys, with ``k = mu/r_O^3`` and gravity's difference in
 Battin's form (`ltsf_jax.physics.gravity`)::
 
@@ -30,7 +30,7 @@ import jax.numpy as jnp
 from jaxtyping import Array
 
 from .dynamics import Model, full_components, full_field_components, stack_full
-from .environment import Environment, cross, dot, orbit_acceleration, perturbation
+from .environment import Environment, cross, dot, orbit_field, perturbation
 from .gravity import tidal_components
 
 
@@ -60,13 +60,13 @@ def frame_rate(R, V, a) -> tuple:
 def local_frame(tau, R, V, env: Environment) -> LocalFrame:
     """`LocalFrame` of O at ``(R, V)`` (component tuples) at ``tau``."""
     tau = jnp.asarray(tau, float)
-    field = lambda tau, R, V: orbit_acceleration(tau, R, V, env)
-    a, a_dot = jax.jvp(field, (tau, R, V), (jnp.ones_like(tau), V, field(tau, R, V)))
-    omega, omega_dot = jax.jvp(frame_rate, (R, V, a), (V, a, a_dot))
+    # one evaluation of O's field gives a, its part p beyond central gravity, and the linear map
+    # of a's rate along the orbit (R' = V, V' = a): an NRLMSIS density is looked up once
+    a, linear, p = jax.linearize(lambda t, R, V: orbit_field(t, R, V, env), tau, R, V, has_aux=True)
+    omega, omega_dot = jax.jvp(frame_rate, (R, V, a), (V, a, linear(jnp.ones_like(tau), V, a)))
     h = cross(R, V)
     r, H = jnp.sqrt(dot(R, R)), jnp.sqrt(dot(h, h))
     z_axis, y_axis = tuple(-u / r for u in R), tuple(-u / H for u in h)
-    p = perturbation(tau, R, V, env.ballistic_orbit, env)
     return LocalFrame((cross(y_axis, z_axis), y_axis, z_axis), R, V, a, p, r, omega, omega_dot)
 
 

@@ -107,15 +107,20 @@ SECTION_NEEDS_CIRCULAR = (
     "use ltsf_jax.stroboscopic_map or stroboscopic_orbit (one orbital period, docs/model.md §9)"
 )
 """Why the Poincaré-section analyses refuse an eccentric orbit (`require_circular`)."""
+PERTURBED_NOT_AUTONOMOUS = (
+    "J2 or drag (docs/model.md §13) make the field vary from orbit to orbit (O's orbit decays, its "
+    "plane turns), and this analysis assumes an autonomous or periodic one: use simulate, or the "
+    "batched loop's diagnose, sweep and critical values"
+)
+"""Why the analyses of an autonomous or periodic field refuse J2 and drag (`require_circular`,
+`ltsf_jax.solvers.record.resolve_diffrax`)."""
 
 
 def require_circular(params, entry: str, why: str = SECTION_NEEDS_CIRCULAR) -> None:
     """Refuse an eccentric orbit (``params.eccentricity > 0``): ``entry`` needs a circular one,
     because ``why``; and O's orbit under J2 or drag (docs/model.md §13), which is not one."""
     if getattr(params, "perturbed", False):
-        raise ValueError(
-            f"{entry} needs a circular Kepler orbit, and J2 or drag (docs/model.md §13) perturb it: {why}"
-        )
+        raise ValueError(f"{entry}: {PERTURBED_NOT_AUTONOMOUS}")
     if params.eccentricity != 0.0:
         raise ValueError(
             f"{entry} needs a circular orbit (eccentricity 0), got eccentricity={params.eccentricity!r}: "

@@ -81,8 +81,15 @@ PER_ENTRY = {
 """The fields that take one value per body or per tether: (count, what each entry is)."""
 MAY_BE_ZERO = ("tether_mass_kg", "drag_area_m2", "drag_coefficient")
 """The `PER_ENTRY` fields that may be 0 (each entry finite and ``>= 0``)."""
-ENVIRONMENT = ("j2", "inclination_rad", "argument_of_latitude_rad", "atmosphere")
-"""The fields of the environment (docs/model.md §13) that are not per body."""
+ENVIRONMENT = (
+    "drag_area_m2",
+    "drag_coefficient",
+    "j2",
+    "inclination_rad",
+    "argument_of_latitude_rad",
+    "atmosphere",
+)
+"""The fields of the environment (docs/model.md §13)."""
 RATIOS = ("m0_over_m1", "m2_over_m1", "L2_over_L1", "EA2_over_EA1")
 """The dimensionless ratios of an asymmetric formation (docs/model.md §9.2), in this order."""
 

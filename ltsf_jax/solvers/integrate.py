@@ -188,10 +188,10 @@ class Trajectory(eqx.Module):
         orbit, which has none (§9), and under J2 or drag (§13.4). With a reel it changes by the
         reel's work: ``m1 dJ/dt`` is minus the total `reel_power_W` (§11); with thrust, plus the
         total `thrust_power_W` (§12)."""
-        L0, W = params.length_unit_m, params.orbit_rate_rad_s
-        y = jnp.stack([self.positions_m / L0, self.velocities_m_s / (L0 * W)], axis=1)
         if self.orbit_position_m is not None:  # J2 and drag: none is conserved (§13.4)
             return jnp.full(self.t_s.shape, jnp.nan)
+        L0, W = params.length_unit_m, params.orbit_rate_rad_s
+        y = jnp.stack([self.positions_m / L0, self.velocities_m_s / (L0 * W)], axis=1)
         if self.options is not None and self.options.beads:  # tethers with mass (§10)
             return graph_jacobi(y, run_model(params, self.situation, self.options)) * (W * L0) ** 2
         if self.options is not None and self.options.reel is not None:  # the lengths of each sample (§11)
@@ -259,11 +259,11 @@ def _run(record: RunRecord, theta0, omega_ratio, n_save):
     assert record.solve is not None  # a record of resolve_diffrax
     sol = solve(record.model, y0, jnp.asarray(record.tau1), n_save, record.solve, reduced=record.reduced)
     _, ys = saved(sol)
-    lengths = None
+    extra = None
     if record.model.tension_law is not None or record.model.environment is not None:
-        ys, lengths = ys
+        ys, extra = ys
     ys = reduced_to_full(ys, record.situation) if record.reduced else ys
-    return sol, ys, lengths
+    return sol, ys, extra
 
 
 def _success(sol, ys):

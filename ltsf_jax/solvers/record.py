@@ -31,6 +31,7 @@ import numpy as np
 from ..core.validation import check_choice, require_float64
 from ..physics.dynamics import Model
 from ..physics.initial import Start
+from ..physics.orbit import PERTURBED_NOT_AUTONOMOUS
 from ..physics.params import DimensionlessGroups, FormationParams
 from ..physics.situations import Situation, get_situation
 from ..physics.tension_law import TensionLaw
@@ -351,11 +352,7 @@ def resolve_diffrax(
             "§11, §12), and this analysis assumes an autonomous field: use simulate"
         )
     if getattr(params, "perturbed", False) and not environment:
-        raise ValueError(
-            "J2 or drag (docs/model.md §13) make the field vary from orbit to orbit (O's orbit decays, its "
-            "plane turns), and this analysis assumes an autonomous or periodic one: use simulate, or the "
-            "batched loop's diagnose, sweep and critical values"
-        )
+        raise ValueError(PERTURBED_NOT_AUTONOMOUS)
     sit = get_situation(situation)
     model = run_model(params, sit, options)
     if options.max_steps is None:

@@ -36,11 +36,7 @@ PARAM_ALIASES = {
     "Omega": "orbit_rate_rad_s",
     "mu": "mu_m3_s2",
 }
-PARAM_FIELDS = tuple(
-    f.name
-    for f in dataclasses.fields(FormationParams)
-    if f.name not in ENVIRONMENT and f.name not in ("drag_area_m2", "drag_coefficient")
-)
+PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(FormationParams) if f.name not in ENVIRONMENT)
 """The fields a parameter axis may sweep: the formation's numbers, not the environment's (§13)."""
 
 
